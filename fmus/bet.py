@@ -1,0 +1,124 @@
+"""Blade-element aerodynamics (Sec. 2.2.1, Eqs. 19-26) and its modal projection (Eq. 16).
+
+Formulas as decided in CONVENTIONS.md: ``A = atan2(V_z, V_x)``, the added mass of Eq. 25 written
+from the mid-chord normal acceleration, and the centre of pressure of Eq. 26 measured from the
+edge the flow meets first.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .wing import WingModel
+
+QUARTER_PI = math.pi / 4
+CHORD_SAMPLES = 33     # points per strip at which phi is sampled along the chord
+CHORD_DEGREE = 6       # degree of the chordwise polynomial fitted to those samples
+
+
+@dataclass(frozen=True)
+class AeroCoefficients:
+    """Fluid density and the empirical coefficients of Eqs. 20-21 (hawkmoth defaults, Table 1)."""
+
+    rho: float = 1.2
+    CLmax: float = 1.68
+    CDmax: float = 3.06
+    CD0: float = 0.07
+
+
+@dataclass(frozen=True)
+class BladeElements:
+    """``n`` strips of equal width ``dr`` over the span, with the mode shapes along each chord.
+
+    ``phi_coeffs[j, i, k]`` are the coefficients (highest power first) of a polynomial in the
+    chordwise fraction ``s = (x - x_le)/c`` that gives ``phi_k`` along the chord of strip ``i``.
+    """
+
+    r: np.ndarray
+    dr: float
+    c: np.ndarray
+    x_le: np.ndarray
+    x_te: np.ndarray
+    x_mc: np.ndarray
+    phi_coeffs: np.ndarray
+
+    @property
+    def n_strips(self) -> int:
+        return self.r.size
+
+    def modes_at(self, s: np.ndarray) -> np.ndarray:
+        """``phi_k(x_le + s*c, r)`` for each strip, ``s`` of shape (n_strips,) -> (n_strips, n_modes)."""
+        s = s[:, None]
+        out = self.phi_coeffs[0].copy()
+        for coeff in self.phi_coeffs[1:]:
+            out *= s
+            out += coeff
+        return out
+
+
+def blade_elements(wing: WingModel, n_strips: int = 20) -> BladeElements:
+    """Cut ``wing`` into ``n_strips`` strips of equal width and tabulate its modes along each chord."""
+    if int(n_strips) != n_strips or n_strips < 1:
+        raise ValueError(f"n_strips must be a positive integer, got {n_strips!r}")
+    n_strips = int(n_strips)
+    dr = wing.span / n_strips
+    r = wing.y_root + dr * (np.arange(n_strips) + 0.5)
+    x_le, x_te = wing.x_le(r), wing.x_te(r)
+    c = x_te - x_le
+    # Chebyshev-Lobatto points in s keep the polynomial fit well conditioned up to the edges.
+    s = 0.5 - 0.5 * np.cos(np.linspace(0.0, math.pi, CHORD_SAMPLES))
+    xs = x_le[:, None] + s[None, :] * c[:, None]
+    phi = wing.modes_at(xs.ravel(), np.repeat(r, s.size)).reshape(n_strips, s.size, wing.n_modes)
+    vander = np.vander(s, CHORD_DEGREE + 1)
+    coeffs, *_ = np.linalg.lstsq(vander, phi.transpose(1, 0, 2).reshape(s.size, -1), rcond=None)
+    coeffs = coeffs.reshape(CHORD_DEGREE + 1, n_strips, wing.n_modes)
+    return BladeElements(r=r, dr=dr, c=c, x_le=x_le, x_te=x_te, x_mc=0.5 * (x_le + x_te),
+                         phi_coeffs=coeffs)
+
+
+@dataclass(frozen=True)
+class StripLoads:
+    """Per-strip aerodynamic quantities of one instant, each of shape (n_strips,)."""
+
+    A: np.ndarray       # angle of attack, Eq. 22 (atan2)
+    V2: np.ndarray      # |V|^2
+    dL: np.ndarray      # lift, Eq. 19 with Eq. 20
+    dD: np.ndarray      # drag, Eq. 19 with Eq. 21
+    dF_N: np.ndarray    # normal force, Eq. 24
+    dF_A: np.ndarray    # axial force, Eq. 23
+    dF_AM: np.ndarray   # added-mass normal force, Eq. 25
+    s_cp: np.ndarray    # centre of pressure as a chord fraction from the leading edge, Eq. 26
+    x_cp: np.ndarray    # centre of pressure, Eq. 26
+
+
+def strip_loads(el: BladeElements, coef: AeroCoefficients, Omega, dOmega) -> StripLoads:
+    """Eqs. 19-26 for every strip of a rigid wing with angular velocity ``Omega``, ``dOmega``."""
+    Ox, Oy, Oz = Omega
+    dOx, dOy, _ = dOmega
+    r, c, dr = el.r, el.c, el.dr
+    Vx, Vz = r * Oz, -r * Ox
+    A = np.arctan2(Vz, Vx)
+    V2 = Vx * Vx + Vz * Vz
+    sin_A, cos_A = np.sin(A), np.cos(A)
+    sin_2A, cos_2A = 2.0 * sin_A * cos_A, cos_A * cos_A - sin_A * sin_A
+    C_L = coef.CLmax * sin_2A
+    C_D = 0.5 * (coef.CDmax + coef.CD0) - 0.5 * (coef.CDmax - coef.CD0) * cos_2A
+    q = 0.5 * coef.rho * V2 * c * dr
+    dL, dD = C_L * q, C_D * q
+    dF_N = dD * sin_A + dL * cos_A
+    dF_A = dD * cos_A - dL * sin_A
+    am = QUARTER_PI * coef.rho * c * c * dr
+    dF_AM = am * (el.x_mc * dOy - r * (dOx + Oy * Oz))
+    A_abs = np.abs(A)
+    A_hat = np.minimum(A_abs, math.pi - A_abs)
+    s_cp = np.where(Vx >= 0.0, 0.25 * A_hat, 1.0 - 0.25 * A_hat)
+    return StripLoads(A=A, V2=V2, dL=dL, dD=dD, dF_N=dF_N, dF_A=dF_A, dF_AM=dF_AM,
+                      s_cp=s_cp, x_cp=el.x_le + s_cp * c)
+
+
+def modal_forces(el: BladeElements, loads: StripLoads) -> tuple[np.ndarray, float]:
+    """Eq. 16 with point loads: ``Q_k = sum_i (dF_N + dF_AM)_i phi_k(x_cp_i, r_i)``; and total ``F_N``."""
+    dF = loads.dF_N + loads.dF_AM
+    return dF @ el.modes_at(loads.s_cp), float(dF.sum())

@@ -1,0 +1,145 @@
+"""What every flapfsi slave shares: declared variables with units, vectors, and error reporting.
+
+pythonfmu turns a Python exception into fmi2Fatal and loses its message, so every FMI callback
+that runs physics goes through ``_guard``: the reason is logged with fmi2Error and the call fails
+cleanly, leaving the host free to reset or free the instance.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from xml.etree.ElementTree import Element
+
+import numpy as np
+from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
+from pythonfmu.fmi2slave import Fmi2Slave
+from pythonfmu.variables import Boolean, Integer, Real
+
+CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
+             "output": Fmi2Causality.output}
+VARIABILITY = {"fixed": Fmi2Variability.fixed, "tunable": Fmi2Variability.tunable,
+               "continuous": Fmi2Variability.continuous}
+
+
+class UnitReal(Real):
+    """A Real with a ``unit`` attribute (pythonfmu's Real has none)."""
+
+    def __init__(self, name, unit=None, **kwargs):
+        super().__init__(name, **kwargs)
+        self.unit = unit
+
+    def to_xml(self):
+        node = super().to_xml()
+        if self.unit:
+            node.find("Real").set("unit", self.unit)
+        return node
+
+
+class FlapFsiSlave(Fmi2Slave):
+    """Base class: subclasses declare variables in ``__init__`` and implement ``advance``."""
+
+    author = "flapfsi"
+    license = "MIT"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.start_time = 0.0
+        self._units: list[str] = []
+
+    # --- declarations --------------------------------------------------------------------
+    def _declare(self, var, unit=None):
+        if unit and unit not in self._units:
+            self._units.append(unit)
+        self.register_variable(var)
+
+    def real(self, name, causality, variability, unit, description, attr=None, index=None):
+        """Declare the Real ``name`` bound to ``self.<attr>`` (or ``self.<attr>[index]``)."""
+        attr = attr or name
+        if index is None:
+            getter = lambda: float(getattr(self, attr))
+            setter = lambda v: setattr(self, attr, float(v))
+        else:
+            getter = lambda: float(getattr(self, attr)[index])
+            setter = lambda v: getattr(self, attr).__setitem__(index, float(v))
+        initial = Fmi2Initial.exact if causality in ("output", "parameter") else None
+        if causality == "output":
+            setter = None
+        self._declare(UnitReal(name, unit=unit, causality=CAUSALITY[causality],
+                               variability=VARIABILITY[variability], initial=initial,
+                               description=description, getter=getter, setter=setter), unit)
+
+    def vector(self, name, causality, variability, unit, description):
+        """Declare ``name[1..len]`` as FMI array elements bound to the numpy array ``self.<name>``."""
+        for i in range(len(getattr(self, name))):
+            self.real(f"{name}[{i + 1}]", causality, variability, unit,
+                      f"{description}, component {i + 1}", attr=name, index=i)
+
+    def integer(self, name, variability, description):
+        self._declare(Integer(name, causality=Fmi2Causality.parameter,
+                              variability=VARIABILITY[variability], initial=Fmi2Initial.exact,
+                              description=description,
+                              getter=lambda: int(getattr(self, name)),
+                              setter=lambda v: setattr(self, name, int(v))))
+
+    def boolean(self, name, variability, description):
+        self._declare(Boolean(name, causality=Fmi2Causality.parameter,
+                              variability=VARIABILITY[variability], initial=Fmi2Initial.exact,
+                              description=description,
+                              getter=lambda: bool(getattr(self, name)),
+                              setter=lambda v: setattr(self, name, bool(v))))
+
+    def to_xml(self, model_options=dict()) -> Element:
+        root = super().to_xml(model_options)
+        if self._units:
+            units = Element("UnitDefinitions")
+            for u in self._units:
+                units.append(Element("Unit", {"name": u}))
+            root.insert(1, units)   # the schema wants it right after <CoSimulation>
+        return root
+
+    # --- resources -----------------------------------------------------------------------
+    def resource(self, name: str) -> Path:
+        return Path(self.resources) / name
+
+    # --- FMI callbacks -------------------------------------------------------------------
+    def _guard(self, what: str, fn, *args) -> bool:
+        try:
+            fn(*args)
+            return True
+        except Exception as exc:  # noqa: BLE001 - the host must get a message, not a crash
+            self.log(f"{self.instance_name}: {what}: {exc}", Fmi2Status.error)
+            return False
+
+    def setup_experiment(self, start_time, stop_time, tolerance):
+        self.start_time = float(start_time)
+
+    def exit_initialization_mode(self):
+        if not self._guard("initialization", self.initialize):
+            raise RuntimeError("initialization failed (see the log)")
+
+    def do_step(self, current_time, step_size):
+        return self._guard(f"step at t={current_time:.9g} s", self.advance, current_time, step_size)
+
+    def initialize(self) -> None:
+        """Check the parameters and compute the outputs at the start time."""
+
+    def advance(self, t: float, h: float) -> None:
+        raise NotImplementedError
+
+
+def require_finite(**values) -> None:
+    """Raise naming the first non-finite value (scalars or arrays)."""
+    for name, value in values.items():
+        arr = np.atleast_1d(np.asarray(value, dtype=float))
+        if not np.all(np.isfinite(arr)):
+            i = int(np.argmax(~np.isfinite(arr)))
+            label = name if arr.size == 1 else f"{name}[{i + 1}]"
+            raise ValueError(f"{label} = {arr[i]!r} is not finite")
+
+
+def require(condition: bool, message: str) -> None:
+    if not condition:
+        raise ValueError(message)
+
+
+DEG = math.pi / 180.0

@@ -1,0 +1,58 @@
+"""Blade-element aerodynamic load FMU: Eqs. 19-26 per strip, projected on the modes by Eq. 16."""
+from __future__ import annotations
+
+import numpy as np
+from pythonfmu.default_experiment import DefaultExperiment
+
+from ..bet import AeroCoefficients, blade_elements, modal_forces, strip_loads
+from ..wing import WingModel
+from ._base import FlapFsiSlave, require, require_finite
+
+DEFAULTS = AeroCoefficients()
+
+
+class BetLoad(FlapFsiSlave):
+    description = "Quasi-steady blade-element aerodynamics with added mass; modal forces Q_k (Eq. 16)"
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.08, step_size=4e-4)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.wing = WingModel.load(self.resource("wing.npz"))
+        self.n_strips = 20
+        self.rho, self.CLmax, self.CDmax, self.CD0 = (DEFAULTS.rho, DEFAULTS.CLmax,
+                                                      DEFAULTS.CDmax, DEFAULTS.CD0)
+        self.Omega = np.zeros(3)
+        self.dOmega = np.zeros(3)
+        self.Q = np.zeros(self.wing.n_modes)
+        self.F_N = 0.0
+        self._elements = None
+
+        self.integer("n_strips", "fixed", "Number of blade elements (strips of equal width)")
+        self.real("rho", "parameter", "tunable", "kg/m3", "Fluid density (0 for vacuum)")
+        self.real("CLmax", "parameter", "tunable", "1", "Maximum lift coefficient (Eq. 20)")
+        self.real("CDmax", "parameter", "tunable", "1", "Maximum drag coefficient (Eq. 21)")
+        self.real("CD0", "parameter", "tunable", "1", "Drag coefficient at zero angle of attack (Eq. 21)")
+        self.vector("Omega", "input", "continuous", "rad/s", "Angular velocity in the wing frame")
+        self.vector("dOmega", "input", "continuous", "rad/s2", "Time derivative of Omega")
+        self.vector("Q", "output", "continuous", "N/sqrt(kg)", "Aerodynamic modal force (Eq. 16)")
+        self.real("F_N", "output", "continuous", "N", "Total aerodynamic normal force incl. added mass")
+
+    def _coefficients(self) -> AeroCoefficients:
+        values = dict(rho=self.rho, CLmax=self.CLmax, CDmax=self.CDmax, CD0=self.CD0)
+        require_finite(**values)
+        require(self.rho >= 0, f"rho = {self.rho!r} kg/m3: the fluid density cannot be negative")
+        return AeroCoefficients(**values)
+
+    def _evaluate(self) -> None:
+        require_finite(Omega=self.Omega, dOmega=self.dOmega)
+        loads = strip_loads(self._elements, self._coefficients(), self.Omega, self.dOmega)
+        Q, self.F_N = modal_forces(self._elements, loads)
+        self.Q[:] = Q
+
+    def initialize(self) -> None:
+        require(self.n_strips >= 1, f"n_strips = {self.n_strips!r}: needs at least one strip")
+        self._elements = blade_elements(self.wing, self.n_strips)
+        self._evaluate()
+
+    def advance(self, t: float, h: float) -> None:
+        self._evaluate()

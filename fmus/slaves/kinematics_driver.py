@@ -1,0 +1,56 @@
+"""Kinematics driver FMU: harmonic roll, pitch and yaw; Euler angles, Omega and dOmega (Eq. 1)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pythonfmu.default_experiment import DefaultExperiment
+
+from ..kinematics import HarmonicKinematics
+from ._base import FlapFsiSlave, require, require_finite
+
+HOVER = HarmonicKinematics()   # Table 3
+
+
+class KinematicsDriver(FlapFsiSlave):
+    description = "Harmonic flapping kinematics: eta(t) = eta0*sin(2*pi*f*t + phi_eta), Omega by Eq. 1"
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.08, step_size=4e-4)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        for name in ("f", "alpha0", "beta0", "gamma0", "phi_alpha", "phi_beta", "phi_gamma"):
+            setattr(self, name, getattr(HOVER, name))
+        self.alpha = self.beta = self.gamma = 0.0
+        self.Omega = np.zeros(3)
+        self.dOmega = np.zeros(3)
+
+        self.real("f", "parameter", "tunable", "Hz", "Flap frequency")
+        for eta in ("alpha", "beta", "gamma"):
+            self.real(f"{eta}0", "parameter", "tunable", "rad", f"Amplitude of {eta}")
+        for eta in ("alpha", "beta", "gamma"):
+            self.real(f"phi_{eta}", "parameter", "tunable", "rad", f"Phase of {eta}")
+        self.real("alpha", "output", "continuous", "rad", "Roll angle about X")
+        self.real("beta", "output", "continuous", "rad", "Pitch angle about y''")
+        self.real("gamma", "output", "continuous", "rad", "Yaw angle about z'")
+        self.vector("Omega", "output", "continuous", "rad/s", "Angular velocity in the wing frame (Eq. 1)")
+        self.vector("dOmega", "output", "continuous", "rad/s2", "Time derivative of Omega")
+        self._evaluate(0.0)
+
+    def _kinematics(self) -> HarmonicKinematics:
+        values = {n: getattr(self, n) for n in ("f", "alpha0", "beta0", "gamma0",
+                                                "phi_alpha", "phi_beta", "phi_gamma")}
+        require_finite(**values)
+        require(values["f"] > 0, f"f = {values['f']!r} Hz: the flap frequency must be positive")
+        return HarmonicKinematics(**values)
+
+    def _evaluate(self, t: float) -> None:
+        (self.alpha, self.beta, self.gamma), Omega, dOmega = self._kinematics().state(t)
+        self.Omega[:] = Omega
+        self.dOmega[:] = dOmega
+
+    def initialize(self) -> None:
+        self._evaluate(self.start_time)
+
+    def advance(self, t: float, h: float) -> None:
+        self._evaluate(t + h)
+

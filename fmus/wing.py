@@ -1,0 +1,260 @@
+"""The wing model file of CONVENTIONS.md and the wing quantities of Sec. 2.1.
+
+A wing is one ``.npz`` archive (SI units):
+  planform_y, planform_x_le, planform_x_te   outline stations, linear in between
+  x, y, dm                                   structural nodes and their lumped masses
+  phi  (n_nodes, n_modes)                    mode shapes, mass-normalised (Eq. 8)
+  f_n, zeta  (n_modes,)                      natural frequencies [Hz], modal damping ratios
+  name, source                               optional text
+
+Between nodes, ``phi_k(x, y)`` is the thin-plate-spline interpolant of the node values with a
+linear polynomial tail (``ThinPlateSpline``): smooth (C1), exact at the nodes and exact for mode
+shapes that are linear in x and y. It is written with numpy alone so that the FMUs need no scipy
+at run time.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+REQUIRED_KEYS = ("planform_y", "planform_x_le", "planform_x_te", "x", "y", "dm", "phi", "f_n", "zeta")
+TEXT_KEYS = ("name", "source")
+ORTHONORMALITY_TOLERANCE = 1e-6
+
+
+class WingFileError(ValueError):
+    """A wing file (or set of wing arrays) that breaks the format; names the file and the key."""
+
+    def __init__(self, source: str, problems: list[str]):
+        self.source = source
+        self.problems = problems
+        super().__init__(f"{source}: " + "; ".join(problems))
+
+
+def wing_problems(arrays: dict) -> list[str]:
+    """Every way ``arrays`` breaks the wing-file format, as ``'key: what is wrong'`` lines."""
+    problems = [f"{k}: missing" for k in REQUIRED_KEYS if k not in arrays]
+    if problems:
+        return problems
+    a = {}
+    for k in REQUIRED_KEYS:
+        try:
+            a[k] = np.asarray(arrays[k], dtype=float)
+        except (TypeError, ValueError):
+            problems.append(f"{k}: not numeric")
+            continue
+        if not np.all(np.isfinite(a[k])):
+            bad = np.argwhere(~np.isfinite(a[k]))[0].tolist()
+            problems.append(f"{k}: non-finite value at index {bad}")
+    if problems:
+        return problems
+
+    for k in ("planform_y", "planform_x_le", "planform_x_te", "x", "y", "dm", "f_n", "zeta"):
+        if a[k].ndim != 1:
+            problems.append(f"{k}: expected a 1-D array, got shape {a[k].shape}")
+    if a["phi"].ndim != 2:
+        problems.append(f"phi: expected shape (n_nodes, n_modes), got {a['phi'].shape}")
+    if problems:
+        return problems
+
+    n_st = a["planform_y"].size
+    if n_st < 2:
+        problems.append("planform_y: needs at least 2 stations")
+    for k in ("planform_x_le", "planform_x_te"):
+        if a[k].size != n_st:
+            problems.append(f"{k}: {a[k].size} stations, planform_y has {n_st}")
+    n_nodes = a["x"].size
+    for k in ("y", "dm"):
+        if a[k].size != n_nodes:
+            problems.append(f"{k}: {a[k].size} values, x has {n_nodes} nodes")
+    if a["phi"].shape[0] != n_nodes:
+        problems.append(f"phi: {a['phi'].shape[0]} rows, x has {n_nodes} nodes")
+    n_modes = a["phi"].shape[1]
+    if n_modes < 1:
+        problems.append("phi: no modes")
+    for k in ("f_n", "zeta"):
+        if a[k].size != n_modes:
+            problems.append(f"{k}: {a[k].size} values, phi has {n_modes} modes")
+    if problems:
+        return problems
+
+    if np.any(np.diff(a["planform_y"]) <= 0):
+        i = int(np.argmax(np.diff(a["planform_y"]) <= 0))
+        problems.append(f"planform_y: not strictly increasing at station {i + 1}")
+    chord = a["planform_x_te"] - a["planform_x_le"]
+    if np.any(chord < 0) or np.all(chord <= 0):
+        i = int(np.argmin(chord))
+        problems.append(f"planform_x_te: trailing edge ahead of the leading edge at station {i} "
+                        f"(x_le={a['planform_x_le'][i]:.6g} m, x_te={a['planform_x_te'][i]:.6g} m)")
+    if np.any(a["dm"] <= 0):
+        i = int(np.argmin(a["dm"]))
+        problems.append(f"dm: non-positive mass {a['dm'][i]:.6g} kg at node {i}")
+    if np.any(a["f_n"] <= 0):
+        i = int(np.argmin(a["f_n"]))
+        problems.append(f"f_n: non-positive natural frequency {a['f_n'][i]:.6g} Hz for mode {i + 1}")
+    if np.any(a["zeta"] < 0):
+        i = int(np.argmin(a["zeta"]))
+        problems.append(f"zeta: negative damping ratio {a['zeta'][i]:.6g} for mode {i + 1}")
+    if problems:
+        return problems
+
+    gram = a["phi"].T @ (a["dm"][:, None] * a["phi"])
+    err = np.abs(gram - np.eye(n_modes)).max()
+    if err > ORTHONORMALITY_TOLERANCE:
+        problems.append(f"phi: not mass-normalised, max |Phi^T M Phi - I| = {err:.3g} "
+                        f"(tolerance {ORTHONORMALITY_TOLERANCE:g})")
+
+    y0, y1 = a["planform_y"][0], a["planform_y"][-1]
+    tol = 1e-3 * (y1 - y0)
+    ys, xs = a["y"], a["x"]
+    outside = (ys < y0 - tol) | (ys > y1 + tol)
+    xl = np.interp(ys, a["planform_y"], a["planform_x_le"])
+    xt = np.interp(ys, a["planform_y"], a["planform_x_te"])
+    ctol = tol + 1e-3 * np.ptp(np.r_[a["planform_x_le"], a["planform_x_te"]])
+    outside |= (xs < xl - ctol) | (xs > xt + ctol)
+    if np.any(outside):
+        i = int(np.argmax(outside))
+        problems.append(f"x, y: node {i} at ({xs[i]:.6g}, {ys[i]:.6g}) m lies outside the planform")
+    if ys.min() > y0 + 0.02 * (y1 - y0) or ys.max() < y1 - 0.02 * (y1 - y0):
+        problems.append(f"y: nodes span [{ys.min():.6g}, {ys.max():.6g}] m, "
+                        f"the planform spans [{y0:.6g}, {y1:.6g}] m")
+    return problems
+
+
+@dataclass
+class WingModel:
+    """A wing: planform outline, structural nodes with lumped masses, and mass-normalised modes."""
+
+    planform_y: np.ndarray
+    planform_x_le: np.ndarray
+    planform_x_te: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    dm: np.ndarray
+    phi: np.ndarray
+    f_n: np.ndarray
+    zeta: np.ndarray
+    name: str = ""
+    source: str = ""
+    _interpolator: object = field(default=None, repr=False, compare=False)
+
+    @classmethod
+    def from_arrays(cls, arrays: dict, origin: str = "wing arrays") -> "WingModel":
+        problems = wing_problems(arrays)
+        if problems:
+            raise WingFileError(origin, problems)
+        kw = {k: np.array(arrays[k], dtype=float) for k in REQUIRED_KEYS}
+        for k in TEXT_KEYS:
+            kw[k] = str(np.asarray(arrays[k])) if k in arrays else ""
+        return cls(**kw)
+
+    @classmethod
+    def load(cls, path) -> "WingModel":
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as npz:
+                arrays = {k: npz[k] for k in npz.files}
+        except FileNotFoundError:
+            raise WingFileError(str(path), ["file not found"]) from None
+        except (OSError, ValueError) as exc:
+            raise WingFileError(str(path), [f"not a readable .npz archive ({exc})"]) from None
+        return cls.from_arrays(arrays, origin=str(path))
+
+    def save(self, path) -> None:
+        arrays = {k: getattr(self, k) for k in REQUIRED_KEYS}
+        arrays.update(name=np.str_(self.name), source=np.str_(self.source))
+        np.savez(path, **arrays)
+
+    # --- geometry -------------------------------------------------------------------------
+    @property
+    def n_modes(self) -> int:
+        return self.phi.shape[1]
+
+    @property
+    def y_root(self) -> float:
+        return float(self.planform_y[0])
+
+    @property
+    def y_tip(self) -> float:
+        return float(self.planform_y[-1])
+
+    @property
+    def span(self) -> float:
+        return self.y_tip - self.y_root
+
+    @property
+    def mass(self) -> float:
+        return float(self.dm.sum())
+
+    @property
+    def area(self) -> float:
+        return float(np.trapezoid(self.planform_x_te - self.planform_x_le, self.planform_y))
+
+    def x_le(self, y):
+        return np.interp(y, self.planform_y, self.planform_x_le)
+
+    def x_te(self, y):
+        return np.interp(y, self.planform_y, self.planform_x_te)
+
+    def chord(self, y):
+        return self.x_te(y) - self.x_le(y)
+
+    # --- Sec. 2.1 quantities --------------------------------------------------------------
+    @property
+    def a(self) -> np.ndarray:
+        """Eq. 10: ``a_k = sum phi_k (x, y, 0) dm``, shape (n_modes, 3)."""
+        w = self.phi * self.dm[:, None]
+        return np.column_stack([w.T @ self.x, w.T @ self.y, np.zeros(self.n_modes)])
+
+    @property
+    def b(self) -> np.ndarray:
+        """Eq. 11: ``b_k = sum phi_k (-y, x, 0) dm``, shape (n_modes, 3)."""
+        w = self.phi * self.dm[:, None]
+        return np.column_stack([-(w.T @ self.y), w.T @ self.x, np.zeros(self.n_modes)])
+
+    @property
+    def inertia_tensor(self) -> np.ndarray:
+        """``I_0`` of a flat wing about the hinge (Sec. 2.1)."""
+        x, y, dm = self.x, self.y, self.dm
+        ixy = -np.sum(x * y * dm)
+        return np.array([[np.sum(y * y * dm), ixy, 0.0],
+                         [ixy, np.sum(x * x * dm), 0.0],
+                         [0.0, 0.0, np.sum((x * x + y * y) * dm)]])
+
+    def modes_at(self, x, y) -> np.ndarray:
+        """``phi_k`` at the points ``(x, y)``, shape (n_points, n_modes)."""
+        if self._interpolator is None:
+            self._interpolator = ThinPlateSpline(self.x, self.y, self.phi, scale=self.span)
+        return self._interpolator(np.ravel(x), np.ravel(y))
+
+
+class ThinPlateSpline:
+    """``f(p) = sum_j w_j U(|p - p_j|) + c_0 + c_1 x + c_2 y`` with ``U(r) = r^2 log r``.
+
+    The weights interpolate the node values exactly and are orthogonal to linear polynomials,
+    which the interpolant therefore reproduces exactly. Coordinates are divided by ``scale``.
+    """
+
+    def __init__(self, x, y, values, scale: float = 1.0):
+        self.scale = float(scale)
+        self.px, self.py = np.asarray(x) / self.scale, np.asarray(y) / self.scale
+        n = self.px.size
+        P = np.column_stack([np.ones(n), self.px, self.py])
+        A = np.zeros((n + 3, n + 3))
+        A[:n, :n] = self._kernel(self.px, self.py)
+        A[:n, n:], A[n:, :n] = P, P.T
+        rhs = np.zeros((n + 3, np.shape(values)[1]))
+        rhs[:n] = values
+        sol = np.linalg.solve(A, rhs)
+        self.w, self.c = sol[:n], sol[n:]
+
+    def _kernel(self, x, y) -> np.ndarray:
+        r2 = (x[:, None] - self.px[None, :]) ** 2 + (y[:, None] - self.py[None, :]) ** 2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(r2 > 0, 0.5 * r2 * np.log(r2), 0.0)
+
+    def __call__(self, x, y) -> np.ndarray:
+        x, y = np.asarray(x, dtype=float) / self.scale, np.asarray(y, dtype=float) / self.scale
+        return self._kernel(x, y) @ self.w + self.c[0] + np.outer(x, self.c[1]) + np.outer(y, self.c[2])

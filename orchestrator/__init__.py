@@ -1,0 +1,11 @@
+"""flapfsi orchestrator: a Python master for FMI 2.0 co-simulation FMUs (through fmpy).
+
+It knows FMI, not wings: a scenario file names FMUs, parameters and connections, and any FMI 2.0
+co-simulation FMUs can be wired by one.
+  scenario   reading and checking scenario files
+  fmi        one loaded FMU: variables by name, fast get/set, errors with context
+  graph      the order in which FMUs are stepped, from the connection graph
+  master     the stepping loop (Gauss-Seidel or Jacobi), recording, results
+  harmonics  Fourier harmonics over the last whole period (CONVENTIONS.md)
+  cli        the ``flapfsi`` command
+"""

@@ -1,0 +1,194 @@
+"""One FMI 2.0 co-simulation FMU loaded through fmpy's ``FMU2Slave``.
+
+Variables are looked up by name, with FMI arrays (``Q[1]``, ``Q[2]``, ...) also reachable by
+their base name (``Q``). The hot path (``RealTransfer``) calls the FMU's ``fmi2GetReal`` and
+``fmi2SetReal`` with ctypes arrays built once, not per call: building them is most of fmpy's
+per-call cost.
+"""
+from __future__ import annotations
+
+import re
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real, fmi2ValueReference)
+
+STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
+ARRAY_ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
+
+
+class FmuError(RuntimeError):
+    """An FMI call that failed, with the instance, the call, the time and the FMU's own log."""
+
+    def __init__(self, instance: str, call: str, status: int, time: float | None, log: list[str]):
+        self.instance, self.call, self.status, self.time, self.log = instance, call, status, time, log
+        where = f" at t = {time:.9g} s" if time is not None else ""
+        label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
+        reason = ("; ".join(log[-3:])) if log else "the FMU logged no reason"
+        super().__init__(f"{instance}: {call}{where} returned fmi2{label.capitalize()}: {reason}")
+
+
+@dataclass(frozen=True)
+class Variable:
+    name: str
+    vr: int
+    type: str           # Real, Integer, Boolean, String
+    causality: str
+    variability: str
+    unit: str | None
+    start: object
+
+
+def describe_variables(model_description) -> tuple[dict[str, Variable], dict[str, list[Variable]]]:
+    """Scalars by name, and FMI arrays by base name (elements in index order)."""
+    scalars, arrays = {}, {}
+    for v in model_description.modelVariables:
+        var = Variable(v.name, v.valueReference, v.type, v.causality, v.variability,
+                       getattr(v, "unit", None) or (v.declaredType.unit if v.declaredType else None),
+                       v.start)
+        scalars[v.name] = var
+        m = ARRAY_ELEMENT.match(v.name)
+        if m:
+            arrays.setdefault(m["base"], []).append((int(m["index"]), var))
+    arrays = {base: [v for _, v in sorted(els)] for base, els in arrays.items()
+              if [i for i, _ in sorted(els)] == list(range(1, len(els) + 1))}
+    return scalars, arrays
+
+
+class LoadedFmu:
+    """An FMU file opened (extracted, model description read) but not yet instantiated."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self.model_description = read_model_description(str(self.path), validate=False)
+        if self.model_description.coSimulation is None:
+            raise ValueError(f"{self.path}: not an FMI 2.0 co-simulation FMU")
+        self.scalars, self.arrays = describe_variables(self.model_description)
+
+    def lookup(self, name: str) -> list[Variable] | None:
+        """The scalar ``name``, or the elements of the array ``name``; None if neither."""
+        if name in self.scalars:
+            return [self.scalars[name]]
+        return self.arrays.get(name)
+
+    def names(self, causality: str | None = None) -> list[str]:
+        """Variable names (arrays by base name) with the given causality, in declaration order."""
+        out = []
+        for v in self.model_description.modelVariables:
+            if causality and v.causality != causality:
+                continue
+            m = ARRAY_ELEMENT.match(v.name)
+            name = m["base"] if m and m["base"] in self.arrays else v.name
+            if name not in out:
+                out.append(name)
+        return out
+
+
+class FmuInstance:
+    """An instantiated co-simulation slave; every failing call raises ``FmuError``."""
+
+    def __init__(self, loaded: LoadedFmu, instance_name: str):
+        self.loaded = loaded
+        self.name = instance_name
+        self.log: list[str] = []
+        self.time: float | None = None
+        md = loaded.model_description
+        self.unzip_dir = extract(str(loaded.path))
+        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=self.unzip_dir,
+                               modelIdentifier=md.coSimulation.modelIdentifier,
+                               instanceName=instance_name)
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._logger)
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._instantiated = False
+        try:
+            self.slave.instantiate(callbacks=self._callbacks, loggingOn=False)
+        except Exception as exc:  # fmpy raises a bare Exception when fmi2Instantiate returns NULL
+            reason = "; ".join(self.log[-3:]) or str(exc)
+            self.free()
+            raise FmuError(instance_name, "fmi2Instantiate", 3, None, [reason]) from None
+        self._instantiated = True
+        dll = self.slave.dll
+        self._doStep = dll.fmi2DoStep
+        self._getReal = dll.fmi2GetReal
+        self._setReal = dll.fmi2SetReal
+        self.component = self.slave.component
+
+    def _logger(self, env, instance, status, category, message):
+        text = message.decode("utf-8", "replace") if message else ""
+        self.log.append(text)
+
+    def check(self, call: str, status: int) -> None:
+        if status > 1:
+            raise FmuError(self.name, call, status, self.time, self.log)
+
+    def call(self, call: str, fn, *args):
+        """Run an fmpy call, turning its FMICallException into FmuError."""
+        try:
+            return fn(*args)
+        except Exception as exc:  # fmpy's FMICallException carries the status
+            status = getattr(exc, "status", 3)
+            raise FmuError(self.name, call, status, self.time, self.log) from None
+
+    def set_start(self, var: Variable, value) -> None:
+        s = self.slave
+        setter = {"Real": s.setReal, "Integer": s.setInteger, "Boolean": s.setBoolean,
+                  "String": s.setString}[var.type]
+        self.call(f"fmi2Set{var.type}({var.name})", setter, [var.vr], [value])
+
+    def get_value(self, var: Variable):
+        s = self.slave
+        getter = {"Real": s.getReal, "Integer": s.getInteger, "Boolean": s.getBoolean,
+                  "String": s.getString}[var.type]
+        return self.call(f"fmi2Get{var.type}({var.name})", getter, [var.vr])[0]
+
+    def do_step(self, t: float, h: float) -> None:
+        self.time = t
+        status = self._doStep(self.component, t, h, 1)
+        if status:
+            self.check("fmi2DoStep", status)
+
+    def free(self) -> None:
+        if getattr(self, "_instantiated", False):
+            try:
+                self.slave.terminate()
+            except Exception:  # noqa: BLE001 - freeing must go on after a failed terminate
+                pass
+            try:
+                self.slave.freeInstance()
+            except Exception:  # noqa: BLE001
+                pass
+            self._instantiated = False
+        shutil.rmtree(getattr(self, "unzip_dir", ""), ignore_errors=True)
+
+
+class RealTransfer:
+    """Values of some Real outputs of one instance, read into a fixed buffer and written to
+    inputs of another (or only read, for recording)."""
+
+    def __init__(self, source: FmuInstance, source_vrs: list[int],
+                 target: FmuInstance | None = None, target_vrs: list[int] | None = None):
+        n = len(source_vrs)
+        self.source, self.target, self.n = source, target, n
+        self.src_vr = (fmi2ValueReference * n)(*source_vrs)
+        self.dst_vr = (fmi2ValueReference * n)(*(target_vrs or []))
+        self.buffer = (fmi2Real * n)()
+        self.values = np.frombuffer(self.buffer, dtype=np.float64)   # a view, no copy
+
+    def read(self) -> None:
+        s = self.source
+        status = s._getReal(s.component, self.src_vr, self.n, self.buffer)
+        if status:
+            s.check("fmi2GetReal", status)
+
+    def write(self) -> None:
+        t = self.target
+        status = t._setReal(t.component, self.dst_vr, self.n, self.buffer)
+        if status:
+            t.check("fmi2SetReal", status)
+

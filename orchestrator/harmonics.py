@@ -1,0 +1,38 @@
+"""Harmonics of a periodic signal over its last whole period (CONVENTIONS.md, Table 4 style).
+
+``X_n = (2/T) * integral over the last period of x(t) exp(-i n w t) dt``, so that
+``x ~ X_0/2 + sum_n |X_n| cos(n w t + angle(X_n))``. On samples spaced evenly over the period
+the integral is the rectangle rule, exact for trigonometric polynomials of order below N/2.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def last_period_window(time: np.ndarray, period: float) -> slice | None:
+    """Indices of the samples of the last whole period, one end excluded; None if too short."""
+    n = time.size
+    if n < 3 or period <= 0:
+        return None
+    dt = (time[-1] - time[0]) / (n - 1)
+    per_period = period / dt
+    k = int(round(per_period))
+    if k < 2 or abs(per_period - k) > 1e-6 * per_period or k > n - 1:
+        return None
+    return slice(n - 1 - k, n - 1)
+
+
+def harmonics(time: np.ndarray, x: np.ndarray, period: float, orders=(1, 3)) -> dict | None:
+    """``{"mean": X_0/2, "orders": {n: {"magnitude", "phase"}}}`` over the last whole period."""
+    window = last_period_window(time, period)
+    if window is None:
+        return None
+    t, v = time[window], x[window]
+    w = 2.0 * math.pi / period
+    out = {"mean": float(v.mean()), "orders": {}}
+    for n in orders:
+        X = 2.0 / t.size * np.sum(v * np.exp(-1j * n * w * t))
+        out["orders"][str(n)] = {"magnitude": float(abs(X)), "phase": float(np.angle(X))}
+    return out

@@ -1,0 +1,207 @@
+"""The co-simulation master: instantiate, initialise in dependency order, step, record.
+
+Schemes:
+  gauss-seidel  FMUs step one after another in the order of ``graph.stepping_order``; each takes
+                the outputs its sources have just produced (their end-of-step values).
+  jacobi        all inputs are set from the outputs at the start of the step, then every FMU
+                steps; FMUs could run in parallel, at the price of a one-step lag per connection.
+"""
+from __future__ import annotations
+
+import json
+import time as clock
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .fmi import FmuError, FmuInstance, RealTransfer
+from .graph import stepping_order
+from .harmonics import harmonics
+from .scenario import Scenario
+
+
+class RunError(RuntimeError):
+    """A run that stopped early; what was computed up to then has been written."""
+
+    def __init__(self, message: str, out_dir: Path, steps_done: int):
+        self.out_dir, self.steps_done = out_dir, steps_done
+        super().__init__(message)
+
+
+@dataclass
+class RunResult:
+    out_dir: Path
+    time: np.ndarray
+    columns: list[str]
+    values: np.ndarray            # (n_samples, n_columns)
+    summary: dict = field(default_factory=dict)
+
+    def column(self, name: str) -> np.ndarray:
+        return self.values[:, self.columns.index(name)]
+
+
+class Master:
+    """Runs one scenario; ``run`` may be called once."""
+
+    def __init__(self, scenario: Scenario):
+        self.sc = scenario
+        nodes = list(scenario.fmus)
+        edges = {(c.source, c.target) for c in scenario.connections}
+        self.order = stepping_order(nodes, edges)
+        self.instances: dict[str, FmuInstance] = {}
+
+    # --- set-up --------------------------------------------------------------------------
+    def _instantiate(self) -> None:
+        sc = self.sc
+        for name in self.order:
+            inst = FmuInstance(sc.fmus[name], name)
+            self.instances[name] = inst
+            inst.call("fmi2SetupExperiment", inst.slave.setupExperiment, None, sc.start, sc.stop)
+            for var, value in sc.parameters[name]:
+                inst.set_start(var, value)
+            inst.call("fmi2EnterInitializationMode", inst.slave.enterInitializationMode)
+
+    def _transfers(self):
+        """Per target FMU, one transfer per source FMU (all its connected values in one call)."""
+        by_pair: dict[tuple[str, str], tuple[list[int], list[int]]] = {}
+        for c in self.sc.connections:
+            src, dst = by_pair.setdefault((c.source, c.target), ([], []))
+            src += [v.vr for v in c.source_vars]
+            dst += [v.vr for v in c.target_vars]
+        inbound = {n: [] for n in self.order}
+        for (s, t), (svr, tvr) in by_pair.items():
+            inbound[t].append(RealTransfer(self.instances[s], svr, self.instances[t], tvr))
+        return inbound
+
+    def _recorders(self):
+        """One read per instance of the recorded variables, and where they go in a row."""
+        cols, readers, offset = [], [], 0
+        per_inst: dict[str, list] = {}
+        for inst, var in self.sc.record:
+            if var.type == "Real":
+                per_inst.setdefault(inst, []).append(var)
+        for inst, vars_ in per_inst.items():
+            readers.append((offset, RealTransfer(self.instances[inst], [v.vr for v in vars_])))
+            cols += [f"{inst}.{v.name}" for v in vars_]
+            offset += len(vars_)
+        return cols, readers
+
+    # --- the run -------------------------------------------------------------------------
+    def run(self, out_dir: Path) -> RunResult:
+        sc = self.sc
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        t_wall0 = clock.perf_counter()
+        times = sc.start + sc.step * np.arange(sc.n_steps + 1)
+        columns, values, done = [], np.zeros((0, 0)), -1
+        error = None
+        try:
+            self._instantiate()
+            inbound = self._transfers()
+            columns, readers = self._recorders()
+            values = np.full((sc.n_steps + 1, len(columns)), np.nan)
+
+            def record(k):
+                row = values[k]
+                for off, r in readers:
+                    r.read()
+                    row[off:off + r.n] = r.values
+                if not np.isfinite(row).all():
+                    bad = columns[int(np.argmax(~np.isfinite(row)))]
+                    raise FmuError(bad.split(".")[0], f"output {bad}", 3, times[k],
+                                   [f"{bad} = {row[columns.index(bad)]} is not finite"])
+
+            for name in self.order:                       # initialise in dependency order
+                for tr in inbound[name]:
+                    tr.read()
+                    tr.write()
+                inst = self.instances[name]
+                inst.time = sc.start
+                inst.call("fmi2ExitInitializationMode", inst.slave.exitInitializationMode)
+            record(0)
+            done = 0
+            t_step0 = clock.perf_counter()
+            h = sc.step
+            order = [(self.instances[n], inbound[n]) for n in self.order]
+            if sc.scheme == "gauss-seidel":
+                for k in range(sc.n_steps):
+                    t = times[k]
+                    for inst, trs in order:
+                        for tr in trs:
+                            tr.read()
+                            tr.write()
+                        inst.do_step(t, h)
+                    record(k + 1)
+                    done = k + 1
+            else:
+                transfers = [tr for _, trs in order for tr in trs]
+                for k in range(sc.n_steps):
+                    t = times[k]
+                    for tr in transfers:
+                        tr.read()
+                    for tr in transfers:
+                        tr.write()
+                    for inst, _ in order:
+                        inst.do_step(t, h)
+                    record(k + 1)
+                    done = k + 1
+            stepping = clock.perf_counter() - t_step0
+        except FmuError as exc:
+            error = exc
+            stepping = None
+        finally:
+            for inst in self.instances.values():
+                inst.free()
+        wall = clock.perf_counter() - t_wall0
+
+        n_rows = done + 1
+        result = RunResult(out_dir, times[:n_rows], columns, values[:n_rows])
+        result.summary = self._summary(result, wall, stepping, error)
+        write_results(result)
+        if error is not None:
+            raise RunError(f"{sc.file}: run stopped: {error}. The {done} steps computed before are in "
+                           f"{out_dir / 'results.csv'}", out_dir, done)
+        return result
+
+    def _summary(self, result: RunResult, wall: float, stepping, error) -> dict:
+        sc = self.sc
+        summary = {
+            "scenario": str(sc.file), "title": sc.title,
+            "status": "completed" if error is None else "failed",
+            "error": None if error is None else str(error),
+            "fmus": {n: {"file": str(sc.fmu_files[n]),
+                         "model": sc.fmus[n].model_description.modelName,
+                         "guid": sc.fmus[n].model_description.guid} for n in sc.fmus},
+            "coupling": {"scheme": sc.scheme, "order": self.order,
+                         "connections": [c.text for c in sc.connections]},
+            "time": {"start": sc.start, "stop": sc.stop, "step": sc.step, "steps": sc.n_steps,
+                     "steps_done": max(int(result.time.size) - 1, 0)},
+            "flap_frequency": sc.flap_frequency, "period": sc.period,
+            "wall_time": {"total_s": wall, "stepping_s": stepping,
+                          "per_step_us": None if stepping is None else 1e6 * stepping / max(sc.n_steps, 1)},
+            "harmonics": {},
+        }
+        if sc.period and error is None:
+            for inst, var in sc.harmonics:
+                name = f"{inst}.{var.name}"
+                h = harmonics(result.time, result.column(name), sc.period, sc.orders)
+                if h is not None:
+                    summary["harmonics"][name] = h
+        return summary
+
+
+def write_results(result: RunResult) -> None:
+    out = result.out_dir
+    header = ",".join(["time"] + result.columns)
+    data = np.column_stack([result.time, result.values]) if result.columns else result.time[:, None]
+    np.savetxt(out / "results.csv", data, delimiter=",", header=header, comments="", fmt="%.17g")
+    (out / "summary.json").write_text(json.dumps(result.summary, indent=2, allow_nan=False,
+                                                 default=_json_default) + "\n")
+
+
+def _json_default(x):
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    raise TypeError(type(x).__name__)
+

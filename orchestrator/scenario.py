@@ -1,0 +1,353 @@
+"""Scenario files: TOML that names FMUs, parameters, connections, time and outputs.
+
+The whole schema (see docs/scenarios.md)::
+
+    title = "..."                          # optional
+    [<library section>]                     # e.g. [wing]; checked by the FMU library, not here
+    [fmus.<instance>]
+    fmu = "kinematics" | "path/to.fmu"      # built-in name of the FMU library, or a file
+    parameters = { name = value, vec = [..], "vec[2]" = value, angle = "60 deg" }
+    [time]
+    start = 0.0                             # s, optional
+    stop = 1.0 | wingbeats = 25             # wingbeats needs flap_frequency
+    step = 4e-4 | steps_per_wingbeat = 100  # steps_per_wingbeat needs flap_frequency
+    flap_frequency = "kinematics.f"         # parameter holding the fundamental frequency [Hz]
+    [coupling]
+    scheme = "gauss-seidel" | "jacobi"
+    connections = ["a.y -> b.u", ...]       # whole FMI arrays by base name, or scalars
+    [output]
+    record = ["a", "b.y", ...]              # instances (all outputs) or variables; default all
+    harmonics = ["b.y", ...]                # summary harmonics over the last wingbeat
+    orders = [1, 3]
+
+Everything is checked before anything runs; a mistake raises ``ScenarioError`` naming the file,
+the key and what was expected. Paths are relative to the scenario file.
+"""
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+from .fmi import LoadedFmu, Variable
+
+IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+CONNECTION = re.compile(r"^\s*(?P<src>[^\s\->]+)\s*->\s*(?P<dst>[^\s\->]+)\s*$")
+SCHEMES = ("gauss-seidel", "jacobi")
+TOP_KEYS = {"title", "description", "fmus", "time", "coupling", "output"}
+FMU_KEYS = {"fmu", "parameters"}
+TIME_KEYS = {"start", "stop", "wingbeats", "step", "steps_per_wingbeat", "flap_frequency"}
+COUPLING_KEYS = {"scheme", "connections"}
+OUTPUT_KEYS = {"record", "harmonics", "orders"}
+ANGLE = re.compile(r"^\s*(?P<value>[-+0-9.eE]+)\s*deg\s*$")
+
+
+class ScenarioError(ValueError):
+    """A scenario file that cannot run: which file, which key, what was expected."""
+
+    def __init__(self, file, key: str, message: str):
+        self.file, self.key, self.message = str(file), key, message
+        super().__init__(f"{file}: {key}: {message}")
+
+
+class FmuLibrary(Protocol):
+    """Built-in FMUs a scenario may name instead of a path (flapfsi's: kinematics, bet, structure)."""
+
+    section: str                     # the scenario table the library reads, e.g. "wing"
+    builtin_names: tuple[str, ...]
+
+    def check_section(self, table: dict, base_dir: Path) -> list[tuple[str, str]]: ...
+    def resolve(self, table: dict, base_dir: Path, names: set[str]) -> dict[str, Path]: ...
+
+
+@dataclass
+class Connection:
+    text: str
+    source: str
+    target: str
+    source_vars: list[Variable]
+    target_vars: list[Variable]
+
+
+@dataclass
+class Scenario:
+    file: Path
+    title: str
+    fmu_files: dict[str, Path]                 # instance -> .fmu
+    fmus: dict[str, LoadedFmu]
+    parameters: dict[str, list[tuple[Variable, object]]]
+    start: float
+    stop: float
+    step: float
+    n_steps: int
+    flap_frequency: float | None
+    scheme: str
+    connections: list[Connection]
+    record: list[tuple[str, Variable]]
+    harmonics: list[tuple[str, Variable]]
+    orders: list[int]
+    library_table: dict = field(default_factory=dict)
+
+    @property
+    def period(self) -> float | None:
+        return 1.0 / self.flap_frequency if self.flap_frequency else None
+
+
+def _expect_table(file, key, value) -> dict:
+    if not isinstance(value, dict):
+        raise ScenarioError(file, key, f"expected a table, got {type(value).__name__} {value!r}")
+    return value
+
+
+def _unknown_keys(file, where: str, table: dict, allowed: set[str]) -> None:
+    for k in table:
+        if k not in allowed:
+            raise ScenarioError(file, f"{where}{k}" if where else k,
+                                f"unknown key; expected one of {', '.join(sorted(allowed))}")
+
+
+def _number(file, key, value, positive=False, integer=False):
+    ok = isinstance(value, int if integer else (int, float)) and not isinstance(value, bool)
+    if not ok or (not integer and not math.isfinite(value)):
+        kind = "an integer" if integer else "a number"
+        raise ScenarioError(file, key, f"expected {kind}, got {value!r}")
+    if positive and value <= 0:
+        raise ScenarioError(file, key, f"expected a positive value, got {value!r}")
+    return value
+
+
+def _parameter_value(file, key, var: Variable, value):
+    """Convert a TOML value to the FMI type of ``var`` (Real accepts "<x> deg" when unit is rad)."""
+    if var.type == "Real":
+        if isinstance(value, str):
+            m = ANGLE.match(value)
+            if m and var.unit == "rad":
+                return math.radians(float(m["value"]))
+            hint = ' or "<value> deg"' if var.unit == "rad" else ""
+            raise ScenarioError(file, key, f"expected a number{hint} for Real {var.name}, got {value!r}")
+        return float(_number(file, key, value))
+    if var.type == "Integer":
+        return int(_number(file, key, value, integer=True))
+    if var.type == "Boolean":
+        if not isinstance(value, bool):
+            raise ScenarioError(file, key, f"expected true or false for Boolean {var.name}, got {value!r}")
+        return value
+    if not isinstance(value, str):
+        raise ScenarioError(file, key, f"expected a string for String {var.name}, got {value!r}")
+    return value
+
+
+def _variable(file, key, scenario_fmus: dict[str, LoadedFmu], ref: str, causality: str | None,
+              allow_instance=False) -> tuple[str, list[Variable]]:
+    """Resolve ``instance.variable`` (or ``instance`` alone when allowed)."""
+    inst, _, name = ref.partition(".")
+    if inst not in scenario_fmus:
+        raise ScenarioError(file, key, f"{ref!r}: no FMU instance {inst!r}; instances are "
+                                       f"{', '.join(scenario_fmus)}")
+    fmu = scenario_fmus[inst]
+    if not name:
+        if allow_instance:
+            outs = [v for n in fmu.names("output") for v in fmu.lookup(n)]
+            return inst, outs
+        raise ScenarioError(file, key, f"{ref!r}: expected instance.variable")
+    vars_ = fmu.lookup(name)
+    if vars_ is None:
+        listed = fmu.names(causality) if causality else fmu.names()
+        kind = f"its {causality}s" if causality else "its variables"
+        raise ScenarioError(file, key, f"{ref!r}: {inst} ({fmu.path.name}) has no variable {name!r}; "
+                                       f"{kind}: {', '.join(listed) or 'none'}")
+    if causality and any(v.causality != causality for v in vars_):
+        raise ScenarioError(file, key, f"{ref!r}: {name} is {vars_[0].causality}, expected {causality}")
+    return inst, vars_
+
+
+def load_scenario(path, library: FmuLibrary | None = None, library_overrides: dict | None = None) -> Scenario:
+    """Read and check a scenario file; ``library_overrides`` replace keys of the library table."""
+    file = Path(path)
+    try:
+        data = tomllib.loads(file.read_text())
+    except FileNotFoundError:
+        raise ScenarioError(file, "(file)", "no such file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(file, "(syntax)", f"not valid TOML: {exc}") from None
+    base = file.parent
+    allowed = TOP_KEYS | ({library.section} if library else set())
+    _unknown_keys(file, "", data, allowed)
+
+    lib_table = dict(data.get(library.section, {})) if library else {}
+    if library:
+        _expect_table(file, f"[{library.section}]", lib_table)
+        lib_table.update(library_overrides or {})
+        for key, msg in library.check_section(lib_table, base):
+            raise ScenarioError(file, f"[{library.section}] {key}", msg)
+
+    # --- FMUs ------------------------------------------------------------------------------
+    fmus_table = _expect_table(file, "[fmus]", data.get("fmus", {}))
+    if not fmus_table:
+        raise ScenarioError(file, "[fmus]", "no FMUs; expected [fmus.<instance>] tables with fmu = ...")
+    builtin = set(library.builtin_names) if library else set()
+    needed_builtin, fmu_files = set(), {}
+    for inst, spec in fmus_table.items():
+        key = f"[fmus.{inst}]"
+        if not IDENTIFIER.match(inst):
+            raise ScenarioError(file, key, "instance names must be identifiers (letters, digits, _)")
+        _expect_table(file, key, spec)
+        _unknown_keys(file, f"{key} ", spec, FMU_KEYS)
+        ref = spec.get("fmu")
+        if not isinstance(ref, str):
+            raise ScenarioError(file, f"{key} fmu", f"expected a built-in name "
+                                f"({', '.join(sorted(builtin)) or 'none'}) or a path to a .fmu, got {ref!r}")
+        if ref.endswith(".fmu"):
+            p = (base / ref).resolve()
+            if not p.is_file():
+                raise ScenarioError(file, f"{key} fmu", f"no such file {p}")
+            fmu_files[inst] = p
+        elif ref in builtin:
+            needed_builtin.add(ref)
+        else:
+            raise ScenarioError(file, f"{key} fmu", f"unknown FMU {ref!r}; expected a built-in name "
+                                f"({', '.join(sorted(builtin)) or 'none'}) or a path ending in .fmu")
+    if needed_builtin:
+        built = library.resolve(lib_table, base, needed_builtin)
+        for inst, spec in fmus_table.items():
+            if spec["fmu"] in built:
+                fmu_files[inst] = built[spec["fmu"]]
+    fmus = {}
+    for inst in fmus_table:
+        try:
+            fmus[inst] = LoadedFmu(fmu_files[inst])
+        except Exception as exc:  # noqa: BLE001 - a broken .fmu file is a scenario mistake
+            raise ScenarioError(file, f"[fmus.{inst}] fmu", f"cannot read {fmu_files[inst]}: {exc}") from None
+
+    parameters = {}
+    for inst, spec in fmus_table.items():
+        key = f"[fmus.{inst}.parameters]"
+        params = _expect_table(file, key, spec.get("parameters", {}))
+        settable = [n for n in fmus[inst].names() if all(
+            v.causality in ("parameter", "input") for v in fmus[inst].lookup(n))]
+        out = []
+        for name, value in params.items():
+            vars_ = fmus[inst].lookup(name)
+            if vars_ is None or any(v.causality not in ("parameter", "input") for v in vars_):
+                raise ScenarioError(file, f"{key} {name}", f"not a parameter of {inst} "
+                                    f"({fmus[inst].path.name}); its parameters: {', '.join(settable)}")
+            if len(vars_) > 1:
+                if not isinstance(value, list) or len(value) != len(vars_):
+                    raise ScenarioError(file, f"{key} {name}",
+                                        f"expected a list of {len(vars_)} values, got {value!r}")
+                out += [(v, _parameter_value(file, f"{key} {name}[{i + 1}]", v, x))
+                        for i, (v, x) in enumerate(zip(vars_, value))]
+            else:
+                out.append((vars_[0], _parameter_value(file, f"{key} {name}", vars_[0], value)))
+        parameters[inst] = out
+
+    # --- time ------------------------------------------------------------------------------
+    tt = _expect_table(file, "[time]", data.get("time", {}))
+    _unknown_keys(file, "[time] ", tt, TIME_KEYS)
+    start = float(_number(file, "[time] start", tt.get("start", 0.0)))
+    f_flap = None
+    if "flap_frequency" in tt:
+        ref = tt["flap_frequency"]
+        if not isinstance(ref, str):
+            raise ScenarioError(file, "[time] flap_frequency", f"expected \"instance.parameter\", got {ref!r}")
+        inst, vars_ = _variable(file, "[time] flap_frequency", fmus, ref, "parameter")
+        if len(vars_) != 1 or vars_[0].type != "Real":
+            raise ScenarioError(file, "[time] flap_frequency", f"{ref!r} must be a scalar Real parameter")
+        given = {v.name: x for v, x in parameters[inst]}
+        f_flap = float(given.get(vars_[0].name, vars_[0].start))
+        if not (math.isfinite(f_flap) and f_flap > 0):
+            raise ScenarioError(file, "[time] flap_frequency", f"{ref} = {f_flap!r} Hz; expected a positive frequency")
+    for a, b in (("stop", "wingbeats"), ("step", "steps_per_wingbeat")):
+        if (a in tt) == (b in tt):
+            raise ScenarioError(file, f"[time] {a}", f"give exactly one of {a} and {b}")
+    for k in ("wingbeats", "steps_per_wingbeat"):
+        if k in tt and f_flap is None:
+            raise ScenarioError(file, f"[time] {k}", "needs flap_frequency = \"instance.parameter\"")
+    period = 1.0 / f_flap if f_flap else None
+    if "step" in tt:
+        step = float(_number(file, "[time] step", tt["step"], positive=True))
+        if period is not None:
+            ratio = period / step
+            if abs(ratio - round(ratio)) > 1e-9 * ratio:
+                raise ScenarioError(file, "[time] step", f"{step!r} s does not divide the wingbeat "
+                                    f"period {period!r} s ({ratio:.6g} steps); use steps_per_wingbeat")
+    else:
+        step = period / _number(file, "[time] steps_per_wingbeat", tt["steps_per_wingbeat"],
+                                positive=True, integer=True)
+    if "stop" in tt:
+        stop = float(_number(file, "[time] stop", tt["stop"]))
+        if stop <= start:
+            raise ScenarioError(file, "[time] stop", f"{stop!r} s is not after start {start!r} s")
+    else:
+        stop = start + period * _number(file, "[time] wingbeats", tt["wingbeats"], positive=True)
+    steps = (stop - start) / step
+    n_steps = int(round(steps))
+    if abs(steps - n_steps) > 1e-9 * steps:
+        raise ScenarioError(file, "[time] stop", f"{stop - start!r} s is not a whole number of steps of {step!r} s")
+
+    # --- coupling --------------------------------------------------------------------------
+    ct = _expect_table(file, "[coupling]", data.get("coupling", {}))
+    _unknown_keys(file, "[coupling] ", ct, COUPLING_KEYS)
+    scheme = ct.get("scheme", "gauss-seidel")
+    if scheme not in SCHEMES:
+        raise ScenarioError(file, "[coupling] scheme", f"unknown scheme {scheme!r}; expected one of {', '.join(SCHEMES)}")
+    conn_list = ct.get("connections", [])
+    if not isinstance(conn_list, list):
+        raise ScenarioError(file, "[coupling] connections", "expected a list of \"a.y -> b.u\" strings")
+    connections, fed = [], {}
+    for i, text in enumerate(conn_list):
+        key = f"[coupling] connections[{i + 1}]"
+        m = CONNECTION.match(text) if isinstance(text, str) else None
+        if not m:
+            raise ScenarioError(file, key, f"expected \"instance.output -> instance.input\", got {text!r}")
+        src, svars = _variable(file, key, fmus, m["src"], "output")
+        dst, dvars = _variable(file, key, fmus, m["dst"], "input")
+        if len(svars) != len(dvars):
+            raise ScenarioError(file, key, f"{m['src']} has {len(svars)} elements, {m['dst']} has {len(dvars)}")
+        if src == dst:
+            raise ScenarioError(file, key, "connects an FMU to itself")
+        for sv, dv in zip(svars, dvars):
+            if sv.type != "Real" or dv.type != "Real":
+                raise ScenarioError(file, key, f"only Real variables can be connected ({sv.name}: {sv.type}, {dv.name}: {dv.type})")
+            if (dst, dv.name) in fed:
+                raise ScenarioError(file, key, f"{dst}.{dv.name} is already fed by {fed[(dst, dv.name)]}")
+            fed[(dst, dv.name)] = text
+        connections.append(Connection(text.strip(), src, dst, svars, dvars))
+
+    # --- output ----------------------------------------------------------------------------
+    ot = _expect_table(file, "[output]", data.get("output", {}))
+    _unknown_keys(file, "[output] ", ot, OUTPUT_KEYS)
+
+    def refs(key, default):
+        value = ot.get(key, default)
+        if not isinstance(value, list) or not all(isinstance(x, str) for x in value):
+            raise ScenarioError(file, f"[output] {key}", f"expected a list of \"instance.variable\" strings, got {value!r}")
+        out = []
+        for i, r in enumerate(value):
+            inst, vars_ = _variable(file, f"[output] {key}[{i + 1}]", fmus, r, None, allow_instance=True)
+            out += [(inst, v) for v in vars_ if (inst, v) not in out]
+        return out
+
+    record = refs("record", list(fmus))
+    harm = refs("harmonics", [])
+    for inst, v in harm:
+        if v.type != "Real":
+            raise ScenarioError(file, "[output] harmonics", f"{inst}.{v.name} is not Real")
+        if (inst, v) not in record:
+            record.append((inst, v))
+    if harm and f_flap is None:
+        raise ScenarioError(file, "[output] harmonics", "needs [time] flap_frequency to know the period")
+    orders = ot.get("orders", [1, 3])
+    if not isinstance(orders, list) or not all(isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in orders):
+        raise ScenarioError(file, "[output] orders", f"expected a list of positive integers, got {orders!r}")
+
+    title = data.get("title", file.stem)
+    if not isinstance(title, str):
+        raise ScenarioError(file, "title", f"expected a string, got {title!r}")
+    return Scenario(file=file, title=title, fmu_files=fmu_files, fmus=fmus, parameters=parameters,
+                    start=start, stop=stop, step=step, n_steps=n_steps, flap_frequency=f_flap,
+                    scheme=scheme, connections=connections, record=record, harmonics=harm,
+                    orders=orders, library_table=lib_table)
