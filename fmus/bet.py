@@ -98,22 +98,20 @@ def strip_loads(el: BladeElements, coef: AeroCoefficients, Omega, dOmega) -> Str
     Ox, Oy, Oz = Omega
     dOx, dOy, _ = dOmega
     r, c, dr = el.r, el.c, el.dr
-    Vx, Vz = r * Oz, -r * Ox
-    A = np.arctan2(Vz, Vx)
+    Vx, Vz = r * Oz, r * -Ox                       # air relative to the strip, hover
+    A = np.arctan2(Vz, Vx)                          # Eq. 22, atan2 keeps the sign for V_x < 0
     V2 = Vx * Vx + Vz * Vz
     sin_A, cos_A = np.sin(A), np.cos(A)
-    sin_2A, cos_2A = 2.0 * sin_A * cos_A, cos_A * cos_A - sin_A * sin_A
-    C_L = coef.CLmax * sin_2A
-    C_D = 0.5 * (coef.CDmax + coef.CD0) - 0.5 * (coef.CDmax - coef.CD0) * cos_2A
-    q = 0.5 * coef.rho * V2 * c * dr
+    C_L = coef.CLmax * (2.0 * sin_A * cos_A)                                    # Eq. 20
+    C_D = coef.CD0 + (coef.CDmax - coef.CD0) * (sin_A * sin_A)                  # Eq. 21
+    q = (0.5 * coef.rho * dr) * (V2 * c)                                        # Eq. 19
     dL, dD = C_L * q, C_D * q
-    dF_N = dD * sin_A + dL * cos_A
-    dF_A = dD * cos_A - dL * sin_A
-    am = QUARTER_PI * coef.rho * c * c * dr
-    dF_AM = am * (el.x_mc * dOy - r * (dOx + Oy * Oz))
-    A_abs = np.abs(A)
-    A_hat = np.minimum(A_abs, math.pi - A_abs)
-    s_cp = np.where(Vx >= 0.0, 0.25 * A_hat, 1.0 - 0.25 * A_hat)
+    dF_N = dD * sin_A + dL * cos_A                                              # Eq. 24
+    dF_A = dD * cos_A - dL * sin_A                                              # Eq. 23
+    dF_AM = (QUARTER_PI * coef.rho * dr) * (c * c) * (el.x_mc * dOy - r * (dOx + Oy * Oz))  # Eq. 25
+    A_hat = np.abs(A)
+    A_hat = np.minimum(A_hat, math.pi - A_hat)
+    s_cp = np.where(Vx >= 0.0, 0.25 * A_hat, 1.0 - 0.25 * A_hat)               # Eq. 26
     return StripLoads(A=A, V2=V2, dL=dL, dD=dD, dF_N=dF_N, dF_A=dF_A, dF_AM=dF_AM,
                       s_cp=s_cp, x_cp=el.x_le + s_cp * c)
 

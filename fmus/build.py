@@ -22,6 +22,19 @@ PACKAGE_DIR = Path(__file__).parent
 NOT_SHIPPED = {"build.py", "assumed_wing.py"}   # build-time only
 
 
+# pythonfmu 0.7's loader re-runs the entry script in its module's namespace on every
+# fmi2Instantiate and then releases a reference to that namespace it never took (a borrowed
+# PyModule_GetDict result), so the second instance, or interpreter exit, touches freed memory.
+# The script therefore takes one reference to its own namespace each time it runs.
+ENTRY_SCRIPT = '''"""Entry point of the {model} FMU (flapfsi); pythonfmu imports it by name."""
+import sys
+
+sys.__dict__.setdefault("_flapfsi_namespaces", []).append(globals())  # see fmus/build.py
+
+from {package}.slaves.{module} import {model}  # noqa: E402,F401
+'''
+
+
 @dataclass(frozen=True)
 class FmuRole:
     module: str          # module under fmus.slaves
@@ -87,9 +100,7 @@ def build_fmus(wing: Path, out_dir: Path, roles=None) -> dict[str, Path]:
             staged_wing = stage / "wing.npz"
             shutil.copy2(wing, staged_wing)
             script = stage / f"flapfsi_{name}_{digest}.py"
-            script.write_text(
-                f'"""Entry point of the {role.model} FMU (flapfsi); pythonfmu imports it by name."""\n'
-                f"from {package}.slaves.{role.module} import {role.model}  # noqa: F401\n")
+            script.write_text(ENTRY_SCRIPT.format(model=role.model, package=package, module=role.module))
             files = [pkg_dir] + ([staged_wing] if role.needs_wing else [])
             built[name] = Path(FmuBuilder.build_FMU(
                 script, dest=out_dir / f"{role.model}.fmu", project_files=files,

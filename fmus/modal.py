@@ -69,7 +69,9 @@ class ModalIntegrator:
 
     Inputs ``u = (Omega[3], dOmega[3], Q[n])`` are given once per step. ``inputs_at_step_end``
     says which instant they belong to: the start of the step (FMI semantics, a Jacobi master) or
-    its end (a Gauss-Seidel master that has already advanced the upstream FMUs).
+    its end (a Gauss-Seidel master that has already advanced the upstream FMUs). Each sample is
+    turned into the coefficients of Eq. 18 (stiffness, inertial force, total force per mode),
+    and those are interpolated in time.
     """
 
     def __init__(self, params: ModalParameters, q0=None, dq0=None, input_order: int = 2,
@@ -82,79 +84,97 @@ class ModalIntegrator:
         self.t = 0.0
         self.q = np.zeros(n) if q0 is None else np.array(q0, dtype=float)
         self.dq = np.zeros(n) if dq0 is None else np.array(dq0, dtype=float)
-        self.sample_t = np.zeros(0)
-        self.sample_u = np.zeros((0, N_KINEMATIC_INPUTS + n))
+        self.sample_t: list[float] = []             # the last input_order + 1 sample times
+        self.samples = np.zeros((0, 3 * n))         # rows: stiffness, inertial force, total force
         self.ddq = np.zeros(n)
         self.Q_inertial = np.zeros(n)
+        self._omega2 = params.omega ** 2
+        self._damping = (2.0 * params.zeta * params.omega).tolist()
+        self._weights: dict = {}
 
     # --- state, for FMU state save/restore -----------------------------------------------
     def get_state(self) -> dict:
         return {"t": self.t, "q": self.q.copy(), "dq": self.dq.copy(), "ddq": self.ddq.copy(),
-                "Q_inertial": self.Q_inertial.copy(), "sample_t": self.sample_t.copy(),
-                "sample_u": self.sample_u.copy()}
+                "Q_inertial": self.Q_inertial.copy(), "sample_t": np.array(self.sample_t),
+                "samples": self.samples.copy()}
 
     def set_state(self, state: dict) -> None:
         self.t = float(state["t"])
-        for k in ("q", "dq", "ddq", "Q_inertial", "sample_t", "sample_u"):
+        for k in ("q", "dq", "ddq", "Q_inertial", "samples"):
             setattr(self, k, np.array(state[k], dtype=float))
+        self.sample_t = [float(x) for x in state["sample_t"]]
 
     # --- stepping ------------------------------------------------------------------------
-    def _add_sample(self, t: float, u) -> None:
+    def coefficients(self, u) -> np.ndarray:
+        """Eq. 18 at one instant: ``(w^2 - Omega_x^2 - Omega_y^2, inertial force, total force)``."""
         u = np.asarray(u, dtype=float)
-        keep = self.input_order + 1
-        if self.sample_t.size and abs(self.sample_t[-1] - t) <= 1e-12 * max(1.0, abs(t)):
-            self.sample_u = self.sample_u.copy()
-            self.sample_u[-1] = u
+        Om, dOm = u[0:3], u[3:6]
+        p = self.params
+        inertial = p.b @ dOm - Om[2] * (p.a @ Om)
+        return np.concatenate([self._omega2 - (Om[0] ** 2 + Om[1] ** 2), inertial, inertial + u[6:]])
+
+    def _add_sample(self, t: float, u) -> None:
+        row = self.coefficients(u)
+        times = self.sample_t
+        if times and abs(times[-1] - t) <= 1e-12 * max(1.0, abs(t)):
+            self.samples[-1] = row
             return
-        self.sample_t = np.append(self.sample_t, t)[-keep:]
-        self.sample_u = np.vstack([self.sample_u, u])[-keep:]
+        if len(times) == self.input_order + 1:
+            del times[0]
+            self.samples[:-1] = self.samples[1:]
+            self.samples[-1] = row
+        else:
+            self.samples = np.vstack([self.samples, row[None, :]])
+        times.append(float(t))
 
-    def _forcing(self, times: np.ndarray):
-        """Stiffness ``w^2 - Omega_x^2 - Omega_y^2``, inertial force and total force at ``times``."""
-        U = lagrange_weights(self.sample_t, times) @ self.sample_u
-        Om, dOm, Q = U[:, 0:3], U[:, 3:6], U[:, 6:]
-        p = self.params
-        inertial = dOm @ p.b.T - Om[:, 2:3] * (Om @ p.a.T)
-        stiffness = p.omega ** 2 - (Om[:, 0:1] ** 2 + Om[:, 1:2] ** 2)
-        return stiffness, inertial, inertial + Q
+    def _interpolate(self, t: float, h: float, fractions: np.ndarray) -> np.ndarray:
+        """Lagrange interpolation of the samples at ``t + h*fractions``, shape (len, 3n)."""
+        # Equal steps give the same weights every step: keep them.
+        key = (tuple(round((s - t) / h, 9) for s in self.sample_t), fractions.size)
+        W = self._weights.get(key)
+        if W is None:
+            W = lagrange_weights(np.array(self.sample_t), t + h * fractions)
+            if len(self._weights) < 64:
+                self._weights[key] = W
+        return W @ self.samples
 
-    def _update_outputs(self) -> None:
-        stiffness, inertial, force = self._forcing(np.array([self.t]))
-        p = self.params
-        self.Q_inertial = inertial[0]
-        self.ddq = force[0] - 2.0 * p.zeta * p.omega * self.dq - stiffness[0] * self.q
+    def _set_outputs(self, row: np.ndarray) -> None:
+        n = self.params.n_modes
+        self.Q_inertial = row[n:2 * n].copy()
+        self.ddq = row[2 * n:] - np.array(self._damping) * self.dq - row[:n] * self.q
 
     def start(self, t0: float, u0) -> None:
         """Initial inputs at ``t0``; outputs become valid."""
         self.t = float(t0)
-        self.sample_t = np.zeros(0)
-        self.sample_u = np.zeros((0, self.sample_u.shape[1]))
+        self.sample_t = []
+        self.samples = np.zeros((0, self.samples.shape[1]))
         self._add_sample(self.t, u0)
-        self._update_outputs()
+        self._set_outputs(self.samples[-1])
 
     def step(self, t: float, h: float, u) -> None:
-        """Advance from ``t`` to ``t + h`` with the inputs ``u`` of this step."""
+        """Advance from ``t`` to ``t + h`` with the inputs ``u`` of this step (classical RK4)."""
         self._add_sample(t + h if self.inputs_at_step_end else t, u)
-        m = self.substeps
+        m, n = self.substeps, self.params.n_modes
+        rows = self._interpolate(t, h, np.arange(2 * m + 1) / (2.0 * m))
+        cols = rows.T.tolist()          # per column: values at substep starts, middles, ends
         hs = h / m
-        times = t + hs * np.arange(0, 2 * m + 1) / 2.0    # substep starts, midpoints and ends
-        stiffness, _, force = self._forcing(times)
-        c = 2.0 * self.params.zeta * self.params.omega
-        q, dq = self.q, self.dq
-
-        def acc(i, qi, dqi):
-            return force[i] - c * dqi - stiffness[i] * qi
-
-        for j in range(m):
-            i0, im, i1 = 2 * j, 2 * j + 1, 2 * j + 2
-            k1q, k1v = dq, acc(i0, q, dq)
-            k2q = dq + 0.5 * hs * k1v
-            k2v = acc(im, q + 0.5 * hs * k1q, k2q)
-            k3q = dq + 0.5 * hs * k2v
-            k3v = acc(im, q + 0.5 * hs * k2q, k3q)
-            k4q = dq + hs * k3v
-            k4v = acc(i1, q + hs * k3q, k4q)
-            q = q + hs / 6.0 * (k1q + 2 * k2q + 2 * k3q + k4q)
-            dq = dq + hs / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
-        self.q, self.dq, self.t = q, dq, t + h
-        self._update_outputs()
+        q_new, dq_new = [], []
+        # Scalar loops: for a handful of modes plain floats beat numpy's per-call overhead.
+        for k, (q, v, c) in enumerate(zip(self.q.tolist(), self.dq.tolist(), self._damping)):
+            gk, fk = cols[k], cols[2 * n + k]
+            for j in range(m):
+                g0, gm, g1 = gk[2 * j], gk[2 * j + 1], gk[2 * j + 2]
+                f0, fm, f1 = fk[2 * j], fk[2 * j + 1], fk[2 * j + 2]
+                a1 = f0 - c * v - g0 * q
+                q2, v2 = q + 0.5 * hs * v, v + 0.5 * hs * a1
+                a2 = fm - c * v2 - gm * q2
+                q3, v3 = q + 0.5 * hs * v2, v + 0.5 * hs * a2
+                a3 = fm - c * v3 - gm * q3
+                q4, v4 = q + hs * v3, v + hs * a3
+                a4 = f1 - c * v4 - g1 * q4
+                q, v = (q + hs / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4),
+                        v + hs / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4))
+            q_new.append(q)
+            dq_new.append(v)
+        self.q, self.dq, self.t = np.array(q_new), np.array(dq_new), t + h
+        self._set_outputs(rows[-1])

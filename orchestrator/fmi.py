@@ -167,28 +167,28 @@ class FmuInstance:
         shutil.rmtree(getattr(self, "unzip_dir", ""), ignore_errors=True)
 
 
-class RealTransfer:
-    """Values of some Real outputs of one instance, read into a fixed buffer and written to
-    inputs of another (or only read, for recording)."""
+class RealPort:
+    """A fixed set of Real variables of one instance, with a buffer built once.
 
-    def __init__(self, source: FmuInstance, source_vrs: list[int],
-                 target: FmuInstance | None = None, target_vrs: list[int] | None = None):
-        n = len(source_vrs)
-        self.source, self.target, self.n = source, target, n
-        self.src_vr = (fmi2ValueReference * n)(*source_vrs)
-        self.dst_vr = (fmi2ValueReference * n)(*(target_vrs or []))
+    ``read`` fills ``values`` (a numpy view of the buffer) from the FMU; ``write`` sends it.
+    """
+
+    def __init__(self, instance: FmuInstance, vrs: list[int]):
+        n = len(vrs)
+        self.instance, self.n = instance, n
+        self.vr = (fmi2ValueReference * n)(*vrs)
         self.buffer = (fmi2Real * n)()
         self.values = np.frombuffer(self.buffer, dtype=np.float64)   # a view, no copy
+        self.index = {vr: i for i, vr in enumerate(vrs)}
 
     def read(self) -> None:
-        s = self.source
-        status = s._getReal(s.component, self.src_vr, self.n, self.buffer)
+        s = self.instance
+        status = s._getReal(s.component, self.vr, self.n, self.buffer)
         if status:
             s.check("fmi2GetReal", status)
 
     def write(self) -> None:
-        t = self.target
-        status = t._setReal(t.component, self.dst_vr, self.n, self.buffer)
+        s = self.instance
+        status = s._setReal(s.component, self.vr, self.n, self.buffer)
         if status:
-            t.check("fmi2SetReal", status)
-
+            s.check("fmi2SetReal", status)

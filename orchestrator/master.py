@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .fmi import FmuError, FmuInstance, RealTransfer
+from .fmi import FmuError, FmuInstance, RealPort
 from .graph import stepping_order
 from .harmonics import harmonics
 from .scenario import Scenario
@@ -62,30 +62,41 @@ class Master:
                 inst.set_start(var, value)
             inst.call("fmi2EnterInitializationMode", inst.slave.enterInitializationMode)
 
-    def _transfers(self):
-        """Per target FMU, one transfer per source FMU (all its connected values in one call)."""
-        by_pair: dict[tuple[str, str], tuple[list[int], list[int]]] = {}
-        for c in self.sc.connections:
-            src, dst = by_pair.setdefault((c.source, c.target), ([], []))
-            src += [v.vr for v in c.source_vars]
-            dst += [v.vr for v in c.target_vars]
-        inbound = {n: [] for n in self.order}
-        for (s, t), (svr, tvr) in by_pair.items():
-            inbound[t].append(RealTransfer(self.instances[s], svr, self.instances[t], tvr))
-        return inbound
+    def _ports(self):
+        """One output read and one input write per instance and step.
 
-    def _recorders(self):
-        """One read per instance of the recorded variables, and where they go in a row."""
-        cols, readers, offset = [], [], 0
-        per_inst: dict[str, list] = {}
-        for inst, var in self.sc.record:
+        Returns the readers (instance -> port of every output that is connected or recorded),
+        the inputs (instance -> (port, [(source reader, source indices, input indices)])) and,
+        for the recorded columns, (reader, index) pairs.
+        """
+        sc = self.sc
+        wanted = {n: [] for n in self.order}
+        for c in sc.connections:
+            wanted[c.source] += [v.vr for v in c.source_vars]
+        for inst, var in sc.record:
             if var.type == "Real":
-                per_inst.setdefault(inst, []).append(var)
-        for inst, vars_ in per_inst.items():
-            readers.append((offset, RealTransfer(self.instances[inst], [v.vr for v in vars_])))
-            cols += [f"{inst}.{v.name}" for v in vars_]
-            offset += len(vars_)
-        return cols, readers
+                wanted[inst].append(var.vr)
+        readers = {n: RealPort(self.instances[n], sorted(set(vrs))) for n, vrs in wanted.items() if vrs}
+        inputs = {}
+        for n in self.order:
+            conns = [c for c in sc.connections if c.target == n]
+            if not conns:
+                continue
+            dst_vrs = [v.vr for c in conns for v in c.target_vars]
+            port = RealPort(self.instances[n], dst_vrs)
+            gathers = []
+            for src in dict.fromkeys(c.source for c in conns):
+                r = readers[src]
+                pairs = [(r.index[sv.vr], port.index[dv.vr]) for c in conns if c.source == src
+                         for sv, dv in zip(c.source_vars, c.target_vars)]
+                gathers.append((r, np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])))
+            inputs[n] = (port, gathers)
+        columns, picks = [], []
+        for inst, var in sc.record:
+            if var.type == "Real":
+                columns.append(f"{inst}.{var.name}")
+                picks.append((readers[inst], readers[inst].index[var.vr]))
+        return readers, inputs, columns, picks
 
     # --- the run -------------------------------------------------------------------------
     def run(self, out_dir: Path) -> RunResult:
@@ -98,52 +109,66 @@ class Master:
         error = None
         try:
             self._instantiate()
-            inbound = self._transfers()
-            columns, readers = self._recorders()
+            readers, inputs, columns, picks = self._ports()
             values = np.full((sc.n_steps + 1, len(columns)), np.nan)
+            # Recorded columns come from the readers' buffers, grouped per reader.
+            groups = []
+            for r in readers.values():
+                cols = [j for j, (rr, _) in enumerate(picks) if rr is r]
+                if cols:
+                    groups.append((r.values, np.array([picks[j][1] for j in cols]), np.array(cols)))
+
+            def set_inputs(name):
+                port, gathers = inputs[name]
+                for r, src, dst in gathers:
+                    port.values[dst] = r.values[src]
+                port.write()
 
             def record(k):
                 row = values[k]
-                for off, r in readers:
-                    r.read()
-                    row[off:off + r.n] = r.values
+                for buf, src, dst in groups:
+                    row[dst] = buf[src]
                 if not np.isfinite(row).all():
                     bad = columns[int(np.argmax(~np.isfinite(row)))]
                     raise FmuError(bad.split(".")[0], f"output {bad}", 3, times[k],
                                    [f"{bad} = {row[columns.index(bad)]} is not finite"])
 
             for name in self.order:                       # initialise in dependency order
-                for tr in inbound[name]:
-                    tr.read()
-                    tr.write()
+                if name in inputs:
+                    set_inputs(name)
                 inst = self.instances[name]
                 inst.time = sc.start
                 inst.call("fmi2ExitInitializationMode", inst.slave.exitInitializationMode)
+                if name in readers:
+                    readers[name].read()
             record(0)
             done = 0
             t_step0 = clock.perf_counter()
             h = sc.step
-            order = [(self.instances[n], inbound[n]) for n in self.order]
+            steps = [(self.instances[n], inputs.get(n), readers.get(n)) for n in self.order]
             if sc.scheme == "gauss-seidel":
                 for k in range(sc.n_steps):
                     t = times[k]
-                    for inst, trs in order:
-                        for tr in trs:
-                            tr.read()
-                            tr.write()
+                    for inst, inp, reader in steps:
+                        if inp is not None:
+                            port, gathers = inp
+                            for r, src, dst in gathers:
+                                port.values[dst] = r.values[src]
+                            port.write()
                         inst.do_step(t, h)
+                        if reader is not None:
+                            reader.read()
                     record(k + 1)
                     done = k + 1
             else:
-                transfers = [tr for _, trs in order for tr in trs]
                 for k in range(sc.n_steps):
                     t = times[k]
-                    for tr in transfers:
-                        tr.read()
-                    for tr in transfers:
-                        tr.write()
-                    for inst, _ in order:
+                    for name in inputs:
+                        set_inputs(name)
+                    for inst, _, reader in steps:
                         inst.do_step(t, h)
+                    for reader in readers.values():
+                        reader.read()
                     record(k + 1)
                     done = k + 1
             stepping = clock.perf_counter() - t_step0

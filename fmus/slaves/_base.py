@@ -44,13 +44,27 @@ class FlapFsiSlave(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.start_time = 0.0
+        self.parameters_changed = True    # set by every parameter setter; physics rebuilds on it
         self._units: list[str] = []
+        self._real_get: dict = {}
+        self._real_set: dict = {}
 
     # --- declarations --------------------------------------------------------------------
     def _declare(self, var, unit=None):
         if unit and unit not in self._units:
             self._units.append(unit)
+        if var.causality == Fmi2Causality.parameter and var.setter is not None:
+            setter = var.setter
+
+            def mark_and_set(v, setter=setter):
+                setter(v)
+                self.parameters_changed = True
+            var.setter = mark_and_set
         self.register_variable(var)
+        if isinstance(var, Real):
+            self._real_get[var.value_reference] = var.getter
+            if var.setter is not None:
+                self._real_set[var.value_reference] = var.setter
 
     def real(self, name, causality, variability, unit, description, attr=None, index=None):
         """Declare the Real ``name`` bound to ``self.<attr>`` (or ``self.<attr>[index]``)."""
@@ -59,8 +73,8 @@ class FlapFsiSlave(Fmi2Slave):
             getter = lambda: float(getattr(self, attr))
             setter = lambda v: setattr(self, attr, float(v))
         else:
-            getter = lambda: float(getattr(self, attr)[index])
-            setter = lambda v: getattr(self, attr).__setitem__(index, float(v))
+            getter = lambda: getattr(self, attr).item(index)
+            setter = lambda v: getattr(self, attr).__setitem__(index, v)
         initial = Fmi2Initial.exact if causality in ("output", "parameter") else None
         if causality == "output":
             setter = None
@@ -97,6 +111,17 @@ class FlapFsiSlave(Fmi2Slave):
             root.insert(1, units)   # the schema wants it right after <CoSimulation>
         return root
 
+    # pythonfmu's get_real/set_real check every variable's type on every call; these look the
+    # accessor up directly (an unknown or non-Real reference still raises, as there).
+    def get_real(self, vrs):
+        get = self._real_get
+        return [get[vr]() for vr in vrs]
+
+    def set_real(self, vrs, values):
+        put = self._real_set
+        for vr, value in zip(vrs, values):
+            put[vr](value)
+
     # --- resources -----------------------------------------------------------------------
     def resource(self, name: str) -> Path:
         return Path(self.resources) / name
@@ -128,13 +153,14 @@ class FlapFsiSlave(Fmi2Slave):
 
 
 def require_finite(**values) -> None:
-    """Raise naming the first non-finite value (scalars or arrays)."""
+    """Raise naming the first non-finite value (scalars or numpy arrays)."""
     for name, value in values.items():
-        arr = np.atleast_1d(np.asarray(value, dtype=float))
-        if not np.all(np.isfinite(arr)):
-            i = int(np.argmax(~np.isfinite(arr)))
-            label = name if arr.size == 1 else f"{name}[{i + 1}]"
-            raise ValueError(f"{label} = {arr[i]!r} is not finite")
+        if isinstance(value, np.ndarray):
+            if not np.isfinite(value).all():
+                i = int(np.argmax(~np.isfinite(value)))
+                raise ValueError(f"{name}[{i + 1}] = {value[i]!r} is not finite")
+        elif not math.isfinite(value):
+            raise ValueError(f"{name} = {value!r} is not finite")
 
 
 def require(condition: bool, message: str) -> None:

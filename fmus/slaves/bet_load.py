@@ -44,8 +44,11 @@ class BetLoad(FlapFsiSlave):
         return AeroCoefficients(**values)
 
     def _evaluate(self) -> None:
+        if self.parameters_changed:
+            self._coef = self._coefficients()
+            self.parameters_changed = False
         require_finite(Omega=self.Omega, dOmega=self.dOmega)
-        loads = strip_loads(self._elements, self._coefficients(), self.Omega, self.dOmega)
+        loads = strip_loads(self._elements, self._coef, self.Omega, self.dOmega)
         Q, self.F_N = modal_forces(self._elements, loads)
         self.Q[:] = Q
 

@@ -34,6 +34,7 @@ class KinematicsDriver(FlapFsiSlave):
         self.real("gamma", "output", "continuous", "rad", "Yaw angle about z'")
         self.vector("Omega", "output", "continuous", "rad/s", "Angular velocity in the wing frame (Eq. 1)")
         self.vector("dOmega", "output", "continuous", "rad/s2", "Time derivative of Omega")
+        self._motion = None
         self._evaluate(0.0)
 
     def _kinematics(self) -> HarmonicKinematics:
@@ -44,7 +45,10 @@ class KinematicsDriver(FlapFsiSlave):
         return HarmonicKinematics(**values)
 
     def _evaluate(self, t: float) -> None:
-        (self.alpha, self.beta, self.gamma), Omega, dOmega = self._kinematics().state(t)
+        if self.parameters_changed:
+            self._motion = self._kinematics()
+            self.parameters_changed = False
+        (self.alpha, self.beta, self.gamma), Omega, dOmega = self._motion.state(t)
         self.Omega[:] = Omega
         self.dOmega[:] = dOmega
 
