@@ -107,7 +107,7 @@ class FmuInstance:
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         self._instantiated = False
         try:
-            self.slave.instantiate(callbacks=self._callbacks, loggingOn=False)
+            self.slave.instantiate(callbacks=self._callbacks, loggingOn=True)
         except Exception as exc:  # fmpy raises a bare Exception when fmi2Instantiate returns NULL
             reason = "; ".join(self.log[-3:]) or str(exc)
             self.free()

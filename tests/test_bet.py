@@ -1,0 +1,131 @@
+"""BET (Eqs. 19-26) and Eq. 16 through the BET FMU, against strips computed by hand."""
+import math
+
+import fmpy
+import numpy as np
+import pytest
+
+from fmus.bet import AeroCoefficients, blade_elements, modal_forces, strip_loads
+from fmus.kinematics import HarmonicKinematics
+from tests.conftest import plate_wing
+
+RHO, CLMAX, CDMAX, CD0 = 1.2, 1.68, 3.06, 0.07
+
+
+def linear_modes(wing):
+    """Exact (c0, c1, c2) of each mode phi = c0 + c1 x + c2 y, fitted to the node values."""
+    A = np.column_stack([np.ones_like(wing.x), wing.x, wing.y])
+    coeffs, *_ = np.linalg.lstsq(A, wing.phi, rcond=None)
+    assert np.abs(A @ coeffs - wing.phi).max() < 1e-9 * np.abs(wing.phi).max()
+    return coeffs.T
+
+
+def hand_strip(r, dr, x_le, x_te, Omega, dOmega, rho=RHO):
+    """One blade element by hand, in the order of Sec. 2.2.1 (scalar math only)."""
+    Ox, Oy, Oz = Omega
+    dOx, dOy, _ = dOmega
+    c = x_te - x_le
+    x_mc = 0.5 * (x_le + x_te)
+    Vx, Vz = r * Oz, -r * Ox
+    A = math.atan2(Vz, Vx)
+    V2 = Vx ** 2 + Vz ** 2
+    CL = CLMAX * math.sin(2 * A)
+    CD = (CDMAX + CD0) / 2 - (CDMAX - CD0) / 2 * math.cos(2 * A)
+    q = 0.5 * rho * V2 * c * dr
+    dL, dD = CL * q, CD * q
+    dFN = dD * math.sin(A) + dL * math.cos(A)
+    dFAM = (-(math.pi / 4) * rho * c ** 2 * r * (dOx + Oy * Oz) * dr
+            + (math.pi / 4) * rho * c ** 2 * x_mc * dOy * dr)
+    Ahat = min(abs(A), math.pi - abs(A))
+    x_cp = x_le + c * Ahat / 4 if Vx >= 0 else x_te - c * Ahat / 4
+    return dict(A=A, dL=dL, dD=dD, dFN=dFN, dFAM=dFAM, x_cp=x_cp)
+
+
+def fmu_outputs(fmu, n_modes, Omega, dOmega, **params):
+    start = {f"Omega[{i + 1}]": v for i, v in enumerate(Omega)}
+    start.update({f"dOmega[{i + 1}]": v for i, v in enumerate(dOmega)})
+    start.update(params)
+    res = fmpy.simulate_fmu(str(fmu), stop_time=1e-3, step_size=1e-3, start_values=start)
+    row = res[0]
+    return np.array([row[f"Q[{k + 1}]"] for k in range(n_modes)]), row["F_N"]
+
+
+@pytest.fixture(scope="module")
+def rect_wing():
+    # 50 mm x 12 mm rectangle, pitch axis 3 mm behind the leading edge
+    return plate_wing(0.0, 0.05, [-0.003, -0.003], [0.009, 0.009],
+                      [lambda x, y: y, lambda x, y: x + 0.2 * y])
+
+
+@pytest.fixture(scope="module")
+def tapered_wing():
+    # chord 16 mm at the root, 8 mm at the tip, swept leading edge
+    return plate_wing(0.002, 0.052, [-0.004, 0.001], [0.012, 0.009],
+                      [lambda x, y: y - 0.002, lambda x, y: x - 0.4 * y])
+
+
+@pytest.mark.parametrize("Omega, dOmega", [
+    ((120.0, -35.0, 80.0), (9000.0, -4000.0, 2000.0)),      # V_x > 0: flow meets the leading edge
+    ((-150.0, 20.0, -60.0), (-3000.0, 5000.0, 100.0)),      # V_x < 0: flow from the trailing edge
+])
+def test_single_strip_by_hand(rect_wing, fmus_for, Omega, dOmega):
+    phi = linear_modes(rect_wing)
+    h = hand_strip(0.025, 0.05, -0.003, 0.009, Omega, dOmega)
+    dF = h["dFN"] + h["dFAM"]
+    Q_hand = dF * (phi[:, 0] + phi[:, 1] * h["x_cp"] + phi[:, 2] * 0.025)
+
+    el = blade_elements(rect_wing, 1)
+    loads = strip_loads(el, AeroCoefficients(), Omega, dOmega)
+    for key, name in (("A", "A"), ("dL", "dL"), ("dD", "dD"), ("dFN", "dF_N"), ("dFAM", "dF_AM"),
+                      ("x_cp", "x_cp")):
+        assert getattr(loads, name)[0] == pytest.approx(h[key], rel=1e-12, abs=1e-15), name
+
+    Q, F_N = fmu_outputs(fmus_for(rect_wing, "bet"), 2, Omega, dOmega, n_strips=1)
+    np.testing.assert_allclose(Q, Q_hand, rtol=1e-9)
+    assert F_N == pytest.approx(dF, rel=1e-12)
+
+
+def test_two_strips_by_hand(tapered_wing, fmus_for):
+    phi = linear_modes(tapered_wing)
+    Omega, dOmega = (90.0, 40.0, -110.0), (-6000.0, 2500.0, 700.0)
+    Q_hand, F_hand = np.zeros(2), 0.0
+    for r in (0.002 + 0.0125, 0.002 + 0.0375):                  # strip centres, dr = 25 mm
+        x_le = np.interp(r, [0.002, 0.052], [-0.004, 0.001])
+        x_te = np.interp(r, [0.002, 0.052], [0.012, 0.009])
+        h = hand_strip(r, 0.025, x_le, x_te, Omega, dOmega)
+        dF = h["dFN"] + h["dFAM"]
+        Q_hand += dF * (phi[:, 0] + phi[:, 1] * h["x_cp"] + phi[:, 2] * r)
+        F_hand += dF
+    Q, F_N = fmu_outputs(fmus_for(tapered_wing, "bet"), 2, Omega, dOmega, n_strips=2)
+    np.testing.assert_allclose(Q, Q_hand, rtol=1e-9)
+    assert F_N == pytest.approx(F_hand, rel=1e-12)
+
+
+def test_vacuum_gives_zero(hawkmoth_fmus):
+    kin = HarmonicKinematics()
+    for t in (0.003, 0.011, 0.027):
+        _, Omega, dOmega = kin.state(t)
+        Q, F_N = fmu_outputs(hawkmoth_fmus["bet"], 2, Omega, dOmega, rho=0.0)
+        assert F_N == 0.0 and np.all(Q == 0.0)
+        Q_air, F_air = fmu_outputs(hawkmoth_fmus["bet"], 2, Omega, dOmega)
+        assert abs(F_air) > 1e-4 and np.all(np.abs(Q_air) > 1e-3)   # the same instants in air do load
+
+
+def test_normal_force_opposes_the_stroke(hawkmoth_fmus, hawkmoth_wing):
+    """Pure roll: the air pushes the wing against its motion, F_N = -sign(Omega_x) * CDmax * sum(q)."""
+    kin = HarmonicKinematics(beta0=0.0, phi_beta=0.0)
+    el = blade_elements(hawkmoth_wing, 20)
+    T = 1 / kin.f
+    for t in (0.0, T / 2):                       # mid-downstroke and mid-upstroke: dOmega_x = 0
+        _, Omega, dOmega = kin.state(t)
+        assert Omega[1] == 0 and Omega[2] == 0 and abs(dOmega[0]) < 1e-6 * abs(Omega[0]) ** 2
+        _, F_N = fmu_outputs(hawkmoth_fmus["bet"], 2, Omega, dOmega)
+        drag = CDMAX * np.sum(0.5 * RHO * (el.r * Omega[0]) ** 2 * el.c * el.dr)
+        assert F_N == pytest.approx(-math.copysign(drag, Omega[0]), rel=1e-6)
+    loads = strip_loads(el, AeroCoefficients(), *kin.state(0.0)[1:])
+    assert np.all(loads.dF_N < 0)                # every strip, downstroke (Omega_x > 0)
+
+
+def test_bet_fmu_alone_in_simulate_fmu(hawkmoth_fmus):
+    res = fmpy.simulate_fmu(str(hawkmoth_fmus["bet"]), stop_time=0.01, step_size=1e-3)
+    assert res["time"][-1] == pytest.approx(0.01) and np.all(res["F_N"] == 0.0)

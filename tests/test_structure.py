@@ -1,0 +1,89 @@
+"""The modal structure FMU (Eq. 18) against closed-form single-mode solutions."""
+import math
+
+import fmpy
+import numpy as np
+import pytest
+
+
+def run(fmu, stop, h, start, inputs=None):
+    res = fmpy.simulate_fmu(str(fmu), stop_time=stop, step_size=h, output_interval=h,
+                            start_values=start, input=inputs)
+    return res
+
+
+def inertia_vectors(wing):
+    """Eqs. 10-11 summed node by node, independently of fmus.wing."""
+    a = np.zeros((wing.n_modes, 3))
+    b = np.zeros((wing.n_modes, 3))
+    for x, y, dm, phi in zip(wing.x, wing.y, wing.dm, wing.phi):
+        for k in range(wing.n_modes):
+            a[k] += phi[k] * dm * np.array([x, y, 0.0])
+            b[k] += phi[k] * dm * np.array([-y, x, 0.0])
+    return a, b
+
+
+def damped_step(t, q_static, omega, zeta, k_eff, q0=0.0, dq0=0.0):
+    """q'' + 2 zeta omega q' + k_eff q = k_eff q_static, from q0, dq0 (underdamped)."""
+    s = zeta * omega
+    wd = math.sqrt(k_eff - s * s)
+    A = q0 - q_static
+    B = (dq0 + s * A) / wd
+    return q_static + np.exp(-s * t) * (A * np.cos(wd * t) + B * np.sin(wd * t))
+
+
+def test_free_decay(hawkmoth_fmus, hawkmoth_wing):
+    q0, dq0 = (1.0e-4, -2.0e-4), (0.03, 0.0)
+    start = {"q0[1]": q0[0], "q0[2]": q0[1], "dq0[1]": dq0[0], "dq0[2]": dq0[1]}
+    res = run(hawkmoth_fmus["structure"], 0.06, 1e-4, start)
+    t = res["time"]
+    for k in range(2):
+        w = 2 * math.pi * hawkmoth_wing.f_n[k]
+        ref = damped_step(t, 0.0, w, 0.05, w * w, q0[k], dq0[k])
+        assert np.abs(res[f"q[{k + 1}]"] - ref).max() < 1e-6 * np.abs(ref).max()   # RK4 at w h = 0.05
+    assert np.all(res["Q_inertial[1]"] == 0.0)
+
+
+def test_constant_omega_forcing(hawkmoth_fmus, hawkmoth_wing):
+    """Constant Omega: centrifugal softening and the centrifugal force -Omega_z (Omega . a_k)."""
+    Omega, Q = np.array([100.0, 50.0, 80.0]), np.array([0.3, -0.2])
+    start = {f"Omega[{i + 1}]": Omega[i] for i in range(3)}
+    start.update({"Q[1]": Q[0], "Q[2]": Q[1], "zeta[1]": 0.02, "zeta[2]": 0.08})
+    res = run(hawkmoth_fmus["structure"], 0.05, 1e-4, start)
+    a, b = inertia_vectors(hawkmoth_wing)
+    t = res["time"]
+    for k, zeta in enumerate((0.02, 0.08)):
+        w = 2 * math.pi * hawkmoth_wing.f_n[k]
+        k_eff = w * w - Omega[0] ** 2 - Omega[1] ** 2
+        force = -Omega[2] * (Omega @ a[k]) + Q[k]
+        ref = damped_step(t, force / k_eff, w, zeta, k_eff)
+        assert np.abs(res[f"q[{k + 1}]"] - ref).max() < 1e-6 * abs(force / k_eff)
+        assert res[f"Q_inertial[{k + 1}]"][-1] == pytest.approx(-Omega[2] * (Omega @ a[k]), rel=1e-12)
+        ddq = force - 2 * zeta * w * res[f"dq[{k + 1}]"][-1] - k_eff * res[f"q[{k + 1}]"][-1]
+        assert res[f"ddq[{k + 1}]"][-1] == pytest.approx(ddq, rel=1e-9, abs=1e-9 * abs(force))
+
+
+def steady_response(fmu, order, f=75.0, h=4e-4, stop=0.8):
+    """Complex amplitude of q_2 at f for Q_2 = cos(2 pi f t) given to the FMU as an fmpy input."""
+    t = np.arange(0, stop + h / 2, h)
+    names = ["Omega[1]", "Omega[2]", "Omega[3]", "dOmega[1]", "dOmega[2]", "dOmega[3]", "Q[1]", "Q[2]"]
+    signal = np.zeros(t.size, dtype=[("time", float)] + [(n, float) for n in names])
+    signal["time"], signal["Q[2]"] = t, np.cos(2 * math.pi * f * t)
+    res = run(fmu, stop, h, {"input_order": order}, inputs=signal)
+    last = res["time"] > stop - 3 / f + h / 2          # three whole periods of the forcing
+    tt, q = res["time"][last], res["q[2]"][last]
+    return 2 / tt.size * np.sum(q * np.exp(-2j * math.pi * f * tt))
+
+
+@pytest.mark.parametrize("order, tolerance", [(0, 0.12), (1, 0.03), (2, 0.004)])
+def test_harmonic_forcing_at_the_hover_step(hawkmoth_fmus, hawkmoth_wing, order, tolerance):
+    """Q_2 = cos(3 w t), w = 25 Hz, at 100 steps per wingbeat, near the 75 Hz resonance: the
+    steady response for held (0), linear (1) and quadratic (2) inputs within a step, with the
+    FMI semantics of fmpy (inputs belong to the start of the step). Held inputs lag by h/2."""
+    w2, W = 2 * math.pi * hawkmoth_wing.f_n[1], 2 * math.pi * 75.0
+    exact = 1 / (w2 ** 2 - W ** 2 + 2j * 0.05 * w2 * W)
+    X = steady_response(hawkmoth_fmus["structure"], order)
+    error = abs(X - exact) / abs(exact)
+    assert error < tolerance
+    if order == 0:
+        assert error > 0.5 * W * 4e-4 / 2       # the h/2 lag is really there
