@@ -1,0 +1,45 @@
+"""Built FMUs: valid model descriptions, unique module names, reuse in one process."""
+import zipfile
+
+import fmpy
+import pytest
+from fmpy.validation import validate_fmu
+
+from fmus.build import ROLES, source_digest
+
+
+def test_model_descriptions_validate(hawkmoth_fmus):
+    for name, path in hawkmoth_fmus.items():
+        assert validate_fmu(str(path)) == [], name
+
+
+def test_each_fmu_ships_its_modules_under_its_own_name(hawkmoth_fmus):
+    digest = source_digest()
+    tops = {}
+    for name, path in hawkmoth_fmus.items():
+        with zipfile.ZipFile(path) as z:
+            names = z.namelist()
+            module = z.read("resources/slavemodule.txt").decode().strip()
+        assert module == f"flapfsi_{name}_{digest}"
+        tops[name] = {n.split("/")[1] for n in names if n.startswith("resources/") and n.count("/") >= 2}
+        assert f"flapfsi_{name}_{digest}_lib" in tops[name]
+        assert ("resources/wing.npz" in names) == ROLES[name].needs_wing
+    own = [t - {"pythonfmu"} for t in tops.values()]
+    assert not set.intersection(*own)                 # no shared package name between FMUs
+
+
+def test_fmus_can_be_instantiated_again_and_again(hawkmoth_fmus):
+    """pythonfmu 0.7 frees the entry module's namespace on every instantiation unless the entry
+    script guards it (fmus/build.py); run every FMU several times in this one process."""
+    for _ in range(4):
+        for path in hawkmoth_fmus.values():
+            res = fmpy.simulate_fmu(str(path), stop_time=2e-3, step_size=1e-3)
+            assert res["time"][-1] == pytest.approx(2e-3)
+
+
+def test_units_and_descriptions(hawkmoth_fmus):
+    md = fmpy.read_model_description(str(hawkmoth_fmus["structure"]))
+    by_name = {v.name: v for v in md.modelVariables}
+    assert by_name["Omega[1]"].unit == "rad/s" and by_name["f_n[2]"].unit == "Hz"
+    assert all(v.description for v in md.modelVariables)
+    assert float(md.defaultExperiment.stepSize) == pytest.approx(4e-4)

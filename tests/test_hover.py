@@ -1,0 +1,80 @@
+"""The hover scenarios end to end, checked against the monolithic solution of the same equations."""
+import json
+
+import numpy as np
+import pytest
+
+from fmus.bet import AeroCoefficients
+from fmus.kinematics import HarmonicKinematics
+from fmus.monolithic import solve_one_way
+from orchestrator.cli import main
+from orchestrator.harmonics import harmonics
+from tests.conftest import REPO
+
+
+@pytest.fixture(scope="module")
+def hover_runs(tmp_path_factory, hawkmoth_fmus):
+    build = hawkmoth_fmus["bet"].parent
+    out = {}
+    for name in ("hover", "hover_vacuum"):
+        run = tmp_path_factory.mktemp(name)
+        assert main(["--build-dir", str(build), "run", str(REPO / "scenarios" / f"{name}.toml"),
+                     "--out", str(run)]) == 0
+        out[name] = run
+    return out
+
+
+@pytest.mark.parametrize("name, rho", [("hover", 1.2), ("hover_vacuum", 0.0)])
+def test_hover_matches_monolithic_solution(hover_runs, hawkmoth_wing, name, rho):
+    summary = json.loads((hover_runs[name] / "summary.json").read_text())
+    assert summary["status"] == "completed" and summary["time"]["steps"] == 2500
+    assert summary["period"] == pytest.approx(0.04)
+    t = 4e-4 * np.arange(2501)
+    ref = solve_one_way(hawkmoth_wing, HarmonicKinematics(), AeroCoefficients(rho=rho), t,
+                        zeta=[0.05, 0.05])
+    for var, key in (("q", "structure.q"), ("Q_inertial", "structure.Q_inertial"), ("Q", "aero.Q")):
+        for k in range(2):
+            h_ref = harmonics(t, ref[var][:, k], 0.04)
+            h = summary["harmonics"][f"{key}[{k + 1}]"]
+            for n in ("1", "3"):
+                m_ref, m = h_ref["orders"][n]["magnitude"], h["orders"][n]["magnitude"]
+                if var == "Q" and rho == 0.0:
+                    assert m == 0.0
+                    continue
+                assert m == pytest.approx(m_ref, rel=5e-3), (key, k, n)
+                dphase = np.angle(np.exp(1j * (h["orders"][n]["phase"] - h_ref["orders"][n]["phase"])))
+                assert abs(dphase) < 0.01, (key, k, n)
+
+
+def test_results_file_layout(hover_runs):
+    lines = (hover_runs["hover"] / "results.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    assert header[0] == "time" and len(lines) == 2502
+    for col in ("kinematics.Omega[1]", "kinematics.alpha", "aero.Q[2]", "aero.F_N", "structure.q[1]",
+                "structure.ddq[2]", "structure.Q_inertial[1]"):
+        assert col in header
+    data = np.loadtxt(hover_runs["hover"] / "results.csv", delimiter=",", skiprows=1)
+    assert data[-1, 0] == pytest.approx(1.0) and np.isfinite(data).all()
+
+
+def test_air_and_vacuum_differ_as_in_the_paper(hover_runs):
+    """Sec. 3.4: in air the torsion mode responds mainly at 3w (Q_2's 3w harmonic near f_2 = 75 Hz);
+    in vacuum only the inertial-elastic forcing remains."""
+    air = json.loads((hover_runs["hover"] / "summary.json").read_text())["harmonics"]
+    vac = json.loads((hover_runs["hover_vacuum"] / "summary.json").read_text())["harmonics"]
+    q2_air, q2_vac = air["structure.q[2]"]["orders"], vac["structure.q[2]"]["orders"]
+    assert q2_air["3"]["magnitude"] > q2_air["1"]["magnitude"]
+    assert q2_vac["1"]["magnitude"] > q2_vac["3"]["magnitude"]
+    # the inertial forces do not depend on the air
+    for n in ("1", "3"):
+        assert (air["structure.Q_inertial[1]"]["orders"][n]["magnitude"]
+                == pytest.approx(vac["structure.Q_inertial[1]"]["orders"][n]["magnitude"], rel=1e-12))
+
+
+def test_run_prints_the_summary_table(hover_runs, hawkmoth_fmus, capsys, tmp_path):
+    build = hawkmoth_fmus["bet"].parent
+    assert main(["--build-dir", str(build), "run", str(REPO / "scenarios" / "hover.toml"),
+                 "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    for text in ("wall time", "|X1|", "phase 3", "aero.Q[1]", "structure.Q_inertial[2]", "structure.q[2]"):
+        assert text in out

@@ -1,0 +1,74 @@
+"""The wing model file: the shipped hawkmoth stand-in, interpolation, and broken files refused."""
+import numpy as np
+import pytest
+
+from fmus.assumed_wing import assumed_mode_wing
+from fmus.library import DEFAULT_WING
+from fmus.wing import ThinPlateSpline, WingFileError, WingModel
+
+
+def test_shipped_wing_is_the_generated_one(hawkmoth_wing):
+    fresh = assumed_mode_wing()
+    for key in ("planform_y", "planform_x_le", "planform_x_te", "x", "y", "dm", "phi", "f_n", "zeta"):
+        np.testing.assert_array_equal(getattr(hawkmoth_wing, key), getattr(fresh, key), err_msg=key)
+
+
+def test_hawkmoth_wing_against_table_1(hawkmoth_wing):
+    w = hawkmoth_wing
+    assert w.span == pytest.approx(0.054, rel=1e-12)
+    assert w.area == pytest.approx(867e-6, rel=1e-9)
+    assert w.mass == pytest.approx(47e-6, rel=1e-12)
+    np.testing.assert_allclose(w.f_n, [59.0, 75.0])
+    np.testing.assert_allclose(w.phi.T @ (w.dm[:, None] * w.phi), np.eye(2), atol=1e-12)
+    # a_k within a factor of two of the paper's, with the paper's signs (Sec. 3.1)
+    paper = np.array([[-0.57e-4, -2.0e-4], [-0.42e-4, -0.06e-4]])
+    dominant = [1, 0]
+    for k in range(2):
+        j = dominant[k]
+        assert 0.5 < w.a[k, j] / paper[k, j] < 2.0
+    np.testing.assert_allclose(w.b[:, 0], -w.a[:, 1])
+    np.testing.assert_allclose(w.b[:, 1], w.a[:, 0])
+
+
+def test_thin_plate_spline_is_exact_at_nodes_and_for_linear_fields():
+    rng = np.random.default_rng(3)
+    x, y = rng.uniform(0, 0.05, 40), rng.uniform(0, 0.02, 40)
+    values = np.column_stack([np.sin(60 * x) * y, 2 - 3 * x + 5 * y])
+    tps = ThinPlateSpline(x, y, values, scale=0.05)
+    np.testing.assert_allclose(tps(x, y), values, atol=1e-12)
+    xe, ye = rng.uniform(0, 0.05, 10), rng.uniform(0, 0.02, 10)
+    np.testing.assert_allclose(tps(xe, ye)[:, 1], 2 - 3 * xe + 5 * ye, atol=1e-11)
+
+
+def arrays_of(wing):
+    return {k: getattr(wing, k).copy() for k in ("planform_y", "planform_x_le", "planform_x_te",
+                                                  "x", "y", "dm", "phi", "f_n", "zeta")}
+
+
+@pytest.mark.parametrize("mutate, key, message", [
+    (lambda a: a.pop("phi"), "phi", "missing"),
+    (lambda a: a["dm"].__setitem__(4, np.nan), "dm", "non-finite value at index [4]"),
+    (lambda a: a.__setitem__("phi", a["phi"][:-1]), "phi", "rows"),
+    (lambda a: a["dm"].__setitem__(7, -1e-9), "dm", "non-positive mass"),
+    (lambda a: a.__setitem__("f_n", np.array([59.0])), "f_n", "1 values, phi has 2 modes"),
+    (lambda a: a["phi"].__setitem__((0, 0), a["phi"][0, 0] + 10.0), "phi", "not mass-normalised"),
+    (lambda a: a["x"].__setitem__(3, 0.5), "x, y", "outside the planform"),
+])
+def test_corrupt_wing_files_are_refused(tmp_path, hawkmoth_wing, mutate, key, message):
+    arrays = arrays_of(hawkmoth_wing)
+    mutate(arrays)
+    path = tmp_path / "broken.npz"
+    np.savez(path, **arrays)
+    with pytest.raises(WingFileError) as err:
+        WingModel.load(path)
+    text = str(err.value)
+    assert str(path) in text and f"{key}:" in text and message in text
+
+
+def test_missing_wing_file(tmp_path):
+    with pytest.raises(WingFileError, match="file not found"):
+        WingModel.load(tmp_path / "nope.npz")
+
+
+def test_default_wing_ships_in_the_repository():
+    assert DEFAULT_WING.is_file() and DEFAULT_WING.suffix == ".npz"
