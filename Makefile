@@ -1,0 +1,29 @@
+# flapfsi: make run (hover scenario) and make test (whole suite) on a fresh machine with Python 3.11+.
+PYTHON ?= $(shell for p in python3.13 python3.12 python3.11 python3; do command -v $$p >/dev/null 2>&1 && { echo $$p; break; }; done)
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.flapfsi-installed
+
+.PHONY: run test fmus bench clean
+
+run: fmus
+	$(BIN)/flapfsi run scenarios/hover.toml
+
+test: fmus
+	$(BIN)/python -m pytest
+
+fmus: $(STAMP)
+	$(BIN)/flapfsi build
+
+bench: fmus
+	$(BIN)/python benchmarks/hover_speed.py
+
+$(STAMP): pyproject.toml
+	@$(PYTHON) -c "import sys; sys.exit(0 if sys.version_info >= (3, 11) else \"flapfsi needs Python 3.11 or newer (found \" + sys.version.split()[0] + \"); run make PYTHON=/path/to/python3.11\")"
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e ".[test]"
+	touch $@
+
+clean:
+	rm -rf build runs
