@@ -1,5 +1,6 @@
 # flapfsi: make run (hover scenario) and make test (whole suite) on a fresh machine with Python 3.11+.
-PYTHON ?= $(shell for p in python3.13 python3.12 python3.11 python3; do command -v $$p >/dev/null 2>&1 && { echo $$p; break; }; done)
+# The first interpreter that runs and is 3.11 or newer (pyenv shims may exist yet not run).
+PYTHON ?= $(shell for p in python3 python3.13 python3.12 python3.11; do $$p -c 'import sys; sys.exit(sys.version_info < (3, 11))' >/dev/null 2>&1 && { echo $$p; break; }; done)
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.flapfsi-installed
@@ -19,7 +20,7 @@ bench: fmus
 	$(BIN)/python benchmarks/hover_speed.py
 
 $(STAMP): pyproject.toml
-	@$(PYTHON) -c "import sys; sys.exit(0 if sys.version_info >= (3, 11) else \"flapfsi needs Python 3.11 or newer (found \" + sys.version.split()[0] + \"); run make PYTHON=/path/to/python3.11\")"
+	@test -n "$(PYTHON)" || { echo "flapfsi needs Python 3.11 or newer: run make PYTHON=/path/to/python3.11"; exit 1; }
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e ".[test]"
