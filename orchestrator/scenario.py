@@ -327,15 +327,18 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
             raise ScenarioError(file, f"[output] {key}", f"expected a list of \"instance.variable\" strings, got {value!r}")
         out = []
         for i, r in enumerate(value):
-            inst, vars_ = _variable(file, f"[output] {key}[{i + 1}]", fmus, r, None, allow_instance=True)
+            k = f"[output] {key}[{i + 1}]"
+            inst, vars_ = _variable(file, k, fmus, r, None, allow_instance=True)
+            if "." not in r:
+                vars_ = [v for v in vars_ if v.type == "Real"]
+            elif any(v.type != "Real" for v in vars_):
+                raise ScenarioError(file, k, f"{r!r} is {vars_[0].type}; only Real variables are recorded")
             out += [(inst, v) for v in vars_ if (inst, v) not in out]
         return out
 
     record = refs("record", list(fmus))
     harm = refs("harmonics", [])
     for inst, v in harm:
-        if v.type != "Real":
-            raise ScenarioError(file, "[output] harmonics", f"{inst}.{v.name} is not Real")
         if (inst, v) not in record:
             record.append((inst, v))
     if harm and f_flap is None:

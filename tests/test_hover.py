@@ -78,3 +78,32 @@ def test_run_prints_the_summary_table(hover_runs, hawkmoth_fmus, capsys, tmp_pat
     out = capsys.readouterr().out
     for text in ("wall time", "|X1|", "phase 3", "aero.Q[1]", "structure.Q_inertial[2]", "structure.q[2]"):
         assert text in out
+
+
+def test_wing_override_and_build_command(tmp_path, hawkmoth_wing, hawkmoth_fmus, capsys):
+    """``flapfsi build --wing`` and ``flapfsi run --wing``: the FMUs carry the other wing."""
+    stiffer = tmp_path / "stiffer.npz"
+    arrays = {k: getattr(hawkmoth_wing, k) for k in ("planform_y", "planform_x_le", "planform_x_te",
+                                                     "x", "y", "dm", "phi", "zeta")}
+    np.savez(stiffer, f_n=np.array([90.0, 120.0]), **arrays)
+    assert main(["build", "--wing", str(stiffer), "--out", str(tmp_path / "fmus")]) == 0
+    assert {p.name for p in (tmp_path / "fmus").glob("*.fmu")} == {
+        "KinematicsDriver.fmu", "BetLoad.fmu", "ModalStructure.fmu"}
+    assert main(["--build-dir", str(tmp_path / "fmus"), "run", str(REPO / "scenarios" / "hover.toml"),
+                 "--wing", str(stiffer), "--out", str(tmp_path / "run")]) == 0
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert str(tmp_path / "fmus") in summary["fmus"]["structure"]["file"]
+    t = 4e-4 * np.arange(2501)
+    from fmus.wing import WingModel
+    ref = solve_one_way(WingModel.load(stiffer), HarmonicKinematics(), AeroCoefficients(), t)
+    m_ref = harmonics(t, ref["q"][:, 0], 0.04)["orders"]["1"]["magnitude"]
+    assert summary["harmonics"]["structure.q[1]"]["orders"]["1"]["magnitude"] == pytest.approx(m_ref, rel=5e-3)
+
+
+def test_bad_wing_file_is_refused(tmp_path, capsys):
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, planform_y=np.array([0.0, 0.05]))
+    assert main(["run", str(REPO / "scenarios" / "hover.toml"), "--wing", str(bad),
+                 "--out", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err
+    assert "[wing] file" in err and "phi: missing" in err and "Traceback" not in err
