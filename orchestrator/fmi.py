@@ -24,12 +24,17 @@ ARRAY_ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
 class FmuError(RuntimeError):
     """An FMI call that failed, with the instance, the call, the time and the FMU's own log."""
 
-    def __init__(self, instance: str, call: str, status: int, time: float | None, log: list[str]):
+    def __init__(self, instance: str, call: str, status: int | None, time: float | None, log: list[str]):
+        """``status`` None: the call returned fmi2OK but the FMU logged an error."""
         self.instance, self.call, self.status, self.time, self.log = instance, call, status, time, log
         where = f" at t = {time:.9g} s" if time is not None else ""
-        label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
+        if status is None:
+            outcome = "logged an error"
+        else:
+            label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
+            outcome = f"returned fmi2{label.capitalize()}"
         reason = ("; ".join(log[-3:])) if log else "the FMU logged no reason"
-        super().__init__(f"{instance}: {call}{where} returned fmi2{label.capitalize()}: {reason}")
+        super().__init__(f"{instance}: {call}{where} {outcome}: {reason}")
 
 
 @dataclass(frozen=True)
@@ -95,6 +100,7 @@ class FmuInstance:
         self.loaded = loaded
         self.name = instance_name
         self.log: list[str] = []
+        self.errors_logged = 0          # log lines with status fmi2Error or worse
         self.time: float | None = None
         md = loaded.model_description
         self.unzip_dir = extract(str(loaded.path))
@@ -122,18 +128,25 @@ class FmuInstance:
     def _logger(self, env, instance, status, category, message):
         text = message.decode("utf-8", "replace") if message else ""
         self.log.append(text)
+        if status >= 3:
+            self.errors_logged += 1
 
     def check(self, call: str, status: int) -> None:
         if status > 1:
             raise FmuError(self.name, call, status, self.time, self.log)
 
     def call(self, call: str, fn, *args):
-        """Run an fmpy call, turning its FMICallException into FmuError."""
+        """Run an fmpy call, turning its FMICallException, or an error it logged while returning
+        fmi2OK (some FMUs have no other way to report one), into FmuError."""
+        before = self.errors_logged
         try:
-            return fn(*args)
+            result = fn(*args)
         except Exception as exc:  # fmpy's FMICallException carries the status
             status = getattr(exc, "status", 3)
             raise FmuError(self.name, call, status, self.time, self.log) from None
+        if self.errors_logged > before:
+            raise FmuError(self.name, call, None, self.time, self.log)
+        return result
 
     def set_start(self, var: Variable, value) -> None:
         s = self.slave

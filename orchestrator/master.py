@@ -185,8 +185,9 @@ class Master:
         result.summary = self._summary(result, wall, stepping, error)
         write_results(result)
         if error is not None:
-            raise RunError(f"{sc.file}: run stopped: {error}. The {done} steps computed before are in "
-                           f"{out_dir / 'results.csv'}", out_dir, done)
+            kept = (f"the {done} steps computed before are in {out_dir / 'results.csv'}" if done > 0
+                    else "nothing had been computed yet")
+            raise RunError(f"{sc.file}: run stopped: {error}; {kept}", out_dir, max(done, 0))
         return result
 
     def _summary(self, result: RunResult, wall: float, stepping, error) -> dict:

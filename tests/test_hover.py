@@ -107,3 +107,21 @@ def test_bad_wing_file_is_refused(tmp_path, capsys):
                  "--out", str(tmp_path / "run")]) == 2
     err = capsys.readouterr().err
     assert "[wing] file" in err and "phi: missing" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("old, new, message", [
+    ("rho = 1.2", "rho = -1.0", "rho = -1.0 kg/m3: the fluid density cannot be negative"),
+    ("n_strips = 20", "n_strips = 0", "n_strips = 0: needs at least one strip"),
+    ("zeta = [0.05, 0.05]", "zeta = [0.05, -0.1]", "zeta[2] = -0.1: damping ratios cannot be negative"),
+    ("f = 25.0", "f = -25.0", "[time] flap_frequency"),
+])
+def test_bad_fmu_parameters_stop_the_run_cleanly(tmp_path, hawkmoth_fmus, capsys, old, new, message):
+    text = (REPO / "scenarios" / "hover.toml").read_text()
+    assert old in text
+    text = text.replace(old, new).replace("wings/", str(REPO / "scenarios" / "wings") + "/")
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    code = main(["--build-dir", str(hawkmoth_fmus["bet"].parent), "run", str(path),
+                 "--out", str(tmp_path / "run")])
+    err = capsys.readouterr().err
+    assert code in (1, 2) and message in err and "Traceback" not in err

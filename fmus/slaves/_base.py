@@ -1,8 +1,10 @@
 """What every flapfsi slave shares: declared variables with units, vectors, and error reporting.
 
-pythonfmu turns a Python exception into fmi2Fatal and loses its message, so every FMI callback
-that runs physics goes through ``_guard``: the reason is logged with fmi2Error and the call fails
-cleanly, leaving the host free to reset or free the instance.
+pythonfmu turns a Python exception in any callback into fmi2Fatal, loses its message and drops the
+Python instance, after which the host's next call (even fmi2FreeInstance) crashes. No exception may
+leave a callback: the reason is logged with fmi2Error instead. ``fmi2DoStep`` then fails cleanly
+(pythonfmu reports a step returning False as fmi2Discard); a failed initialisation is logged when it
+happens and fails every later step, since pythonfmu gives initialisation no status to return.
 """
 from __future__ import annotations
 
@@ -44,6 +46,7 @@ class FlapFsiSlave(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.start_time = 0.0
+        self.failure: str | None = None   # why initialisation failed; every step then fails
         self.parameters_changed = True    # set by every parameter setter; physics rebuilds on it
         self._units: list[str] = []
         self._real_get: dict = {}
@@ -115,12 +118,37 @@ class FlapFsiSlave(Fmi2Slave):
     # accessor up directly (an unknown or non-Real reference still raises, as there).
     def get_real(self, vrs):
         get = self._real_get
-        return [get[vr]() for vr in vrs]
+        try:
+            return [get[vr]() for vr in vrs]
+        except Exception as exc:  # noqa: BLE001 - see the module docstring
+            self.log(f"{self.instance_name}: fmi2GetReal: {self._describe(exc, vrs)}", Fmi2Status.error)
+            return [math.nan] * len(vrs)
 
     def set_real(self, vrs, values):
         put = self._real_set
         for vr, value in zip(vrs, values):
-            put[vr](value)
+            try:
+                put[vr](value)
+            except Exception as exc:  # noqa: BLE001
+                self.log(f"{self.instance_name}: fmi2SetReal: {self._describe(exc, [vr])}",
+                         Fmi2Status.error)
+
+    def _describe(self, exc, vrs) -> str:
+        if isinstance(exc, KeyError):
+            vr = exc.args[0]
+            var = self.vars.get(vr)
+            return (f"value reference {vr} is not a settable Real" if var is None
+                    else f"{var.name} cannot be set or read here")
+        return str(exc)
+
+    def set_integer(self, vrs, values):
+        self._guard("fmi2SetInteger", super().set_integer, vrs, values)
+
+    def set_boolean(self, vrs, values):
+        self._guard("fmi2SetBoolean", super().set_boolean, vrs, values)
+
+    def set_string(self, vrs, values):
+        self._guard("fmi2SetString", super().set_string, vrs, values)
 
     # --- resources -----------------------------------------------------------------------
     def resource(self, name: str) -> Path:
@@ -135,15 +163,26 @@ class FlapFsiSlave(Fmi2Slave):
             self.log(f"{self.instance_name}: {what}: {exc}", Fmi2Status.error)
             return False
 
-    def setup_experiment(self, start_time, stop_time, tolerance):
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self.start_time = float(start_time)
 
     def exit_initialization_mode(self):
-        if not self._guard("initialization", self.initialize):
-            raise RuntimeError("initialization failed (see the log)")
+        self.failure = None
+        try:
+            self.initialize()
+        except Exception as exc:  # noqa: BLE001 - see the module docstring
+            self.failure = str(exc)
+            self.log(f"{self.instance_name}: initialization: {exc}", Fmi2Status.error)
 
     def do_step(self, current_time, step_size):
+        if self.failure is not None:
+            self.log(f"{self.instance_name}: step at t={current_time:.9g} s refused, initialization "
+                     f"failed: {self.failure}", Fmi2Status.error)
+            return False
         return self._guard(f"step at t={current_time:.9g} s", self.advance, current_time, step_size)
+
+    def terminate(self):
+        self._guard("fmi2Terminate", lambda: None)
 
     def initialize(self) -> None:
         """Check the parameters and compute the outputs at the start time."""
@@ -158,7 +197,7 @@ def require_finite(**values) -> None:
         if isinstance(value, np.ndarray):
             if not np.isfinite(value).all():
                 i = int(np.argmax(~np.isfinite(value)))
-                raise ValueError(f"{name}[{i + 1}] = {value[i]!r} is not finite")
+                raise ValueError(f"{name}[{i + 1}] = {float(value[i])!r} is not finite")
         elif not math.isfinite(value):
             raise ValueError(f"{name} = {value!r} is not finite")
 

@@ -64,8 +64,8 @@ class ModalStructure(FlapFsiSlave):
     def initialize(self) -> None:
         require_finite(f_n=self.f_n, zeta=self.zeta, q0=self.q0, dq0=self.dq0)
         for k, (f, z) in enumerate(zip(self.f_n, self.zeta)):
-            require(f > 0, f"f_n[{k + 1}] = {f!r} Hz: natural frequencies must be positive")
-            require(z >= 0, f"zeta[{k + 1}] = {z!r}: damping ratios cannot be negative")
+            require(f > 0, f"f_n[{k + 1}] = {float(f)!r} Hz: natural frequencies must be positive")
+            require(z >= 0, f"zeta[{k + 1}] = {float(z)!r}: damping ratios cannot be negative")
         require(self.input_order in (0, 1, 2), f"input_order = {self.input_order!r}: expected 0, 1 or 2")
         require(self.substeps >= 1, f"substeps = {self.substeps!r}: expected at least 1")
         params = ModalParameters.from_wing(self.wing, f_n=self.f_n, zeta=self.zeta)
