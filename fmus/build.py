@@ -19,7 +19,9 @@ from pathlib import Path
 from .wing import WingModel
 
 PACKAGE_DIR = Path(__file__).parent
-NOT_SHIPPED = {"build.py", "assumed_wing.py"}   # build-time only
+# What the slaves import; the rest of the package (builder, plate FE, reference solvers) is
+# build- or analysis-time only and would drag scikit-fem or scipy into the FMUs.
+SHIPPED = ("__init__.py", "kinematics.py", "wing.py", "bet.py", "modal.py", "slaves/*.py")
 
 
 # pythonfmu 0.7's loader re-runs the entry script in its module's namespace on every
@@ -50,9 +52,7 @@ ROLES = {
 
 
 def shipped_sources() -> list[Path]:
-    files = sorted(p for p in PACKAGE_DIR.rglob("*.py")
-                   if p.name not in NOT_SHIPPED and "__pycache__" not in p.parts)
-    return files
+    return sorted(p for pattern in SHIPPED for p in PACKAGE_DIR.glob(pattern))
 
 
 def source_digest() -> str:

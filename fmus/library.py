@@ -12,7 +12,7 @@ from .build import ROLES, build_fmus, build_key, built_fmus
 from .wing import WingFileError, WingModel
 
 REPO = Path(__file__).resolve().parents[1]
-DEFAULT_WING = REPO / "scenarios" / "wings" / "hawkmoth_assumed.npz"
+DEFAULT_WING = REPO / "scenarios" / "wings" / "hawkmoth.npz"
 DEFAULT_BUILD = Path("build") / "fmus"
 
 

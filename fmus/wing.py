@@ -22,6 +22,7 @@ import numpy as np
 REQUIRED_KEYS = ("planform_y", "planform_x_le", "planform_x_te", "x", "y", "dm", "phi", "f_n", "zeta")
 TEXT_KEYS = ("name", "source")
 ORTHONORMALITY_TOLERANCE = 1e-6
+COVERAGE = 0.06        # outline points must lie within this fraction of the span of a node
 
 
 class WingFileError(ValueError):
@@ -100,6 +101,15 @@ def wing_problems(arrays: dict) -> list[str]:
     if problems:
         return problems
 
+    span, mass = a["planform_y"][-1] - a["planform_y"][0], a["dm"].sum()
+    if not 1e-4 <= span <= 10.0:
+        problems.append(f"planform_y: span {span:.6g} m; wing files are in metres "
+                        f"(a span in millimetres would read 1000 times too large)")
+    if not 1e-9 <= mass <= 100.0:
+        problems.append(f"dm: wing mass {mass:.6g} kg; wing files are in kilograms")
+    if problems:
+        return problems
+
     gram = a["phi"].T @ (a["dm"][:, None] * a["phi"])
     err = np.abs(gram - np.eye(n_modes)).max()
     if err > ORTHONORMALITY_TOLERANCE:
@@ -117,9 +127,30 @@ def wing_problems(arrays: dict) -> list[str]:
     if np.any(outside):
         i = int(np.argmax(outside))
         problems.append(f"x, y: node {i} at ({xs[i]:.6g}, {ys[i]:.6g}) m lies outside the planform")
-    if ys.min() > y0 + 0.02 * (y1 - y0) or ys.max() < y1 - 0.02 * (y1 - y0):
-        problems.append(f"y: nodes span [{ys.min():.6g}, {ys.max():.6g}] m, "
-                        f"the planform spans [{y0:.6g}, {y1:.6g}] m")
+    pts = np.round(np.column_stack([xs, ys]) / (1e-9 * (y1 - y0)))
+    _, first, counts = np.unique(pts, axis=0, return_index=True, return_counts=True)
+    if np.any(counts > 1):
+        i = int(first[np.argmax(counts > 1)])
+        problems.append(f"x, y: {int(counts.max())} nodes share the position ({xs[i]:.6g}, {ys[i]:.6g}) m "
+                        f"(node {i} and others); each node needs its own place")
+    if problems:
+        return problems
+    # Every point of the outline must have a node near it (phi is interpolated, not extrapolated).
+    reach = COVERAGE * (y1 - y0)
+    stations = np.linspace(y0, y1, 21)
+    outline = {"leading edge": (np.interp(stations, a["planform_y"], a["planform_x_le"]), stations),
+               "trailing edge": (np.interp(stations, a["planform_y"], a["planform_x_te"]), stations)}
+    for edge, yy in (("root", y0), ("tip", y1)):
+        xl_, xt_ = np.interp(yy, a["planform_y"], a["planform_x_le"]), np.interp(yy, a["planform_y"], a["planform_x_te"])
+        outline[edge] = (np.linspace(xl_, xt_, 11), np.full(11, yy))
+    for edge, (ox, oy) in outline.items():
+        d = np.sqrt((ox[:, None] - xs[None, :]) ** 2 + (oy[:, None] - ys[None, :]) ** 2).min(axis=1)
+        if d.max() > reach:
+            i = int(np.argmax(d))
+            problems.append(f"x, y: the nodes do not cover the planform: the nearest node to the {edge} "
+                            f"at ({ox[i]:.6g}, {oy[i]:.6g}) m is {d[i]:.3g} m away "
+                            f"(more than {COVERAGE:g} of the span)")
+            break
     return problems
 
 

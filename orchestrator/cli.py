@@ -26,6 +26,62 @@ def cmd_build(args) -> int:
     return 0
 
 
+def cmd_wing(args) -> int:
+    """``flapfsi wing ...``: the wing-model tools live in fmus.wing_tools."""
+    from fmus import wing_tools
+    from fmus.wing import WingModel
+    if args.wing_command == "build":
+        from fmus.hawkmoth import build_hawkmoth_wing
+        from fmus.library import DEFAULT_WING
+        out = Path(args.out) if args.out else DEFAULT_WING
+        wing = build_hawkmoth_wing(args.modes, adjust_frequencies=not args.keep_frequencies,
+                                   mesh_cells=tuple(args.mesh))
+        wing.save(out)
+        print(wing_tools.describe(wing, str(out)))
+        return 0
+    if args.wing_command == "check":
+        problems = wing_tools.check(args.file)
+        if problems:
+            print(f"{args.file}: not a valid wing file:", file=sys.stderr)
+            for p in problems:
+                print(f"  {p}", file=sys.stderr)
+            return 1
+        wing = WingModel.load(args.file)
+        print(f"{args.file}: ok ({wing.x.size} nodes, {wing.n_modes} modes, span {wing.span * 1e3:.4g} mm, "
+              f"mass {wing.mass * 1e6:.4g} mg)")
+        return 0
+    if args.wing_command == "show":
+        print(wing_tools.describe(WingModel.load(args.file), args.file))
+        return 0
+    if args.wing_command == "import":
+        wing = wing_tools.import_csv(args.csv, args.out, frequencies=args.frequencies, zeta=args.zeta,
+                                     planform=args.planform, normalise=args.normalise,
+                                     length_unit=args.length_unit, mass_unit=args.mass_unit,
+                                     name=args.name)
+        print(wing_tools.describe(wing, args.out))
+        return 0
+    out = Path(args.out) if args.out else Path(args.file).with_suffix(".png")
+    print(wing_tools.plot(WingModel.load(args.file), out, n_strips=args.strips))
+    return 0
+
+
+def _numbers(text: str) -> list[float]:
+    try:
+        return [float(v) for v in text.replace(",", " ").split()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected numbers separated by commas, got {text!r}") from None
+
+
+def _mesh(text: str) -> list[int]:
+    try:
+        ns, nc = (int(v) for v in text.lower().split("x"))
+        if ns < 1 or nc < 1:
+            raise ValueError
+        return [ns, nc]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected SPANxCHORD cells such as 31x10, got {text!r}") from None
+
+
 def format_summary(summary: dict) -> str:
     t = summary["time"]
     wt = summary["wall_time"]
@@ -78,6 +134,34 @@ def main(argv=None) -> int:
     p.add_argument("--out", help="run folder for results.csv and summary.json (default runs/<scenario>)")
     p.add_argument("--wing", help="wing model .npz, instead of the scenario's [wing] file")
     p.set_defaults(func=cmd_run)
+
+    wing = sub.add_parser("wing", help="build, show, check, import or plot wing model files")
+    wsub = wing.add_subparsers(dest="wing_command", required=True)
+    p = wsub.add_parser("build", help="regenerate the hawkmoth plate model (default: the shipped wing file)")
+    p.add_argument("--modes", type=int, default=2, help="number of modes (default 2: bending, torsion)")
+    p.add_argument("--out", help="wing .npz to write (default scenarios/wings/hawkmoth.npz)")
+    p.add_argument("--keep-frequencies", action="store_true",
+                   help="keep the computed frequencies instead of setting 59 Hz and 75 Hz")
+    p.add_argument("--mesh", type=_mesh, default=[31, 10], help="cells along the span x chord (default 31x10)")
+    p = wsub.add_parser("show", help="print a wing's geometry, modes, a_k, b_k and I_0")
+    p.add_argument("file")
+    p = wsub.add_parser("check", help="verify a wing file and say what is wrong")
+    p.add_argument("file")
+    p = wsub.add_parser("import", help="make a wing file from a CSV of nodes, masses and mode shapes")
+    p.add_argument("csv", help="CSV with columns x,y,dm,phi_1,...,phi_n (docs/wings.md)")
+    p.add_argument("--out", required=True, help="wing .npz to write")
+    p.add_argument("--frequencies", type=_numbers, help="natural frequencies [Hz], e.g. 59,75")
+    p.add_argument("--zeta", type=_numbers, help="modal damping ratios (one value for all, default 0.05)")
+    p.add_argument("--planform", help="CSV with columns y,x_le,x_te (default: the nodes' extent)")
+    p.add_argument("--normalise", action="store_true", help="mass-normalise the modes against dm")
+    p.add_argument("--length-unit", choices=["m", "mm"], default="m")
+    p.add_argument("--mass-unit", choices=["kg", "g", "mg"], default="kg")
+    p.add_argument("--name", default="", help="name stored in the wing file")
+    p = wsub.add_parser("plot", help="PNG of the planform, the strips and each mode shape")
+    p.add_argument("file")
+    p.add_argument("--out", help="PNG to write (default: the wing file with .png)")
+    p.add_argument("--strips", type=int, default=20, help="blade elements to draw (default 20)")
+    wing.set_defaults(func=cmd_wing)
 
     args = parser.parse_args(argv)
     try:

@@ -6,7 +6,7 @@ The whole schema (see docs/scenarios.md)::
     [<library section>]                     # e.g. [wing]; checked by the FMU library, not here
     [fmus.<instance>]
     fmu = "kinematics" | "path/to.fmu"      # built-in name of the FMU library, or a file
-    parameters = { name = value, vec = [..], "vec[2]" = value, angle = "60 deg" }
+    parameters = { name = value, vec = [..], vec2 = 0.5, "vec[2]" = value, angle = "60 deg" }
     [time]
     start = 0.0                             # s, optional
     stop = 1.0 | wingbeats = 25             # wingbeats needs flap_frequency
@@ -235,9 +235,11 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
                 raise ScenarioError(file, f"{key} {name}", f"not a parameter of {inst} "
                                     f"({fmus[inst].path.name}); its parameters: {', '.join(settable)}")
             if len(vars_) > 1:
-                if not isinstance(value, list) or len(value) != len(vars_):
-                    raise ScenarioError(file, f"{key} {name}",
-                                        f"expected a list of {len(vars_)} values, got {value!r}")
+                if not isinstance(value, list):
+                    value = [value] * len(vars_)          # one value for every element
+                if len(value) != len(vars_):
+                    raise ScenarioError(file, f"{key} {name}", f"expected one value or a list of "
+                                        f"{len(vars_)} values, got {value!r}")
                 out += [(v, _parameter_value(file, f"{key} {name}[{i + 1}]", v, x))
                         for i, (v, x) in enumerate(zip(vars_, value))]
             else:

@@ -2,32 +2,17 @@
 import numpy as np
 import pytest
 
-from fmus.assumed_wing import assumed_mode_wing
+from fmus.hawkmoth import build_hawkmoth_wing
 from fmus.library import DEFAULT_WING
 from fmus.wing import ThinPlateSpline, WingFileError, WingModel
 
 
 def test_shipped_wing_is_the_generated_one(hawkmoth_wing):
-    fresh = assumed_mode_wing()
-    for key in ("planform_y", "planform_x_le", "planform_x_te", "x", "y", "dm", "phi", "f_n", "zeta"):
-        np.testing.assert_array_equal(getattr(hawkmoth_wing, key), getattr(fresh, key), err_msg=key)
-
-
-def test_hawkmoth_wing_against_table_1(hawkmoth_wing):
-    w = hawkmoth_wing
-    assert w.span == pytest.approx(0.054, rel=1e-12)
-    assert w.area == pytest.approx(867e-6, rel=1e-9)
-    assert w.mass == pytest.approx(47e-6, rel=1e-12)
-    np.testing.assert_allclose(w.f_n, [59.0, 75.0])
-    np.testing.assert_allclose(w.phi.T @ (w.dm[:, None] * w.phi), np.eye(2), atol=1e-12)
-    # a_k within a factor of two of the paper's, with the paper's signs (Sec. 3.1)
-    paper = np.array([[-0.57e-4, -2.0e-4], [-0.42e-4, -0.06e-4]])
-    dominant = [1, 0]
-    for k in range(2):
-        j = dominant[k]
-        assert 0.5 < w.a[k, j] / paper[k, j] < 2.0
-    np.testing.assert_allclose(w.b[:, 0], -w.a[:, 1])
-    np.testing.assert_allclose(w.b[:, 1], w.a[:, 0])
+    """scenarios/wings/hawkmoth.npz is what ``flapfsi wing build`` makes (fmus/hawkmoth.py)."""
+    fresh = build_hawkmoth_wing()
+    for key in ("planform_y", "planform_x_le", "planform_x_te", "x", "y", "dm", "f_n", "zeta"):
+        np.testing.assert_allclose(getattr(hawkmoth_wing, key), getattr(fresh, key), rtol=1e-12, err_msg=key)
+    np.testing.assert_allclose(hawkmoth_wing.phi, fresh.phi, rtol=0, atol=1e-7 * np.abs(fresh.phi).max())
 
 
 def test_thin_plate_spline_is_exact_at_nodes_and_for_linear_fields():

@@ -1,0 +1,193 @@
+"""``flapfsi wing ...``: build, show, check, import and plot wing model files."""
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .wing import WingFileError, WingModel, wing_problems
+
+PAPER_A = {1: (-0.57e-4, -2.0e-4), 2: (-0.42e-4, -0.06e-4)}   # Sec. 3.1, a_1 and a_2 (x, y)
+LENGTH_UNITS = {"m": 1.0, "mm": 1e-3}
+MASS_UNITS = {"kg": 1.0, "g": 1e-3, "mg": 1e-6}
+
+
+def describe(wing: WingModel, path: str = "") -> str:
+    """What ``flapfsi wing show`` prints: geometry, modes, Eqs. 10-11 beside the paper, I_0."""
+    lines = [f"{path or 'wing'}: {wing.name or '(no name)'}"]
+    if wing.source:
+        lines.append(f"  source: {wing.source}")
+    lines += [f"  span {wing.span * 1e3:.4g} mm (Table 1: 54), area {wing.area * 1e6:.4g} mm^2 (867), "
+              f"mass {wing.mass * 1e6:.4g} mg (47), mean chord {wing.area / wing.span * 1e3:.4g} mm (15.5)",
+              f"  {wing.x.size} nodes, {wing.n_modes} modes",
+              "  mode   f_n [Hz]   zeta     a_k (x, y) [1e-4]         paper a_k (x, y)     b_k (x, y) [1e-4]"]
+    for k in range(wing.n_modes):
+        a, b = wing.a[k] * 1e4, wing.b[k] * 1e4
+        paper = PAPER_A.get(k + 1)
+        ptxt = f"({paper[0] * 1e4:+.2f}, {paper[1] * 1e4:+.2f})" if paper else ""
+        lines.append(f"  {k + 1:>4} {wing.f_n[k]:>10.4g} {wing.zeta[k]:>6.3g}   ({a[0]:+8.3f}, {a[1]:+8.3f})"
+                     f"   {ptxt:>20}   ({b[0]:+8.3f}, {b[1]:+8.3f})")
+    I0 = wing.inertia_tensor
+    lines.append("  I_0 [kg m^2] (Sec. 2.1): " + "; ".join(" ".join(f"{v:+.4e}" for v in row) for row in I0))
+    return "\n".join(lines)
+
+
+def check(path) -> list[str]:
+    """Every problem of a wing file, as ``key: what is wrong`` lines (empty when it is fine)."""
+    try:
+        WingModel.load(path)
+    except WingFileError as exc:
+        return exc.problems
+    return []
+
+
+def _normalise(phi: np.ndarray, dm: np.ndarray) -> np.ndarray:
+    from .hawkmoth import mass_normalise
+    return mass_normalise(phi, dm)
+
+
+def import_csv(csv_path, out, frequencies=None, zeta=None, planform=None, normalise=False,
+               length_unit="m", mass_unit="kg", name="") -> WingModel:
+    """A wing file from an FE tool's export of nodes, lumped masses and mode shapes.
+
+    The CSV (docs/wings.md) has a header row ``x,y,dm,phi_1,...,phi_n`` and may carry
+    ``# f_n: 59, 75`` and ``# zeta: 0.05, 0.05`` comment lines. ``planform`` is an optional CSV
+    ``y,x_le,x_te``; without it the outline is the nodes' extent along the chord at each station.
+    """
+    csv_path = Path(csv_path)
+    meta, rows, header = {}, [], None
+    try:
+        text = csv_path.read_text()
+    except OSError as exc:
+        raise WingFileError(str(csv_path), [f"cannot read ({exc.strerror})"]) from None
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        stripped = line.strip()
+        if not stripped:
+            continue
+        if stripped.startswith("#"):
+            key, sep, value = stripped[1:].partition(":")
+            if sep:
+                meta[key.strip()] = (lineno, value)
+            continue
+        cells = next(csv.reader([stripped]))
+        if header is None:
+            header = [c.strip() for c in cells]
+            continue
+        try:
+            rows.append([float(c) for c in cells])
+        except ValueError:
+            raise WingFileError(str(csv_path), [f"row {lineno}: not a number in {stripped!r}"]) from None
+        if len(rows[-1]) != len(header):
+            raise WingFileError(str(csv_path), [f"row {lineno}: {len(rows[-1])} values, the header has {len(header)}"])
+    if header is None or not rows:
+        raise WingFileError(str(csv_path), ["no header row and data rows"])
+    missing = [c for c in ("x", "y", "dm") if c not in header]
+    mode_cols = sorted((c for c in header if c.startswith("phi_")), key=lambda c: int(c[4:]) if c[4:].isdigit() else 0)
+    if missing or not mode_cols:
+        raise WingFileError(str(csv_path), [f"header: missing column(s) {', '.join(missing + ([] if mode_cols else ['phi_1']))}; "
+                                            f"expected x,y,dm,phi_1,...,phi_n"])
+    data = np.array(rows)
+    col = {c: data[:, header.index(c)] for c in header}
+    L, Mu = LENGTH_UNITS[length_unit], MASS_UNITS[mass_unit]
+    x, y, dm = col["x"] * L, col["y"] * L, col["dm"] * Mu
+    phi = np.column_stack([col[c] for c in mode_cols]) / math.sqrt(Mu)   # mass-normalised in kg^-1/2
+
+    def listed(key, given):
+        if given is not None:
+            return np.asarray(given, dtype=float)
+        if key in meta:
+            lineno, value = meta[key]
+            try:
+                return np.array([float(v) for v in value.replace(",", " ").split()])
+            except ValueError:
+                raise WingFileError(str(csv_path), [f"row {lineno}: '# {key}:' expects numbers"]) from None
+        return None
+
+    f_n = listed("f_n", frequencies)
+    if f_n is None:
+        raise WingFileError(str(csv_path), ["f_n: no natural frequencies; add a '# f_n: 59, 75' line or --frequencies"])
+    z = listed("zeta", zeta)
+    z = np.full(phi.shape[1], 0.05) if z is None else (np.full(phi.shape[1], z[0]) if z.size == 1 else z)
+
+    if planform is not None:
+        pf = np.genfromtxt(planform, delimiter=",", names=True)
+        try:
+            py, pxl, pxt = pf["y"] * L, pf["x_le"] * L, pf["x_te"] * L
+        except (ValueError, KeyError):
+            raise WingFileError(str(planform), ["header: expected columns y,x_le,x_te"]) from None
+    else:
+        stations = np.unique(np.round(y, 12))
+        if stations.size > 200 or stations.size < 2:
+            stations = np.linspace(y.min(), y.max(), 41)
+        half = 0.5 * np.min(np.diff(stations)) if stations.size > 1 else 0.0
+        py, pxl, pxt = [], [], []
+        for s in stations:
+            near = np.abs(y - s) <= half + 1e-12
+            if near.any():
+                py.append(s); pxl.append(x[near].min()); pxt.append(x[near].max())
+        py, pxl, pxt = map(np.array, (py, pxl, pxt))
+    if normalise:
+        phi = _normalise(phi, dm)
+    arrays = dict(planform_y=py, planform_x_le=pxl, planform_x_te=pxt, x=x, y=y, dm=dm, phi=phi,
+                  f_n=f_n, zeta=z, name=np.str_(name or csv_path.stem),
+                  source=np.str_(f"imported from {csv_path.name}" + (", mass-normalised" if normalise else "")))
+    problems = wing_problems(arrays)
+    if problems:
+        hint = "" if normalise else " (--normalise mass-normalises the modes)"
+        raise WingFileError(str(csv_path), [p + (hint if p.startswith("phi: not mass") else "") for p in problems])
+    wing = WingModel.from_arrays(arrays, origin=str(csv_path))
+    wing.save(out)
+    return wing
+
+
+def plot(wing: WingModel, out, n_strips: int = 20) -> Path:
+    """A PNG like Fig. 3: the planform with its blade elements, and each mode shape with its nodal lines."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.tri import Triangulation
+
+    n = wing.n_modes
+    fig, axes = plt.subplots(1, n + 1, figsize=(3.2 * (n + 1), 4.2), constrained_layout=True)
+    py, xl, xt = wing.planform_y * 1e3, wing.planform_x_le * 1e3, wing.planform_x_te * 1e3
+    outline_x = np.r_[xl, xt[::-1], xl[0]]
+    outline_y = np.r_[py, py[::-1], py[0]]
+    ax = axes[0]
+    ax.plot(outline_x, outline_y, "k-", lw=1.2)
+    dr = (py[-1] - py[0]) / n_strips
+    for i in range(n_strips + 1):
+        r = py[0] + i * dr
+        ax.plot([np.interp(r, py, xl), np.interp(r, py, xt)], [r, r], color="tab:blue", lw=0.6)
+    ax.plot(wing.x * 1e3, wing.y * 1e3, ".", color="0.4", ms=2)
+    ax.set_title(f"planform, {n_strips} blade elements")
+    # a fine grid inside the outline, coloured by the interpolated mode shapes
+    s = np.linspace(0, 1, 25)
+    yy = np.linspace(wing.y_root, wing.y_tip, 61)
+    Y, S = np.meshgrid(yy, s, indexing="ij")
+    X = wing.x_le(Y) + S * wing.chord(Y)
+    tri = Triangulation(X.ravel() * 1e3, Y.ravel() * 1e3)
+    cx, cy = X.ravel()[tri.triangles].mean(axis=1), Y.ravel()[tri.triangles].mean(axis=1)
+    tri.set_mask((cx < wing.x_le(cy) - 1e-9) | (cx > wing.x_te(cy) + 1e-9))
+    phi = wing.modes_at(X.ravel(), Y.ravel())
+    for k in range(n):
+        ax = axes[k + 1]
+        v = phi[:, k]
+        lim = np.abs(v).max()
+        cs = ax.tricontourf(tri, v, levels=21, cmap="RdBu_r", vmin=-lim, vmax=lim)
+        ax.tricontour(tri, v, levels=[0.0], colors="k", linewidths=1.0)
+        ax.plot(outline_x, outline_y, "k-", lw=0.8)
+        ax.set_title(f"mode {k + 1}: {wing.f_n[k]:.4g} Hz")
+        fig.colorbar(cs, ax=ax, shrink=0.7, label="phi [kg^-1/2]")
+    for ax in axes:
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [mm] (chord, to the trailing edge)")
+        ax.invert_xaxis()
+    axes[0].set_ylabel("y [mm] (span)")
+    fig.suptitle(wing.name or "wing")
+    out = Path(out)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
