@@ -11,8 +11,14 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import shutil
+import subprocess
+import sys
+import sysconfig
 import tempfile
+import warnings
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,16 +28,30 @@ PACKAGE_DIR = Path(__file__).parent
 # What the slaves import; the rest of the package (builder, plate FE, reference solvers) is
 # build- or analysis-time only and would drag scikit-fem or scipy into the FMUs.
 SHIPPED = ("__init__.py", "kinematics.py", "wing.py", "bet.py", "modal.py", "slaves/*.py")
+SHIM_SOURCE = PACKAGE_DIR / "native" / "flapfsi_shim.c"
 
 
 # pythonfmu 0.7's loader re-runs the entry script in its module's namespace on every
 # fmi2Instantiate and then releases a reference to that namespace it never took (a borrowed
 # PyModule_GetDict result), so the second instance, or interpreter exit, touches freed memory.
 # The script therefore takes one reference to its own namespace each time it runs.
+# In a C or C++ host the FMU's launcher (fmus/native/flapfsi_shim.c) starts Python itself and sets
+# FLAPFSI_EMBEDDED_PYTHON; that interpreter sees its base installation only, so the script adds
+# the environment recorded at build time (or $FLAPFSI_PYTHONPATH) for numpy.
 ENTRY_SCRIPT = '''"""Entry point of the {model} FMU (flapfsi); pythonfmu imports it by name."""
+import os
 import sys
 
 sys.__dict__.setdefault("_flapfsi_namespaces", []).append(globals())  # see fmus/build.py
+
+if os.environ.get("FLAPFSI_EMBEDDED_PYTHON"):
+    _paths = os.environ.get("FLAPFSI_PYTHONPATH", "")
+    if not _paths:
+        with open(os.path.join(os.path.dirname(os.path.abspath(__file__)), "flapfsi_runtime.txt")) as _f:
+            _paths = dict(line.rstrip("\\n").split("=", 1) for line in _f if "=" in line).get("pythonpath", "")
+    for _p in _paths.split(os.pathsep):
+        if _p and _p not in sys.path:
+            sys.path.append(_p)
 
 from {package}.slaves.{module} import {model}  # noqa: E402,F401
 '''
@@ -57,8 +77,9 @@ def shipped_sources() -> list[Path]:
 
 def source_digest() -> str:
     h = hashlib.sha256()
-    for p in shipped_sources():
+    for p in shipped_sources() + [SHIM_SOURCE]:
         h.update(p.relative_to(PACKAGE_DIR).as_posix().encode())
+        h.update(b"\0")
         h.update(p.read_bytes())
     return h.hexdigest()[:12]
 
@@ -81,6 +102,46 @@ def _stage_package(stage: Path, package: str) -> Path:
     return dest
 
 
+def runtime_settings() -> str:
+    """resources/flapfsi_runtime.txt: the Python runtime and environment of this build."""
+    libdir = sysconfig.get_config_var("LIBDIR") or ""
+    soname = sysconfig.get_config_var("INSTSONAME") or sysconfig.get_config_var("LDLIBRARY") or ""
+    libpython = Path(libdir) / soname if libdir and soname else Path("")
+    paths = [p for p in dict.fromkeys([sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]])]
+    return (f"libpython={libpython if libpython.is_file() else ''}\n"
+            f"pythonpath={os.pathsep.join(paths)}\n"
+            f"python_version={sys.version.split()[0]}\n")
+
+
+def compile_shim(out: Path) -> Path | None:
+    """The launcher library (C, built with the system compiler); None if there is no compiler."""
+    import fmpy
+    cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+    if cc is None:
+        return None
+    headers = Path(fmpy.__file__).parent / "c-code"
+    cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", f"-I{headers}", "-o", str(out), str(SHIM_SOURCE), "-ldl"]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"compiling {SHIM_SOURCE.name} failed:\n{done.stderr}")
+    return out
+
+
+def install_shim(fmu: Path, model: str, shim: Path | None) -> None:
+    """Rename pythonfmu's linux64 binary to <model>.pythonfmu.so and put the launcher in its place."""
+    tmp = fmu.with_suffix(".tmp")
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            if shim is not None and item.filename == f"binaries/linux64/{model}.so":
+                dst.writestr(f"binaries/linux64/{model}.pythonfmu.so", data)
+                dst.write(shim, f"binaries/linux64/{model}.so")
+            else:
+                dst.writestr(item, data)
+        dst.writestr("resources/flapfsi_runtime.txt", runtime_settings())
+    tmp.replace(fmu)
+
+
 def build_fmus(wing: Path, out_dir: Path, roles=None) -> dict[str, Path]:
     """Build the FMUs named in ``roles`` (default all) for ``wing`` into ``out_dir``."""
     from pythonfmu.builder import FmuBuilder
@@ -91,6 +152,11 @@ def build_fmus(wing: Path, out_dir: Path, roles=None) -> dict[str, Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     digest = source_digest()
     built = {}
+    shim_dir = tempfile.TemporaryDirectory(prefix="flapfsi_shim_")
+    shim = compile_shim(Path(shim_dir.name) / "flapfsi_shim.so")
+    if shim is None:
+        warnings.warn("no C compiler (gcc or cc): the FMUs get no launcher and run only in hosts "
+                      "that have already started Python", stacklevel=2)
     for name in roles or ROLES:
         role = ROLES[name]
         with tempfile.TemporaryDirectory(prefix="flapfsi_build_") as tmp:
@@ -104,7 +170,10 @@ def build_fmus(wing: Path, out_dir: Path, roles=None) -> dict[str, Path]:
             files = [pkg_dir] + ([staged_wing] if role.needs_wing else [])
             built[name] = Path(FmuBuilder.build_FMU(
                 script, dest=out_dir / f"{role.model}.fmu", project_files=files,
-                canHandleVariableCommunicationStepSize=True))
+                canHandleVariableCommunicationStepSize=True, canGetAndSetFMUstate=True,
+                canSerializeFMUstate=True))
+            install_shim(built[name], role.model, shim)
+    shim_dir.cleanup()
     manifest = {"key": build_key(wing), "source_digest": digest, "wing": str(wing),
                 "fmus": {n: p.name for n, p in built.items()}}
     (out_dir / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")

@@ -8,7 +8,9 @@ happens and fails every later step, since pythonfmu gives initialisation no stat
 """
 from __future__ import annotations
 
+import copy
 import math
+import pickle
 from pathlib import Path
 from xml.etree.ElementTree import Element
 
@@ -37,8 +39,20 @@ class UnitReal(Real):
         return node
 
 
+# Attributes that are not simulation state: the FMI plumbing, and what initialisation derives
+# from fixed parameters and the wing (they cannot change once initialised).
+NOT_STATE = frozenset({"vars", "log_queue", "instance_name", "resources", "visible", "guid", "author",
+                       "license", "version", "copyright", "modelName", "description",
+                       "default_experiment", "_units", "_real_get", "_real_set", "wing", "_elements"})
+
+
 class FlapFsiSlave(Fmi2Slave):
-    """Base class: subclasses declare variables in ``__init__`` and implement ``advance``."""
+    """Base class: subclasses declare variables in ``__init__`` and implement ``advance``.
+
+    The FMU state (fmi2GetFMUstate and the serialize functions) is every other attribute of the
+    instance, deep-copied: variables, and hidden state such as the structure's integrator with its
+    input samples. pythonfmu alone would save the registered variables only.
+    """
 
     author = "flapfsi"
     license = "MIT"
@@ -149,6 +163,22 @@ class FlapFsiSlave(Fmi2Slave):
 
     def set_string(self, vrs, values):
         self._guard("fmi2SetString", super().set_string, vrs, values)
+
+    # --- FMU state ----------------------------------------------------------------------
+    def _get_fmu_state(self):
+        return {k: copy.deepcopy(v) for k, v in self.__dict__.items() if k not in NOT_STATE}
+
+    def _set_fmu_state(self, state):
+        for k, v in state.items():
+            setattr(self, k, copy.deepcopy(v))
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes):
+        return pickle.loads(data)
 
     # --- resources -----------------------------------------------------------------------
     def resource(self, name: str) -> Path:
