@@ -36,8 +36,8 @@ SHIM_SOURCE = PACKAGE_DIR / "native" / "flapfsi_shim.c"
 # PyModule_GetDict result), so the second instance, or interpreter exit, touches freed memory.
 # The script therefore takes one reference to its own namespace each time it runs.
 # In a C or C++ host the FMU's launcher (fmus/native/flapfsi_shim.c) starts Python itself and sets
-# FLAPFSI_EMBEDDED_PYTHON; that interpreter sees its base installation only, so the script adds
-# the environment recorded at build time (or $FLAPFSI_PYTHONPATH) for numpy.
+# FLAPFSI_EMBEDDED_PYTHON; that interpreter sees its base installation only, so the script puts
+# the environment recorded at build time (or $FLAPFSI_PYTHONPATH) first on sys.path, for numpy.
 ENTRY_SCRIPT = '''"""Entry point of the {model} FMU (flapfsi); pythonfmu imports it by name."""
 import os
 import sys
@@ -49,9 +49,11 @@ if os.environ.get("FLAPFSI_EMBEDDED_PYTHON"):
     if not _paths:
         with open(os.path.join(os.path.dirname(os.path.abspath(__file__)), "flapfsi_runtime.txt")) as _f:
             _paths = dict(line.rstrip("\\n").split("=", 1) for line in _f if "=" in line).get("pythonpath", "")
-    for _p in _paths.split(os.pathsep):
-        if _p and _p not in sys.path:
-            sys.path.append(_p)
+    # ahead of the base installation's site-packages, as in a virtual environment
+    for _i, _p in enumerate(p for p in _paths.split(os.pathsep) if p):
+        if _p in sys.path:
+            sys.path.remove(_p)
+        sys.path.insert(1 + _i, _p)
 
 from {package}.slaves.{module} import {model}  # noqa: E402,F401
 '''
@@ -109,6 +111,7 @@ def runtime_settings() -> str:
     libpython = Path(libdir) / soname if libdir and soname else Path("")
     paths = [p for p in dict.fromkeys([sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]])]
     return (f"libpython={libpython if libpython.is_file() else ''}\n"
+            f"pythonhome={sys.base_prefix}\n"
             f"pythonpath={os.pathsep.join(paths)}\n"
             f"python_version={sys.version.split()[0]}\n")
 

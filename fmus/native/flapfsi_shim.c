@@ -5,8 +5,8 @@
  * on the first fmi2Instantiate it
  *   1. loads libpython with RTLD_GLOBAL if the process has none yet (a C or C++ host) - the path
  *      comes from $FLAPFSI_LIBPYTHON or from resources/flapfsi_runtime.txt, written at build
- *      time - and sets FLAPFSI_EMBEDDED_PYTHON=1 so the FMU's Python code adds the recorded
- *      environment (or $FLAPFSI_PYTHONPATH) to sys.path;
+ *      time - with PYTHONHOME (unless set) from the same file, and sets FLAPFSI_EMBEDDED_PYTHON=1
+ *      so the FMU's Python code adds the recorded environment (or $FLAPFSI_PYTHONPATH) to sys.path;
  *   2. loads pythonfmu's binary, shipped beside this one as <modelIdentifier>.pythonfmu.so,
  * and forwards every FMI call to it. It also watches the FMU's log: a call during which the FMU
  * logged an error returns fmi2Error (pythonfmu itself returns fmi2OK from initialisation and
@@ -106,6 +106,17 @@ static int read_setting(const char *resources, const char *key, char *out, size_
     return found;
 }
 
+/* pythonfmu keeps its interpreter guard in a global shared_ptr and also releases it from an
+ * exported destructor function, finalizePythonInterpreter, that runs after the shared_ptr's own
+ * static destructor at exit and then writes into the freed control block (heap corruption at
+ * exit). Calling it first, while the shared_ptr is alive, releases the guard once and nulls it.
+ * Registered with atexit from this library, it also runs when the host unloads this library. */
+static void release_runtime(void) {
+    if (!real_lib) return;
+    void (*fin)(void) = (void (*)(void))dlsym(real_lib, "finalizePythonInterpreter");
+    if (fin) fin();
+}
+
 static int load_runtime(fmi2String instance, fmi2String resourceLocation, const fmi2CallbackFunctions *cb) {
     if (real_lib) return 1;
     char resources[4096] = "";
@@ -119,12 +130,32 @@ static int load_runtime(fmi2String instance, fmi2String resourceLocation, const 
                    "(%s/flapfsi_runtime.txt has none)%s", resources, "");
             return 0;
         }
-        if (!dlopen(libpython, RTLD_NOW | RTLD_GLOBAL)) {
+        /* the interpreter would otherwise look for its standard library next to whatever
+         * "python3" is on PATH, which may be another installation */
+        char home[4096];
+        if (!getenv("PYTHONHOME") && read_setting(resources, "pythonhome", home, sizeof home) && *home)
+            setenv("PYTHONHOME", home, 1);
+        void *py = dlopen(libpython, RTLD_NOW | RTLD_GLOBAL);
+        if (!py) {
             report(cb, instance, "flapfsi: cannot load the Python runtime %s: %s (set FLAPFSI_LIBPYTHON)",
                    libpython, dlerror());
             return 0;
         }
         setenv("FLAPFSI_EMBEDDED_PYTHON", "1", 1);
+        /* Start the interpreter here, and release its lock, so that pythonfmu finds it running and
+         * never owns it: pythonfmu would finalise it at process exit, which crashes with numpy
+         * loaded. The interpreter lives as long as the process. */
+        int (*is_init)(void) = (int (*)(void))dlsym(py, "Py_IsInitialized");
+        void (*init)(int) = (void (*)(int))dlsym(py, "Py_InitializeEx");
+        void *(*save)(void) = (void *(*)(void))dlsym(py, "PyEval_SaveThread");
+        if (!is_init || !init || !save) {
+            report(cb, instance, "flapfsi: %s is not a Python runtime%s", libpython, "");
+            return 0;
+        }
+        if (!is_init()) {
+            init(0);
+            save();
+        }
     }
     Dl_info info;
     if (!dladdr((void *)&load_runtime, &info) || !info.dli_fname) {
@@ -141,6 +172,7 @@ static int load_runtime(fmi2String instance, fmi2String resourceLocation, const 
         report(cb, instance, "flapfsi: cannot load %s: %s", path, dlerror());
         return 0;
     }
+    atexit(release_runtime);   /* runs before pythonfmu's own exit-time destructors */
     return 1;
 }
 

@@ -1,0 +1,132 @@
+"""Each FMU on its own: in a C host, in a fresh virtual environment, and against fmpy."""
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+
+from fmus.kinematics import HarmonicKinematics
+
+HERE = Path(__file__).parent
+HEADERS = Path(fmpy.__file__).parent / "c-code"
+STOP, STEP = 0.02, 4e-4
+
+
+def input_signal(md) -> np.ndarray:
+    """Hover-like inputs on the step grid for every Real input of the FMU (none for kinematics)."""
+    names = [v.name for v in md.modelVariables if v.causality == "input"]
+    t = np.arange(0.0, STOP + STEP / 2, STEP)
+    sig = np.zeros(t.size, dtype=[("time", float)] + [(n, float) for n in names])
+    sig["time"] = t
+    kin = HarmonicKinematics()
+    states = [kin.state(x) for x in t]
+    for n in names:
+        if n.startswith("Omega["):
+            sig[n] = [s[1][int(n[6]) - 1] for s in states]
+        elif n.startswith("dOmega["):
+            sig[n] = [s[2][int(n[7]) - 1] for s in states]
+        elif n.startswith("Q["):
+            sig[n] = 2.0 * np.sin(2 * np.pi * 75 * t + int(n[2]))
+    return sig
+
+
+def outputs(md):
+    return [v for v in md.modelVariables if v.causality == "output"]
+
+
+def fmpy_reference(fmu: Path) -> np.ndarray:
+    md = fmpy.read_model_description(str(fmu))
+    sig = input_signal(md)
+    res = fmpy.simulate_fmu(str(fmu), stop_time=STOP, step_size=STEP, output_interval=STEP,
+                            input=sig if len(sig.dtype.names) > 1 else None,
+                            output=[v.name for v in outputs(md)])
+    return np.column_stack([res[n] for n in res.dtype.names])
+
+
+@pytest.fixture(scope="module")
+def c_host(tmp_path_factory):
+    cc = shutil.which("gcc") or shutil.which("cc")
+    exe = tmp_path_factory.mktemp("chost") / "fmi2_host"
+    subprocess.run([cc, "-O2", "-Wall", f"-I{HEADERS}", "-o", str(exe), str(HERE / "c_host" / "fmi2_host.c"),
+                    "-ldl"], check=True)
+    return exe
+
+
+def run_c_host(c_host, fmu: Path, tmp_path: Path, extra=()):
+    md = fmpy.read_model_description(str(fmu))
+    unzipped = tmp_path / fmu.stem
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(unzipped)
+    out_vrs = ",".join(str(v.valueReference) for v in outputs(md))
+    args = [str(c_host), str(unzipped), md.coSimulation.modelIdentifier, md.guid, str(STOP), str(STEP), out_vrs]
+    sig = input_signal(md)
+    if len(sig.dtype.names) > 1:
+        by_name = {v.name: v.valueReference for v in md.modelVariables}
+        names = sig.dtype.names[1:]
+        table = tmp_path / f"{fmu.stem}_in.txt"
+        np.savetxt(table, np.column_stack([sig[n] for n in names]), fmt="%.17g")
+        args += [",".join(str(by_name[n]) for n in names), str(table)]
+    args += list(extra)
+    # nothing preloaded, no Python on the environment: a plain C program
+    env = {"PATH": "/usr/bin:/bin"}
+    return subprocess.run(args, capture_output=True, text=True, env=env, timeout=120)
+
+
+@pytest.mark.parametrize("role", ["kinematics", "bet", "structure"])
+def test_c_host_matches_fmpy(hawkmoth_fmus, c_host, tmp_path, role):
+    fmu = hawkmoth_fmus[role]
+    done = run_c_host(c_host, fmu, tmp_path)
+    assert done.returncode == 0, done.stderr
+    got = np.loadtxt(done.stdout.splitlines(), delimiter=",")
+    ref = fmpy_reference(fmu)
+    assert got.shape == ref.shape
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-300)
+    assert np.abs(ref[:, 1:]).max() > 0
+
+
+def test_c_host_gets_fmi2error_for_a_bad_parameter(hawkmoth_fmus, c_host, tmp_path):
+    md = fmpy.read_model_description(str(hawkmoth_fmus["bet"]))
+    rho = next(v.valueReference for v in md.modelVariables if v.name == "rho")
+    done = run_c_host(c_host, hawkmoth_fmus["bet"], tmp_path, extra=["--set", f"{rho}=-2.5"])
+    assert done.returncode == 1
+    assert "rho = -2.5 kg/m3: the fluid density cannot be negative" in done.stderr
+    assert "fmi2ExitInitializationMode(c) failed with status 3" in done.stderr   # fmi2Error, not Fatal
+
+
+def test_runs_in_a_fresh_environment_without_this_project(hawkmoth_fmus, tmp_path):
+    """Each .fmu copied to an empty folder and simulated by fmpy in a new virtual environment that
+    has only fmpy and numpy."""
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    py = venv / "bin" / "python"
+    pip = subprocess.run([str(py), "-m", "pip", "install", "--quiet", "fmpy", "numpy"],
+                         capture_output=True, text=True)
+    assert pip.returncode == 0, pip.stderr
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    script = ["import fmpy, numpy as np, sys"]
+    for role, fmu in hawkmoth_fmus.items():
+        shutil.copy(fmu, alone / fmu.name)
+        md = fmpy.read_model_description(str(fmu))
+        sig = input_signal(md)
+        np.save(alone / f"{fmu.stem}_in.npy", sig)
+        script.append(
+            f"sig = np.load({str(alone / (fmu.stem + '_in.npy'))!r})\n"
+            f"res = fmpy.simulate_fmu({str(alone / fmu.name)!r}, stop_time={STOP}, step_size={STEP}, "
+            f"output_interval={STEP}, input=sig if len(sig.dtype.names) > 1 else None, "
+            f"output={[v.name for v in outputs(md)]!r})\n"
+            f"np.save({str(alone / (fmu.stem + '_out.npy'))!r}, np.column_stack([res[n] for n in res.dtype.names]))")
+    script.append("import importlib.util\nassert importlib.util.find_spec('fmus') is None\n"
+                  "assert importlib.util.find_spec('scipy') is None")
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    done = subprocess.run([str(py), "-c", "\n".join(script)], capture_output=True, text=True,
+                          cwd=alone, env=env, timeout=300)
+    assert done.returncode == 0, done.stderr
+    for fmu in hawkmoth_fmus.values():
+        got = np.load(alone / f"{fmu.stem}_out.npy")
+        np.testing.assert_allclose(got, fmpy_reference(fmu), rtol=1e-12, atol=1e-300)
