@@ -26,6 +26,18 @@ def cmd_build(args) -> int:
     return 0
 
 
+def cmd_crosscheck(args) -> int:
+    from fmus.build import build_fmus
+    from fmus.crosscheck import write_crosscheck
+    from fmus.library import DEFAULT_WING
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        fmus = build_fmus(Path(args.wing) if args.wing else DEFAULT_WING, Path(tmp))
+        for role, folder in write_crosscheck(fmus, Path(args.out)).items():
+            print(f"{role:<11} {folder}")
+    return 0
+
+
 def cmd_wing(args) -> int:
     """``flapfsi wing ...``: the wing-model tools live in fmus.wing_tools."""
     from fmus import wing_tools
@@ -128,6 +140,11 @@ def main(argv=None) -> int:
     p.add_argument("--wing", help="wing model .npz (default: the shipped hawkmoth wing)")
     p.add_argument("--out", default="build/fmus", help="output folder (default build/fmus)")
     p.set_defaults(func=cmd_build)
+
+    p = sub.add_parser("crosscheck", help="write reference results of each FMU in the FMI cross-check layout")
+    p.add_argument("--wing", help="wing model .npz (default: the shipped hawkmoth wing)")
+    p.add_argument("--out", default="build/crosscheck", help="output folder (default build/crosscheck)")
+    p.set_defaults(func=cmd_crosscheck)
 
     p = sub.add_parser("run", help="run a scenario file and print its summary")
     p.add_argument("scenario", help="scenario .toml file")

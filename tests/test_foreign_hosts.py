@@ -130,3 +130,57 @@ def test_runs_in_a_fresh_environment_without_this_project(hawkmoth_fmus, tmp_pat
     for fmu in hawkmoth_fmus.values():
         got = np.load(alone / f"{fmu.stem}_out.npy")
         np.testing.assert_allclose(got, fmpy_reference(fmu), rtol=1e-12, atol=1e-300)
+
+
+LIBCOSIM_SCRIPT = r"""
+import json, sys
+import fmpy
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimObserver import CosimObserver
+from libcosimpy.CosimSlave import CosimLocalSlave
+
+files = json.loads(sys.argv[1])
+ex = CosimExecution.from_step_size(step_size=400000)            # 0.4 ms in ns
+idx, vr = {}, {}
+for role, path in files.items():
+    idx[role] = ex.add_local_slave(CosimLocalSlave(fmu_path=path, instance_name=role))
+    vr[role] = {v.name: v.valueReference for v in fmpy.read_model_description(path).modelVariables}
+for s in ("Omega", "dOmega"):
+    for i in (1, 2, 3):
+        for dst in ("bet", "structure"):
+            ex.connect_real_variables(idx["kinematics"], vr["kinematics"][f"{s}[{i}]"], idx[dst], vr[dst][f"{s}[{i}]"])
+for k in (1, 2):
+    ex.connect_real_variables(idx["bet"], vr["bet"][f"Q[{k}]"], idx["structure"], vr["structure"][f"Q[{k}]"])
+obs = CosimObserver.create_last_value()
+ex.add_observer(obs)
+assert ex.step(2500)
+out = {"Q": obs.last_real_values(idx["bet"], [vr["bet"]["Q[1]"], vr["bet"]["Q[2]"]]),
+       "q": obs.last_real_values(idx["structure"], [vr["structure"]["q[1]"], vr["structure"]["q[2]"]])}
+print("RESULT " + json.dumps(out))
+"""
+
+
+def test_another_python_master_libcosim(hawkmoth_fmus, tmp_path):
+    """OSP's libcosim (C++, FMI Library), driven from Python: its fixed-step algorithm steps all
+    FMUs, then passes the outputs on (Jacobi, inputs at the start of the step). Our master's Jacobi
+    scheme with the structure in FMI semantics must give the same wing response."""
+    import json
+    from orchestrator.cli import main
+    from tests.conftest import REPO
+    done = subprocess.run([sys.executable, "-c", LIBCOSIM_SCRIPT,
+                           json.dumps({k: str(v) for k, v in hawkmoth_fmus.items()})],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    line = next(x for x in done.stdout.splitlines() if x.startswith("RESULT "))
+    theirs = json.loads(line[7:])
+    text = (REPO / "scenarios" / "hover.toml").read_text()
+    text = text.replace('scheme = "gauss-seidel"', 'scheme = "jacobi"').replace(
+        "inputs_at_step_end = true", "inputs_at_step_end = false").replace(
+        "wings/", str(REPO / "scenarios" / "wings") + "/")
+    (tmp_path / "jacobi.toml").write_text(text)
+    assert main(["--build-dir", str(hawkmoth_fmus["bet"].parent), "run", str(tmp_path / "jacobi.toml"),
+                 "--out", str(tmp_path / "run")]) == 0
+    data = np.genfromtxt(tmp_path / "run" / "results.csv", delimiter=",", names=True, deletechars="")
+    last = data[-1]
+    np.testing.assert_allclose(theirs["Q"], [last["aero.Q[1]"], last["aero.Q[2]"]], rtol=1e-12)
+    np.testing.assert_allclose(theirs["q"], [last["structure.q[1]"], last["structure.q[2]"]], rtol=1e-4)

@@ -62,6 +62,7 @@ class FlapFsiSlave(Fmi2Slave):
         self.start_time = 0.0
         self.failure: str | None = None   # why initialisation failed; every step then fails
         self.parameters_changed = True    # set by every parameter setter; physics rebuilds on it
+        self.inputs_changed = False       # set by every input setter; see refresh()
         self._units: list[str] = []
         self._real_get: dict = {}
         self._real_set: dict = {}
@@ -70,12 +71,13 @@ class FlapFsiSlave(Fmi2Slave):
     def _declare(self, var, unit=None):
         if unit and unit not in self._units:
             self._units.append(unit)
-        if var.causality == Fmi2Causality.parameter and var.setter is not None:
+        if var.causality in (Fmi2Causality.parameter, Fmi2Causality.input) and var.setter is not None:
             setter = var.setter
+            flag = "parameters_changed" if var.causality == Fmi2Causality.parameter else "inputs_changed"
 
-            def mark_and_set(v, setter=setter):
+            def mark_and_set(v, setter=setter, flag=flag):
                 setter(v)
-                self.parameters_changed = True
+                setattr(self, flag, True)
             var.setter = mark_and_set
         self.register_variable(var)
         if isinstance(var, Real):
@@ -130,9 +132,15 @@ class FlapFsiSlave(Fmi2Slave):
 
     # pythonfmu's get_real/set_real check every variable's type on every call; these look the
     # accessor up directly (an unknown or non-Real reference still raises, as there).
+    def refresh(self) -> None:
+        """Bring outputs that depend directly on the inputs up to date (before fmi2GetReal)."""
+
     def get_real(self, vrs):
         get = self._real_get
         try:
+            if self.inputs_changed:
+                self.refresh()
+                self.inputs_changed = False
             return [get[vr]() for vr in vrs]
         except Exception as exc:  # noqa: BLE001 - see the module docstring
             self.log(f"{self.instance_name}: fmi2GetReal: {self._describe(exc, vrs)}", Fmi2Status.error)

@@ -47,10 +47,17 @@ class BetLoad(FlapFsiSlave):
         if self.parameters_changed:
             self._coef = self._coefficients()
             self.parameters_changed = False
+        self.inputs_changed = False
         require_finite(Omega=self.Omega, dOmega=self.dOmega)
         loads = strip_loads(self._elements, self._coef, self.Omega, self.dOmega)
         Q, self.F_N = modal_forces(self._elements, loads)
         self.Q[:] = Q
+
+    def refresh(self) -> None:
+        # Q and F_N follow the inputs at once (direct feedthrough): a master that sets Omega and
+        # then reads Q gets the load of that Omega, without a step.
+        if self._elements is not None and self.failure is None:
+            self._evaluate()
 
     def initialize(self) -> None:
         require(self.n_strips >= 1, f"n_strips = {self.n_strips!r}: needs at least one strip")

@@ -1,0 +1,150 @@
+"""FMU state: save, step, restore, step again; serialized states in new instances; bad input."""
+import fmpy
+import numpy as np
+import pytest
+from fmpy.fmi2 import FMU2Slave
+from hypothesis import given, settings, strategies as st
+
+from fmus.kinematics import HarmonicKinematics
+
+H = 4e-4
+KIN = HarmonicKinematics(gamma0=0.2, phi_gamma=0.7)
+
+
+class Instance:
+    """One FMU through fmpy's FMU2Slave, with hover-like inputs driven by time."""
+
+    def __init__(self, fmu, unzipped, name="x"):
+        self.md = fmpy.read_model_description(str(fmu))
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.inputs = [v.name for v in self.md.modelVariables if v.causality == "input"]
+        self.outputs = [self.vr[v.name] for v in self.md.modelVariables if v.causality == "output"]
+        self.log = []
+        self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=unzipped,
+                               modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.slave.instantiate(loggingOn=True, callbacks=None)
+
+    def start(self, **params):
+        s = self.slave
+        s.setupExperiment(startTime=0.0)
+        for name, value in params.items():
+            s.setReal([self.vr[name]], [value])
+        self.set_inputs(0.0)
+        s.enterInitializationMode()
+        s.exitInitializationMode()
+
+    def set_inputs(self, t):
+        if not self.inputs:
+            return
+        _, Om, dOm = KIN.state(t)
+        values = []
+        for n in self.inputs:
+            if n.startswith("Omega["):
+                values.append(Om[int(n[6]) - 1])
+            elif n.startswith("dOmega["):
+                values.append(dOm[int(n[7]) - 1])
+            else:
+                values.append(3.0 * np.sin(470.0 * t + int(n[2])))
+        self.slave.setReal([self.vr[n] for n in self.inputs], values)
+
+    def run(self, k0, n):
+        rows = []
+        for k in range(k0, k0 + n):
+            self.set_inputs(k * H)
+            self.slave.doStep(k * H, H)
+            rows.append(self.slave.getReal(self.outputs))
+        return rows
+
+    def free(self):
+        self.slave.terminate()
+        self.slave.freeInstance()
+
+
+@pytest.fixture(scope="module")
+def unzipped(hawkmoth_fmus, tmp_path_factory):
+    return {role: fmpy.extract(str(p), str(tmp_path_factory.mktemp(role))) for role, p in hawkmoth_fmus.items()}
+
+
+@pytest.mark.parametrize("role", ["kinematics", "bet", "structure"])
+def test_declares_state_support(hawkmoth_fmus, role):
+    cs = fmpy.read_model_description(str(hawkmoth_fmus[role])).coSimulation
+    assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate
+
+
+@pytest.mark.parametrize("role", ["kinematics", "bet", "structure"])
+@settings(max_examples=12, deadline=None)
+@given(before=st.integers(0, 40), after=st.integers(1, 30), params=st.booleans())
+def test_save_step_restore_is_bit_identical(hawkmoth_fmus, unzipped, role, before, after, params):
+    a = Instance(hawkmoth_fmus[role], unzipped[role], "a")
+    extra = {"structure": {"zeta[1]": 0.02, "q0[2]": 1e-5}, "bet": {"rho": 1.1},
+             "kinematics": {"f": 27.0}}[role] if params else {}
+    a.start(**extra)
+    a.run(0, before)
+    state = a.slave.getFMUstate()
+    first = a.run(before, after)
+    a.slave.setFMUstate(state)
+    second = a.run(before, after)
+    assert first == second                      # bit for bit, hidden state included
+    blob = a.slave.serializeFMUstate(state)
+    a.slave.freeFMUstate(state)
+    b = Instance(hawkmoth_fmus[role], unzipped[role], "b")
+    b.start()                                    # default parameters: the state must carry them
+    restored = b.slave.deSerializeFMUstate(blob)
+    b.slave.setFMUstate(restored)
+    assert b.run(before, after) == first
+    b.slave.freeFMUstate(restored)
+    a.free()
+    b.free()
+
+
+BAD = [
+    ("kinematics", {"f": -25.0}, "f = -25.0 Hz: the flap frequency must be positive"),
+    ("kinematics", {"beta0": float("nan")}, "beta0 = nan is not finite"),
+    ("bet", {"rho": -1.2}, "rho = -1.2 kg/m3: the fluid density cannot be negative"),
+    ("bet", {"Omega[2]": float("nan")}, "Omega[2] = nan is not finite"),
+    ("structure", {"zeta[1]": -0.01}, "zeta[1] = -0.01: damping ratios cannot be negative"),
+    ("structure", {"f_n[2]": 0.0}, "f_n[2] = 0.0 Hz: natural frequencies must be positive"),
+    ("structure", {"Q[1]": float("inf")}, "Q[1] = inf is not finite"),
+]
+
+
+@pytest.mark.parametrize("role, params, message", BAD)
+def test_bad_values_give_fmi2error_and_the_instance_can_be_reused(hawkmoth_fmus, unzipped, role, params, message):
+    log = []
+
+    def logger(env, name, status, category, text):
+        log.append((status, text.decode()))
+
+    from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, \
+        fmi2CallbackFreeMemoryTYPE
+    from fmpy import calloc, free
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(logger)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    md = fmpy.read_model_description(str(hawkmoth_fmus[role]))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    s = FMU2Slave(guid=md.guid, unzipDirectory=unzipped[role], modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName="bad")
+    s.instantiate(callbacks=cb, loggingOn=True)
+    s.setupExperiment(startTime=0.0)
+    for name, value in params.items():
+        s.setReal([vr[name]], [value])
+    s.enterInitializationMode()
+    with pytest.raises(fmpy.fmi1.FMICallException) as err:
+        s.exitInitializationMode()
+        s.doStep(0.0, H)
+    assert err.value.status == 3                                  # fmi2Error, never fmi2Fatal
+    assert any(status == 3 and message in text for status, text in log), log
+    with pytest.raises(fmpy.fmi1.FMICallException) as err:       # and it stays refused
+        s.doStep(0.0, H)
+    assert err.value.status == 3
+    s.reset()                                                     # reset, then reuse it
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    s.doStep(0.0, H)
+    out = [v.valueReference for v in md.modelVariables if v.causality == "output"]
+    assert np.all(np.isfinite(s.getReal(out)))
+    s.terminate()
+    s.freeInstance()
