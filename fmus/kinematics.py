@@ -3,6 +3,9 @@
 Roll ``alpha`` about X, then pitch ``beta`` about y'', then yaw ``gamma`` about z'.
 ``Omega`` is the angular velocity of the wing frame in wing-frame components (Eq. 1);
 ``dOmega`` is its exact time derivative (no finite differences).
+
+Every function takes scalars (with ``math``, fast in the FMU) or, with ``xp=numpy``, arrays of
+instants (for the periodic analyses).
 """
 from __future__ import annotations
 
@@ -24,40 +27,40 @@ class HarmonicKinematics:
     phi_beta: float = math.pi / 2
     phi_gamma: float = 0.0
 
-    def angles(self, t: float) -> tuple[tuple[float, float, float], ...]:
+    def angles(self, t, xp=math) -> tuple[tuple, ...]:
         """Angles, rates and accelerations of (alpha, beta, gamma) at time ``t``."""
         w = TWO_PI * self.f
         out = []
         for amp, phase in ((self.alpha0, self.phi_alpha),
                            (self.beta0, self.phi_beta),
                            (self.gamma0, self.phi_gamma)):
-            s, c = math.sin(w * t + phase), math.cos(w * t + phase)
+            s, c = xp.sin(w * t + phase), xp.cos(w * t + phase)
             out.append((amp * s, amp * w * c, -amp * w * w * s))
         (a, da, dda), (b, db, ddb), (g, dg, ddg) = out
         return (a, b, g), (da, db, dg), (dda, ddb, ddg)
 
-    def state(self, t: float):
+    def state(self, t, xp=math):
         """``(angles, Omega, dOmega)`` at time ``t``."""
-        angles, rates, accels = self.angles(t)
-        return angles, angular_velocity(angles, rates), angular_acceleration(angles, rates, accels)
+        angles, rates, accels = self.angles(t, xp)
+        return angles, angular_velocity(angles, rates, xp), angular_acceleration(angles, rates, accels, xp)
 
 
-def angular_velocity(angles, rates) -> tuple[float, float, float]:
+def angular_velocity(angles, rates, xp=math) -> tuple:
     """Eq. 1: wing-frame components of the angular velocity."""
     _, b, g = angles
     da, db, dg = rates
-    cb, sb, cg, sg = math.cos(b), math.sin(b), math.cos(g), math.sin(g)
+    cb, sb, cg, sg = xp.cos(b), xp.sin(b), xp.cos(g), xp.sin(g)
     return (da * cb * cg + db * sg,
             db * cg - da * cb * sg,
             dg + da * sb)
 
 
-def angular_acceleration(angles, rates, accels) -> tuple[float, float, float]:
+def angular_acceleration(angles, rates, accels, xp=math) -> tuple:
     """Time derivative of Eq. 1 (chain rule on the angles)."""
     _, b, g = angles
     da, db, dg = rates
     dda, ddb, ddg = accels
-    cb, sb, cg, sg = math.cos(b), math.sin(b), math.cos(g), math.sin(g)
+    cb, sb, cg, sg = xp.cos(b), xp.sin(b), xp.cos(g), xp.sin(g)
     return (dda * cb * cg - da * db * sb * cg - da * dg * cb * sg + ddb * sg + db * dg * cg,
             ddb * cg - db * dg * sg - dda * cb * sg + da * db * sb * sg - da * dg * cb * cg,
             ddg + dda * sb + da * db * cb)

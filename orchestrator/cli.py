@@ -26,6 +26,52 @@ def cmd_build(args) -> int:
     return 0
 
 
+def cmd_reference(args) -> int:
+    from fmus.reference import reference_run
+    overrides = {"file": str(Path(args.wing).resolve())} if args.wing else None
+    scenario = load_scenario(args.scenario, _library(args), overrides)
+    out = Path(args.out) if args.out else Path("runs") / (Path(args.scenario).stem + "_reference")
+    result = reference_run(scenario, out)
+    print(format_summary(result.summary))
+    print(f"  results: {out / 'results.csv'}, {out / 'summary.json'}")
+    return 0
+
+
+def _scenario(args):
+    overrides = {"file": str(Path(args.wing).resolve())} if getattr(args, "wing", None) else None
+    return load_scenario(args.scenario, _library(args), overrides)
+
+
+def cmd_analyze(args) -> int:
+    from fmus.analysis_report import analyze, format_analysis, write_analysis
+    result = analyze(_scenario(args), args.harmonics)
+    print(format_analysis(result))
+    out = Path(args.out) if args.out else Path("runs") / (Path(args.scenario).stem + "_analysis")
+    print(f"  {write_analysis(result, out)}")
+    return 0
+
+
+def cmd_stability_map(args) -> int:
+    from fmus.analysis_report import map_stability
+    out = Path(args.out) if args.out else Path("runs") / (Path(args.scenario).stem + "_stability.png")
+    info = map_stability(_scenario(args), args.x, args.y, out, steps=args.steps)
+    for k, frac in enumerate(info["unstable_fraction"]):
+        print(f"mode {k + 1}: unstable on {100 * frac:.1f} % of the map")
+    print(info["png"])
+    return 0
+
+
+def cmd_accuracy(args) -> int:
+    from fmus.accuracy import convergence_study, write_study
+    sc = _scenario(args)
+    rows = convergence_study(sc, steps=args.steps, input_orders=args.orders)
+    out = Path(args.out) if args.out else Path("runs") / (Path(args.scenario).stem + "_accuracy")
+    table, plot = write_study(rows, out, f"{Path(args.scenario).name}: co-simulation against the monolithic solution")
+    print(table.read_text(), end="")
+    print(plot)
+    return 0
+
+
 def cmd_crosscheck(args) -> int:
     from fmus.build import build_fmus
     from fmus.crosscheck import write_crosscheck
@@ -97,11 +143,13 @@ def _mesh(text: str) -> list[int]:
 def format_summary(summary: dict) -> str:
     t = summary["time"]
     wt = summary["wall_time"]
+    how = (f"{summary['coupling']['scheme']}, order {' -> '.join(summary['coupling']['order'])}"
+           if summary.get("kind", "co-simulation") == "co-simulation" else "no FMI: " + summary["kind"])
     lines = [f"{summary['title']} ({summary['scenario']})",
-             f"  {t['steps']} steps of {t['step'] * 1e3:.4g} ms to t = {t['stop']:.6g} s, "
-             f"{summary['coupling']['scheme']}, order {' -> '.join(summary['coupling']['order'])}",
-             f"  wall time {wt['total_s']:.3f} s (stepping {wt['stepping_s']:.3f} s, "
-             f"{wt['per_step_us']:.0f} us per step)"]
+             f"  {t['steps']} steps of {t['step'] * 1e3:.4g} ms to t = {t['stop']:.6g} s, {how}",
+             (f"  wall time {wt['total_s']:.3f} s (stepping {wt['stepping_s']:.3f} s, "
+              f"{wt['per_step_us']:.0f} us per step)" if wt.get("stepping_s") is not None
+              else f"  wall time {wt['total_s']:.3f} s")]
     harm = summary.get("harmonics") or {}
     if harm:
         orders = list(next(iter(harm.values()))["orders"])
@@ -118,9 +166,22 @@ def format_summary(summary: dict) -> str:
     return "\n".join(lines)
 
 
+def stability_warnings(scenario) -> list[str]:
+    """Floquet verdicts of a one-way scenario's modes that are not stable (none otherwise)."""
+    from fmus.analysis import floquet
+    from fmus.reference import NotOneWayScenario, one_way_model
+    try:
+        model = one_way_model(scenario)
+    except NotOneWayScenario:
+        return []
+    return [f"mode {f['mode']}: {f['verdict']} (max |Floquet multiplier| {f['spectral_radius']:.3f}); "
+            f"see flapfsi analyze" for f in floquet(model) if f["verdict"] != "stable"]
+
+
 def cmd_run(args) -> int:
-    overrides = {"file": str(Path(args.wing).resolve())} if args.wing else None
-    scenario = load_scenario(args.scenario, _library(args), overrides)
+    scenario = _scenario(args)
+    for text in stability_warnings(scenario):
+        print(f"flapfsi: warning: {args.scenario}: {text}", file=sys.stderr)
     out = Path(args.out) if args.out else Path("runs") / Path(args.scenario).stem
     result = Master(scenario).run(out)
     print(format_summary(result.summary))
@@ -140,6 +201,39 @@ def main(argv=None) -> int:
     p.add_argument("--wing", help="wing model .npz (default: the shipped hawkmoth wing)")
     p.add_argument("--out", default="build/fmus", help="output folder (default build/fmus)")
     p.set_defaults(func=cmd_build)
+
+    p = sub.add_parser("reference", help="solve a one-way scenario's equations directly (no FMI), "
+                                         "writing the same results and summary as a run")
+    p.add_argument("scenario", help="scenario .toml file (built-in kinematics, bet and structure FMUs)")
+    p.add_argument("--out", help="folder (default runs/<scenario>_reference)")
+    p.add_argument("--wing", help="wing model .npz, instead of the scenario's [wing] file")
+    p.set_defaults(func=cmd_reference)
+
+    p = sub.add_parser("analyze", help="harmonic balance and Floquet stability of a scenario's Eq. 18")
+    p.add_argument("scenario")
+    p.add_argument("--harmonics", type=int, default=5, help="harmonics in the balance (default 5)")
+    p.add_argument("--out", help="folder for analysis.json (default runs/<scenario>_analysis)")
+    p.add_argument("--wing", help="wing model .npz, instead of the scenario's [wing] file")
+    p.set_defaults(func=cmd_analyze)
+
+    p = sub.add_parser("stability-map", help="Floquet stability chart over two parameters (PNG)")
+    p.add_argument("scenario")
+    p.add_argument("--x", default="kinematics.f=5:130:126", help="NAME=START:STOP:COUNT[:deg] (default kinematics.f=5:130:126)")
+    p.add_argument("--y", default="kinematics.alpha0=0:180:61:deg", help="the other axis (default kinematics.alpha0=0:180:61:deg)")
+    p.add_argument("--steps", type=int, default=600, help="RK4 steps per wingbeat for the multipliers")
+    p.add_argument("--out", help="PNG (default runs/<scenario>_stability.png)")
+    p.add_argument("--wing", help="wing model .npz, instead of the scenario's [wing] file")
+    p.set_defaults(func=cmd_stability_map)
+
+    p = sub.add_parser("accuracy", help="step-refinement study of co-simulation against the monolithic solution")
+    p.add_argument("scenario")
+    p.add_argument("--steps", type=lambda t: [int(v) for v in t.split(",")], default=[25, 50, 100, 200, 400, 800],
+                   help="steps per wingbeat (default 25,50,100,200,400,800)")
+    p.add_argument("--orders", type=lambda t: [int(v) for v in t.split(",")], default=[0, 1, 2],
+                   help="structure input_order values to compare (default 0,1,2)")
+    p.add_argument("--out", help="folder for accuracy.md and accuracy.png (default runs/<scenario>_accuracy)")
+    p.add_argument("--wing", help="wing model .npz, instead of the scenario's [wing] file")
+    p.set_defaults(func=cmd_accuracy)
 
     p = sub.add_parser("crosscheck", help="write reference results of each FMU in the FMI cross-check layout")
     p.add_argument("--wing", help="wing model .npz (default: the shipped hawkmoth wing)")

@@ -182,7 +182,7 @@ class Master:
 
         n_rows = done + 1
         result = RunResult(out_dir, times[:n_rows], columns, values[:n_rows])
-        result.summary = self._summary(result, wall, stepping, error)
+        result.summary = run_summary(sc, result, wall, stepping, error, self.order)
         write_results(result)
         if error is not None:
             kept = (f"the {done} steps computed before are in {out_dir / 'results.csv'}" if done > 0
@@ -190,31 +190,32 @@ class Master:
             raise RunError(f"{sc.file}: run stopped: {error}; {kept}", out_dir, max(done, 0))
         return result
 
-    def _summary(self, result: RunResult, wall: float, stepping, error) -> dict:
-        sc = self.sc
-        summary = {
-            "scenario": str(sc.file), "title": sc.title,
-            "status": "completed" if error is None else "failed",
-            "error": None if error is None else str(error),
-            "fmus": {n: {"file": str(sc.fmu_files[n]),
-                         "model": sc.fmus[n].model_description.modelName,
-                         "guid": sc.fmus[n].model_description.guid} for n in sc.fmus},
-            "coupling": {"scheme": sc.scheme, "order": self.order,
-                         "connections": [c.text for c in sc.connections]},
-            "time": {"start": sc.start, "stop": sc.stop, "step": sc.step, "steps": sc.n_steps,
-                     "steps_done": max(int(result.time.size) - 1, 0)},
-            "flap_frequency": sc.flap_frequency, "period": sc.period,
-            "wall_time": {"total_s": wall, "stepping_s": stepping,
-                          "per_step_us": None if stepping is None else 1e6 * stepping / max(sc.n_steps, 1)},
-            "harmonics": {},
-        }
-        if sc.period and error is None:
-            for inst, var in sc.harmonics:
-                name = f"{inst}.{var.name}"
-                h = harmonics(result.time, result.column(name), sc.period, sc.orders)
-                if h is not None:
-                    summary["harmonics"][name] = h
-        return summary
+def run_summary(sc: Scenario, result: RunResult, wall: float, stepping, error, order,
+                kind: str = "co-simulation") -> dict:
+    """What summary.json holds: the run, its timing, and the harmonics over the last wingbeat."""
+    summary = {
+        "scenario": str(sc.file), "title": sc.title, "kind": kind,
+        "status": "completed" if error is None else "failed",
+        "error": None if error is None else str(error),
+        "fmus": {n: {"file": str(sc.fmu_files[n]),
+                     "model": sc.fmus[n].model_description.modelName,
+                     "guid": sc.fmus[n].model_description.guid} for n in sc.fmus},
+        "coupling": {"scheme": sc.scheme, "order": list(order),
+                     "connections": [c.text for c in sc.connections]},
+        "time": {"start": sc.start, "stop": sc.stop, "step": sc.step, "steps": sc.n_steps,
+                 "steps_done": max(int(result.time.size) - 1, 0)},
+        "flap_frequency": sc.flap_frequency, "period": sc.period,
+        "wall_time": {"total_s": wall, "stepping_s": stepping,
+                      "per_step_us": None if stepping is None else 1e6 * stepping / max(sc.n_steps, 1)},
+        "harmonics": {},
+    }
+    if sc.period and error is None:
+        for inst, var in sc.harmonics:
+            name = f"{inst}.{var.name}"
+            h = harmonics(result.time, result.column(name), sc.period, sc.orders)
+            if h is not None:
+                summary["harmonics"][name] = h
+    return summary
 
 
 def write_results(result: RunResult) -> None:

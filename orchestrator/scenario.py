@@ -77,6 +77,7 @@ class Scenario:
     file: Path
     title: str
     fmu_files: dict[str, Path]                 # instance -> .fmu
+    fmu_refs: dict[str, str]                   # instance -> what the scenario wrote (built-in name or path)
     fmus: dict[str, LoadedFmu]
     parameters: dict[str, list[tuple[Variable, object]]]
     start: float
@@ -352,7 +353,8 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
     title = data.get("title", file.stem)
     if not isinstance(title, str):
         raise ScenarioError(file, "title", f"expected a string, got {title!r}")
-    return Scenario(file=file, title=title, fmu_files=fmu_files, fmus=fmus, parameters=parameters,
+    return Scenario(file=file, title=title, fmu_files=fmu_files,
+                    fmu_refs={i: spec["fmu"] for i, spec in fmus_table.items()}, fmus=fmus, parameters=parameters,
                     start=start, stop=stop, step=step, n_steps=n_steps, flap_frequency=f_flap,
                     scheme=scheme, connections=connections, record=record, harmonics=harm,
                     orders=orders, library_table=lib_table)

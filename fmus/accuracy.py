@@ -1,0 +1,120 @@
+"""How close co-simulation comes to the monolithic solution, and how fast it converges.
+
+The measure: for every mode k and harmonic n in (1, 3), the relative complex error of the
+steady-state harmonic of ``q_k`` over the last wingbeat, ``|X_n - X_n^ref| / |X_n^ref|``, which
+holds magnitude and phase together; the study reports the worst, and magnitude (%) and phase
+(rad) errors apart.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from orchestrator.harmonics import harmonics
+from orchestrator.master import Master
+from orchestrator.scenario import Scenario
+
+from .monolithic import solve_one_way
+from .reference import one_way_model
+
+STEPS = (25, 50, 100, 200, 400, 800)
+
+
+def with_steps(sc: Scenario, steps_per_wingbeat: int, parameters: dict | None = None) -> Scenario:
+    """A copy of the scenario at another communication step (same stop time)."""
+    step = sc.period / steps_per_wingbeat
+    new = dataclasses.replace(sc, step=step, n_steps=int(round((sc.stop - sc.start) / step)))
+    if parameters:
+        new.parameters = {i: [(v, parameters.get((i, v.name), x)) for v, x in ps]
+                          for i, ps in sc.parameters.items()}
+    return new
+
+
+def reference_harmonics(sc: Scenario, samples: int = 1000) -> dict:
+    """Monolithic harmonics of every q_k over the last wingbeat: ``{k: {n: complex}}``."""
+    m = one_way_model(sc)
+    T = sc.period
+    t = np.concatenate([[sc.start], sc.stop - T + T * np.arange(samples + 1) / samples])
+    sol = solve_one_way(m.wing, m.kinematics, m.coef, t, m.n_strips, zeta=m.zeta, f_n=m.f_n, q0=m.q0, dq0=m.dq0)
+    return {k: _complex(harmonics(sol["time"][1:], sol["q"][1:, k], T, (1, 3))) for k in range(m.wing.n_modes)}
+
+
+def _complex(h: dict) -> dict:
+    return {int(n): v["magnitude"] * np.exp(1j * v["phase"]) for n, v in h["orders"].items()}
+
+
+def cosim_harmonics(sc: Scenario) -> dict:
+    """Co-simulated harmonics of the structure's q_k."""
+    m = one_way_model(sc)
+    inst = m.instances["structure"]
+    with tempfile.TemporaryDirectory() as tmp:
+        result = Master(sc).run(Path(tmp))
+    return {k: _complex(harmonics(result.time, result.column(f"{inst}.q[{k + 1}]"), sc.period, (1, 3)))
+            for k in range(m.wing.n_modes)}
+
+
+def errors(cosim: dict, ref: dict) -> dict:
+    rel = max(abs(cosim[k][n] - ref[k][n]) / abs(ref[k][n]) for k in ref for n in ref[k])
+    mag = max(abs(abs(cosim[k][n]) / abs(ref[k][n]) - 1) for k in ref for n in ref[k])
+    phase = max(abs(np.angle(cosim[k][n] / ref[k][n])) for k in ref for n in ref[k])
+    return {"relative": float(rel), "magnitude_pct": float(100 * mag), "phase_rad": float(phase)}
+
+
+def convergence_study(sc: Scenario, steps=STEPS, input_orders=(2,)) -> list[dict]:
+    """Error against the monolithic solution for each steps-per-wingbeat and input order."""
+    ref = reference_harmonics(sc)
+    struct = one_way_model(sc).instances["structure"]
+    rows = []
+    for order in input_orders:
+        for n in steps:
+            sc_n = with_steps(sc, n)
+            sc_n.parameters = {i: [(v, x) for v, x in ps if not (i == struct and v.name == "input_order")]
+                               for i, ps in sc.parameters.items()}
+            var = sc.fmus[struct].scalars["input_order"]
+            sc_n.parameters[struct].append((var, order))
+            rows.append({"steps_per_wingbeat": n, "input_order": order, **errors(cosim_harmonics(sc_n), ref)})
+    for order in input_orders:
+        sub = [r for r in rows if r["input_order"] == order]
+        for a, b in zip(sub, sub[1:]):
+            b["observed_order"] = math.log(a["relative"] / b["relative"]) / math.log(b["steps_per_wingbeat"] / a["steps_per_wingbeat"])
+    return rows
+
+
+def write_study(rows: list[dict], out: Path, title: str) -> tuple[Path, Path]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    lines = [f"# {title}", "",
+             "| steps per wingbeat | input order | worst relative error | magnitude [%] | phase [rad] | observed order |",
+             "|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        order = f"{r['observed_order']:.2f}" if "observed_order" in r else ""
+        lines.append(f"| {r['steps_per_wingbeat']} | {r['input_order']} | {r['relative']:.3e} | "
+                     f"{r['magnitude_pct']:.4f} | {r['phase_rad']:.2e} | {order} |")
+    table = out / "accuracy.md"
+    table.write_text("\n".join(lines) + "\n")
+    fig, ax = plt.subplots(figsize=(5.5, 4.2), constrained_layout=True)
+    for order in sorted({r["input_order"] for r in rows}):
+        sub = [r for r in rows if r["input_order"] == order]
+        n = np.array([r["steps_per_wingbeat"] for r in sub])
+        e = np.array([r["relative"] for r in sub])
+        label = {0: "held inputs", 1: "linear in time", 2: "quadratic in time"}.get(order, str(order))
+        ax.loglog(n, e, "o-", label=label)
+        for p, style in ((1, ":"), (2, "--"), (3, "-.")):
+            if p == order + 1:
+                ax.loglog(n, e[0] * (n[0] / n) ** p, "k" + style, lw=0.8, label=f"slope -{p}")
+    ax.set_xlabel("steps per wingbeat")
+    ax.set_ylabel("worst relative error of q_k harmonics (w, 3w)")
+    ax.grid(True, which="both", lw=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title, fontsize=9)
+    plot = out / "accuracy.png"
+    fig.savefig(plot, dpi=110)
+    plt.close(fig)
+    return table, plot

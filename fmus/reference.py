@@ -1,0 +1,117 @@
+"""A scenario's one-way hover model, read back from its built-in FMUs' parameters, and the
+monolithic reference run of it (``flapfsi reference``)."""
+from __future__ import annotations
+
+import time as clock
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from orchestrator.master import RunResult, run_summary, write_results
+from orchestrator.scenario import Scenario
+
+from .bet import AeroCoefficients
+from .kinematics import HarmonicKinematics
+from .library import FlapFsiLibrary
+from .monolithic import solve_one_way
+from .wing import WingModel
+
+WIRING = {("kinematics", "Omega", "bet", "Omega"), ("kinematics", "dOmega", "bet", "dOmega"),
+          ("kinematics", "Omega", "structure", "Omega"), ("kinematics", "dOmega", "structure", "dOmega"),
+          ("bet", "Q", "structure", "Q")}
+
+
+class NotOneWayScenario(ValueError):
+    """The scenario is not the one-way wiring of the built-in kinematics, BET and structure FMUs."""
+
+
+@dataclass
+class OneWayModel:
+    instances: dict[str, str]          # role -> instance name
+    wing: WingModel
+    kinematics: HarmonicKinematics
+    coef: AeroCoefficients
+    n_strips: int
+    f_n: np.ndarray
+    zeta: np.ndarray
+    q0: np.ndarray
+    dq0: np.ndarray
+
+
+def _values(sc: Scenario, inst: str) -> dict:
+    """Every parameter of an instance: start values of its FMU, overridden by the scenario."""
+    out = {}
+    for name, var in sc.fmus[inst].scalars.items():
+        if var.causality == "parameter" and var.start is not None:
+            out[name] = {"Real": float, "Integer": int}.get(var.type, lambda v: v)(var.start)
+    out.update({var.name: value for var, value in sc.parameters[inst]})
+    return out
+
+
+def _vector(values: dict, name: str, n: int) -> np.ndarray:
+    return np.array([values[f"{name}[{k + 1}]"] for k in range(n)], dtype=float)
+
+
+def one_way_model(sc: Scenario) -> OneWayModel:
+    roles = {}
+    for inst, ref in sc.fmu_refs.items():
+        if ref in ("kinematics", "bet", "structure"):
+            if ref in roles:
+                raise NotOneWayScenario(f"{sc.file}: two {ref} FMUs ({roles[ref]}, {inst})")
+            roles[ref] = inst
+    missing = [r for r in ("kinematics", "bet", "structure") if r not in roles]
+    if missing:
+        raise NotOneWayScenario(f"{sc.file}: needs the built-in {', '.join(missing)} FMU(s); "
+                                f"it has {', '.join(f'{i} = {r!r}' for i, r in sc.fmu_refs.items())}")
+    role_of = {i: r for r, i in roles.items()}
+    wired = {(role_of.get(c.source), c.source_vars[0].name.split("[")[0], role_of.get(c.target),
+              c.target_vars[0].name.split("[")[0]) for c in sc.connections}
+    if not WIRING <= wired:
+        raise NotOneWayScenario(f"{sc.file}: not the one-way wiring; missing "
+                                + ", ".join(f"{roles[a]}.{b} -> {roles[c]}.{d}" for a, b, c, d in sorted(WIRING - wired)))
+    wing = WingModel.load(FlapFsiLibrary.wing_path(sc.library_table, sc.file.parent))
+    k, a, s = (_values(sc, roles[r]) for r in ("kinematics", "bet", "structure"))
+    n = wing.n_modes
+    return OneWayModel(
+        instances=roles, wing=wing,
+        kinematics=HarmonicKinematics(**{p: k[p] for p in ("f", "alpha0", "beta0", "gamma0", "phi_alpha",
+                                                           "phi_beta", "phi_gamma")}),
+        coef=AeroCoefficients(rho=a["rho"], CLmax=a["CLmax"], CDmax=a["CDmax"], CD0=a["CD0"]),
+        n_strips=int(a["n_strips"]), f_n=_vector(s, "f_n", n), zeta=_vector(s, "zeta", n),
+        q0=_vector(s, "q0", n), dq0=_vector(s, "dq0", n))
+
+
+def reference_run(sc: Scenario, out_dir: Path) -> RunResult:
+    """The scenario's recorded variables from the monolithic solution, as a run would write them."""
+    t0 = clock.perf_counter()
+    m = one_way_model(sc)
+    times = sc.start + sc.step * np.arange(sc.n_steps + 1)
+    sol = solve_one_way(m.wing, m.kinematics, m.coef, times, m.n_strips, zeta=m.zeta, f_n=m.f_n,
+                        q0=m.q0, dq0=m.dq0)
+    role_of = {i: r for r, i in m.instances.items()}
+    columns, values = [], []
+    for inst, var in sc.record:
+        role, name = role_of.get(inst), var.name
+        base, _, idx = name.partition("[")
+        k = int(idx[:-1]) - 1 if idx else None
+        if role == "kinematics" and base in ("alpha", "beta", "gamma"):
+            col = sol["angles"][:, ("alpha", "beta", "gamma").index(base)]
+        elif role == "kinematics" and base in ("Omega", "dOmega"):
+            col = sol[base][:, k]
+        elif role == "bet" and base in ("Q", "F_N"):
+            col = sol["Q"][:, k] if base == "Q" else sol["F_N"]
+        elif role == "structure" and base in ("q", "dq", "ddq", "Q_inertial"):
+            col = sol[base][:, k]
+        else:
+            continue
+        columns.append(f"{inst}.{name}")
+        values.append(col)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    result = RunResult(out_dir, times, columns, np.column_stack(values))
+    sc.record = [(i, v) for i, v in sc.record if f"{i}.{v.name}" in columns]
+    result.summary = run_summary(sc, result, clock.perf_counter() - t0, None, None,
+                                 ["monolithic"], kind="monolithic reference (scipy DOP853, rtol 1e-10)")
+    write_results(result)
+    return result
