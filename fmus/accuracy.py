@@ -109,6 +109,10 @@ def write_study(rows: list[dict], out: Path, title: str) -> tuple[Path, Path]:
         for p, style in ((1, ":"), (2, "--"), (3, "-.")):
             if p == order + 1:
                 ax.loglog(n, e[0] * (n[0] / n) ** p, "k" + style, lw=0.8, label=f"slope -{p}")
+    from matplotlib.ticker import NullFormatter
+    steps = sorted({r["steps_per_wingbeat"] for r in rows})
+    ax.set_xticks(steps, [str(n) for n in steps])
+    ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("steps per wingbeat")
     ax.set_ylabel("worst relative error of q_k harmonics (w, 3w)")
     ax.grid(True, which="both", lw=0.3)
