@@ -27,7 +27,7 @@ from .wing import WingModel
 PACKAGE_DIR = Path(__file__).parent
 # What the slaves import; the rest of the package (builder, plate FE, reference solvers) is
 # build- or analysis-time only and would drag scikit-fem or scipy into the FMUs.
-SHIPPED = ("__init__.py", "kinematics.py", "wing.py", "bet.py", "modal.py", "slaves/*.py")
+SHIPPED = ("__init__.py", "kinematics.py", "wing.py", "bet.py", "modal.py", "aero_table.py", "slaves/*.py")
 SHIM_SOURCE = PACKAGE_DIR / "native" / "flapfsi_shim.c"
 
 
@@ -70,6 +70,7 @@ ROLES = {
     "kinematics": FmuRole("kinematics_driver", "KinematicsDriver", needs_wing=False),
     "bet": FmuRole("bet_load", "BetLoad", needs_wing=True),
     "structure": FmuRole("modal_structure", "ModalStructure", needs_wing=True),
+    "table": FmuRole("table_load", "TableLoad", needs_wing=True),
 }
 
 
@@ -145,8 +146,9 @@ def install_shim(fmu: Path, model: str, shim: Path | None) -> None:
     tmp.replace(fmu)
 
 
-def build_fmus(wing: Path, out_dir: Path, roles=None) -> dict[str, Path]:
-    """Build the FMUs named in ``roles`` (default all) for ``wing`` into ``out_dir``."""
+def build_fmus(wing: Path, out_dir: Path, roles=None, table: Path | None = None) -> dict[str, Path]:
+    """Build the FMUs named in ``roles`` (default all) for ``wing`` into ``out_dir``; ``table``
+    is shipped in the table FMU as its default table."""
     from pythonfmu.builder import FmuBuilder
 
     wing = Path(wing).resolve()
@@ -171,6 +173,11 @@ def build_fmus(wing: Path, out_dir: Path, roles=None) -> dict[str, Path]:
             script = stage / f"flapfsi_{name}_{digest}.py"
             script.write_text(ENTRY_SCRIPT.format(model=role.model, package=package, module=role.module))
             files = [pkg_dir] + ([staged_wing] if role.needs_wing else [])
+            if name == "table" and table is not None:
+                from .aero_table import read_table
+                read_table(table, WingModel.load(wing))        # refuse a broken table now
+                shutil.copy2(table, stage / "table.csv")
+                files.append(stage / "table.csv")
             built[name] = Path(FmuBuilder.build_FMU(
                 script, dest=out_dir / f"{role.model}.fmu", project_files=files,
                 canHandleVariableCommunicationStepSize=True, canGetAndSetFMUstate=True,

@@ -19,7 +19,7 @@ def cmd_build(args) -> int:
     from fmus.build import build_fmus
     from fmus.library import DEFAULT_WING
     wing = Path(args.wing) if args.wing else DEFAULT_WING
-    built = build_fmus(wing, Path(args.out))
+    built = build_fmus(wing, Path(args.out), table=Path(args.table) if args.table else None)
     for name, path in built.items():
         print(f"{name:<11} {path}")
     print(f"wing        {wing}")
@@ -69,6 +69,34 @@ def cmd_accuracy(args) -> int:
     table, plot = write_study(rows, out, f"{Path(args.scenario).name}: co-simulation against the monolithic solution")
     print(table.read_text(), end="")
     print(plot)
+    return 0
+
+
+def cmd_table(args) -> int:
+    from fmus import table_tools
+    from fmus.aero_table import read_table
+    from fmus.library import DEFAULT_WING
+    from fmus.wing import WingModel
+    wing = WingModel.load(Path(args.wing) if getattr(args, "wing", None) else DEFAULT_WING)
+    if args.table_command == "from-run":
+        out = Path(args.out) if args.out else Path(args.run_dir) / f"table_{args.form}.csv"
+        path = table_tools.from_run(args.run_dir, out, args.form, library=_library(args))
+    elif args.table_command == "import":
+        path = table_tools.import_cfd(args.csv, args.out, wing, n_strips=args.strips,
+                                      chordwise=args.chordwise, period=args.period)
+    elif args.table_command == "paper":
+        path = table_tools.paper_table(args.out)
+    else:
+        path = Path(args.file)
+    t = read_table(path, wing)
+    print(f"{path}: {t.form} table, {t.fractions.size - 1} instants per wingbeat, {t.n_modes} modes"
+          + ("" if t.F_N is not None else ", no F_N"))
+    return 0
+
+
+def cmd_compare(args) -> int:
+    from fmus.table_tools import compare
+    print(compare(args.run_a, args.run_b))
     return 0
 
 
@@ -197,8 +225,9 @@ def main(argv=None) -> int:
                         help="where built-in FMUs are built and looked up (default build/fmus)")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("build", help="build the kinematics, BET and structure FMUs for a wing")
+    p = sub.add_parser("build", help="build the kinematics, BET, table and structure FMUs for a wing")
     p.add_argument("--wing", help="wing model .npz (default: the shipped hawkmoth wing)")
+    p.add_argument("--table", help="aerodynamic table to ship in the table FMU as its default")
     p.add_argument("--out", default="build/fmus", help="output folder (default build/fmus)")
     p.set_defaults(func=cmd_build)
 
@@ -234,6 +263,31 @@ def main(argv=None) -> int:
     p.add_argument("--out", help="folder for accuracy.md and accuracy.png (default runs/<scenario>_accuracy)")
     p.add_argument("--wing", help="wing model .npz, instead of the scenario's [wing] file")
     p.set_defaults(func=cmd_accuracy)
+
+    table = sub.add_parser("table", help="make and check aerodynamic tables for the table FMU")
+    tsub = table.add_subparsers(dest="table_command", required=True)
+    p = tsub.add_parser("from-run", help="freeze the last wingbeat of a BET run into a table")
+    p.add_argument("run_dir")
+    p.add_argument("--form", choices=["modal", "distributed"], default="modal")
+    p.add_argument("--out", help="table CSV (default RUN_DIR/table_<form>.csv)")
+    p = tsub.add_parser("import", help="sum a CFD export of element forces into the strips of a distributed table")
+    p.add_argument("csv", help="CSV with columns time (or wingbeat_fraction), x, y, F_N (docs/tables.md)")
+    p.add_argument("--out", required=True)
+    p.add_argument("--wing", help="wing model .npz (default: the shipped hawkmoth wing)")
+    p.add_argument("--strips", type=int, default=20, help="spanwise strips (default 20, as BET)")
+    p.add_argument("--chordwise", type=int, default=1, help="chordwise segments per strip (default 1)")
+    p.add_argument("--period", type=float, help="wingbeat period [s] of a 'time' column")
+    p = tsub.add_parser("paper", help="write the modal table rebuilt from the paper's Table 4 (CFD)")
+    p.add_argument("--out", default="scenarios/tables/paper_table4_cfd.csv")
+    p = tsub.add_parser("check", help="read a table against a wing and say what is wrong")
+    p.add_argument("file")
+    p.add_argument("--wing", help="wing model .npz (default: the shipped hawkmoth wing)")
+    table.set_defaults(func=cmd_table)
+
+    p = sub.add_parser("compare", help="Table 4 for two runs: Q_1, Q_2 at w and 3w, differences")
+    p.add_argument("run_a", help="run folder (e.g. BET)")
+    p.add_argument("run_b", help="run folder it is compared against (e.g. CFD table)")
+    p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("crosscheck", help="write reference results of each FMU in the FMI cross-check layout")
     p.add_argument("--wing", help="wing model .npz (default: the shipped hawkmoth wing)")

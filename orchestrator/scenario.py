@@ -121,7 +121,8 @@ def _number(file, key, value, positive=False, integer=False):
 
 
 def _parameter_value(file, key, var: Variable, value):
-    """Convert a TOML value to the FMI type of ``var`` (Real accepts "<x> deg" when unit is rad)."""
+    """Convert a TOML value to the FMI type of ``var`` (Real accepts "<x> deg" when unit is rad;
+    a String naming a file next to the scenario becomes that file's absolute path)."""
     if var.type == "Real":
         if isinstance(value, str):
             m = ANGLE.match(value)
@@ -138,6 +139,9 @@ def _parameter_value(file, key, var: Variable, value):
         return value
     if not isinstance(value, str):
         raise ScenarioError(file, key, f"expected a string for String {var.name}, got {value!r}")
+    candidate = Path(file).parent / value
+    if value and not Path(value).is_absolute() and candidate.is_file():
+        return str(candidate.resolve())
     return value
 
 

@@ -8,9 +8,10 @@
  *      time - with PYTHONHOME (unless set) from the same file, and sets FLAPFSI_EMBEDDED_PYTHON=1
  *      so the FMU's Python code adds the recorded environment (or $FLAPFSI_PYTHONPATH) to sys.path;
  *   2. loads pythonfmu's binary, shipped beside this one as <modelIdentifier>.pythonfmu.so,
- * and forwards every FMI call to it. It also watches the FMU's log: a call during which the FMU
- * logged an error returns fmi2Error (pythonfmu itself returns fmi2OK from initialisation and
- * fmi2Discard from a failed step).
+ * and forwards every FMI call to it. It also watches the FMU's log (pythonfmu's logging stays on;
+ * debug messages reach the host only if it asked for them, warnings and errors always): a call
+ * during which the FMU logged an error returns fmi2Error (pythonfmu itself returns fmi2OK from
+ * initialisation and fmi2Discard from a failed step).
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -26,6 +27,7 @@ typedef struct {
     fmi2CallbackFunctions host;
     fmi2CallbackFunctions mine;
     int worst;                 /* worst status logged during the current call */
+    int host_logging;          /* the host's loggingOn: debug messages are passed on only then */
     char name[512];
 } Shim;
 
@@ -57,8 +59,8 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2S
     vsnprintf(text, sizeof text, message ? message : "", ap);
     va_end(ap);
     if ((int)status > s->worst) s->worst = (int)status;
-    if (s->host.logger) s->host.logger(s->host.componentEnvironment, instance, status, category,
-                                       escape_percent(text));
+    if (s->host.logger && (s->host_logging || status >= fmi2Warning))
+        s->host.logger(s->host.componentEnvironment, instance, status, category, escape_percent(text));
 }
 
 static void report(const fmi2CallbackFunctions *cb, fmi2String instance, const char *fmt, const char *a, const char *b) {
@@ -197,7 +199,9 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
                                   functions->stepFinished, (fmi2ComponentEnvironment)s};
     memcpy(&s->mine, &mine, sizeof mine);
     snprintf(s->name, sizeof s->name, "%s", instanceName ? instanceName : "");
-    s->real = inst(instanceName, fmuType, fmuGUID, fmuResourceLocation, &s->mine, visible, loggingOn);
+    s->host_logging = loggingOn;
+    /* pythonfmu drops every message unless logging is on: keep it on, filter here */
+    s->real = inst(instanceName, fmuType, fmuGUID, fmuResourceLocation, &s->mine, visible, fmi2True);
     if (!s->real) {
         free(s);
         return NULL;
@@ -223,7 +227,14 @@ FMI2_Export void fmi2FreeInstance(fmi2Component c) {
         return finish(s, f args);                                        \
     }
 
-FORWARD(fmi2SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]), (s->real, on, n, cat))
+FMI2_Export fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) {
+    (void)n;
+    (void)cat;
+    Shim *s = (Shim *)c;
+    if (!s) return fmi2Error;
+    s->host_logging = on;      /* the FMU itself keeps logging to this launcher */
+    return fmi2OK;
+}
 FORWARD(fmi2SetupExperiment, (fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real start, fmi2Boolean stopDef, fmi2Real stop),
         (s->real, tolDef, tol, start, stopDef, stop))
 FORWARD(fmi2EnterInitializationMode, (fmi2Component c), (s->real))

@@ -17,7 +17,7 @@ from xml.etree.ElementTree import Element
 import numpy as np
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.fmi2slave import Fmi2Slave
-from pythonfmu.variables import Boolean, Integer, Real
+from pythonfmu.variables import Boolean, Integer, Real, String
 
 CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
              "output": Fmi2Causality.output}
@@ -43,7 +43,8 @@ class UnitReal(Real):
 # from fixed parameters and the wing (they cannot change once initialised).
 NOT_STATE = frozenset({"vars", "log_queue", "instance_name", "resources", "visible", "guid", "author",
                        "license", "version", "copyright", "modelName", "description",
-                       "default_experiment", "_units", "_real_get", "_real_set", "wing", "_elements"})
+                       "default_experiment", "_units", "_real_get", "_real_set", "wing", "_elements",
+                       "_table"})
 
 
 class FlapFsiSlave(Fmi2Slave):
@@ -113,6 +114,13 @@ class FlapFsiSlave(Fmi2Slave):
                               description=description,
                               getter=lambda: int(getattr(self, name)),
                               setter=lambda v: setattr(self, name, int(v))))
+
+    def string(self, name, variability, description):
+        self._declare(String(name, causality=Fmi2Causality.parameter,
+                             variability=VARIABILITY[variability], initial=Fmi2Initial.exact,
+                             description=description,
+                             getter=lambda: str(getattr(self, name)),
+                             setter=lambda v: setattr(self, name, str(v))))
 
     def boolean(self, name, variability, description):
         self._declare(Boolean(name, causality=Fmi2Causality.parameter,

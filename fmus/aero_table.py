@@ -1,0 +1,234 @@
+"""Aerodynamic loads from a table of one wingbeat (Sec. 2.2.2): the CFD path of the paper.
+
+A table is a CSV file with ``#`` header lines and one wingbeat of loads, in one of two forms:
+
+modal         ``wingbeat_fraction`` (or ``time`` with ``# period: T``), ``Q[1]`` .. ``Q[n]``,
+              optionally ``F_N``: the modal forces themselves.
+distributed   ``wingbeat_fraction`` (or ``time``), ``x``, ``y``, ``F_N``: point loads (a strip's
+              normal force at its centre of pressure, or the force on a segment at its centroid),
+              several rows per instant. They are projected on the wing's modes with Eq. 16,
+              ``Q_k = sum F_N phi_k(x, y)``, with the wing's own interpolation of the mode shapes,
+              as the BET FMU does. ``r`` and ``x_cp`` are accepted for ``y`` and ``x``.
+
+The instants cover one wingbeat: fractions from 0 to 1, either with a last instant at 1 that
+repeats the first, or all below 1 (the first instant then closes the period). Between instants the
+modal forces follow a periodic cubic spline; the wingbeat is scaled to the flap frequency.
+"""
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .wing import WingModel
+
+HEADER_KEYS = ("form", "period", "description", "source")
+
+
+class TableError(ValueError):
+    """A malformed table: names the file, the row and the column."""
+
+    def __init__(self, path, message: str, row: int | None = None, column: str | None = None):
+        where = "".join([f", row {row}" if row is not None else "", f", column {column!r}" if column else ""])
+        self.path, self.row, self.column = str(path), row, column
+        super().__init__(f"{path}{where}: {message}")
+
+
+class PeriodicCubicSpline:
+    """The periodic cubic spline through ``(x_i, y_i)``, ``y_0 = y_n``, period ``x_n - x_0``
+    (numpy only: the FMUs do not need scipy). ``y`` may have several columns."""
+
+    def __init__(self, x, y):
+        x = np.asarray(x, dtype=float)
+        y = np.asarray(y, dtype=float).reshape(x.size, -1)
+        self.x, self.y, self.period = x, y, x[-1] - x[0]
+        h = np.diff(x)
+        n = h.size
+        # second derivatives M_i (i = 0..n-1, M_n = M_0) from the cyclic tridiagonal system
+        A = np.zeros((n, n))
+        rhs = np.zeros((n, y.shape[1]))
+        for i in range(n):
+            hp, hn = h[i - 1], h[i]
+            A[i, (i - 1) % n] += hp / 6
+            A[i, i] += (hp + hn) / 3
+            A[i, (i + 1) % n] += hn / 6
+            rhs[i] = (y[(i + 1)] - y[i]) / hn - (y[i] - y[i - 1 if i > 0 else n - 1]) / hp
+        self.M = np.vstack([np.linalg.solve(A, rhs), np.zeros((1, y.shape[1]))])
+        self.M[-1] = self.M[0]
+        self.h = h
+
+    def __call__(self, t):
+        t = self.x[0] + np.mod(np.asarray(t, dtype=float) - self.x[0], self.period)
+        i = np.clip(np.searchsorted(self.x, t, side="right") - 1, 0, self.h.size - 1)
+        h = self.h[i][..., None]
+        a = (self.x[i + 1][..., None] - t[..., None]) / h
+        b = 1.0 - a
+        return (a * self.y[i] + b * self.y[i + 1]
+                + ((a ** 3 - a) * self.M[i] + (b ** 3 - b) * self.M[i + 1]) * h * h / 6.0)
+
+
+@dataclass
+class AeroTable:
+    """One wingbeat of modal forces (after Eq. 16 for a distributed table)."""
+
+    path: str
+    form: str
+    fractions: np.ndarray       # (n_instants + 1,), 0 .. 1
+    Q: np.ndarray               # (n_instants + 1, n_modes), periodic: last row = first row
+    F_N: np.ndarray | None      # (n_instants + 1,) or None
+    description: str = ""
+    _spline: object = field(default=None, repr=False)
+
+    @property
+    def n_modes(self) -> int:
+        return self.Q.shape[1]
+
+    def at(self, fraction):
+        """``(Q, F_N)`` at wingbeat fractions (periodic)."""
+        if self._spline is None:
+            cols = self.Q if self.F_N is None else np.column_stack([self.Q, self.F_N])
+            self._spline = PeriodicCubicSpline(self.fractions, cols)
+        v = self._spline(fraction)
+        n = self.n_modes
+        return v[..., :n], (v[..., n] if self.F_N is not None else np.zeros(np.shape(fraction)))
+
+
+def _read_csv(path: Path):
+    header, columns, rows = {}, None, []
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise TableError(path, f"cannot read the table ({exc.strerror})") from None
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        s = line.strip()
+        if not s:
+            continue
+        if s.startswith("#"):
+            k, sep, v = s[1:].partition(":")
+            if sep and k.strip() in HEADER_KEYS:
+                header[k.strip()] = v.strip()
+            continue
+        cells = [c.strip() for c in next(csv.reader([s]))]
+        if columns is None:
+            columns = cells
+            continue
+        if len(cells) != len(columns):
+            raise TableError(path, f"{len(cells)} values, the header has {len(columns)} columns", row=lineno)
+        values = []
+        for c, name in zip(cells, columns):
+            try:
+                v = float(c)
+            except ValueError:
+                raise TableError(path, f"{c!r} is not a number", row=lineno, column=name) from None
+            if not math.isfinite(v):
+                raise TableError(path, f"{c} is not finite", row=lineno, column=name)
+            values.append(v)
+        rows.append((lineno, values))
+    if columns is None or not rows:
+        raise TableError(path, "no header row and data rows")
+    return header, columns, rows
+
+
+def read_table(path, wing: WingModel) -> AeroTable:
+    """Read and check a table; distributed loads are projected on ``wing``'s modes (Eq. 16)."""
+    path = Path(path)
+    header, columns, rows = _read_csv(path)
+    col = {c: i for i, c in enumerate(columns)}
+    aliases = {"r": "y", "x_cp": "x"}
+    for a, b in aliases.items():
+        if a in col and b not in col:
+            col[b] = col[a]
+    if "wingbeat_fraction" in col:
+        tname, scale = "wingbeat_fraction", 1.0
+    elif "time" in col:
+        tname = "time"
+        try:
+            scale = 1.0 / float(header["period"])
+        except (KeyError, ValueError):
+            raise TableError(path, "a 'time' column needs a '# period: T' header line (seconds)", column="time") from None
+    else:
+        raise TableError(path, "missing column: expected 'wingbeat_fraction' or 'time'", column="wingbeat_fraction")
+    form = header.get("form") or ("distributed" if "F_N" in col and "x" in col else "modal")
+    if form not in ("modal", "distributed"):
+        raise TableError(path, f"'# form: {form}': expected modal or distributed")
+    lines = np.array([r[0] for r in rows])
+    data = np.array([r[1] for r in rows])
+    frac = data[:, col[tname]] * scale
+
+    if form == "modal":
+        n = wing.n_modes
+        qcols = [f"Q[{k + 1}]" for k in range(n)]
+        for c in qcols:
+            if c not in col:
+                raise TableError(path, f"missing column for mode {c[2:-1]} of the wing ({n} modes)", column=c)
+        extra = [c for c in columns if c.startswith("Q[") and c not in qcols]
+        if extra:
+            raise TableError(path, f"the wing has {n} modes, the table has more", column=extra[0])
+        t_u, Q = frac, data[:, [col[c] for c in qcols]]
+        F = data[:, col["F_N"]] if "F_N" in col else None
+        t_rows = lines
+    else:
+        for c in ("x", "y", "F_N"):
+            if c not in col:
+                raise TableError(path, "missing column for distributed loads (x or x_cp, y or r, F_N)", column=c)
+        x, y, F_all = data[:, col["x"]], data[:, col["y"]], data[:, col["F_N"]]
+        tol = 1e-6 * wing.span
+        outside = (y < wing.y_root - tol) | (y > wing.y_tip + tol)
+        outside |= (x < wing.x_le(y) - tol - 1e-3 * wing.span) | (x > wing.x_te(y) + tol + 1e-3 * wing.span)
+        if outside.any():
+            i = int(np.argmax(outside))
+            bad = "y" if (y[i] < wing.y_root - tol or y[i] > wing.y_tip + tol) else "x"
+            raise TableError(path, f"load at ({x[i]:.6g}, {y[i]:.6g}) m lies outside the wing's planform "
+                             f"(span {wing.y_root:.6g} .. {wing.y_tip:.6g} m)", row=int(lines[i]), column=bad)
+        phi = wing.modes_at(x, y)
+        t_u, starts = np.unique(frac, return_index=True)
+        order = np.argsort(starts)
+        if not np.array_equal(order, np.arange(order.size)):
+            j = int(np.argmax(np.diff(frac) < 0)) + 1
+            raise TableError(path, "time is not increasing", row=int(lines[j]), column=tname)
+        Q = np.array([(F_all[frac == tu][:, None] * phi[frac == tu]).sum(axis=0) for tu in t_u])
+        F = np.array([F_all[frac == tu].sum() for tu in t_u])
+        t_rows = lines[np.sort(starts)]
+    d = np.diff(t_u)
+    if np.any(d <= 0):
+        j = int(np.argmax(d <= 0)) + 1
+        raise TableError(path, "time is not increasing", row=int(t_rows[j]), column=tname)
+    if t_u[0] < -1e-12 or t_u[-1] > 1 + 1e-9 or t_u[0] > 1e-9:
+        bad = 0 if (t_u[0] < -1e-12 or t_u[0] > 1e-9) else t_u.size - 1
+        raise TableError(path, f"not one wingbeat: instants must run from 0 to 1 wingbeat "
+                         f"(found {t_u[0]:.6g} .. {t_u[-1]:.6g})", row=int(t_rows[bad]), column=tname)
+    if abs(t_u[-1] - 1.0) <= 1e-9:
+        ends = np.r_[Q[0] - Q[-1], [] if F is None else [F[0] - F[-1]]]
+        scale_q = np.r_[np.abs(Q).max(axis=0), [] if F is None else [np.abs(F).max()]] + 1e-300
+        if np.any(np.abs(ends) > 1e-6 * scale_q):
+            k = int(np.argmax(np.abs(ends) / scale_q))
+            name = f"Q[{k + 1}]" if k < Q.shape[1] else "F_N"
+            raise TableError(path, "not one wingbeat: the instant at fraction 1 must repeat the first "
+                             "(or leave it out)", row=int(t_rows[-1]), column=name)
+        Q[-1] = Q[0]
+        if F is not None:
+            F[-1] = F[0]
+    else:
+        t_u = np.r_[t_u, 1.0]
+        Q = np.vstack([Q, Q[:1]])
+        if F is not None:
+            F = np.r_[F, F[0]]
+    if t_u.size < 4:
+        raise TableError(path, f"{t_u.size - 1} instants: a periodic spline needs at least 3")
+    return AeroTable(str(path), form, t_u, Q, F, header.get("description", ""))
+
+
+def write_table(path, form: str, fractions, columns: dict[str, np.ndarray], description: str) -> Path:
+    """Write a table: ``columns`` in order after ``wingbeat_fraction``."""
+    path = Path(path)
+    names = ["wingbeat_fraction"] + list(columns)
+    data = np.column_stack([fractions] + [np.asarray(v, dtype=float) for v in columns.values()])
+    lines = ["# flapfsi aerodynamic table", f"# form: {form}"]
+    lines += [f"# description: {d}" for d in description.splitlines() if d.strip()]
+    lines.append(",".join(names))
+    lines += [",".join(f"{v:.17g}" for v in row) for row in data]
+    path.write_text("\n".join(lines) + "\n")
+    return path

@@ -1,0 +1,52 @@
+"""Table aerodynamic load FMU: modal forces from one wingbeat of tabulated loads (Eq. 16)."""
+from __future__ import annotations
+
+import numpy as np
+from pythonfmu.default_experiment import DefaultExperiment
+
+from ..aero_table import read_table
+from ..wing import WingModel
+from ._base import FlapFsiSlave, require, require_finite
+
+
+class TableLoad(FlapFsiSlave):
+    description = ("Aerodynamic modal forces from a periodic table of one wingbeat (CFD loads, "
+                   "or a frozen BET run), projected on the wing's modes with Eq. 16")
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.08, step_size=4e-4)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.wing = WingModel.load(self.resource("wing.npz"))
+        self.table = ""
+        self.f = 25.0
+        self.phase = 0.0
+        self.Omega = np.zeros(3)
+        self.dOmega = np.zeros(3)
+        self.Q = np.zeros(self.wing.n_modes)
+        self.F_N = 0.0
+        self._table = None
+
+        self.string("table", "fixed", "Table file (CSV, docs/tables.md); empty: the table shipped in the FMU")
+        self.real("f", "parameter", "tunable", "Hz", "Flap frequency: the table's wingbeat lasts 1/f")
+        self.real("phase", "parameter", "tunable", "1", "Wingbeat fraction of the table at t = 0")
+        self.vector("Omega", "input", "continuous", "rad/s", "Angular velocity in the wing frame (not used)")
+        self.vector("dOmega", "input", "continuous", "rad/s2", "Time derivative of Omega (not used)")
+        self.vector("Q", "output", "continuous", "N/sqrt(kg)", "Aerodynamic modal force (Eq. 16)")
+        self.real("F_N", "output", "continuous", "N", "Total normal force of the table (0 if it has none)")
+
+    def _evaluate(self, t: float) -> None:
+        require_finite(f=self.f, phase=self.phase)
+        require(self.f > 0, f"f = {self.f!r} Hz: the flap frequency must be positive")
+        Q, F_N = self._table.at(np.array([t * self.f + self.phase]))
+        self.Q[:] = Q[0]
+        self.F_N = float(F_N[0])
+
+    def initialize(self) -> None:
+        path = self.table or str(self.resource("table.csv"))
+        if not self.table and not self.resource("table.csv").exists():
+            raise ValueError("table: no table file given, and none is shipped in this FMU")
+        self._table = read_table(path, self.wing)
+        self._evaluate(self.start_time)
+
+    def advance(self, t: float, h: float) -> None:
+        self._evaluate(t + h)

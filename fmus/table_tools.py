@@ -1,0 +1,184 @@
+"""``flapfsi table ...`` and ``flapfsi compare``: make aerodynamic tables and compare runs."""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+
+from orchestrator.harmonics import harmonics
+
+from .aero_table import TableError, read_table, write_table
+from .bet import blade_elements, strip_loads
+from .wing import WingModel
+
+# Table 4 of the paper: CFD modal forces of the hovering hawkmoth, magnitude and phase (rad).
+PAPER_TABLE4_CFD = {1: {1: (2.84, -0.04), 3: (0.69, 1.6)}, 2: {1: (1.91, 3.03), 3: (0.35, 4.23)}}
+PAPER_TABLE4_BET = {1: {1: (4.52, 0.08), 3: (0.67, 1.34)}, 2: {1: (1.92, 3.25), 3: (0.34, 4.21)}}
+
+
+def paper_table(out, instants: int = 200) -> Path:
+    """A modal table synthesised from Table 4's CFD harmonics (omega and 3 omega only)."""
+    frac = np.arange(instants) / instants
+    cols = {}
+    for k, h in PAPER_TABLE4_CFD.items():
+        cols[f"Q[{k}]"] = sum(m * np.cos(2 * math.pi * n * frac + p) for n, (m, p) in h.items())
+    return write_table(out, "modal", frac, cols, description=(
+        "Modal forces Q_1, Q_2 [N/sqrt(kg)] rebuilt from Table 4 of Jankauski et al. (2019), CFD column:\n"
+        "|Q_1| 2.84 at w (phase -0.04 rad), 0.69 at 3w (1.6 rad); |Q_2| 1.91 at w (3.03), 0.35 at 3w (4.23).\n"
+        "What it is: the two harmonics the paper tabulates, Q_k(t) = sum |X_n| cos(n w t + phase_n), t = fraction/f.\n"
+        "What it is not: the CFD time history (no mean, no higher harmonics, no F_N), nor forces on our\n"
+        "wing's modes: the paper's mode shapes, signs and phase origin (t = 0) are its own, not ours."))
+
+
+def _run_inputs(run_dir: Path):
+    run_dir = Path(run_dir)
+    try:
+        summary = json.loads((run_dir / "summary.json").read_text())
+    except (OSError, ValueError) as exc:
+        raise TableError(run_dir / "summary.json", f"not a run folder ({exc})") from None
+    data = np.genfromtxt(run_dir / "results.csv", delimiter=",", names=True, deletechars="")
+    return summary, data
+
+
+def from_run(run_dir, out, form: str = "modal", library=None) -> Path:
+    """Freeze the last wingbeat of a BET run into a table (modal, or distributed by strips)."""
+    from orchestrator.scenario import load_scenario
+
+    from .library import FlapFsiLibrary
+    from .reference import one_way_model
+    summary, data = _run_inputs(run_dir)
+    sc = load_scenario(summary["scenario"], library or FlapFsiLibrary())
+    m = one_way_model(sc)
+    aero, kin = m.instances["bet"], m.instances["kinematics"]
+    T = summary["period"]
+    t = data["time"]
+    last = t >= t[-1] - T + 0.5 * summary["time"]["step"]
+    frac = np.mod(t[last] * m.kinematics.f, 1.0)
+    order = np.argsort(frac)
+    frac = frac[order]
+    source = f"frozen from the BET run {Path(run_dir).resolve()} (last wingbeat)"
+    if form == "modal":
+        cols = {f"Q[{k + 1}]": data[f"{aero}.Q[{k + 1}]"][last][order] for k in range(m.wing.n_modes)}
+        cols["F_N"] = data[f"{aero}.F_N"][last][order]
+        return write_table(out, "modal", frac, cols, description=source)
+    el = blade_elements(m.wing, m.n_strips)
+    rows = {"x": [], "y": [], "F_N": []}
+    fr = []
+    for j in np.flatnonzero(last)[order]:
+        Omega = [data[f"{kin}.Omega[{i}]"][j] for i in (1, 2, 3)]
+        dOmega = [data[f"{kin}.dOmega[{i}]"][j] for i in (1, 2, 3)]
+        loads = strip_loads(el, m.coef, Omega, dOmega)
+        fr += [np.mod(data["time"][j] * m.kinematics.f, 1.0)] * el.n_strips
+        rows["x"] += list(loads.x_cp)
+        rows["y"] += list(el.r)
+        rows["F_N"] += list(loads.dF_N + loads.dF_AM)
+    return write_table(out, "distributed", np.array(fr), {k: np.array(v) for k, v in rows.items()},
+                       description=source + f"; {el.n_strips} strips: normal force at the centre of pressure")
+
+
+def import_cfd(csv_path, out, wing: WingModel, n_strips: int = 20, chordwise: int = 1,
+               period: float | None = None) -> Path:
+    """Element forces of a CFD export (``time`` or ``wingbeat_fraction``, ``x``, ``y``, ``F_N``)
+    summed into the BET's strips (and ``chordwise`` segments per strip), each a point load at
+    its force centroid."""
+    csv_path = Path(csv_path)
+    text = csv_path.read_text()
+    head = {}
+    for line in text.splitlines():
+        if line.startswith("#"):
+            k, sep, v = line[1:].partition(":")
+            if sep:
+                head[k.strip()] = v.strip()
+    reader = csv.reader(line for line in text.splitlines() if line.strip() and not line.startswith("#"))
+    columns = [c.strip() for c in next(reader)]
+    need = ["x", "y", "F_N"]
+    tcol = "wingbeat_fraction" if "wingbeat_fraction" in columns else "time"
+    for c in [tcol] + need:
+        if c not in columns:
+            raise TableError(csv_path, "missing column: expected time (or wingbeat_fraction), x, y, F_N", column=c)
+    data = []
+    for lineno, row in enumerate(reader, start=2):
+        try:
+            data.append([float(row[columns.index(c)]) for c in [tcol] + need])
+        except (ValueError, IndexError):
+            raise TableError(csv_path, "not a number or a missing value", row=lineno) from None
+    data = np.array(data)
+    if not np.all(np.isfinite(data)):
+        i, j = np.argwhere(~np.isfinite(data))[0]
+        raise TableError(csv_path, "not finite", row=int(i) + 2, column=([tcol] + need)[j])
+    if tcol == "time":
+        T = period or (float(head["period"]) if "period" in head else None)
+        if T is None:
+            raise TableError(csv_path, "a 'time' column needs --period or a '# period: T' header line", column="time")
+        frac = data[:, 0] / T
+    else:
+        frac = data[:, 0]
+    el = blade_elements(wing, n_strips)
+    x, y, F = data[:, 1], data[:, 2], data[:, 3]
+    strip = np.clip(((y - wing.y_root) / el.dr).astype(int), 0, n_strips - 1)
+    s = np.clip((x - wing.x_le(y)) / wing.chord(y), 0.0, 1.0 - 1e-12)
+    seg = (s * chordwise).astype(int)
+    out_rows = {"x": [], "y": [], "F_N": []}
+    fr = []
+    for tu in np.unique(frac):
+        at = frac == tu
+        for i in range(n_strips):
+            for k in range(chordwise):
+                sel = at & (strip == i) & (seg == k)
+                total = F[sel].sum()
+                lo = el.x_le[i] + el.c[i] * k / chordwise
+                hi = el.x_le[i] + el.c[i] * (k + 1) / chordwise
+                xc = (F[sel] * x[sel]).sum() / total if abs(total) > 1e-300 else 0.5 * (lo + hi)
+                fr.append(tu)
+                out_rows["x"].append(min(max(xc, lo), hi))
+                out_rows["y"].append(el.r[i])
+                out_rows["F_N"].append(total)
+    path = write_table(out, "distributed", np.array(fr), {k: np.array(v) for k, v in out_rows.items()},
+                       description=f"imported from {csv_path.name}: element normal forces summed into "
+                                   f"{n_strips} strips x {chordwise} chordwise segments, at their force centroids")
+    read_table(path, wing)      # the result must be a valid table
+    return path
+
+
+# --- compare ---------------------------------------------------------------------------------
+Q_COLUMN = re.compile(r"^(?P<inst>[^.]+)\.Q\[(?P<k>\d+)\]$")
+
+
+def run_harmonics(run_dir) -> dict[int, dict]:
+    """``{k: {1: complex, 3: complex}}`` of the aerodynamic modal forces Q_k of a run."""
+    summary, data = _run_inputs(run_dir)
+    out = {}
+    for name in data.dtype.names:
+        m = Q_COLUMN.match(name)
+        if m:
+            h = summary.get("harmonics", {}).get(name) or harmonics(data["time"], data[name], summary["period"], (1, 3))
+            if h is None or not all(str(n) in h["orders"] for n in (1, 3)):
+                h = harmonics(data["time"], data[name], summary["period"], (1, 3))
+            out[int(m["k"])] = {n: h["orders"][str(n)]["magnitude"] * np.exp(1j * h["orders"][str(n)]["phase"])
+                                for n in (1, 3)}
+    if not out:
+        raise TableError(Path(run_dir) / "results.csv", "no recorded aerodynamic modal force '<instance>.Q[k]'")
+    return out
+
+
+def compare(run_a, run_b, names=("A", "B")) -> str:
+    """Table 4 for two runs: |X| and phase at w and 3w of Q_1, Q_2; % difference of A against B
+    in magnitude; phase of B minus phase of A."""
+    a, b = run_harmonics(run_a), run_harmonics(run_b)
+    modes = sorted(set(a) & set(b))[:2]
+    heads = [f"{nm} Q_{k}" for k in modes for nm in names]
+    lines = [f"A = {run_a}", f"B = {run_b}", f"{'':<18}" + "".join(f"{h:>12}" for h in heads)]
+    for label, fn in (("|w|", lambda z: abs(z[1])), ("|3w|", lambda z: abs(z[3])),
+                      ("angle w (rad)", lambda z: np.angle(z[1])), ("angle 3w (rad)", lambda z: np.angle(z[3]))):
+        lines.append(f"{label:<18}" + "".join(f"{fn(r[k]):>12.4g}" for k in modes for r in (a, b)))
+    for n in (1, 3):
+        lines.append(f"{'|' + ('w' if n == 1 else '3w') + '| % diff':<18}" + "".join(
+            f"{100 * (abs(a[k][n]) - abs(b[k][n])) / abs(b[k][n]):>12.3g}{'':>12}" for k in modes))
+    for n in (1, 3):
+        lines.append(f"{'d angle ' + ('w' if n == 1 else '3w') + ' (rad)':<18}" + "".join(
+            f"{np.angle(b[k][n] / a[k][n]):>12.3g}{'':>12}" for k in modes))
+    return "\n".join(lines)

@@ -1,0 +1,152 @@
+"""The table aerodynamics FMU: round trips from BET, analytic loads, the swap, bad tables."""
+import hashlib
+import json
+import math
+import tomllib
+
+import fmpy
+import numpy as np
+import pytest
+from scipy.interpolate import CubicSpline
+
+from fmus.aero_table import PeriodicCubicSpline, TableError, read_table, write_table
+from fmus.table_tools import compare, import_cfd
+from orchestrator.cli import main
+from tests.conftest import REPO, plate_wing
+
+SCEN = REPO / "scenarios"
+
+
+def run(build, scenario, out, *extra):
+    assert main(["--build-dir", str(build), "run", str(scenario), "--out", str(out), *extra]) == 0
+    return json.loads((out / "summary.json").read_text())
+
+
+def table_scenario(tmp_path, table):
+    text = (SCEN / "hover_cfd_table.toml").read_text().replace("tables/paper_table4_cfd.csv", str(table))
+    text = text.replace("wings/", str(SCEN / "wings") + "/")
+    path = tmp_path / "replay.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture(scope="module")
+def bet_run(hawkmoth_fmus, tmp_path_factory):
+    out = tmp_path_factory.mktemp("bet")
+    run(hawkmoth_fmus["bet"].parent, SCEN / "hover.toml", out)
+    return out
+
+
+@pytest.mark.parametrize("form", ["modal", "distributed"])
+def test_bet_run_frozen_and_replayed(bet_run, hawkmoth_fmus, tmp_path, form):
+    build = hawkmoth_fmus["bet"].parent
+    table = tmp_path / f"{form}.csv"
+    assert main(["--build-dir", str(build), "table", "from-run", str(bet_run), "--form", form,
+                 "--out", str(table)]) == 0
+    replay = run(build, table_scenario(tmp_path, table), tmp_path / "run")
+    bet = json.loads((bet_run / "summary.json").read_text())
+    for var in ("aero.Q[1]", "aero.Q[2]", "structure.q[1]", "structure.q[2]"):
+        for n in ("1", "3"):
+            a, b = bet["harmonics"][var]["orders"][n], replay["harmonics"][var]["orders"][n]
+            za = a["magnitude"] * np.exp(1j * a["phase"])
+            zb = b["magnitude"] * np.exp(1j * b["phase"])
+            assert abs(zb - za) / abs(za) < 5e-3, (var, n)
+
+
+def test_distributed_table_of_an_analytic_load(tmp_path, fmus_for):
+    """Uniform pressure p(t) = P cos(2 pi f t) on a rectangular wing with linear modes:
+    Q_k = p(t) * integral of phi_k over the wing, exactly (summing into strips keeps the centroid)."""
+    wing = plate_wing(0.0, 0.05, [0.0, 0.0], [0.012, 0.012], [lambda x, y: y, lambda x, y: x - 0.25 * y])
+    A = np.column_stack([np.ones_like(wing.x), wing.x, wing.y])
+    c, *_ = np.linalg.lstsq(A, wing.phi, rcond=None)          # phi_k = c0 + c1 x + c2 y exactly
+    area, xm, ym = 0.05 * 0.012, 0.006, 0.025
+    integral = c[0] * area + c[1] * xm * area + c[2] * ym * area
+    P = 3.0
+    nx, ny, nt = 12, 50, 40
+    xe = (np.arange(nx) + 0.5) * 0.012 / nx
+    ye = (np.arange(ny) + 0.5) * 0.05 / ny
+    rows = ["wingbeat_fraction,x,y,F_N"]
+    for j in range(nt):
+        p = P * math.cos(2 * math.pi * j / nt)
+        rows += [f"{j / nt},{x},{y},{p * area / (nx * ny)}" for y in ye for x in xe]
+    cfd = tmp_path / "cfd.csv"
+    cfd.write_text("\n".join(rows) + "\n")
+    table = import_cfd(cfd, tmp_path / "strips.csv", wing, n_strips=10, chordwise=2)
+    t = read_table(table, wing)
+    expected = P * np.cos(2 * math.pi * t.fractions)[:, None] * integral[None, :]
+    np.testing.assert_allclose(t.Q, expected, rtol=1e-10, atol=1e-12 * P * np.abs(integral).max())
+    # and through the FMU, between the instants too (periodic spline of a pure cosine)
+    res = fmpy.simulate_fmu(str(fmus_for(wing, "table")), stop_time=0.04, step_size=1e-4, output_interval=1e-4,
+                            start_values={"table": str(table), "f": 25.0})
+    ref = P * np.cos(2 * math.pi * 25.0 * res["time"])[:, None] * integral[None, :]
+    got = np.column_stack([res["Q[1]"], res["Q[2]"]])
+    assert np.abs(got - ref).max() < 2e-4 * P * np.abs(integral).max()
+
+
+def test_swap_changes_only_the_aerodynamic_block(hawkmoth_fmus, bet_run, tmp_path):
+    a = tomllib.loads((SCEN / "hover.toml").read_text())
+    b = tomllib.loads((SCEN / "hover_cfd_table.toml").read_text())
+    for d in (a, b):
+        d.pop("title")
+        d["fmus"].pop("aero")
+    assert a == b
+    cfd = run(hawkmoth_fmus["bet"].parent, SCEN / "hover_cfd_table.toml", tmp_path / "cfd")
+    bet = json.loads((bet_run / "summary.json").read_text())
+    digest = lambda p: hashlib.sha256(open(p, "rb").read()).hexdigest()
+    for inst in ("kinematics", "structure"):
+        assert digest(bet["fmus"][inst]["file"]) == digest(cfd["fmus"][inst]["file"])
+    assert bet["fmus"]["aero"]["model"] == "BetLoad" and cfd["fmus"]["aero"]["model"] == "TableLoad"
+    # the table FMU gives back Table 4's CFD harmonics
+    h = cfd["harmonics"]
+    assert h["aero.Q[1]"]["orders"]["1"]["magnitude"] == pytest.approx(2.84, rel=1e-3)
+    assert h["aero.Q[2]"]["orders"]["3"]["magnitude"] == pytest.approx(0.35, rel=1e-3)
+    assert h["aero.Q[1]"]["orders"]["1"]["phase"] == pytest.approx(-0.04, abs=1e-3)
+    text = compare(bet_run, tmp_path / "cfd")
+    qa = bet["harmonics"]["aero.Q[1]"]["orders"]["1"]["magnitude"]
+    assert f"{100 * (qa - 2.84) / 2.84:.3g}" in text.splitlines()[7]
+
+
+def bad_table(tmp_path, body, header="# form: modal"):
+    p = tmp_path / "bad.csv"
+    p.write_text(header + "\n" + body + "\n")
+    return p
+
+
+@pytest.mark.parametrize("header, body, row, column, message", [
+    ("# form: modal", "wingbeat_fraction,Q[1]\n0,1\n0.5,2\n0.75,1", None, "Q[2]", "missing column for mode 2"),
+    ("# form: modal", "wingbeat_fraction,Q[1],Q[2]\n0,1,1\n0.25,nan,1\n0.5,2,1\n0.75,1,0", 4, "Q[1]", "is not finite"),
+    ("# form: modal", "wingbeat_fraction,Q[1],Q[2]\n0,1,1\n0.5,2,1\n0.4,1,1\n0.75,1,0", 5, "wingbeat_fraction", "not increasing"),
+    ("# form: modal", "wingbeat_fraction,Q[1],Q[2]\n0,1,1\n0.5,2,1\n1.5,1,1", 5, "wingbeat_fraction", "not one wingbeat"),
+    ("# form: modal", "wingbeat_fraction,Q[1],Q[2]\n0,1,1\n0.3,2,1\n0.6,2,1\n1,3,1", 6, "Q[1]", "must repeat the first"),
+    ("# form: modal", "time,Q[1],Q[2]\n0,1,1\n0.01,2,1\n0.02,1,1\n0.03,0,1", None, "time", "needs a '# period: T'"),
+    ("# form: distributed", "wingbeat_fraction,x,y,F_N\n0,0.005,0.01,1\n0.3,0.005,0.09,1\n0.6,0.005,0.01,1",
+     4, "y", "outside the wing's planform"),
+])
+def test_malformed_tables_are_refused(tmp_path, hawkmoth_wing, hawkmoth_fmus, capsys, header, body, row, column, message):
+    path = bad_table(tmp_path, body, header)
+    with pytest.raises(TableError) as err:
+        read_table(path, hawkmoth_wing)
+    assert err.value.row == row and err.value.column == column and message in str(err.value)
+    assert str(path) in str(err.value)
+    assert main(["table", "check", str(path)]) == 2
+    assert message in capsys.readouterr().err
+    # the FMU refuses it when it initialises, with fmi2Error and the same message
+    with pytest.raises(Exception):
+        fmpy.simulate_fmu(str(hawkmoth_fmus["table"]), stop_time=1e-3, step_size=1e-3,
+                          start_values={"table": str(path)})
+
+
+def test_periodic_spline_matches_scipy():
+    x = np.sort(np.r_[0, np.random.default_rng(4).uniform(0, 1, 25), 1])
+    y = np.column_stack([np.sin(2 * np.pi * x) + 0.2, np.cos(4 * np.pi * x)])
+    y[-1] = y[0]
+    t = np.linspace(-1.3, 2.2, 777)
+    np.testing.assert_allclose(PeriodicCubicSpline(x, y)(t), CubicSpline(x, y, bc_type="periodic")(np.mod(t, 1)),
+                               atol=1e-13)
+
+
+def test_paper_table_header_says_what_it_is(hawkmoth_wing):
+    text = (SCEN / "tables" / "paper_table4_cfd.csv").read_text()
+    assert "Table 4" in text and "What it is not" in text and "phase origin" in text
+    t = read_table(SCEN / "tables" / "paper_table4_cfd.csv", hawkmoth_wing)
+    assert t.form == "modal" and t.F_N is None and t.n_modes == 2
