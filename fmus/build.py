@@ -92,7 +92,8 @@ def file_digest(path: Path) -> str:
 
 
 def build_key(wing: Path) -> str:
-    """What a set of built FMUs depends on: the shipped source and the wing file's bytes."""
+    """What a set of built FMUs depends on: the shipped source and the wing file's bytes (the
+    default table shipped in the table FMU does not change what scenarios that name one get)."""
     return f"{source_digest()}-{file_digest(wing)}"
 
 

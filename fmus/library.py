@@ -14,6 +14,17 @@ from .wing import WingFileError, WingModel
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_WING = REPO / "scenarios" / "wings" / "hawkmoth.npz"
 DEFAULT_BUILD = Path("build") / "fmus"
+PAPER_TABLE = REPO / "scenarios" / "tables" / "paper_table4_cfd.csv"
+
+
+def default_table(wing: Path) -> Path | None:
+    """The table the table FMU ships by default: the paper's Table 4, if it fits the wing's modes."""
+    from .aero_table import TableError, read_table
+    try:
+        read_table(PAPER_TABLE, WingModel.load(wing))
+    except (TableError, WingFileError):
+        return None
+    return PAPER_TABLE
 
 
 class FlapFsiLibrary:
@@ -44,5 +55,5 @@ class FlapFsiLibrary:
         found = built_fmus(wing, self.build_root)
         if found is None:
             cache = self.build_root / "cache" / build_key(wing)
-            found = built_fmus(wing, cache) or build_fmus(wing, cache)
+            found = built_fmus(wing, cache) or build_fmus(wing, cache, table=default_table(wing))
         return {n: found[n] for n in names}

@@ -17,9 +17,9 @@ def _library(args):
 
 def cmd_build(args) -> int:
     from fmus.build import build_fmus
-    from fmus.library import DEFAULT_WING
+    from fmus.library import DEFAULT_WING, default_table
     wing = Path(args.wing) if args.wing else DEFAULT_WING
-    built = build_fmus(wing, Path(args.out), table=Path(args.table) if args.table else None)
+    built = build_fmus(wing, Path(args.out), table=Path(args.table) if args.table else default_table(wing))
     for name, path in built.items():
         print(f"{name:<11} {path}")
     print(f"wing        {wing}")
@@ -103,10 +103,11 @@ def cmd_compare(args) -> int:
 def cmd_crosscheck(args) -> int:
     from fmus.build import build_fmus
     from fmus.crosscheck import write_crosscheck
-    from fmus.library import DEFAULT_WING
+    from fmus.library import DEFAULT_WING, default_table
     import tempfile
     with tempfile.TemporaryDirectory() as tmp:
-        fmus = build_fmus(Path(args.wing) if args.wing else DEFAULT_WING, Path(tmp))
+        wing = Path(args.wing) if args.wing else DEFAULT_WING
+        fmus = build_fmus(wing, Path(tmp), table=default_table(wing))
         for role, folder in write_crosscheck(fmus, Path(args.out)).items():
             print(f"{role:<11} {folder}")
     return 0

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from fmus.build import build_fmus
-from fmus.library import DEFAULT_WING
+from fmus.library import DEFAULT_WING, PAPER_TABLE
 from fmus.wing import WingModel
 
 REPO = Path(__file__).resolve().parents[1]
@@ -16,8 +16,8 @@ TOY_FMUS = Path(__file__).parent / "toy_fmus"
 
 @pytest.fixture(scope="session")
 def hawkmoth_fmus(tmp_path_factory) -> dict[str, Path]:
-    """The kinematics, BET and structure FMUs for the shipped hawkmoth wing."""
-    return build_fmus(DEFAULT_WING, tmp_path_factory.mktemp("fmus"))
+    """The kinematics, BET, table (with the paper's table) and structure FMUs for the shipped wing."""
+    return build_fmus(DEFAULT_WING, tmp_path_factory.mktemp("fmus"), table=PAPER_TABLE)
 
 
 @pytest.fixture(scope="session")

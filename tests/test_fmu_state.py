@@ -65,19 +65,19 @@ def unzipped(hawkmoth_fmus, tmp_path_factory):
     return {role: fmpy.extract(str(p), str(tmp_path_factory.mktemp(role))) for role, p in hawkmoth_fmus.items()}
 
 
-@pytest.mark.parametrize("role", ["kinematics", "bet", "structure"])
+@pytest.mark.parametrize("role", ["kinematics", "bet", "structure", "table"])
 def test_declares_state_support(hawkmoth_fmus, role):
     cs = fmpy.read_model_description(str(hawkmoth_fmus[role])).coSimulation
     assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate
 
 
-@pytest.mark.parametrize("role", ["kinematics", "bet", "structure"])
+@pytest.mark.parametrize("role", ["kinematics", "bet", "structure", "table"])
 @settings(max_examples=12, deadline=None)
 @given(before=st.integers(0, 40), after=st.integers(1, 30), params=st.booleans())
 def test_save_step_restore_is_bit_identical(hawkmoth_fmus, unzipped, role, before, after, params):
     a = Instance(hawkmoth_fmus[role], unzipped[role], "a")
     extra = {"structure": {"zeta[1]": 0.02, "q0[2]": 1e-5}, "bet": {"rho": 1.1},
-             "kinematics": {"f": 27.0}}[role] if params else {}
+             "kinematics": {"f": 27.0}, "table": {"phase": 0.3}}[role] if params else {}
     a.start(**extra)
     a.run(0, before)
     state = a.slave.getFMUstate()

@@ -77,7 +77,7 @@ def run_c_host(c_host, fmu: Path, tmp_path: Path, extra=()):
     return subprocess.run(args, capture_output=True, text=True, env=env, timeout=120)
 
 
-@pytest.mark.parametrize("role", ["kinematics", "bet", "structure"])
+@pytest.mark.parametrize("role", ["kinematics", "bet", "structure", "table"])
 def test_c_host_matches_fmpy(hawkmoth_fmus, c_host, tmp_path, role):
     fmu = hawkmoth_fmus[role]
     done = run_c_host(c_host, fmu, tmp_path)
