@@ -48,6 +48,21 @@ class BladeElements:
     def n_strips(self) -> int:
         return self.r.size
 
+    def elastic_motion(self, q, dq, ddq):
+        """Two-way BET (CONVENTIONS.md): elastic twist ``theta`` (chordwise slope of W), normal
+        velocity ``Wd`` and acceleration ``Wdd`` at mid-chord, per strip."""
+        edges = self.modes_at(np.zeros(self.n_strips)), self.modes_at(np.ones(self.n_strips))
+        mid = self.modes_at(np.full(self.n_strips, 0.5))
+        theta = ((edges[1] - edges[0]) @ np.asarray(q, dtype=float)) / self.c
+        return theta, mid @ np.asarray(dq, dtype=float), mid @ np.asarray(ddq, dtype=float)
+
+    def added_mass_matrix(self, coef: "AeroCoefficients", s_cp) -> np.ndarray:
+        """``M_a[k, j]``: modal force k of the elastic added mass per unit ``ddq_j``, i.e. the
+        two-way ``Q = Q(ddq = 0) - M_a @ ddq``."""
+        mid = self.modes_at(np.full(self.n_strips, 0.5))
+        w = QUARTER_PI * coef.rho * self.c * self.c * self.dr
+        return self.modes_at(np.asarray(s_cp)).T @ (w[:, None] * mid)
+
     def modes_at(self, s: np.ndarray) -> np.ndarray:
         """``phi_k(x_le + s*c, r)`` for each strip, ``s`` of shape (n_strips,) -> (n_strips, n_modes)."""
         s = s[:, None]
@@ -93,13 +108,20 @@ class StripLoads:
     x_cp: np.ndarray    # centre of pressure, Eq. 26
 
 
-def strip_loads(el: BladeElements, coef: AeroCoefficients, Omega, dOmega) -> StripLoads:
-    """Eqs. 19-26 for every strip of a rigid wing with angular velocity ``Omega``, ``dOmega``."""
+def strip_loads(el: BladeElements, coef: AeroCoefficients, Omega, dOmega, elastic=None) -> StripLoads:
+    """Eqs. 19-26 for every strip with angular velocity ``Omega``, ``dOmega``: of the rigid wing
+    (one-way), or with ``elastic = (theta, Wd, Wdd)`` per strip from ``el.elastic_motion``
+    (two-way BET of CONVENTIONS.md: twist, normal velocity and elastic added mass)."""
     Ox, Oy, Oz = Omega
     dOx, dOy, _ = dOmega
     r, c, dr = el.r, el.c, el.dr
     Vx, Vz = r * Oz, r * -Ox                       # air relative to the strip, hover
+    if elastic is not None:
+        theta, Wd, Wdd = elastic
+        Vz = Vz - Wd
     A = np.arctan2(Vz, Vx)                          # Eq. 22, atan2 keeps the sign for V_x < 0
+    if elastic is not None:
+        A = np.remainder(A - theta + math.pi, 2.0 * math.pi) - math.pi
     V2 = Vx * Vx + Vz * Vz
     sin_A, cos_A = np.sin(A), np.cos(A)
     C_L = coef.CLmax * (2.0 * sin_A * cos_A)                                    # Eq. 20
@@ -109,6 +131,8 @@ def strip_loads(el: BladeElements, coef: AeroCoefficients, Omega, dOmega) -> Str
     dF_N = dD * sin_A + dL * cos_A                                              # Eq. 24
     dF_A = dD * cos_A - dL * sin_A                                              # Eq. 23
     dF_AM = (QUARTER_PI * coef.rho * dr) * (c * c) * (el.x_mc * dOy - r * (dOx + Oy * Oz))  # Eq. 25
+    if elastic is not None:
+        dF_AM = dF_AM - (QUARTER_PI * coef.rho * dr) * (c * c) * Wdd
     A_hat = np.abs(A)
     A_hat = np.minimum(A_hat, math.pi - A_hat)
     s_cp = np.where(Vx >= 0.0, 0.25 * A_hat, 1.0 - 0.25 * A_hat)               # Eq. 26

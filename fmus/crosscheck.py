@@ -38,8 +38,8 @@ def _inputs(md, refs: list[np.ndarray]) -> np.ndarray | None:
     table = np.zeros(t.size, dtype=[("time", float)] + [(n, float) for n in names])
     table["time"] = t
     for n in names:
-        src = next(r for r in refs if n in r.dtype.names)
-        table[n] = src[n]
+        src = next((r for r in refs if n in r.dtype.names), None)
+        table[n] = src[n] if src is not None else 0.0     # e.g. the BET FMU's two-way inputs
     return table
 
 

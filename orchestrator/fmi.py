@@ -160,6 +160,15 @@ class FmuInstance:
                   "String": s.getString}[var.type]
         return self.call(f"fmi2Get{var.type}({var.name})", getter, [var.vr])[0]
 
+    def get_state(self):
+        return self.call("fmi2GetFMUstate", self.slave.getFMUstate)
+
+    def set_state(self, state) -> None:
+        self.call("fmi2SetFMUstate", self.slave.setFMUstate, state)
+
+    def free_state(self, state) -> None:
+        self.call("fmi2FreeFMUstate", self.slave.freeFMUstate, state)
+
     def do_step(self, t: float, h: float) -> None:
         self.time = t
         status = self._doStep(self.component, t, h, 1)

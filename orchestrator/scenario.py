@@ -32,15 +32,20 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
 
+from .coupling import ImplicitSettings
 from .fmi import LoadedFmu, Variable
+from .graph import strongly_connected_components
 
 IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 CONNECTION = re.compile(r"^\s*(?P<src>[^\s\->]+)\s*->\s*(?P<dst>[^\s\->]+)\s*$")
-SCHEMES = ("gauss-seidel", "jacobi")
+SCHEMES = ("gauss-seidel", "jacobi", "implicit")
 TOP_KEYS = {"title", "description", "fmus", "time", "coupling", "output"}
 FMU_KEYS = {"fmu", "parameters"}
 TIME_KEYS = {"start", "stop", "wingbeats", "step", "steps_per_wingbeat", "flap_frequency"}
-COUPLING_KEYS = {"scheme", "connections"}
+COUPLING_KEYS = {"scheme", "connections", "implicit"}
+IMPLICIT_KEYS = {"acceleration", "relaxation", "max_iterations", "relative_tolerance", "absolute_tolerance",
+                 "reuse", "filter", "accelerated", "on_divergence"}
+ACCELERATIONS = ("constant", "aitken", "iqn-ils")
 OUTPUT_KEYS = {"record", "harmonics", "orders"}
 ANGLE = re.compile(r"^\s*(?P<value>[-+0-9.eE]+)\s*deg\s*$")
 
@@ -91,6 +96,7 @@ class Scenario:
     harmonics: list[tuple[str, Variable]]
     orders: list[int]
     library_table: dict = field(default_factory=dict)
+    implicit: ImplicitSettings | None = None
 
     @property
     def period(self) -> float | None:
@@ -324,6 +330,13 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
             fed[(dst, dv.name)] = text
         connections.append(Connection(text.strip(), src, dst, svars, dvars))
 
+    implicit = None
+    it = _expect_table(file, "[coupling.implicit]", ct.get("implicit", {}))
+    if it and scheme != "implicit":
+        raise ScenarioError(file, "[coupling.implicit]", f"only for scheme = \"implicit\" (scheme is {scheme!r})")
+    if scheme == "implicit":
+        implicit = _implicit_settings(file, it, fmus, connections)
+
     # --- output ----------------------------------------------------------------------------
     ot = _expect_table(file, "[output]", data.get("output", {}))
     _unknown_keys(file, "[output] ", ot, OUTPUT_KEYS)
@@ -361,4 +374,51 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
                     fmu_refs={i: spec["fmu"] for i, spec in fmus_table.items()}, fmus=fmus, parameters=parameters,
                     start=start, stop=stop, step=step, n_steps=n_steps, flap_frequency=f_flap,
                     scheme=scheme, connections=connections, record=record, harmonics=harm,
-                    orders=orders, library_table=lib_table)
+                    orders=orders, library_table=lib_table, implicit=implicit)
+
+
+def _implicit_settings(file, table: dict, fmus: dict[str, LoadedFmu], connections) -> ImplicitSettings:
+    key = "[coupling.implicit]"
+    _unknown_keys(file, f"{key} ", table, IMPLICIT_KEYS)
+    st = ImplicitSettings()
+    acc = table.get("acceleration", st.acceleration)
+    if acc not in ACCELERATIONS:
+        raise ScenarioError(file, f"{key} acceleration", f"unknown acceleration {acc!r}; expected one of {', '.join(ACCELERATIONS)}")
+    st.acceleration = acc
+    for name, positive, integer in (("relaxation", True, False), ("relative_tolerance", False, False),
+                                    ("absolute_tolerance", False, False), ("filter", False, False),
+                                    ("max_iterations", True, True), ("reuse", False, True)):
+        if name in table:
+            value = _number(file, f"{key} {name}", table[name], positive=positive, integer=integer)
+            if value < 0:
+                raise ScenarioError(file, f"{key} {name}", f"expected a value >= 0, got {value!r}")
+            setattr(st, name, value)
+    if st.relaxation > 1:
+        raise ScenarioError(file, f"{key} relaxation", f"expected 0 < relaxation <= 1, got {st.relaxation!r}")
+    on = table.get("on_divergence", st.on_divergence)
+    if on not in ("warn", "stop"):
+        raise ScenarioError(file, f"{key} on_divergence", f"expected \"warn\" or \"stop\", got {on!r}")
+    st.on_divergence = on
+    nodes = list(fmus)
+    loops = [c for c in strongly_connected_components(nodes, {(c.source, c.target) for c in connections}) if len(c) > 1]
+    if not loops:
+        raise ScenarioError(file, "[coupling] scheme", "implicit coupling needs a feedback loop among the "
+                            "connections; there is none (use gauss-seidel)")
+    in_loop = {n for c in loops for n in c}
+    for inst in sorted(in_loop, key=nodes.index):
+        if not fmus[inst].model_description.coSimulation.canGetAndSetFMUstate:
+            raise ScenarioError(file, "[coupling] scheme", f"implicit coupling saves and restores every FMU of "
+                                f"the loop, but {inst} ({fmus[inst].path.name}) does not declare canGetAndSetFMUstate")
+    if "accelerated" in table:
+        refs = table["accelerated"]
+        if not isinstance(refs, list) or not refs or not all(isinstance(r, str) for r in refs):
+            raise ScenarioError(file, f"{key} accelerated", f"expected a list of \"instance.output\" strings, got {refs!r}")
+        fed = {(c.source, v.name) for c in connections if c.source in in_loop and c.target in in_loop
+               for v in c.source_vars}
+        for i, ref in enumerate(refs):
+            inst, vars_ = _variable(file, f"{key} accelerated[{i + 1}]", fmus, ref, "output")
+            if any((inst, v.name) not in fed for v in vars_):
+                raise ScenarioError(file, f"{key} accelerated[{i + 1}]", f"{ref!r} is not fed from one FMU of "
+                                    f"the loop ({', '.join(sorted(in_loop))}) to another")
+        st.accelerated = refs
+    return st

@@ -39,12 +39,14 @@ class Instance:
         _, Om, dOm = KIN.state(t)
         values = []
         for n in self.inputs:
-            if n.startswith("Omega["):
-                values.append(Om[int(n[6]) - 1])
-            elif n.startswith("dOmega["):
-                values.append(dOm[int(n[7]) - 1])
-            else:
-                values.append(3.0 * np.sin(470.0 * t + int(n[2])))
+            base, k = n[:-1].split("[")
+            k = int(k)
+            if base == "Omega":
+                values.append(Om[k - 1])
+            elif base == "dOmega":
+                values.append(dOm[k - 1])
+            else:                                       # Q, and the two-way inputs q, dq, ddq
+                values.append(3.0 * np.sin(470.0 * t + k))
         self.slave.setReal([self.vr[n] for n in self.inputs], values)
 
     def run(self, k0, n):

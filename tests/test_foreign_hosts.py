@@ -26,12 +26,16 @@ def input_signal(md) -> np.ndarray:
     kin = HarmonicKinematics()
     states = [kin.state(x) for x in t]
     for n in names:
-        if n.startswith("Omega["):
-            sig[n] = [s[1][int(n[6]) - 1] for s in states]
-        elif n.startswith("dOmega["):
-            sig[n] = [s[2][int(n[7]) - 1] for s in states]
-        elif n.startswith("Q["):
-            sig[n] = 2.0 * np.sin(2 * np.pi * 75 * t + int(n[2]))
+        base, k = n[:-1].split("[")
+        k = int(k)
+        if base == "Omega":
+            sig[n] = [s[1][k - 1] for s in states]
+        elif base == "dOmega":
+            sig[n] = [s[2][k - 1] for s in states]
+        elif base == "Q":
+            sig[n] = 2.0 * np.sin(2 * np.pi * 75 * t + k)
+        else:                                   # the BET FMU's two-way inputs: a small vibration
+            sig[n] = 1e-4 * np.sin(2 * np.pi * 75 * t + k)
     return sig
 
 

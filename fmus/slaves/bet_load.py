@@ -12,7 +12,8 @@ DEFAULTS = AeroCoefficients()
 
 
 class BetLoad(FlapFsiSlave):
-    description = "Quasi-steady blade-element aerodynamics with added mass; modal forces Q_k (Eq. 16)"
+    description = ("Quasi-steady blade-element aerodynamics with added mass; modal forces Q_k (Eq. 16); "
+                   "optionally two-way (the wing's elastic motion acts on the air)")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.08, step_size=4e-4)
 
     def __init__(self, **kwargs):
@@ -23,7 +24,12 @@ class BetLoad(FlapFsiSlave):
                                                       DEFAULTS.CDmax, DEFAULTS.CD0)
         self.Omega = np.zeros(3)
         self.dOmega = np.zeros(3)
-        self.Q = np.zeros(self.wing.n_modes)
+        n = self.wing.n_modes
+        self.two_way = False
+        self.q = np.zeros(n)
+        self.dq = np.zeros(n)
+        self.ddq = np.zeros(n)
+        self.Q = np.zeros(n)
         self.F_N = 0.0
         self._elements = None
 
@@ -32,8 +38,13 @@ class BetLoad(FlapFsiSlave):
         self.real("CLmax", "parameter", "tunable", "1", "Maximum lift coefficient (Eq. 20)")
         self.real("CDmax", "parameter", "tunable", "1", "Maximum drag coefficient (Eq. 21)")
         self.real("CD0", "parameter", "tunable", "1", "Drag coefficient at zero angle of attack (Eq. 21)")
+        self.boolean("two_way", "fixed", "Two-way BET: the wing's elastic twist, normal velocity and "
+                     "acceleration (inputs q, dq, ddq) act on the air; false: rigid wing, one way")
         self.vector("Omega", "input", "continuous", "rad/s", "Angular velocity in the wing frame")
         self.vector("dOmega", "input", "continuous", "rad/s2", "Time derivative of Omega")
+        self.vector("q", "input", "continuous", "m.sqrt(kg)", "Modal response (two-way only)")
+        self.vector("dq", "input", "continuous", "m.sqrt(kg)/s", "Modal velocity (two-way only)")
+        self.vector("ddq", "input", "continuous", "m.sqrt(kg)/s2", "Modal acceleration (two-way only)")
         self.vector("Q", "output", "continuous", "N/sqrt(kg)", "Aerodynamic modal force (Eq. 16)")
         self.real("F_N", "output", "continuous", "N", "Total aerodynamic normal force incl. added mass")
 
@@ -49,7 +60,11 @@ class BetLoad(FlapFsiSlave):
             self.parameters_changed = False
         self.inputs_changed = False
         require_finite(Omega=self.Omega, dOmega=self.dOmega)
-        loads = strip_loads(self._elements, self._coef, self.Omega, self.dOmega)
+        elastic = None
+        if self.two_way:
+            require_finite(q=self.q, dq=self.dq, ddq=self.ddq)
+            elastic = self._elements.elastic_motion(self.q, self.dq, self.ddq)
+        loads = strip_loads(self._elements, self._coef, self.Omega, self.dOmega, elastic)
         Q, self.F_N = modal_forces(self._elements, loads)
         self.Q[:] = Q
 
