@@ -39,7 +39,8 @@ def reference_harmonics(sc: Scenario, samples: int = 1000) -> dict:
     m = one_way_model(sc)
     T = sc.period
     t = np.concatenate([[sc.start], sc.stop - T + T * np.arange(samples + 1) / samples])
-    sol = solve_one_way(m.wing, m.kinematics, m.coef, t, m.n_strips, zeta=m.zeta, f_n=m.f_n, q0=m.q0, dq0=m.dq0)
+    sol = solve_one_way(m.wing, m.kinematics, m.coef, t, m.n_strips, zeta=m.zeta, f_n=m.f_n, q0=m.q0, dq0=m.dq0,
+                        two_way=m.two_way)
     return {k: _complex(harmonics(sol["time"][1:], sol["q"][1:, k], T, (1, 3))) for k in range(m.wing.n_modes)}
 
 

@@ -93,6 +93,15 @@ class ModalIntegrator:
         self._weights: dict = {}
 
     # --- state, for FMU state save/restore -----------------------------------------------
+    def __deepcopy__(self, memo):
+        """What changes during a run is copied; the parameters and the weight cache are shared."""
+        new = object.__new__(type(self))
+        new.__dict__ = self.__dict__.copy()
+        for k in ("q", "dq", "ddq", "Q_inertial", "samples"):
+            setattr(new, k, getattr(self, k).copy())
+        new.sample_t = list(self.sample_t)
+        return new
+
     def get_state(self) -> dict:
         return {"t": self.t, "q": self.q.copy(), "dq": self.dq.copy(), "ddq": self.ddq.copy(),
                 "Q_inertial": self.Q_inertial.copy(), "sample_t": np.array(self.sample_t),

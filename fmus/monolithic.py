@@ -15,21 +15,33 @@ from .wing import WingModel
 
 def solve_one_way(wing: WingModel, kinematics: HarmonicKinematics, coef: AeroCoefficients,
                   t_eval: np.ndarray, n_strips: int = 20, zeta=None, f_n=None, q0=None, dq0=None,
-                  rtol: float = 1e-10, atol: float = 1e-14) -> dict[str, np.ndarray]:
-    """Everything a one-way run records, at ``t_eval``: kinematics, ``Q``, ``F_N``, ``q``, ``dq``,
-    ``ddq`` and ``Q_inertial``. DOP853 with tight tolerances; the modes start from q0, dq0."""
+                  rtol: float = 1e-10, atol: float = 1e-14, two_way: bool = False) -> dict[str, np.ndarray]:
+    """Everything a run records, at ``t_eval``: kinematics, ``Q``, ``F_N``, ``q``, ``dq``, ``ddq``
+    and ``Q_inertial``. DOP853 with tight tolerances; the modes start from q0, dq0.
+
+    ``two_way``: the BET sees the wing's elastic motion (CONVENTIONS.md). Its elastic added mass
+    is linear in ``ddq``, ``Q = Q(ddq = 0) - M_a ddq``, so Eq. 18 is solved for ``ddq`` directly:
+    ``(I + M_a) ddq = f(t, q, dq) + Q(ddq = 0) - c dq - g q``."""
     params = ModalParameters.from_wing(wing, f_n=f_n, zeta=zeta)
     elements = blade_elements(wing, n_strips)
     n = params.n_modes
 
-    def forces(t):
+    def evaluate(t, q, dq):
+        """Omega, dOmega, ddq, and the Q and F_N that go with that ddq."""
         _, Omega, dOmega = kinematics.state(t)
-        Q, F_N = modal_forces(elements, strip_loads(elements, coef, Omega, dOmega))
-        return Omega, dOmega, Q, F_N
+        if not two_way:
+            Q, F_N = modal_forces(elements, strip_loads(elements, coef, Omega, dOmega))
+            return Omega, dOmega, modal_acceleration(params, q, dq, Omega, dOmega, Q), Q, F_N
+        loads = strip_loads(elements, coef, Omega, dOmega, elements.elastic_motion(q, dq, np.zeros(n)))
+        Q0, F0 = modal_forces(elements, loads)
+        Ma = elements.added_mass_matrix(coef, loads.s_cp)
+        ddq = np.linalg.solve(np.eye(n) + Ma, modal_acceleration(params, q, dq, Omega, dOmega, Q0))
+        loads = strip_loads(elements, coef, Omega, dOmega, elements.elastic_motion(q, dq, ddq))
+        Q, F_N = modal_forces(elements, loads)
+        return Omega, dOmega, ddq, Q, F_N
 
     def rhs(t, x):
-        Omega, dOmega, Q, _ = forces(t)
-        return np.concatenate([x[n:], modal_acceleration(params, x[:n], x[n:], Omega, dOmega, Q)])
+        return np.concatenate([x[n:], evaluate(t, x[:n], x[n:])[2]])
 
     x0 = np.concatenate([np.zeros(n) if q0 is None else np.asarray(q0, float),
                          np.zeros(n) if dq0 is None else np.asarray(dq0, float)])
@@ -41,11 +53,11 @@ def solve_one_way(wing: WingModel, kinematics: HarmonicKinematics, coef: AeroCoe
     out = {"time": sol.t, "q": q, "dq": dq, "Q": [], "F_N": [], "Q_inertial": [], "ddq": [],
            "angles": [], "Omega": [], "dOmega": []}
     for t, qi, dqi in zip(sol.t, q, dq):
-        Omega, dOmega, Q, F_N = forces(t)
+        Omega, dOmega, ddq, Q, F_N = evaluate(t, qi, dqi)
         out["Q"].append(Q)
         out["F_N"].append(F_N)
         out["Q_inertial"].append(inertial_forces(params, Omega, dOmega))
-        out["ddq"].append(modal_acceleration(params, qi, dqi, Omega, dOmega, Q))
+        out["ddq"].append(ddq)
         out["angles"].append(kinematics.state(t)[0])
         out["Omega"].append(Omega)
         out["dOmega"].append(dOmega)

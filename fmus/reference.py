@@ -20,10 +20,12 @@ from .wing import WingModel
 WIRING = {("kinematics", "Omega", "bet", "Omega"), ("kinematics", "dOmega", "bet", "dOmega"),
           ("kinematics", "Omega", "structure", "Omega"), ("kinematics", "dOmega", "structure", "dOmega"),
           ("bet", "Q", "structure", "Q")}
+FEEDBACK = {("structure", v, "bet", v) for v in ("q", "dq", "ddq")}
 
 
 class NotOneWayScenario(ValueError):
-    """The scenario is not the one-way wiring of the built-in kinematics, BET and structure FMUs."""
+    """The scenario is not the wiring of the built-in kinematics, BET and structure FMUs (one-way,
+    or two-way with the structure's q, dq, ddq fed back to a two-way BET)."""
 
 
 @dataclass
@@ -37,6 +39,7 @@ class OneWayModel:
     zeta: np.ndarray
     q0: np.ndarray
     dq0: np.ndarray
+    two_way: bool = False
 
 
 def _values(sc: Scenario, inst: str) -> dict:
@@ -72,6 +75,10 @@ def one_way_model(sc: Scenario) -> OneWayModel:
                                 + ", ".join(f"{roles[a]}.{b} -> {roles[c]}.{d}" for a, b, c, d in sorted(WIRING - wired)))
     wing = WingModel.load(FlapFsiLibrary.wing_path(sc.library_table, sc.file.parent))
     k, a, s = (_values(sc, roles[r]) for r in ("kinematics", "bet", "structure"))
+    two_way = bool(a.get("two_way", False))
+    if two_way and not FEEDBACK <= wired:
+        raise NotOneWayScenario(f"{sc.file}: {roles['bet']}.two_way is on, but the structure's "
+                                "q, dq and ddq are not all connected to it")
     n = wing.n_modes
     return OneWayModel(
         instances=roles, wing=wing,
@@ -79,7 +86,7 @@ def one_way_model(sc: Scenario) -> OneWayModel:
                                                            "phi_beta", "phi_gamma")}),
         coef=AeroCoefficients(rho=a["rho"], CLmax=a["CLmax"], CDmax=a["CDmax"], CD0=a["CD0"]),
         n_strips=int(a["n_strips"]), f_n=_vector(s, "f_n", n), zeta=_vector(s, "zeta", n),
-        q0=_vector(s, "q0", n), dq0=_vector(s, "dq0", n))
+        q0=_vector(s, "q0", n), dq0=_vector(s, "dq0", n), two_way=two_way)
 
 
 def reference_run(sc: Scenario, out_dir: Path) -> RunResult:
@@ -88,7 +95,7 @@ def reference_run(sc: Scenario, out_dir: Path) -> RunResult:
     m = one_way_model(sc)
     times = sc.start + sc.step * np.arange(sc.n_steps + 1)
     sol = solve_one_way(m.wing, m.kinematics, m.coef, times, m.n_strips, zeta=m.zeta, f_n=m.f_n,
-                        q0=m.q0, dq0=m.dq0)
+                        q0=m.q0, dq0=m.dq0, two_way=m.two_way)
     role_of = {i: r for r, i in m.instances.items()}
     columns, values = [], []
     for inst, var in sc.record:

@@ -85,13 +85,13 @@ class Aitken(Acceleration):
 class IQNILS(Acceleration):
     """Interface quasi-Newton with inverse Jacobian from a least-squares model (IQN-ILS):
     columns V of residual differences and W of output differences, from this step's iterations
-    and the last ``reuse`` steps; ``c = argmin |V c + r_k|`` through a QR decomposition whose
-    filter drops columns with ``|R_ii| < filter * |V_i|`` (preCICE's QR1 filter), then
+    and the last ``reuse`` steps; a QR1-type filter drops each column nearly in the span of the
+    newer ones (``|R_ii| < filter * |V_i|``), then ``c = argmin |V c + r_k|`` and
     ``x_{k+1} = H(x_k) + W c``. Without columns, constant relaxation."""
 
     relaxation: float = 0.5
     reuse: int = 8
-    filter: float = 1e-10
+    filter: float = 1e-2
     history: list = field(default_factory=list)     # [(V, W)] of previous steps, newest last
 
     def __post_init__(self):
@@ -124,23 +124,25 @@ class IQNILS(Acceleration):
         V, W = V[:, keep], W[:, keep]
         if V.shape[1] == 0:
             return x + self.relaxation * r
-        Qm, R = np.linalg.qr(V)
-        c = np.linalg.solve(R, -Qm.T @ (r * self.scale))
-        return h + W @ c
+        c, *_ = np.linalg.lstsq(V, -(r * self.scale), rcond=None)
+        step = h + W @ c
+        return step if np.all(np.isfinite(step)) else x + self.relaxation * r
 
     def _filtered(self, V: np.ndarray) -> list[int]:
-        """QR1 filter: add columns one by one, dropping those nearly in the span of the kept ones."""
-        keep, basis = [], []
+        """QR1 filter by modified Gram-Schmidt, newest column first: a column whose part outside
+        the span of the kept ones is below ``filter`` times its norm is dropped; at most as many
+        columns as rows are kept."""
+        R = V.copy()
+        norms = np.linalg.norm(V, axis=0)
+        keep = []
         for j in range(V.shape[1]):
-            v = V[:, j].copy()
-            norm = np.linalg.norm(v)
-            if norm == 0:
-                continue
-            for b in basis:
-                v -= (b @ v) * b
-            if np.linalg.norm(v) >= self.filter * norm and len(keep) < V.shape[0]:
+            rest = np.linalg.norm(R[:, j])
+            if norms[j] > 0 and rest >= self.filter * norms[j]:
                 keep.append(j)
-                basis.append(v / np.linalg.norm(v))
+                if len(keep) == V.shape[0]:
+                    break
+                b = R[:, j] / rest
+                R[:, j + 1:] -= np.outer(b, b @ R[:, j + 1:])
         return keep
 
 
@@ -162,6 +164,6 @@ class ImplicitSettings:
     relative_tolerance: float = 1e-8
     absolute_tolerance: float = 0.0
     reuse: int = 8                      # iqn-ils: steps whose columns are kept
-    filter: float = 1e-10               # iqn-ils: QR filter
+    filter: float = 1e-2                # iqn-ils: QR filter (a typical preCICE limit)
     accelerated: list[str] | None = None   # "instance.variable"; default: every fed-back output
     on_divergence: str = "warn"         # warn | stop
