@@ -1,0 +1,71 @@
+"""Two-way hover: the BET's feedback, implicit coupling against the monolithic two-way solution."""
+import json
+
+import numpy as np
+import pytest
+
+from fmus.accuracy import reference_harmonics
+from fmus.library import FlapFsiLibrary
+from orchestrator.harmonics import harmonics
+from orchestrator.master import Master
+from orchestrator.scenario import load_scenario
+from tests.conftest import REPO
+
+SCEN = REPO / "scenarios"
+
+
+def variant(tmp_path, name, wingbeats, **replace):
+    text = (SCEN / f"{name}.toml").read_text().replace("wings/", str(SCEN / "wings") + "/")
+    text = text.replace("wingbeats = 25", f"wingbeats = {wingbeats}")
+    for old, new in replace.items():
+        old = old.replace("__", " ")
+        assert old in text, old
+        text = text.replace(old, new)
+    path = tmp_path / f"{name}_{len(list(tmp_path.iterdir()))}.toml"
+    path.write_text(text)
+    return path
+
+
+def run(path, hawkmoth_fmus, out):
+    sc = load_scenario(path, FlapFsiLibrary(hawkmoth_fmus["bet"].parent))
+    return sc, Master(sc).run(out)
+
+
+def test_feedback_off_is_the_one_way_bet_bit_for_bit(tmp_path, hawkmoth_fmus):
+    """two_way = false with q, dq, ddq connected: the BET ignores them; explicit, and implicit
+    with rollbacks, both give exactly the one-way run."""
+    one = run(variant(tmp_path, "hover", 3), hawkmoth_fmus, tmp_path / "one")[1]
+    off = {"two_way = true": "two_way = false"}
+    gs = run(variant(tmp_path, "hover_bilateral_explicit", 3, **off), hawkmoth_fmus, tmp_path / "gs")[1]
+    imp = run(variant(tmp_path, "hover_bilateral", 3, **off), hawkmoth_fmus, tmp_path / "imp")[1]
+    for col in ("aero.Q[1]", "aero.Q[2]", "aero.F_N", "structure.q[1]", "structure.q[2]", "structure.ddq[2]"):
+        np.testing.assert_array_equal(gs.column(col), one.column(col), err_msg=col)
+        np.testing.assert_array_equal(imp.column(col), one.column(col), err_msg=col)
+    it = imp.column("coupling.iterations")[1:]
+    assert it.max() <= 3 and it.mean() < 2.1     # after the first step: one sweep and one check
+
+
+def test_implicit_two_way_matches_the_monolithic_two_way_solution(tmp_path, hawkmoth_fmus):
+    sc, res = run(variant(tmp_path, "hover_bilateral", 10), hawkmoth_fmus, tmp_path / "iqn")
+    ref = reference_harmonics(sc)
+    for k in range(2):
+        h = harmonics(res.time, res.column(f"structure.q[{k + 1}]"), sc.period, (1, 3))
+        for n in (1, 3):
+            z = h["orders"][str(n)]["magnitude"] * np.exp(1j * h["orders"][str(n)]["phase"])
+            assert abs(z - ref[k][n]) / abs(ref[k][n]) < 0.01, (k, n)
+    s = res.summary["implicit"]
+    assert s["not_converged"]["count"] == 0 and s["iterations"]["max"] <= 10
+    summary = json.loads((tmp_path / "iqn" / "summary.json").read_text())
+    assert summary["implicit"]["acceleration"] == "iqn-ils" and summary["implicit"]["iterations"]["mean"] > 1
+
+
+def test_implicit_results_do_not_depend_on_the_acceleration(tmp_path, hawkmoth_fmus):
+    runs = {name: run(variant(tmp_path, name, 2), hawkmoth_fmus, tmp_path / name)[1]
+            for name in ("hover_bilateral", "hover_bilateral_aitken", "hover_bilateral_constant")}
+    base = runs["hover_bilateral"]
+    for name, r in runs.items():
+        for col in ("structure.q[1]", "structure.q[2]", "aero.Q[2]"):
+            a, b = r.column(col), base.column(col)
+            assert np.abs(a - b).max() <= 1e-6 * np.abs(b).max(), (name, col)
+    its = {n: r.summary["implicit"]["iterations"]["mean"] for n, r in runs.items()}
+    assert its["hover_bilateral"] < its["hover_bilateral_aitken"] < its["hover_bilateral_constant"]
