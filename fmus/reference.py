@@ -47,7 +47,9 @@ def _values(sc: Scenario, inst: str) -> dict:
     out = {}
     for name, var in sc.fmus[inst].scalars.items():
         if var.causality == "parameter" and var.start is not None:
-            out[name] = {"Real": float, "Integer": int}.get(var.type, lambda v: v)(var.start)
+            convert = {"Real": float, "Integer": int,
+                       "Boolean": lambda v: v is True or str(v).lower() in ("true", "1")}
+            out[name] = convert.get(var.type, lambda v: v)(var.start)
     out.update({var.name: value for var, value in sc.parameters[inst]})
     return out
 
