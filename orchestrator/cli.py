@@ -100,6 +100,39 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from .sweep import load_sweep, run_sweep, sweep_plot
+    sweep = load_sweep(args.sweep)
+    out = Path(args.out) if args.out else Path("runs") / Path(args.sweep).stem
+
+    def progress(c, elapsed, left):
+        total = c["cases"] - c["skipped"]
+        n = c["done"] + c["failed"]
+        bar = "#" * int(30 * n / max(total, 1))
+        eta = f"{left:.0f} s left" if left is not None else ""
+        print(f"\r[{bar:<30}] {n}/{total} cases, {c['failed']} failed, {elapsed:.0f} s, {eta}   ",
+              end="", file=sys.stderr, flush=True)
+
+    counts = run_sweep(sweep, out, _library(args), workers=args.workers, scheduler=args.scheduler,
+                       progress=progress)
+    print(file=sys.stderr)
+    print(f"{sweep.file}: {counts['cases']} cases ({counts['skipped']} already done), {counts['done']} run, "
+          f"{counts['failed']} failed, {counts['wall_time_s']:.1f} s; table {out / 'results.csv'}")
+    if counts["interrupted"]:
+        print("flapfsi: sweep interrupted; the finished cases are kept, run the same command to go on",
+              file=sys.stderr)
+        return 130
+    if sweep.compare is not None and counts["done"]:
+        print(sweep_plot(out))
+    return 0
+
+
+def cmd_sweep_plot(args) -> int:
+    from .sweep import sweep_plot
+    print(sweep_plot(Path(args.dir)))
+    return 0
+
+
 def cmd_crosscheck(args) -> int:
     from fmus.build import build_fmus
     from fmus.crosscheck import write_crosscheck
@@ -289,6 +322,17 @@ def main(argv=None) -> int:
     p.add_argument("run_a", help="run folder (e.g. BET)")
     p.add_argument("run_b", help="run folder it is compared against (e.g. CFD table)")
     p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser("sweep", help="run a parameter sweep on Dask (local cluster, or --scheduler ADDRESS)")
+    p.add_argument("sweep", help="sweep .toml file (docs/sweeps.md)")
+    p.add_argument("--out", help="folder (default runs/<sweep>)")
+    p.add_argument("--workers", type=int, help="local worker processes (default: the cores)")
+    p.add_argument("--scheduler", help="address of a running dask scheduler, e.g. tcp://10.0.0.5:8786")
+    p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("sweep-plot", help="Fig. 9 of a sweep with a compared model (PNG)")
+    p.add_argument("dir", help="sweep output folder")
+    p.set_defaults(func=cmd_sweep_plot)
 
     p = sub.add_parser("crosscheck", help="write reference results of each FMU in the FMI cross-check layout")
     p.add_argument("--wing", help="wing model .npz (default: the shipped hawkmoth wing)")
