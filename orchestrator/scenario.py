@@ -175,15 +175,20 @@ def _variable(file, key, scenario_fmus: dict[str, LoadedFmu], ref: str, causalit
     return inst, vars_
 
 
-def load_scenario(path, library: FmuLibrary | None = None, library_overrides: dict | None = None) -> Scenario:
-    """Read and check a scenario file; ``library_overrides`` replace keys of the library table."""
-    file = Path(path)
+def read_toml(file: Path) -> dict:
+    """A TOML file's contents; a missing file or bad syntax is a ScenarioError."""
     try:
-        data = tomllib.loads(file.read_text())
+        return tomllib.loads(Path(file).read_text())
     except FileNotFoundError:
         raise ScenarioError(file, "(file)", "no such file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(file, "(syntax)", f"not valid TOML: {exc}") from None
+
+
+def load_scenario(path, library: FmuLibrary | None = None, library_overrides: dict | None = None) -> Scenario:
+    """Read and check a scenario file; ``library_overrides`` replace keys of the library table."""
+    file = Path(path)
+    data = read_toml(file)
     base = file.parent
     allowed = TOP_KEYS | ({library.section} if library else set())
     _unknown_keys(file, "", data, allowed)

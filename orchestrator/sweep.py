@@ -37,10 +37,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .scenario import ScenarioError, load_scenario
+from .scenario import ANGLE, ScenarioError, load_scenario, read_toml
 
 MODES = ("one-at-a-time", "factorial", "latin-hypercube")
-ANGLE = re.compile(r"^\s*(?P<v>[-+0-9.eE]+)\s*deg\s*$")
 
 
 @dataclass
@@ -63,18 +62,13 @@ def _number(value) -> float:
     if isinstance(value, str):
         m = ANGLE.match(value)
         if m:
-            return math.radians(float(m["v"]))
+            return math.radians(float(m["value"]))
     return float(value)
 
 
 def load_sweep(path) -> Sweep:
     file = Path(path)
-    try:
-        data = tomllib.loads(file.read_text())
-    except FileNotFoundError:
-        raise ScenarioError(file, "(file)", "no such file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(file, "(syntax)", f"not valid TOML: {exc}") from None
+    data = read_toml(file)
     for k in data:
         if k not in ("base", "compare", "sweep", "title", "description"):
             raise ScenarioError(file, k, "unknown key; expected base, compare, sweep")
@@ -332,7 +326,7 @@ def run_sweep(sweep: Sweep, out: Path, library, workers: int | None = None, sche
 # --- Fig. 9 ---------------------------------------------------------------------------------
 def _display(v):
     if isinstance(v, str) and ANGLE.match(v):
-        return float(ANGLE.match(v)["v"]), "deg"
+        return float(ANGLE.match(v)["value"]), "deg"
     return float(v), ""
 
 

@@ -108,26 +108,20 @@ class FlapFsiSlave(Fmi2Slave):
             self.real(f"{name}[{i + 1}]", causality, variability, unit,
                       f"{description}, component {i + 1}", attr=name, index=i)
 
+    def _parameter(self, kind, convert, name, variability, description):
+        self._declare(kind(name, causality=Fmi2Causality.parameter, variability=VARIABILITY[variability],
+                           initial=Fmi2Initial.exact, description=description,
+                           getter=lambda: convert(getattr(self, name)),
+                           setter=lambda v: setattr(self, name, convert(v))))
+
     def integer(self, name, variability, description):
-        self._declare(Integer(name, causality=Fmi2Causality.parameter,
-                              variability=VARIABILITY[variability], initial=Fmi2Initial.exact,
-                              description=description,
-                              getter=lambda: int(getattr(self, name)),
-                              setter=lambda v: setattr(self, name, int(v))))
+        self._parameter(Integer, int, name, variability, description)
 
     def string(self, name, variability, description):
-        self._declare(String(name, causality=Fmi2Causality.parameter,
-                             variability=VARIABILITY[variability], initial=Fmi2Initial.exact,
-                             description=description,
-                             getter=lambda: str(getattr(self, name)),
-                             setter=lambda v: setattr(self, name, str(v))))
+        self._parameter(String, str, name, variability, description)
 
     def boolean(self, name, variability, description):
-        self._declare(Boolean(name, causality=Fmi2Causality.parameter,
-                              variability=VARIABILITY[variability], initial=Fmi2Initial.exact,
-                              description=description,
-                              getter=lambda: bool(getattr(self, name)),
-                              setter=lambda v: setattr(self, name, bool(v))))
+        self._parameter(Boolean, bool, name, variability, description)
 
     def to_xml(self, model_options=dict()) -> Element:
         root = super().to_xml(model_options)
