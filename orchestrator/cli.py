@@ -385,6 +385,9 @@ def main(argv=None) -> int:
     except ValueError as exc:   # wing files and other bad input named by their own messages
         print(f"flapfsi: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("flapfsi: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

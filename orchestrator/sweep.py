@@ -250,12 +250,22 @@ def run_sweep(sweep: Sweep, out: Path, library, workers: int | None = None, sche
               progress=None, stop_after: int | None = None) -> dict:
     """Run every case not yet finished in ``out``; returns counts. ``stop_after`` interrupts
     (as Ctrl-C would) after that many cases, for tests."""
-    from distributed import Client, LocalCluster, as_completed
     out = Path(out)
     (out / "cases").mkdir(parents=True, exist_ok=True)
     todo = [c for c in sweep.cases if not (out / "cases" / f"{c.id}.json").exists()]
     skipped = len(sweep.cases) - len(todo)
     counts = {"cases": len(sweep.cases), "skipped": skipped, "done": 0, "failed": 0, "interrupted": False}
+    try:
+        return _run(sweep, out, library, todo, counts, workers, scheduler, progress, stop_after)
+    except KeyboardInterrupt:              # Ctrl-C before the cluster was up: nothing was lost
+        counts["interrupted"] = True
+        write_table(out, sweep)
+        counts["wall_time_s"] = 0.0
+        return counts
+
+
+def _run(sweep, out, library, todo, counts, workers, scheduler, progress, stop_after) -> dict:
+    from distributed import Client, LocalCluster, as_completed
     packages = {}
     for case in todo:
         pk = {}

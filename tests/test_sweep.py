@@ -147,3 +147,27 @@ def test_a_failing_case_is_recorded_and_the_sweep_goes_on(tmp_path, library):
     assert counts["failed"] == 2 and counts["done"] == len(sweep.cases) - 2 == 4
     assert sum("rho = -1.0 kg/m3: the fluid density cannot be negative" in m for m in failed.values()) == 1
     assert sum("[time] wingbeats" in m and "positive" in m for m in failed.values()) == 1
+
+
+def test_ctrl_c_keeps_the_finished_cases(tmp_path, hawkmoth_fmus):
+    """A real SIGINT to `flapfsi sweep`: exit 130 with a message, no half-written case, and the
+    same command then runs only what is missing."""
+    import signal
+    small_sweep(tmp_path, values=('"50 deg"', '"55 deg"', '"65 deg"', '"70 deg"'))
+    (tmp_path / "base.toml").write_text((tmp_path / "base.toml").read_text().replace("wingbeats = 4", "wingbeats = 25"))
+    cmd = [sys.executable, "-m", "orchestrator.cli", "--build-dir", str(hawkmoth_fmus["bet"].parent),
+           "sweep", str(tmp_path / "sweep.toml"), "--out", str(tmp_path / "out"), "--workers", "1"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    cases = tmp_path / "out" / "cases"
+    deadline = time.time() + 120
+    while not list(cases.glob("*.json")) and time.time() < deadline:   # interrupt after the first case
+        time.sleep(0.05)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 130 and "sweep interrupted; the finished cases are kept" in err
+    kept = len(list(cases.glob("*.json")))
+    assert 1 <= kept < 8 and not list(cases.glob("*.part"))
+    done = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, timeout=300)
+    assert done.returncode == 0 and f"({kept} already done), {8 - kept} run, 0 failed" in done.stdout
+    assert len(list(cases.glob("*.json"))) == 8
