@@ -12,7 +12,7 @@ from orchestrator.scenario import Scenario
 
 from .accuracy import reference_harmonics
 from .analysis import floquet, harmonics_of, periodic_solution, stability_map
-from .reference import one_way_model
+from .reference import NotOneWayScenario, one_way_model
 
 CONVERGENCE = (1, 2, 3, 4, 5, 6, 7, 9, 11)
 
@@ -21,6 +21,9 @@ def analyze(sc: Scenario, n_harmonics: int = 5) -> dict:
     """Harmonic balance (with its convergence in N) against the time-domain steady state, and
     the Floquet verdict of every mode."""
     m = one_way_model(sc)
+    if m.two_way:
+        raise NotOneWayScenario(f"{sc.file}: harmonic balance and Floquet analyse Eq. 18 with the "
+                                "one-way forcing; this scenario is two-way (use flapfsi reference)")
     ref = reference_harmonics(sc)
     modes = {}
     solutions = {N: periodic_solution(m, N) for N in sorted(set(CONVERGENCE) | {n_harmonics})}
