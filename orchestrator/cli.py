@@ -28,8 +28,7 @@ def cmd_build(args) -> int:
 
 def cmd_reference(args) -> int:
     from fmus.reference import reference_run
-    overrides = {"file": str(Path(args.wing).resolve())} if args.wing else None
-    scenario = load_scenario(args.scenario, _library(args), overrides)
+    scenario = _scenario(args)
     out = Path(args.out) if args.out else Path("runs") / (Path(args.scenario).stem + "_reference")
     result = reference_run(scenario, out)
     print(format_summary(result.summary))
@@ -251,6 +250,10 @@ def cmd_run(args) -> int:
     return 0
 
 
+def add_wing_option(p) -> None:
+    p.add_argument("--wing", help="wing model .npz, instead of the scenario's [wing] file")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="flapfsi", description=(
         "FMI co-simulation of flapping, flexible insect wings: kinematics, blade-element "
@@ -269,14 +272,14 @@ def main(argv=None) -> int:
                                          "writing the same results and summary as a run")
     p.add_argument("scenario", help="scenario .toml file (built-in kinematics, bet and structure FMUs)")
     p.add_argument("--out", help="folder (default runs/<scenario>_reference)")
-    p.add_argument("--wing", help="wing model .npz, instead of the scenario's [wing] file")
+    add_wing_option(p)
     p.set_defaults(func=cmd_reference)
 
     p = sub.add_parser("analyze", help="harmonic balance and Floquet stability of a scenario's Eq. 18")
     p.add_argument("scenario")
     p.add_argument("--harmonics", type=int, default=5, help="harmonics in the balance (default 5)")
     p.add_argument("--out", help="folder for analysis.json (default runs/<scenario>_analysis)")
-    p.add_argument("--wing", help="wing model .npz, instead of the scenario's [wing] file")
+    add_wing_option(p)
     p.set_defaults(func=cmd_analyze)
 
     p = sub.add_parser("stability-map", help="Floquet stability chart over two parameters (PNG)")
@@ -285,7 +288,7 @@ def main(argv=None) -> int:
     p.add_argument("--y", default="kinematics.alpha0=0:180:61:deg", help="the other axis (default kinematics.alpha0=0:180:61:deg)")
     p.add_argument("--steps", type=int, default=600, help="RK4 steps per wingbeat for the multipliers")
     p.add_argument("--out", help="PNG (default runs/<scenario>_stability.png)")
-    p.add_argument("--wing", help="wing model .npz, instead of the scenario's [wing] file")
+    add_wing_option(p)
     p.set_defaults(func=cmd_stability_map)
 
     p = sub.add_parser("accuracy", help="step-refinement study of co-simulation against the monolithic solution")
@@ -295,7 +298,7 @@ def main(argv=None) -> int:
     p.add_argument("--orders", type=lambda t: [int(v) for v in t.split(",")], default=[0, 1, 2],
                    help="structure input_order values to compare (default 0,1,2)")
     p.add_argument("--out", help="folder for accuracy.md and accuracy.png (default runs/<scenario>_accuracy)")
-    p.add_argument("--wing", help="wing model .npz, instead of the scenario's [wing] file")
+    add_wing_option(p)
     p.set_defaults(func=cmd_accuracy)
 
     table = sub.add_parser("table", help="make and check aerodynamic tables for the table FMU")
@@ -342,7 +345,7 @@ def main(argv=None) -> int:
     p = sub.add_parser("run", help="run a scenario file and print its summary")
     p.add_argument("scenario", help="scenario .toml file")
     p.add_argument("--out", help="run folder for results.csv and summary.json (default runs/<scenario>)")
-    p.add_argument("--wing", help="wing model .npz, instead of the scenario's [wing] file")
+    add_wing_option(p)
     p.set_defaults(func=cmd_run)
 
     wing = sub.add_parser("wing", help="build, show, check, import or plot wing model files")
