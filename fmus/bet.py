@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -48,18 +49,25 @@ class BladeElements:
     def n_strips(self) -> int:
         return self.r.size
 
+    @cached_property
+    def _twist_and_mid(self):
+        """Per strip: the chordwise slope of each mode (TE minus LE over the chord) and the modes
+        at mid-chord; fixed by the wing, so worked out once."""
+        le = self.modes_at(np.zeros(self.n_strips))
+        te = self.modes_at(np.ones(self.n_strips))
+        return (te - le) / self.c[:, None], self.modes_at(np.full(self.n_strips, 0.5))
+
     def elastic_motion(self, q, dq, ddq):
         """Two-way BET (CONVENTIONS.md): elastic twist ``theta`` (chordwise slope of W), normal
         velocity ``Wd`` and acceleration ``Wdd`` at mid-chord, per strip."""
-        edges = self.modes_at(np.zeros(self.n_strips)), self.modes_at(np.ones(self.n_strips))
-        mid = self.modes_at(np.full(self.n_strips, 0.5))
-        theta = ((edges[1] - edges[0]) @ np.asarray(q, dtype=float)) / self.c
-        return theta, mid @ np.asarray(dq, dtype=float), mid @ np.asarray(ddq, dtype=float)
+        slope, mid = self._twist_and_mid
+        return (slope @ np.asarray(q, dtype=float), mid @ np.asarray(dq, dtype=float),
+                mid @ np.asarray(ddq, dtype=float))
 
     def added_mass_matrix(self, coef: "AeroCoefficients", s_cp) -> np.ndarray:
         """``M_a[k, j]``: modal force k of the elastic added mass per unit ``ddq_j``, i.e. the
         two-way ``Q = Q(ddq = 0) - M_a @ ddq``."""
-        mid = self.modes_at(np.full(self.n_strips, 0.5))
+        mid = self._twist_and_mid[1]
         w = QUARTER_PI * coef.rho * self.c * self.c * self.dr
         return self.modes_at(np.asarray(s_cp)).T @ (w[:, None] * mid)
 

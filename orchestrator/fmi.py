@@ -93,6 +93,22 @@ class LoadedFmu:
         return out
 
 
+_LOADED: dict = {}
+
+
+def load_fmu(path) -> LoadedFmu:
+    """``LoadedFmu(path)``, reused while the file is unchanged (sweeps read the same FMUs for
+    every case)."""
+    p = Path(path)
+    st = p.stat()
+    key = (str(p.resolve()), st.st_mtime_ns, st.st_size)
+    if key not in _LOADED:
+        if len(_LOADED) > 64:
+            _LOADED.clear()
+        _LOADED[key] = LoadedFmu(p)
+    return _LOADED[key]
+
+
 class FmuInstance:
     """An instantiated co-simulation slave; every failing call raises ``FmuError``."""
 

@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Protocol
 
 from .coupling import ImplicitSettings
-from .fmi import LoadedFmu, Variable
+from .fmi import LoadedFmu, Variable, load_fmu
 from .graph import strongly_connected_components
 
 IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -234,7 +234,7 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
     fmus = {}
     for inst in fmus_table:
         try:
-            fmus[inst] = LoadedFmu(fmu_files[inst])
+            fmus[inst] = load_fmu(fmu_files[inst])
         except Exception as exc:  # noqa: BLE001 - a broken .fmu file is a scenario mistake
             raise ScenarioError(file, f"[fmus.{inst}] fmu", f"cannot read {fmu_files[inst]}: {exc}") from None
 
