@@ -139,6 +139,20 @@ def _apply(data: dict, name: str, value, file: Path) -> None:
                             f"expected instance.parameter (instances: {', '.join(data.get('fmus', {}))}) or time.<key>")
 
 
+_BYTES: dict = {}
+
+
+def _file_bytes(path) -> tuple[bytes, str]:
+    """A file's bytes and their digest, read once while the file is unchanged."""
+    p = Path(path)
+    st = p.stat()
+    key = (str(p.resolve()), st.st_mtime_ns, st.st_size)
+    if key not in _BYTES:
+        data = p.read_bytes()
+        _BYTES[key] = (data, hashlib.sha256(data).hexdigest())
+    return _BYTES[key]
+
+
 def package_scenario(path: Path, overrides: dict, library, sweep_file: Path) -> dict:
     """The case's scenario as TOML text with FMUs and files by name, and the bytes of those files."""
     import tomli_w
@@ -160,12 +174,12 @@ def package_scenario(path: Path, overrides: dict, library, sweep_file: Path) -> 
     files = {}
     for inst in data["fmus"]:
         key = f"fmu_{inst}.fmu"
-        files[key] = Path(sc.fmu_files[inst]).read_bytes()
+        files[key] = _file_bytes(sc.fmu_files[inst])
         data["fmus"][inst]["fmu"] = key
         for k, v in list(data["fmus"][inst].get("parameters", {}).items()):
             if isinstance(v, str) and Path(v).is_absolute() and Path(v).is_file():
                 fk = f"file_{inst}_{k}{Path(v).suffix}"
-                files[fk] = Path(v).read_bytes()
+                files[fk] = _file_bytes(v)
                 data["fmus"][inst]["parameters"][k] = fk
     data.pop("wing", None)
     return {"toml": tomli_w.dumps(data), "files": files}
@@ -299,8 +313,7 @@ def _run(sweep, out, library, todo, counts, workers, scheduler, progress, stop_a
                 continue
             # FMU bytes are the same for most cases: ship each distinct file once
             for model in pk.values():
-                for name, data in list(model["files"].items()):
-                    key = hashlib.sha256(data).hexdigest()
+                for name, (data, key) in list(model["files"].items()):
                     if key not in shared:
                         shared[key] = client.scatter(data, broadcast=True)
                     model["files"][name] = shared[key]
