@@ -299,7 +299,7 @@ def _run(sweep, out, library, todo, counts, workers, scheduler, progress, stop_a
         client = Client(scheduler, timeout="30s")
     else:
         cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                               processes=True, dashboard_address=None, silence_logs=40)
+                               processes=True, dashboard_address=":0", silence_logs=40)   # no fixed port
         client = Client(cluster)
     try:
         futures = {}
