@@ -96,7 +96,10 @@ class AeroTable:
         return v[..., :n], (v[..., n] if self.F_N is not None else np.zeros(np.shape(fraction)))
 
 
-def _read_csv(path: Path):
+def read_csv_table(path: Path, numeric=None):
+    """A CSV with ``# key: value`` header lines (the keys of HEADER_KEYS are kept), a header row and
+    rows of numbers: ``(header, columns, [(line number, values)])``. Only the columns in
+    ``numeric`` (default all) must hold finite numbers; the others read as NaN."""
     header, columns, rows = {}, None, []
     try:
         text = path.read_text()
@@ -119,6 +122,9 @@ def _read_csv(path: Path):
             raise TableError(path, f"{len(cells)} values, the header has {len(columns)} columns", row=lineno)
         values = []
         for c, name in zip(cells, columns):
+            if numeric is not None and name not in numeric:
+                values.append(math.nan)
+                continue
             try:
                 v = float(c)
             except ValueError:
@@ -135,7 +141,7 @@ def _read_csv(path: Path):
 def read_table(path, wing: WingModel) -> AeroTable:
     """Read and check a table; distributed loads are projected on ``wing``'s modes (Eq. 16)."""
     path = Path(path)
-    header, columns, rows = _read_csv(path)
+    header, columns, rows = read_csv_table(path)
     col = {c: i for i, c in enumerate(columns)}
     aliases = {"r": "y", "x_cp": "x"}
     for a, b in aliases.items():

@@ -1,7 +1,6 @@
 """``flapfsi table ...`` and ``flapfsi compare``: make aerodynamic tables and compare runs."""
 from __future__ import annotations
 
-import csv
 import json
 import math
 import re
@@ -11,7 +10,7 @@ import numpy as np
 
 from orchestrator.harmonics import harmonics
 
-from .aero_table import TableError, read_table, write_table
+from .aero_table import TableError, read_csv_table, read_table, write_table
 from .bet import blade_elements, strip_loads
 from .wing import WingModel
 
@@ -86,30 +85,13 @@ def import_cfd(csv_path, out, wing: WingModel, n_strips: int = 20, chordwise: in
     summed into the BET's strips (and ``chordwise`` segments per strip), each a point load at
     its force centroid."""
     csv_path = Path(csv_path)
-    text = csv_path.read_text()
-    head = {}
-    for line in text.splitlines():
-        if line.startswith("#"):
-            k, sep, v = line[1:].partition(":")
-            if sep:
-                head[k.strip()] = v.strip()
-    reader = csv.reader(line for line in text.splitlines() if line.strip() and not line.startswith("#"))
-    columns = [c.strip() for c in next(reader)]
     need = ["x", "y", "F_N"]
+    head, columns, rows = read_csv_table(csv_path, numeric=["time", "wingbeat_fraction"] + need)
     tcol = "wingbeat_fraction" if "wingbeat_fraction" in columns else "time"
     for c in [tcol] + need:
         if c not in columns:
             raise TableError(csv_path, "missing column: expected time (or wingbeat_fraction), x, y, F_N", column=c)
-    data = []
-    for lineno, row in enumerate(reader, start=2):
-        try:
-            data.append([float(row[columns.index(c)]) for c in [tcol] + need])
-        except (ValueError, IndexError):
-            raise TableError(csv_path, "not a number or a missing value", row=lineno) from None
-    data = np.array(data)
-    if not np.all(np.isfinite(data)):
-        i, j = np.argwhere(~np.isfinite(data))[0]
-        raise TableError(csv_path, "not finite", row=int(i) + 2, column=([tcol] + need)[j])
+    data = np.array([[values[columns.index(c)] for c in [tcol] + need] for _, values in rows])
     if tcol == "time":
         T = period or (float(head["period"]) if "period" in head else None)
         if T is None:
