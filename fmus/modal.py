@@ -93,15 +93,6 @@ class ModalIntegrator:
         self._weights: dict = {}
 
     # --- state, for FMU state save/restore -----------------------------------------------
-    def __deepcopy__(self, memo):
-        """What changes during a run is copied; the parameters and the weight cache are shared."""
-        new = object.__new__(type(self))
-        new.__dict__ = self.__dict__.copy()
-        for k in ("q", "dq", "ddq", "Q_inertial", "samples"):
-            setattr(new, k, getattr(self, k).copy())
-        new.sample_t = list(self.sample_t)
-        return new
-
     def get_state(self) -> dict:
         return {"t": self.t, "q": self.q.copy(), "dq": self.dq.copy(), "ddq": self.ddq.copy(),
                 "Q_inertial": self.Q_inertial.copy(), "sample_t": np.array(self.sample_t),
@@ -138,11 +129,13 @@ class ModalIntegrator:
 
     def _interpolate(self, t: float, h: float, fractions: np.ndarray) -> np.ndarray:
         """Lagrange interpolation of the samples at ``t + h*fractions``, shape (len, 3n)."""
-        # Equal steps give the same weights every step: keep them.
+        # Equal steps give the same weights every step: keep them. The weights are computed from
+        # the rounded key itself (in units of h from t), so they never depend on which step first
+        # filled the cache: a restored FMU state continues bit for bit.
         key = (tuple(round((s - t) / h, 9) for s in self.sample_t), fractions.size)
         W = self._weights.get(key)
         if W is None:
-            W = lagrange_weights(np.array(self.sample_t), t + h * fractions)
+            W = lagrange_weights(np.array(key[0]), fractions)
             if len(self._weights) < 64:
                 self._weights[key] = W
         return W @ self.samples

@@ -150,3 +150,94 @@ def test_bad_values_give_fmi2error_and_the_instance_can_be_reused(hawkmoth_fmus,
     assert np.all(np.isfinite(s.getReal(out)))
     s.terminate()
     s.freeInstance()
+
+
+def logging_slave(fmu, unzipped_dir, name="s"):
+    """An instantiated FMU2Slave whose log lines land in the returned list as (status, text)."""
+    from fmpy import calloc, free
+    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                           fmi2CallbackLoggerTYPE)
+    log = []
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(lambda env, n, status, cat, text: log.append((status, text.decode())))
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    md = fmpy.read_model_description(str(fmu))
+    s = FMU2Slave(guid=md.guid, unzipDirectory=unzipped_dir, modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName=name)
+    s.instantiate(callbacks=cb, loggingOn=True)
+    s._keep = cb                                  # the callbacks must outlive the instance
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    return s, log
+
+
+class CreatesAFile:
+    """A pickle that, when unpickled, creates a file: what an attacker's state blob would do."""
+
+    def __init__(self, path):
+        self.path = str(path)
+
+    def __reduce__(self):
+        return (open, (self.path, "w"))
+
+
+def _valid_blob(slave):
+    state = slave.getFMUstate()
+    blob = slave.serializeFMUstate(state)
+    slave.freeFMUstate(state)
+    return blob
+
+
+@pytest.mark.parametrize("role", ["kinematics", "bet", "structure", "table"])
+def test_malicious_and_foreign_state_blobs_are_refused(hawkmoth_fmus, unzipped, role, tmp_path):
+    import pickle
+    import struct
+    s, log = logging_slave(hawkmoth_fmus[role], unzipped[role])
+    marker = tmp_path / "executed"
+    good = _valid_blob(s)
+    other_role = "bet" if role != "bet" else "structure"
+    o, _ = logging_slave(hawkmoth_fmus[other_role], unzipped[other_role], "other")
+    foreign = _valid_blob(o)
+    version = struct.unpack_from("<I", good, 16)[0]
+    blobs = {
+        "pickle": (pickle.dumps(CreatesAFile(marker)), "no flapfsi state header"),
+        "other FMU": (foreign, "not by this FMU"),
+        "other version": (good[:16] + struct.pack("<I", version + 1) + good[20:], "state format version"),
+        "truncated": (good[:-5], "the blob ends inside it"),
+        "trailing bytes": (good + b"\0", "bytes after the last field"),
+        "empty": (b"", "no flapfsi state header"),
+    }
+    for what, (blob, reason) in blobs.items():
+        log.clear()
+        with pytest.raises(fmpy.fmi1.FMICallException) as err:
+            s.deSerializeFMUstate(blob)
+        assert err.value.status == 3, what                          # fmi2Error, never fmi2Fatal
+        assert any(st == 3 and "fmi2DeSerializeFMUstate" in t and reason in t for st, t in log), (what, log)
+    assert not marker.exists()                                      # nothing in a blob was executed
+    restored = s.deSerializeFMUstate(good)                          # the instance still works
+    s.setFMUstate(restored)
+    s.freeFMUstate(restored)
+    s.doStep(0.0, H)
+    for x in (s, o):
+        x.terminate()
+        x.freeInstance()
+
+
+def test_state_blob_is_versioned_data(hawkmoth_fmus, unzipped):
+    """The serialized state starts with the magic header and version, and its header names the
+    model and lists every declared field with its kind and shape."""
+    import json
+    import struct
+    s, _ = logging_slave(hawkmoth_fmus["structure"], unzipped["structure"])
+    blob = _valid_blob(s)
+    assert blob[:16] == b"FLAPFSI\x00STATE\x00\x00\x00"
+    version, length = struct.unpack_from("<II", blob, 16)
+    header = json.loads(blob[24:24 + length])
+    assert version == 1 and header["model"].endswith(".ModalStructure")
+    fields = {name: (kind, shape) for name, kind, shape in header["fields"]}
+    assert fields["integrator.samples"] == ("f8", [1, 6]) and fields["q"] == ("f8", [2])
+    assert fields["failure"] == ("none", []) and fields["initialized"] == ("b1", [])
+    s.terminate()
+    s.freeInstance()

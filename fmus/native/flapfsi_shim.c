@@ -254,7 +254,40 @@ FORWARD(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate st), (s->real, st))
 FORWARD(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *st), (s->real, st))
 FORWARD(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate st, size_t *n), (s->real, st, n))
 FORWARD(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate st, fmi2Byte b[], size_t n), (s->real, st, b, n))
-FORWARD(fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *st), (s->real, b, n, st))
+
+/* A blob the FMU cannot read comes back from pythonfmu as a state object that serialises to the
+ * INVALID marker followed by the reason (fmus/slaves/_state.py): refuse it here with fmi2Error,
+ * since pythonfmu's class-level deserialiser has no other way to fail without fmi2Fatal. */
+static const char INVALID_STATE[] = "FLAPFSI\0INVALID\0";
+#define INVALID_STATE_LEN (sizeof INVALID_STATE - 1)
+
+FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *st) {
+    Shim *s = (Shim *)c;
+    fmi2DeSerializeFMUstateTYPE *f = REAL(fmi2DeSerializeFMUstate);
+    fmi2SerializedFMUstateSizeTYPE *size = REAL(fmi2SerializedFMUstateSize);
+    fmi2SerializeFMUstateTYPE *ser = REAL(fmi2SerializeFMUstate);
+    fmi2FreeFMUstateTYPE *release = REAL(fmi2FreeFMUstate);
+    if (!s || !f || !size || !ser || !release || !st) return fmi2Error;
+    s->worst = fmi2OK;
+    fmi2Status status = finish(s, f(s->real, b, n, st));
+    if (status > fmi2Warning) return status;
+    size_t len = 0;
+    if (size(s->real, *st, &len) > fmi2Warning || len < INVALID_STATE_LEN) return status;
+    char *copy = (char *)malloc(len + 1);
+    if (!copy) return status;
+    if (ser(s->real, *st, (fmi2Byte *)copy, len) <= fmi2Warning && memcmp(copy, INVALID_STATE, INVALID_STATE_LEN) == 0) {
+        copy[len] = 0;
+        char text[4096];
+        snprintf(text, sizeof text, "%s: fmi2DeSerializeFMUstate: %s", s->name, copy + INVALID_STATE_LEN);
+        if (s->host.logger)
+            s->host.logger(s->host.componentEnvironment, s->name, fmi2Error, "logStatusError", escape_percent(text));
+        release(s->real, st);
+        *st = NULL;
+        status = fmi2Error;
+    }
+    free(copy);
+    return status;
+}
 FORWARD(fmi2GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference z[],
                                        size_t nz, const fmi2Real dz[], fmi2Real du[]), (s->real, u, nu, z, nz, dz, du))
 FORWARD(fmi2SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[], const fmi2Real v[]),

@@ -8,9 +8,7 @@ happens and fails every later step, since pythonfmu gives initialisation no stat
 """
 from __future__ import annotations
 
-import copy
 import math
-import pickle
 from pathlib import Path
 from xml.etree.ElementTree import Element
 
@@ -18,6 +16,8 @@ import numpy as np
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.fmi2slave import Fmi2Slave
 from pythonfmu.variables import Boolean, Integer, Real, String
+
+from ._state import INVALID, InvalidState, StateError, decode, encode
 
 CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
              "output": Fmi2Causality.output}
@@ -39,29 +39,25 @@ class UnitReal(Real):
         return node
 
 
-# Attributes that are not simulation state: the FMI plumbing, and what initialisation derives
-# from fixed parameters and the wing (they cannot change once initialised).
-NOT_STATE = frozenset({"vars", "log_queue", "instance_name", "resources", "visible", "guid", "author",
-                       "license", "version", "copyright", "modelName", "description",
-                       "default_experiment", "_units", "_real_get", "_real_set", "wing", "_elements",
-                       "_table"})
-
-
 class FlapFsiSlave(Fmi2Slave):
     """Base class: subclasses declare variables in ``__init__`` and implement ``advance``.
 
-    The FMU state (fmi2GetFMUstate and the serialize functions) is every other attribute of the
-    instance, deep-copied: variables, and hidden state such as the structure's integrator with its
-    input samples. pythonfmu alone would save the registered variables only.
+    The FMU state (fmi2GetFMUstate and the serialize functions) is exactly what ``STATE`` lists
+    (name -> kind, fmus/slaves/_state.py): the variables' attributes and hidden state such as the
+    structure's integrator with its input samples; pythonfmu alone would save the registered
+    variables only. Whatever initialisation derives from those (blade elements, spline
+    coefficients) is rebuilt by ``restored`` after a state is set, never saved.
     """
 
     author = "flapfsi"
     license = "MIT"
+    STATE = {"start_time": "f8", "failure": "str?", "initialized": "b1", "inputs_changed": "b1"}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.start_time = 0.0
         self.failure: str | None = None   # why initialisation failed; every step then fails
+        self.initialized = False          # set once initialize() succeeded
         self.parameters_changed = True    # set by every parameter setter; physics rebuilds on it
         self.inputs_changed = False       # set by every input setter; see refresh()
         self._units: list[str] = []
@@ -175,20 +171,79 @@ class FlapFsiSlave(Fmi2Slave):
         self._guard("fmi2SetString", super().set_string, vrs, values)
 
     # --- FMU state ----------------------------------------------------------------------
+    @classmethod
+    def _model(cls) -> str:
+        return f"{cls.__module__}.{cls.__qualname__}"
+
+    def _state_values(self) -> dict:
+        """The fields of ``STATE`` (dotted names reach into ``state_part``), arrays copied."""
+        out = {}
+        for name in self.STATE:
+            value = self.state_part(name)
+            out[name] = value.copy() if isinstance(value, np.ndarray) else value
+        return out
+
+    def state_part(self, name: str):
+        """The value of state field ``name``; subclasses add their hidden fields."""
+        return getattr(self, name)
+
+    def restore_part(self, values: dict) -> None:
+        """Set the fields of ``STATE``; subclasses handle their hidden fields first."""
+        for name in self.STATE:
+            if "." in name:
+                continue
+            current, value = getattr(self, name, None), values[name]
+            if isinstance(current, np.ndarray):
+                if value is None or value.shape != current.shape:
+                    raise StateError(f"field {name!r}: shape {getattr(value, 'shape', None)}, "
+                                     f"this FMU has {current.shape}")
+                current[...] = value            # keep the array the FMI accessors are bound to
+            else:
+                setattr(self, name, value)
+
+    def restored(self) -> None:
+        """Rebuild what initialisation derives from the restored parameters."""
+        self.parameters_changed = True
+
     def _get_fmu_state(self):
-        return {k: copy.deepcopy(v) for k, v in self.__dict__.items() if k not in NOT_STATE}
+        try:
+            return self._state_values()
+        except Exception as exc:  # noqa: BLE001 - see the module docstring
+            self.log(f"{self.instance_name}: fmi2GetFMUstate: {exc}", Fmi2Status.error)
+            return InvalidState(str(exc))
 
     def _set_fmu_state(self, state):
-        for k, v in state.items():
-            setattr(self, k, copy.deepcopy(v))
+        if isinstance(state, InvalidState):
+            self.log(f"{self.instance_name}: fmi2SetFMUstate: refused: {state.reason}", Fmi2Status.error)
+            return
+        saved = self._state_values()
+        try:
+            self.restore_part(state)
+            self.restored()
+        except Exception as exc:  # noqa: BLE001 - a bad state leaves the instance as it was
+            self.restore_part(saved)
+            self.restored()
+            self.log(f"{self.instance_name}: fmi2SetFMUstate: refused: {exc}", Fmi2Status.error)
 
-    @staticmethod
-    def _fmu_state_to_bytes(state) -> bytes:
-        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+    @classmethod
+    def _fmu_state_to_bytes(cls, state) -> bytes:
+        if isinstance(state, InvalidState):
+            return INVALID + state.reason.encode("utf-8", "replace")
+        try:
+            return encode(cls._model(), cls.STATE, state)
+        except StateError as exc:
+            return INVALID + str(exc).encode("utf-8", "replace")
 
-    @staticmethod
-    def _fmu_state_from_bytes(data: bytes):
-        return pickle.loads(data)
+    @classmethod
+    def _fmu_state_from_bytes(cls, data: bytes):
+        """Never raises (pythonfmu would turn it into fmi2Fatal): a bad blob becomes an
+        InvalidState, which the launcher refuses with fmi2Error and the reason."""
+        try:
+            return decode(cls._model(), cls.STATE, data)
+        except StateError as exc:
+            return InvalidState(f"state blob refused: {exc}")
+        except Exception as exc:  # noqa: BLE001
+            return InvalidState(f"state blob refused: {type(exc).__name__}: {exc}")
 
     # --- resources -----------------------------------------------------------------------
     def resource(self, name: str) -> Path:
@@ -208,8 +263,10 @@ class FlapFsiSlave(Fmi2Slave):
 
     def exit_initialization_mode(self):
         self.failure = None
+        self.initialized = False
         try:
             self.initialize()
+            self.initialized = True
         except Exception as exc:  # noqa: BLE001 - see the module docstring
             self.failure = str(exc)
             self.log(f"{self.instance_name}: initialization: {exc}", Fmi2Status.error)

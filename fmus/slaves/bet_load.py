@@ -15,6 +15,9 @@ class BetLoad(FlapFsiSlave):
     description = ("Quasi-steady blade-element aerodynamics with added mass; modal forces Q_k (Eq. 16); "
                    "optionally two-way (the wing's elastic motion acts on the air)")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.08, step_size=4e-4)
+    STATE = FlapFsiSlave.STATE | {"n_strips": "i8", "rho": "f8", "CLmax": "f8", "CDmax": "f8", "CD0": "f8",
+                                  "two_way": "b1", "F_N": "f8"} | {
+        name: "f8[]" for name in ("Omega", "dOmega", "q", "dq", "ddq", "Q")}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -73,6 +76,13 @@ class BetLoad(FlapFsiSlave):
         # then reads Q gets the load of that Omega, without a step.
         if self._elements is not None and self.failure is None:
             self._evaluate()
+
+    def restored(self) -> None:
+        super().restored()
+        if not self.initialized:
+            self._elements = None
+        elif self._elements is None or self._elements.n_strips != self.n_strips:
+            self._elements = blade_elements(self.wing, self.n_strips)
 
     def initialize(self) -> None:
         require(self.n_strips >= 1, f"n_strips = {self.n_strips!r}: needs at least one strip")

@@ -15,6 +15,9 @@ HOVER = HarmonicKinematics()   # Table 3
 class KinematicsDriver(FlapFsiSlave):
     description = "Harmonic flapping kinematics: eta(t) = eta0*sin(2*pi*f*t + phi_eta), Omega by Eq. 1"
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.08, step_size=4e-4)
+    STATE = FlapFsiSlave.STATE | {name: "f8" for name in (
+        "f", "alpha0", "beta0", "gamma0", "phi_alpha", "phi_beta", "phi_gamma", "alpha", "beta", "gamma")} | {
+        "Omega": "f8[]", "dOmega": "f8[]"}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

@@ -13,6 +13,12 @@ class ModalStructure(FlapFsiSlave):
     description = ("Modal response of a flapping wing, Eq. 18: centrifugal softening, Euler and "
                    "centrifugal forcing, aerodynamic modal forces, modal damping")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.08, step_size=4e-4)
+    # The integrator's fields are hidden state: its time, response and last input samples.
+    STATE = FlapFsiSlave.STATE | {"input_order": "i8", "substeps": "i8", "inputs_at_step_end": "b1"} | {
+        name: "f8[]" for name in ("f_n", "zeta", "q0", "dq0", "Omega", "dOmega", "Q", "q", "dq", "ddq",
+                                  "Q_inertial")} | {
+        "integrator.t": "f8?", "integrator.q": "f8[]?", "integrator.dq": "f8[]?", "integrator.ddq": "f8[]?",
+        "integrator.Q_inertial": "f8[]?", "integrator.sample_t": "f8[]?", "integrator.samples": "f8[,]?"}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -61,6 +67,36 @@ class ModalStructure(FlapFsiSlave):
         it = self.integrator
         self.q[:], self.dq[:], self.ddq[:], self.Q_inertial[:] = it.q, it.dq, it.ddq, it.Q_inertial
 
+    def state_part(self, name: str):
+        if not name.startswith("integrator."):
+            return super().state_part(name)
+        if self.integrator is None:
+            return None
+        sub = name.split(".", 1)[1]
+        value = getattr(self.integrator, sub)
+        return np.array(value, dtype=float) if sub == "sample_t" else value
+
+    def restore_part(self, values: dict) -> None:
+        super().restore_part(values)
+        if values["integrator.t"] is None:
+            self.integrator = None
+            return
+        hidden = {k.split(".", 1)[1]: v for k, v in values.items() if k.startswith("integrator.")}
+        n = self.wing.n_modes
+        for k in ("q", "dq", "ddq", "Q_inertial"):
+            if hidden[k] is None or hidden[k].shape != (n,):
+                raise ValueError(f"field 'integrator.{k}': expected {n} values")
+        samples, times = hidden["samples"], hidden["sample_t"]
+        if samples is None or times is None or samples.shape[1:] != (3 * n,) or samples.shape[0] != times.size:
+            raise ValueError("fields 'integrator.samples', 'integrator.sample_t': inconsistent shapes")
+        self.integrator = self._make_integrator()
+        self.integrator.set_state(hidden)
+
+    def _make_integrator(self) -> ModalIntegrator:
+        params = ModalParameters.from_wing(self.wing, f_n=self.f_n, zeta=self.zeta)
+        return ModalIntegrator(params, self.q0, self.dq0, input_order=self.input_order,
+                               substeps=self.substeps, inputs_at_step_end=self.inputs_at_step_end)
+
     def initialize(self) -> None:
         require_finite(f_n=self.f_n, zeta=self.zeta, q0=self.q0, dq0=self.dq0)
         for k, (f, z) in enumerate(zip(self.f_n, self.zeta)):
@@ -68,10 +104,7 @@ class ModalStructure(FlapFsiSlave):
             require(z >= 0, f"zeta[{k + 1}] = {float(z)!r}: damping ratios cannot be negative")
         require(self.input_order in (0, 1, 2), f"input_order = {self.input_order!r}: expected 0, 1 or 2")
         require(self.substeps >= 1, f"substeps = {self.substeps!r}: expected at least 1")
-        params = ModalParameters.from_wing(self.wing, f_n=self.f_n, zeta=self.zeta)
-        self.integrator = ModalIntegrator(params, self.q0, self.dq0, input_order=self.input_order,
-                                          substeps=self.substeps,
-                                          inputs_at_step_end=self.inputs_at_step_end)
+        self.integrator = self._make_integrator()
         self.integrator.start(self.start_time, self._inputs())
         self._publish()
 

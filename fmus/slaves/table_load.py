@@ -13,6 +13,8 @@ class TableLoad(FlapFsiSlave):
     description = ("Aerodynamic modal forces from a periodic table of one wingbeat (CFD loads, "
                    "or a frozen BET run), projected on the wing's modes with Eq. 16")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.08, step_size=4e-4)
+    STATE = FlapFsiSlave.STATE | {"table": "str", "f": "f8", "phase": "f8", "F_N": "f8",
+                                  "Omega": "f8[]", "dOmega": "f8[]", "Q": "f8[]"}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -41,11 +43,21 @@ class TableLoad(FlapFsiSlave):
         self.Q[:] = Q[0]
         self.F_N = float(F_N[0])
 
-    def initialize(self) -> None:
+    def _load_table(self) -> None:
         path = self.table or str(self.resource("table.csv"))
         if not self.table and not self.resource("table.csv").exists():
             raise ValueError("table: no table file given, and none is shipped in this FMU")
-        self._table = read_table(path, self.wing)
+        if self._table is None or self._table.path != path:
+            self._table = read_table(path, self.wing)
+
+    def restored(self) -> None:
+        super().restored()
+        if self.initialized:
+            self._load_table()
+
+    def initialize(self) -> None:
+        self._table = None
+        self._load_table()
         self._evaluate(self.start_time)
 
     def advance(self, t: float, h: float) -> None:
