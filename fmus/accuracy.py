@@ -54,8 +54,8 @@ def cosim_harmonics(sc: Scenario) -> dict:
     inst = m.instances["structure"]
     with tempfile.TemporaryDirectory() as tmp:
         result = Master(sc).run(Path(tmp))
-    return {k: _complex(harmonics(result.time, result.column(f"{inst}.q[{k + 1}]"), sc.period, (1, 3)))
-            for k in range(m.wing.n_modes)}
+        return {k: _complex(harmonics(result.time, result.column(f"{inst}.q[{k + 1}]"), sc.period, (1, 3)))
+                for k in range(m.wing.n_modes)}
 
 
 def errors(cosim: dict, ref: dict) -> dict:

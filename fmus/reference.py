@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.master import RunResult, run_summary, write_results
+from orchestrator import interrupts
+from orchestrator.master import RunInterrupted, RunResult, new_recorder, run_summary
 from orchestrator.scenario import Scenario
 
 from .bet import AeroCoefficients
@@ -91,36 +92,56 @@ def one_way_model(sc: Scenario) -> OneWayModel:
         q0=_vector(s, "q0", n), dq0=_vector(s, "dq0", n), two_way=two_way)
 
 
-def reference_run(sc: Scenario, out_dir: Path) -> RunResult:
-    """The scenario's recorded variables from the monolithic solution, as a run would write them."""
-    t0 = clock.perf_counter()
-    m = one_way_model(sc)
-    times = sc.start + sc.step * np.arange(sc.n_steps + 1)
-    sol = solve_one_way(m.wing, m.kinematics, m.coef, times, m.n_strips, zeta=m.zeta, f_n=m.f_n,
-                        q0=m.q0, dq0=m.dq0, two_way=m.two_way)
+def _columns(sc: Scenario, m: OneWayModel) -> list[tuple[str, str, int | None]]:
+    """(column, solution key, component) for each recorded variable the monolithic solution has."""
     role_of = {i: r for r, i in m.instances.items()}
-    columns, values = [], []
+    out = []
     for inst, var in sc.record:
         role, name = role_of.get(inst), var.name
         base, _, idx = name.partition("[")
         k = int(idx[:-1]) - 1 if idx else None
         if role == "kinematics" and base in ("alpha", "beta", "gamma"):
-            col = sol["angles"][:, ("alpha", "beta", "gamma").index(base)]
-        elif role == "kinematics" and base in ("Omega", "dOmega"):
-            col = sol[base][:, k]
-        elif role == "bet" and base in ("Q", "F_N"):
-            col = sol["Q"][:, k] if base == "Q" else sol["F_N"]
-        elif role == "structure" and base in ("q", "dq", "ddq", "Q_inertial"):
-            col = sol[base][:, k]
-        else:
-            continue
-        columns.append(f"{inst}.{name}")
-        values.append(col)
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    result = RunResult(out_dir, times, columns, np.column_stack(values))
-    sc.record = [(i, v) for i, v in sc.record if f"{i}.{v.name}" in columns]
-    result.summary = run_summary(sc, result, clock.perf_counter() - t0, None, None,
-                                 ["monolithic"], kind="monolithic reference (scipy DOP853, rtol 1e-10)")
-    write_results(result)
-    return result
+            out.append((f"{inst}.{name}", "angles", ("alpha", "beta", "gamma").index(base)))
+        elif (role == "kinematics" and base in ("Omega", "dOmega")) or (
+                role == "structure" and base in ("q", "dq", "ddq", "Q_inertial")) or (role == "bet" and base == "Q"):
+            out.append((f"{inst}.{name}", base, k))
+        elif role == "bet" and base == "F_N":
+            out.append((f"{inst}.{name}", "F_N", None))
+    return out
+
+
+def reference_run(sc: Scenario, out_dir: Path) -> RunResult:
+    """The scenario's recorded variables from the monolithic solution, as a run would write them:
+    solved a wingbeat at a time (each continuing from the last state), rows streamed to disk;
+    SIGINT/SIGTERM stop it between wingbeats with what was solved written (RunInterrupted)."""
+    t0 = clock.perf_counter()
+    m = one_way_model(sc)
+    cols = _columns(sc, m)
+    sc.record = [(i, v) for i, v in sc.record if f"{i}.{v.name}" in {c for c, _, _ in cols}]
+    rec = new_recorder(sc, out_dir, [c for c, _, _ in cols], f"reference of {sc.file}")
+    with interrupts.handled():
+        rec.open()
+    chunk = int(round(sc.period / sc.step)) if sc.period else 100
+    q, dq, k, signum = m.q0, m.dq0, 0, None
+    with interrupts.handled(), interrupts.deferred():
+        while k < sc.n_steps and signum is None:
+            n = min(chunk, sc.n_steps - k)
+            times = sc.start + sc.step * np.arange(k, k + n + 1)
+            sol = solve_one_way(m.wing, m.kinematics, m.coef, times, m.n_strips, zeta=m.zeta, f_n=m.f_n,
+                                q0=q, dq0=dq, two_way=m.two_way)
+            block = np.column_stack([sol[key] if j is None else sol[key][:, j] for _, key, j in cols])
+            for i in range(0 if k == 0 else 1, n + 1):
+                rec.add(times[i], block[i])
+            q, dq, k = sol["q"][-1], sol["dq"][-1], k + n
+            signum = interrupts.pending() if k < sc.n_steps else None
+        interrupts.clear()
+        status = "completed" if signum is None else "interrupted"
+        reached = sc.start + k * sc.step
+        summary = run_summary(sc, rec, clock.perf_counter() - t0, None, status, None, ["monolithic"],
+                              steps_done=k, reached=reached, signum=signum,
+                              kind="monolithic reference (scipy DOP853, rtol 1e-10)")
+        rec.finish(summary)
+    if signum is not None:
+        raise RunInterrupted(f"{sc.file}: reference interrupted by {interrupts.name(signum)} at t = {reached:.9g} s; "
+                             f"the {k} steps solved before are in {rec.results}", Path(out_dir), k, signum)
+    return RunResult(Path(out_dir), rec.columns, summary)

@@ -5,8 +5,10 @@ import argparse
 import sys
 from pathlib import Path
 
+from . import interrupts
 from .fmi import FmuError
-from .master import Master, RunError
+from .master import Master, RunError, RunInterrupted
+from .outputs import OutputError
 from .scenario import ScenarioError, load_scenario
 
 
@@ -244,7 +246,7 @@ def cmd_run(args) -> int:
     for text in stability_warnings(scenario):
         print(f"flapfsi: warning: {args.scenario}: {text}", file=sys.stderr)
     out = Path(args.out) if args.out else Path("runs") / Path(args.scenario).stem
-    result = Master(scenario).run(out)
+    result = Master(scenario).run(out, on_warning=lambda text: print(f"flapfsi: warning: {text}", file=sys.stderr))
     print(format_summary(result.summary))
     print(f"  results: {out / 'results.csv'}, {out / 'summary.json'}")
     return 0
@@ -378,13 +380,20 @@ def main(argv=None) -> int:
 
     args = parser.parse_args(argv)
     try:
-        return args.func(args)
+        with interrupts.handled():
+            return args.func(args)
     except ScenarioError as exc:
         print(f"flapfsi: scenario error: {exc}", file=sys.stderr)
         return 2
-    except (RunError, FmuError) as exc:
+    except RunInterrupted as exc:
+        print(f"flapfsi: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except (RunError, FmuError, OutputError) as exc:
         print(f"flapfsi: {exc}", file=sys.stderr)
         return 1
+    except interrupts.Interrupted as exc:
+        print(f"flapfsi: interrupted by {exc}", file=sys.stderr)
+        return exc.exit_code
     except ValueError as exc:   # wing files and other bad input named by their own messages
         print(f"flapfsi: error: {exc}", file=sys.stderr)
         return 2

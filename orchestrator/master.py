@@ -11,17 +11,18 @@ Schemes:
 """
 from __future__ import annotations
 
-import json
 import time as clock
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from . import interrupts
 from .coupling import ConvergenceMeasure, make_acceleration
 from .fmi import FmuError, FmuInstance, RealPort
 from .graph import stepping_order, strongly_connected_components
-from .harmonics import harmonics
+from .outputs import OutputError
+from .recorder import RESULTS, Recorder, read_results
 from .scenario import Scenario
 
 
@@ -33,16 +34,50 @@ class RunError(RuntimeError):
         super().__init__(message)
 
 
+class RunInterrupted(RunError):
+    """A run stopped by SIGINT or SIGTERM; everything computed until then has been written."""
+
+    def __init__(self, message: str, out_dir: Path, steps_done: int, signum: int):
+        super().__init__(message, out_dir, steps_done)
+        self.signum = signum
+        self.exit_code = 128 + signum
+
+
 @dataclass
 class RunResult:
+    """A finished run: its folder, recorded columns and summary. The time series are read back
+    from results.csv on first use (a run keeps only the last wingbeat in memory)."""
+
     out_dir: Path
-    time: np.ndarray
     columns: list[str]
-    values: np.ndarray            # (n_samples, n_columns)
     summary: dict = field(default_factory=dict)
+    _data: np.ndarray | None = field(default=None, repr=False)
+
+    def _load(self) -> np.ndarray:
+        if self._data is None:
+            header, self._data = read_results(self.out_dir)
+            if header[1:] != self.columns:
+                raise RuntimeError(f"{self.out_dir / RESULTS}: columns changed since the run")
+        return self._data
+
+    @property
+    def time(self) -> np.ndarray:
+        return self._load()[:, 0]
 
     def column(self, name: str) -> np.ndarray:
-        return self.values[:, self.columns.index(name)]
+        return self._load()[:, 1 + self.columns.index(name)]
+
+
+def recorded_columns(sc: Scenario) -> list[str]:
+    """The results.csv columns of a scenario, after ``time``."""
+    cols = [f"{inst}.{var.name}" for inst, var in sc.record if var.type == "Real"]
+    return cols + (["coupling.iterations", "coupling.residual"] if sc.scheme == "implicit" else [])
+
+
+def new_recorder(sc: Scenario, out_dir: Path, columns: list[str], what: str) -> Recorder:
+    return Recorder(Path(out_dir), columns, sc.n_steps + 1, what,
+                    harmonic_columns=[f"{i}.{v.name}" for i, v in sc.harmonics],
+                    period=sc.period, step=sc.step)
 
 
 class Master:
@@ -97,155 +132,189 @@ class Master:
                          for sv, dv in zip(c.source_vars, c.target_vars)]
                 gathers.append((r, np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])))
             inputs[n] = (port, gathers)
-        columns, picks = [], []
-        for inst, var in sc.record:
-            if var.type == "Real":
-                columns.append(f"{inst}.{var.name}")
-                picks.append((readers[inst], readers[inst].index[var.vr]))
-        return readers, inputs, columns, picks
+        picks = [(readers[inst], readers[inst].index[var.vr]) for inst, var in sc.record if var.type == "Real"]
+        return readers, inputs, picks
 
     # --- the run -------------------------------------------------------------------------
-    def run(self, out_dir: Path) -> RunResult:
+    def run(self, out_dir: Path, on_warning=None) -> RunResult:
+        """Run the scenario into ``out_dir``. The folder is checked and locked before any FMU is
+        loaded; rows stream to disk; SIGINT/SIGTERM stop the run between steps (RunInterrupted),
+        an FMU failure or a write failure stops it with RunError; in every case what was
+        computed is in results.csv and summary.json. ``on_warning(text)`` hears, before the
+        first step, what the summary will list under warnings (e.g. very large results)."""
         sc = self.sc
         out_dir = Path(out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
         t_wall0 = clock.perf_counter()
-        times = sc.start + sc.step * np.arange(sc.n_steps + 1)
-        columns, values, done = [], np.zeros((0, 0)), -1
-        error = None
-        try:
-            self._instantiate()
-            readers, inputs, columns, picks = self._ports()
-            n_rec = len(columns)
-            if sc.scheme == "implicit":
-                columns = columns + ["coupling.iterations", "coupling.residual"]
-            values = np.full((sc.n_steps + 1, len(columns)), np.nan)
-            if sc.scheme == "implicit":
-                values[0, n_rec:] = 0.0
-            # Recorded columns come from the readers' buffers, grouped per reader.
-            groups = []
-            for r in readers.values():
-                cols = [j for j, (rr, _) in enumerate(picks) if rr is r]
-                if cols:
-                    groups.append((r.values, np.array([picks[j][1] for j in cols]), np.array(cols)))
+        columns = recorded_columns(sc)
+        done, error, stepping, signum = -1, None, None, None
+        with interrupts.handled():
+            rec = new_recorder(sc, out_dir, columns, f"run of {sc.file}")
+            rec.open()
+        for text in rec.warnings if on_warning else ():
+            on_warning(text)
+        with interrupts.handled(), interrupts.deferred():
+            try:
+                done = self._step_all(rec, len(columns))
+                stepping = self._stepping_time
+            except (FmuError, CouplingDiverged, OutputError) as exc:
+                error = exc
+                done = rec.rows_added - 1
+            finally:
+                for inst in self.instances.values():
+                    inst.free()
+            signum = interrupts.clear()
+            if error is not None or done == sc.n_steps:
+                signum = None          # a failure is reported as such; a finished run is finished
+            status = "completed" if error is None and signum is None else (
+                "failed" if error is not None else "interrupted")
+            reached = sc.start + max(done, 0) * sc.step if done >= 0 else None
+            summary = run_summary(sc, rec, wall=clock.perf_counter() - t_wall0, stepping=stepping,
+                                  status=status, error=error, order=self.order, steps_done=max(done, 0),
+                                  reached=reached, signum=signum)
+            if self.implicit_stats is not None:
+                summary["implicit"] = self.implicit_stats.summary(sc)
+            try:
+                rec.finish(summary)
+            except OutputError as exc:
+                error = error or exc
+        result = RunResult(out_dir, columns, summary)
+        kept = (f"the {done} steps computed before are in {rec.results}" if done > 0
+                else "nothing had been computed yet")
+        if error is not None:
+            raise RunError(f"{sc.file}: run stopped: {error}; {kept}", out_dir, max(done, 0))
+        if signum is not None:
+            raise RunInterrupted(f"{sc.file}: interrupted by {interrupts.name(signum)} at t = {reached:.9g} s; "
+                                 f"{kept} (summary.json: status interrupted)", out_dir, max(done, 0), signum)
+        return result
 
-            def set_inputs(name):
-                port, gathers = inputs[name]
-                for r, src, dst in gathers:
-                    port.values[dst] = r.values[src]
-                port.write()
+    def _step_all(self, rec: Recorder, n_rec: int) -> int:
+        """Initialise and step every FMU, recording each row; returns the steps done (fewer
+        than the scenario's when a signal stopped it)."""
+        sc = self.sc
+        self._instantiate()
+        readers, inputs, picks = self._ports()
+        row = np.zeros(len(rec.columns))
+        # Recorded columns come from the readers' buffers, grouped per reader.
+        groups = []
+        for r in readers.values():
+            cols = [j for j, (rr, _) in enumerate(picks) if rr is r]
+            if cols:
+                groups.append((r.values, np.array([picks[j][1] for j in cols]), np.array(cols)))
+        loop = None
 
-            def record(k):
-                row = values[k, :n_rec]
-                for buf, src, dst in groups:
-                    row[dst] = buf[src]
-                if not np.isfinite(row).all():
-                    bad = columns[int(np.argmax(~np.isfinite(row)))]
-                    raise FmuError(bad.split(".")[0], f"output {bad}", 3, times[k],
-                                   [f"{bad} = {row[columns.index(bad)]} is not finite"])
+        def set_inputs(name):
+            port, gathers = inputs[name]
+            for r, src, dst in gathers:
+                port.values[dst] = r.values[src]
+            port.write()
 
-            for name in self.order:                       # initialise in dependency order
-                if name in inputs:
-                    set_inputs(name)
-                inst = self.instances[name]
-                inst.time = sc.start
-                inst.call("fmi2ExitInitializationMode", inst.slave.exitInitializationMode)
-                if name in readers:
-                    readers[name].read()
-            record(0)
-            done = 0
-            t_step0 = clock.perf_counter()
-            h = sc.step
-            steps = [(self.instances[n], inputs.get(n), readers.get(n)) for n in self.order]
+        def record(k):
+            for buf, src, dst in groups:
+                row[dst] = buf[src]
+            t = sc.start + k * sc.step
+            if not np.isfinite(row[:n_rec]).all():
+                bad = rec.columns[int(np.argmax(~np.isfinite(row[:n_rec])))]
+                raise FmuError(bad.split(".")[0], f"output {bad}", 3, t,
+                               [f"{bad} = {row[rec.columns.index(bad)]} is not finite"])
+            if loop is not None:
+                row[n_rec - 2], row[n_rec - 1] = loop.last
+            rec.add(t, row)
+
+        for name in self.order:                       # initialise in dependency order
+            if name in inputs:
+                set_inputs(name)
+            inst = self.instances[name]
+            inst.time = sc.start
+            inst.call("fmi2ExitInitializationMode", inst.slave.exitInitializationMode)
+            if name in readers:
+                readers[name].read()
+        if sc.scheme == "implicit":
+            loop = ImplicitLoop(self, readers, inputs)
+            self.implicit_stats = loop.stats
+        record(0)
+        t_step0 = clock.perf_counter()
+        h = sc.step
+        steps = [(self.instances[n], inputs.get(n), readers.get(n)) for n in self.order]
+        k = 0
+        for k in range(sc.n_steps):
+            if interrupts.pending():
+                self._stepping_time = clock.perf_counter() - t_step0
+                return k
+            t = sc.start + k * h
             if sc.scheme == "gauss-seidel":
-                for k in range(sc.n_steps):
-                    t = times[k]
-                    for inst, inp, reader in steps:
+                for inst, inp, reader in steps:
+                    if inp is not None:
+                        port, gathers = inp
+                        for r, src, dst in gathers:
+                            port.values[dst] = r.values[src]
+                        port.write()
+                    inst.do_step(t, h)
+                    if reader is not None:
+                        reader.read()
+            elif sc.scheme == "implicit":
+                for unit in loop.units:
+                    if isinstance(unit, list):
+                        loop.step(unit, t, h, set_inputs)
+                    else:
+                        inst, inp, reader = unit
                         if inp is not None:
-                            port, gathers = inp
-                            for r, src, dst in gathers:
-                                port.values[dst] = r.values[src]
-                            port.write()
+                            set_inputs(inst.name)
                         inst.do_step(t, h)
                         if reader is not None:
                             reader.read()
-                    record(k + 1)
-                    done = k + 1
-            elif sc.scheme == "implicit":
-                loop = ImplicitLoop(self, readers, inputs, columns)
-                self.implicit_stats = loop.stats
-                for k in range(sc.n_steps):
-                    t = times[k]
-                    for unit in loop.units:
-                        if isinstance(unit, list):
-                            loop.step(unit, t, h, set_inputs)
-                        else:
-                            inst, inp, reader = unit
-                            if inp is not None:
-                                set_inputs(inst.name)
-                            inst.do_step(t, h)
-                            if reader is not None:
-                                reader.read()
-                    record(k + 1)
-                    loop.record(values, k + 1)
-                    done = k + 1
             else:
-                for k in range(sc.n_steps):
-                    t = times[k]
-                    for name in inputs:
-                        set_inputs(name)
-                    for inst, _, reader in steps:
-                        inst.do_step(t, h)
-                    for reader in readers.values():
-                        reader.read()
-                    record(k + 1)
-                    done = k + 1
-            stepping = clock.perf_counter() - t_step0
-        except (FmuError, CouplingDiverged) as exc:
-            error = exc
-            stepping = None
-        finally:
-            for inst in self.instances.values():
-                inst.free()
-        wall = clock.perf_counter() - t_wall0
+                for name in inputs:
+                    set_inputs(name)
+                for inst, _, reader in steps:
+                    inst.do_step(t, h)
+                for reader in readers.values():
+                    reader.read()
+            record(k + 1)
+        self._stepping_time = clock.perf_counter() - t_step0
+        return sc.n_steps
 
-        n_rows = done + 1
-        result = RunResult(out_dir, times[:n_rows], columns, values[:n_rows])
-        result.summary = run_summary(sc, result, wall, stepping, error, self.order)
-        if self.implicit_stats is not None:
-            result.summary["implicit"] = self.implicit_stats.summary(sc)
-        write_results(result)
-        if error is not None:
-            kept = (f"the {done} steps computed before are in {out_dir / 'results.csv'}" if done > 0
-                    else "nothing had been computed yet")
-            raise RunError(f"{sc.file}: run stopped: {error}; {kept}", out_dir, max(done, 0))
-        return result
 
 class CouplingDiverged(RuntimeError):
     """An implicit step that did not converge, with on_divergence = "stop"."""
 
 
-@dataclass
 class ImplicitStats:
-    iterations: list = field(default_factory=list)
-    residuals: list = field(default_factory=list)
-    not_converged: list = field(default_factory=list)
+    """Running totals of the implicit iteration (bounded memory for any run length)."""
+
+    FIRST = 20
+
+    def __init__(self):
+        self.steps = self.total = self.max_iterations = 0
+        self.residual_sum = self.residual_max = 0.0
+        self.not_converged_count = 0
+        self.not_converged: list = []          # the first FIRST of them
+
+    def add(self, iterations: int, residual: float, converged: bool, t_end: float) -> None:
+        self.steps += 1
+        self.total += iterations
+        self.max_iterations = max(self.max_iterations, iterations)
+        self.residual_sum += residual
+        self.residual_max = max(self.residual_max, residual)
+        if not converged:
+            self.not_converged_count += 1
+            if len(self.not_converged) < self.FIRST:
+                self.not_converged.append({"time": t_end, "residual": residual})
 
     def summary(self, sc: Scenario) -> dict:
-        it, res = np.array(self.iterations or [0]), np.array(self.residuals or [0.0])
+        n = max(self.steps, 1)
         st = sc.implicit
         return {"acceleration": st.acceleration, "relaxation": st.relaxation,
                 "max_iterations": st.max_iterations, "relative_tolerance": st.relative_tolerance,
                 "absolute_tolerance": st.absolute_tolerance, "reuse": st.reuse,
-                "iterations": {"mean": float(it.mean()), "max": int(it.max()), "total": int(it.sum())},
-                "residual": {"mean": float(res.mean()), "max": float(res.max())},
-                "not_converged": {"count": len(self.not_converged), "first": self.not_converged[:20]}}
+                "iterations": {"mean": self.total / n, "max": self.max_iterations, "total": self.total},
+                "residual": {"mean": self.residual_sum / n, "max": self.residual_max},
+                "not_converged": {"count": self.not_converged_count, "first": self.not_converged}}
 
 
 class ImplicitLoop:
     """The implicit iteration of each feedback loop within a communication step."""
 
-    def __init__(self, master: "Master", readers: dict, inputs: dict, columns: list[str]):
+    def __init__(self, master: "Master", readers: dict, inputs: dict):
         sc = master.sc
         self.master, self.sc, self.readers = master, sc, readers
         self.settings = st = sc.implicit
@@ -326,59 +395,35 @@ class ImplicitLoop:
             for i, s in zip(inst, saved):
                 i.free_state(s)
         accel.end_step()
-        self.stats.iterations.append(k)
-        self.stats.residuals.append(worst)
+        self.stats.add(k, worst, converged, t + h)
         self.last = (k, worst)
         if not converged:
-            self.stats.not_converged.append({"time": t + h, "residual": worst})
             if self.settings.on_divergence == "stop":
                 raise CouplingDiverged(f"implicit coupling of {', '.join(loop)} did not converge in the step "
                                        f"to t = {t + h:.9g} s: relative residual {worst:.3g} after {k} iterations "
                                        f"(relative_tolerance {self.settings.relative_tolerance:g})")
 
-    def record(self, values: np.ndarray, k: int) -> None:
-        values[k, -2], values[k, -1] = self.last
 
-
-def run_summary(sc: Scenario, result: RunResult, wall: float, stepping, error, order,
+def run_summary(sc: Scenario, rec: Recorder, wall: float, stepping, status: str, error, order,
+                steps_done: int, reached: float | None, signum: int | None = None,
                 kind: str = "co-simulation") -> dict:
     """What summary.json holds: the run, its timing, and the harmonics over the last wingbeat."""
     summary = {
         "scenario": str(sc.file), "title": sc.title, "kind": kind,
-        "status": "completed" if error is None else "failed",
+        "status": status,
         "error": None if error is None else str(error),
+        "interrupted_by": None if signum is None else interrupts.name(signum),
         "fmus": {n: {"file": str(sc.fmu_files[n]),
                      "model": sc.fmus[n].model_description.modelName,
                      "guid": sc.fmus[n].model_description.guid} for n in sc.fmus},
         "coupling": {"scheme": sc.scheme, "order": list(order),
                      "connections": [c.text for c in sc.connections]},
         "time": {"start": sc.start, "stop": sc.stop, "step": sc.step, "steps": sc.n_steps,
-                 "steps_done": max(int(result.time.size) - 1, 0)},
+                 "steps_done": steps_done, "reached": reached},
         "flap_frequency": sc.flap_frequency, "period": sc.period,
         "wall_time": {"total_s": wall, "stepping_s": stepping,
                       "per_step_us": None if stepping is None else 1e6 * stepping / max(sc.n_steps, 1)},
-        "harmonics": {},
+        "warnings": list(rec.warnings),
+        "harmonics": rec.harmonics(sc.period, sc.orders) if sc.period and status == "completed" else {},
     }
-    if sc.period and error is None:
-        for inst, var in sc.harmonics:
-            name = f"{inst}.{var.name}"
-            h = harmonics(result.time, result.column(name), sc.period, sc.orders)
-            if h is not None:
-                summary["harmonics"][name] = h
     return summary
-
-
-def write_results(result: RunResult) -> None:
-    out = result.out_dir
-    header = ",".join(["time"] + result.columns)
-    data = np.column_stack([result.time, result.values]) if result.columns else result.time[:, None]
-    np.savetxt(out / "results.csv", data, delimiter=",", header=header, comments="", fmt="%.17g")
-    (out / "summary.json").write_text(json.dumps(result.summary, indent=2, allow_nan=False,
-                                                 default=_json_default) + "\n")
-
-
-def _json_default(x):
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    raise TypeError(type(x).__name__)
-

@@ -190,6 +190,7 @@ def run_case(package: dict, case_id: str) -> dict:
     from .harmonics import harmonics
     from .master import Master
     t0 = time.perf_counter()
+    out = {}
     with tempfile.TemporaryDirectory(prefix=f"flapfsi_{case_id}_") as tmp:
         tmp = Path(tmp)
         for name, data in package["files"].items():
@@ -197,22 +198,21 @@ def run_case(package: dict, case_id: str) -> dict:
         (tmp / "case.toml").write_text(package["toml"])
         sc = load_scenario(tmp / "case.toml")
         result = Master(sc).run(tmp / "run")
-    out = {}
-    T = sc.period
-    for col in result.columns:
-        base = col.split(".", 1)[1].split("[")[0]
-        if base in ("Q", "Q_inertial", "q"):
-            h = harmonics(result.time, result.column(col), T, (1, 3))
-            for n in ("1", "3"):
-                out[f"{col}|{n}w|mag"] = h["orders"][n]["magnitude"]
-                out[f"{col}|{n}w|phase"] = h["orders"][n]["phase"]
-    fn = [c for c in result.columns if c.endswith(".F_N")]
-    al = [c for c in result.columns if c.endswith(".alpha")]
-    be = [c for c in result.columns if c.endswith(".beta")]
-    if fn and al and be:
-        last = result.time >= result.time[-1] - T + 0.5 * sc.step
-        lift = result.column(fn[0]) * np.cos(result.column(al[0])) * np.cos(result.column(be[0]))
-        out["mean_lift"] = float(lift[last][:-1].mean())
+        T = sc.period
+        for col in result.columns:
+            base = col.split(".", 1)[1].split("[")[0]
+            if base in ("Q", "Q_inertial", "q"):
+                h = harmonics(result.time, result.column(col), T, (1, 3))
+                for n in ("1", "3"):
+                    out[f"{col}|{n}w|mag"] = h["orders"][n]["magnitude"]
+                    out[f"{col}|{n}w|phase"] = h["orders"][n]["phase"]
+        fn = [c for c in result.columns if c.endswith(".F_N")]
+        al = [c for c in result.columns if c.endswith(".alpha")]
+        be = [c for c in result.columns if c.endswith(".beta")]
+        if fn and al and be:
+            last = result.time >= result.time[-1] - T + 0.5 * sc.step
+            lift = result.column(fn[0]) * np.cos(result.column(al[0])) * np.cos(result.column(be[0]))
+            out["mean_lift"] = float(lift[last][:-1].mean())
     out["wall_time_s"] = time.perf_counter() - t0
     return out
 

@@ -1,0 +1,182 @@
+"""Output folders that nothing corrupts: one writer at a time, atomic files, space checked first.
+
+- ``OutputFolder.open()`` makes the folder (with its parents), takes an exclusive OS lock on
+  ``<folder>/.flapfsi.lock`` (``fcntl.flock``: released by the kernel when the process ends, so a
+  killed run never leaves a stale lock) and writes who holds it into the file; a second writer
+  is refused with a message naming the first.
+- Files are written beside their final name (``name.part``) and renamed into place
+  (``os.replace``), so a reader sees the old file or the whole new one, never a torn one.
+- ``reserve`` sets disk space aside (``posix_fallocate``) for a file written at the very end
+  (summary.json), so that a disk that fills during the run still leaves room for it.
+
+Every failure is an ``OutputError`` naming the path and what the operating system said.
+"""
+from __future__ import annotations
+
+import errno
+import fcntl
+import json
+import os
+import shutil
+import socket
+import sys
+import time
+from pathlib import Path
+
+LOCK_NAME = ".flapfsi.lock"
+WARN_BYTES = 1 << 30            # warn up front when a run's results would exceed this
+
+
+class OutputError(RuntimeError):
+    """A folder or file that cannot be written: names the path."""
+
+
+def _reason(exc: OSError) -> str:
+    return exc.strerror or str(exc)
+
+
+def fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through ``path.part`` and a rename."""
+    path = Path(path)
+    part = path.with_name(path.name + ".part")
+    try:
+        with open(part, "w") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(part, path)
+    except OSError as exc:
+        try:
+            part.unlink()
+        except OSError:
+            pass
+        raise OutputError(f"cannot write {path}: {_reason(exc)}") from None
+
+
+def make_folder(path: Path) -> Path:
+    """``path`` as a writable folder (made with its parents), or OutputError saying why not."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise OutputError(f"{path}: is a file, not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        blocker = next((p for p in path.parents if p.exists() and not p.is_dir()), None)
+        if blocker is not None:
+            raise OutputError(f"cannot make the folder {path}: {blocker} is a file") from None
+        raise OutputError(f"cannot make the folder {path}: {_reason(exc)}") from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise OutputError(f"{path}: the folder is not writable")
+    return path
+
+
+class FolderLock:
+    """An exclusive, non-blocking ``flock`` on ``<folder>/.flapfsi.lock``."""
+
+    def __init__(self, folder: Path, what: str):
+        self.folder, self.what = Path(folder), what
+        self.path = self.folder / LOCK_NAME
+        self.fd: int | None = None
+
+    def acquire(self) -> None:
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise OutputError(f"cannot lock {self.folder}: {self.path}: {_reason(exc)}") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            holder = ""
+            try:
+                holder = os.pread(fd, 4096, 0).decode("utf-8", "replace").strip()
+                info = json.loads(holder)
+                holder = (f"pid {info['pid']} on {info['host']}, `{info['command']}`, "
+                          f"since {info['started']}")
+            except (OSError, ValueError, KeyError, TypeError):
+                holder = holder or "another process"
+            os.close(fd)
+            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                raise OutputError(f"{self.folder} is being written by another run ({holder}); "
+                                  f"wait for it or choose another output folder") from None
+            raise OutputError(f"cannot lock {self.path}: {_reason(exc)}") from None
+        info = {"pid": os.getpid(), "host": socket.gethostname(), "what": self.what,
+                "command": " ".join(Path(sys.argv[0]).name.split() + sys.argv[1:]) or self.what,
+                "started": time.strftime("%Y-%m-%d %H:%M:%S")}
+        try:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, (json.dumps(info) + "\n").encode(), 0)
+        except OSError:
+            pass    # who holds it is a courtesy; the lock itself is what counts
+        self.fd = fd
+
+    def release(self) -> None:
+        if self.fd is not None:
+            try:
+                fcntl.flock(self.fd, fcntl.LOCK_UN)
+            finally:
+                os.close(self.fd)
+                self.fd = None
+
+    def __enter__(self):
+        self.acquire()
+        return self
+
+    def __exit__(self, *exc):
+        self.release()
+
+
+def free_bytes(folder: Path) -> int:
+    try:
+        return shutil.disk_usage(folder).free
+    except OSError:
+        return -1
+
+
+def reserve(path: Path, size: int) -> None:
+    """Create ``path`` holding ``size`` bytes of disk space (zeros), or OutputError."""
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o644)
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {_reason(exc)}") from None
+    try:
+        os.posix_fallocate(fd, 0, size)
+    except OSError as exc:
+        if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL):   # some filesystems cannot preallocate
+            os.close(fd)
+            raise OutputError(f"cannot write {path}: {_reason(exc)}") from None
+    os.close(fd)
+
+
+def fill_reserved(path: Path, final: Path, text: str) -> None:
+    """Write ``text`` into the reserved ``path`` (cut to its length), then rename it to ``final``."""
+    data = text.encode("utf-8")
+    try:
+        with open(path, "r+b") as fh:
+            fh.write(data)
+            fh.truncate(len(data))
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(path, final)
+    except OSError as exc:
+        raise OutputError(f"cannot write {final}: {_reason(exc)}") from None
+
+
+def human_bytes(n: float) -> str:
+    for unit in ("bytes", "KB", "MB", "GB", "TB"):
+        if abs(n) < 1024 or unit == "TB":
+            return f"{n:.0f} {unit}" if unit == "bytes" else f"{n:.1f} {unit}"
+        n /= 1024
+    return f"{n:.1f} TB"

@@ -1,0 +1,204 @@
+"""Results streamed to disk as they are computed, in bounded memory.
+
+A ``Recorder`` owns a run folder (``outputs.OutputFolder`` rules: lock, atomic files): rows go to
+``results.csv.part`` in blocks (at most ``BLOCK_ROWS`` rows, or one second, in memory), and only
+the last wingbeat of the variables whose harmonics the summary reports is kept, in a ring buffer.
+``finish`` renames the rows into ``results.csv`` and writes ``summary.json`` into space reserved
+when the run started. A write that fails (disk full, quota) cuts the file back to its last whole
+row and raises ``OutputError``: the rows before are kept and parseable.
+"""
+from __future__ import annotations
+
+import json
+import os
+import time as clock
+from pathlib import Path
+
+import numpy as np
+
+from .harmonics import harmonics
+from .outputs import (WARN_BYTES, FolderLock, OutputError, fill_reserved, free_bytes, fsync_dir,
+                      human_bytes, make_folder, reserve)
+
+BLOCK_ROWS = 4096
+FLUSH_SECONDS = 1.0
+BYTES_PER_VALUE = 24          # a float written in full with its comma, for the size estimate
+SUMMARY_RESERVE = 64 * 1024   # space set aside for summary.json, plus some per harmonic variable
+RESULTS = "results.csv"
+SUMMARY = "summary.json"
+
+
+def estimated_bytes(n_rows: int, n_columns: int) -> int:
+    return int(n_rows) * (int(n_columns) + 1) * BYTES_PER_VALUE
+
+
+class Recorder:
+    """``open`` (before anything runs), ``add`` per row, ``finish`` once; see the module docstring."""
+
+    def __init__(self, folder: Path, columns: list[str], n_rows: int, what: str,
+                 harmonic_columns: list[str] = (), period: float | None = None, step: float | None = None):
+        self.folder, self.columns, self.n_rows, self.what = Path(folder), list(columns), int(n_rows), what
+        self.harmonic_columns = [c for c in harmonic_columns if c in self.columns]
+        self._harm_index = np.array([self.columns.index(c) for c in self.harmonic_columns], dtype=int)
+        ring = int(round(period / step)) + 1 if period and step else 0
+        self._ring_t = np.zeros(ring)
+        self._ring = np.zeros((ring, len(self.harmonic_columns)))
+        self.rows_written = 0       # rows safely in the file
+        self.rows_added = 0
+        self.last_time: float | None = None
+        self.warnings: list[str] = []
+        self._block = np.zeros((min(BLOCK_ROWS, max(self.n_rows, 1)), len(self.columns) + 1))
+        self._in_block = 0
+        self._flushed_at = clock.monotonic()
+        self._fh = None
+        self._good_size = 0
+        self._lock = FolderLock(self.folder, what)
+        self.results = self.folder / RESULTS
+        self.summary_path = self.folder / SUMMARY
+        self._results_part = self.folder / (RESULTS + ".part")
+        self._summary_part = self.folder / (SUMMARY + ".part")
+
+    # --- before the run ------------------------------------------------------------------
+    def open(self) -> None:
+        """Everything that can be known before stepping: the folder, the lock, the space."""
+        make_folder(self.folder)
+        self._lock.acquire()
+        try:
+            need = estimated_bytes(self.n_rows, len(self.columns))
+            free = free_bytes(self.folder)
+            if free >= 0 and need > free:
+                raise OutputError(f"{self.results}: the results need about {human_bytes(need)} "
+                                  f"({self.n_rows} rows x {len(self.columns) + 1} columns), but "
+                                  f"{self.folder} has {human_bytes(free)} free; record fewer variables "
+                                  f"or steps, or choose another --out")
+            if need > WARN_BYTES:
+                self.warnings.append(f"{self.results} will be about {human_bytes(need)} "
+                                     f"({self.n_rows} rows x {len(self.columns) + 1} columns)")
+            reserve(self._summary_part, SUMMARY_RESERVE + 512 * len(self.harmonic_columns))
+            try:
+                self._fh = open(self._results_part, "w")
+            except OSError as exc:
+                raise OutputError(f"cannot write {self._results_part}: {exc.strerror or exc}") from None
+            self._write(",".join(["time"] + self.columns) + "\n")
+        except BaseException:
+            self._abandon()
+            raise
+
+    # --- during the run ------------------------------------------------------------------
+    def add(self, t: float, row) -> None:
+        """One row of values (in ``columns`` order) at time ``t``."""
+        b = self._block[self._in_block]
+        b[0] = t
+        b[1:] = row
+        self._in_block += 1
+        self.rows_added += 1
+        self.last_time = t
+        if self._ring_t.size:
+            i = (self.rows_added - 1) % self._ring_t.size
+            self._ring_t[i] = t
+            self._ring[i] = b[1:][self._harm_index]
+        if self._in_block == self._block.shape[0] or clock.monotonic() - self._flushed_at > FLUSH_SECONDS:
+            self.flush()
+
+    def flush(self) -> None:
+        if self._in_block == 0 or self._fh is None:
+            return
+        rows = self._block[:self._in_block].tolist()
+        self._in_block = 0
+        self._write("".join(",".join(map(repr, r)) + "\n" for r in rows))
+        self.rows_written += len(rows)
+        self._flushed_at = clock.monotonic()
+
+    def _write(self, text: str) -> None:
+        try:
+            self._fh.write(text)
+            self._fh.flush()
+        except OSError as exc:
+            self._cut_back()
+            raise OutputError(f"cannot write {self.results}: {exc.strerror or exc} "
+                              f"(the {max(self.rows_written - 1, 0)} steps written before are kept)") from None
+        self._good_size += len(text.encode("utf-8")) if not text.isascii() else len(text)
+
+    def _cut_back(self) -> None:
+        """Cut a partly written file back to its last whole row (truncating frees space)."""
+        try:
+            self._fh.close()
+        except OSError:
+            pass
+        self._fh = None
+        try:
+            os.truncate(self._results_part, self._good_size)
+        except OSError:
+            pass
+
+    # --- after the run -------------------------------------------------------------------
+    def harmonics(self, period: float, orders) -> dict:
+        """Harmonics of the harmonic columns over the last whole period recorded."""
+        n = min(self.rows_added, self._ring_t.size)
+        if n == 0:
+            return {}
+        start = (self.rows_added - n) % self._ring_t.size
+        idx = (start + np.arange(n)) % self._ring_t.size
+        t, v = self._ring_t[idx], self._ring[idx]
+        out = {}
+        for j, name in enumerate(self.harmonic_columns):
+            h = harmonics(t, v[:, j], period, orders)
+            if h is not None:
+                out[name] = h
+        return out
+
+    def finish(self, summary: dict) -> None:
+        """Rows into results.csv, then summary.json; releases the folder. A write error is an
+        OutputError after both files have been made as whole as they can be."""
+        error = None
+        try:
+            self.flush()
+        except OutputError as exc:
+            error = exc
+        try:
+            if self._fh is not None:
+                self._fh.close()
+                self._fh = None
+            os.replace(self._results_part, self.results)
+        except OSError as exc:
+            error = error or OutputError(f"cannot write {self.results}: {exc.strerror or exc}")
+        try:
+            text = json.dumps(summary, indent=2, allow_nan=False, default=_json_default) + "\n"
+            fill_reserved(self._summary_part, self.summary_path, text)
+        except OutputError as exc:
+            error = error or exc
+        fsync_dir(self.folder)
+        self._lock.release()
+        if error is not None:
+            raise error
+
+    def _abandon(self) -> None:
+        if self._fh is not None:
+            try:
+                self._fh.close()
+            except OSError:
+                pass
+            self._fh = None
+        for p in (self._results_part, self._summary_part):
+            try:
+                p.unlink()
+            except OSError:
+                pass
+        self._lock.release()
+
+
+def _json_default(x):
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    raise TypeError(type(x).__name__)
+
+
+def read_results(folder: Path) -> tuple[list[str], np.ndarray]:
+    """``(columns, data)`` of a run folder's results.csv (the time column first)."""
+    path = Path(folder) / RESULTS
+    with open(path) as fh:
+        header = fh.readline().rstrip("\n").split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    if data.size == 0:
+        data = np.zeros((0, len(header)))
+    return header, data

@@ -1,0 +1,230 @@
+"""Nothing lost: runs under Ctrl-C and SIGTERM, two writers, read-only folders and full disks."""
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fmus.library import FlapFsiLibrary
+from orchestrator import recorder as recorder_module
+from orchestrator.master import Master, RunError
+from orchestrator.recorder import BLOCK_ROWS, Recorder, read_results
+from orchestrator.scenario import load_scenario
+from tests.conftest import REPO
+
+SCEN = REPO / "scenarios"
+
+
+def hover_copy(tmp_path: Path, wingbeats: int, name="long.toml", **replace) -> Path:
+    text = (SCEN / "hover.toml").read_text().replace("wings/", str(SCEN / "wings") + "/")
+    text = text.replace("wingbeats = 25", f"wingbeats = {wingbeats}")
+    for old, new in replace.items():
+        assert old in text
+        text = text.replace(old, new)
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def flapfsi(build: Path, *args, tmpdir: Path | None = None, **kw):
+    """``flapfsi`` in a subprocess with SIGINT at its default (a background process from a
+    non-interactive shell would ignore it) and, optionally, its own temporary folder."""
+    env = dict(os.environ)
+    if tmpdir is not None:
+        env["TMPDIR"] = str(tmpdir)
+    cmd = [sys.executable, "-m", "orchestrator.cli", "--build-dir", str(build), *map(str, args)]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, env=env,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL), **kw)
+
+
+def wait_for(predicate, timeout=120.0, what="condition"):
+    deadline = time.time() + timeout
+    while not predicate():
+        assert time.time() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.05)
+
+
+def rows_in(path: Path) -> int:
+    try:
+        return max(path.read_text().count("\n") - 1, 0)
+    except OSError:
+        return 0
+
+
+@pytest.fixture(scope="module")
+def build(hawkmoth_fmus):
+    return hawkmoth_fmus["bet"].parent
+
+
+@pytest.mark.parametrize("signum, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_signal_mid_run_keeps_every_step(tmp_path, build, signum, code):
+    scenario = hover_copy(tmp_path, 4000)                     # 400,000 steps: a minute or more
+    out, tmpdir = tmp_path / "run", tmp_path / "tmp"
+    tmpdir.mkdir()
+    p = flapfsi(build, "run", scenario, "--out", out, tmpdir=tmpdir)
+    wait_for(lambda: rows_in(out / "results.csv.part") > 2000, what="rows on disk")
+    p.send_signal(signum)
+    stdout, stderr = p.communicate(timeout=120)
+    assert p.returncode == code, stderr                     # not -11 (segmentation fault), not a traceback
+    assert "Traceback" not in stderr and "fmi2Fatal" not in stderr
+    assert f"interrupted by {signal.Signals(signum).name}" in stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and summary["interrupted_by"] == signal.Signals(signum).name
+    columns, data = read_results(out)
+    done = summary["time"]["steps_done"]
+    assert 2000 <= done < 400000 and data.shape == (done + 1, len(columns))
+    assert data[-1, 0] == pytest.approx(summary["time"]["reached"], abs=1e-12)
+    np.testing.assert_allclose(np.diff(data[:, 0]), 4e-4, rtol=1e-6)      # every step, none lost
+    assert np.isfinite(data).all()
+    assert not (out / "results.csv.part").exists() and not (out / "summary.json.part").exists()
+    assert list(tmpdir.iterdir()) == []                     # unpacked FMUs removed
+
+
+def test_a_second_run_into_the_same_folder_is_refused(tmp_path, build):
+    out = tmp_path / "run"
+    first = flapfsi(build, "run", hover_copy(tmp_path, 4000), "--out", out)
+    wait_for(lambda: rows_in(out / "results.csv.part") > 100, what="the first run's rows")
+    second = flapfsi(build, "run", hover_copy(tmp_path, 2, "short.toml"), "--out", out)
+    _, err2 = second.communicate(timeout=120)
+    assert second.returncode == 1 and "Traceback" not in err2
+    assert f"{out} is being written by another run (pid {first.pid}" in err2
+    first.send_signal(signal.SIGINT)
+    _, err1 = first.communicate(timeout=120)
+    assert first.returncode == 130
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["scenario"].endswith("long.toml")        # the first run's files, whole
+    columns, data = read_results(out)
+    assert data.shape[0] == summary["time"]["steps_done"] + 1 and len(columns) == 21
+
+
+def test_lock_dies_with_its_process(tmp_path, build):
+    """A killed run (SIGKILL: no clean-up at all) leaves no stale lock."""
+    out = tmp_path / "run"
+    p = flapfsi(build, "run", hover_copy(tmp_path, 4000), "--out", out)
+    wait_for(lambda: rows_in(out / "results.csv.part") > 100, what="rows")
+    p.kill()
+    p.communicate(timeout=60)
+    again = flapfsi(build, "run", hover_copy(tmp_path, 1, "short.toml"), "--out", out)
+    _, err = again.communicate(timeout=120)
+    assert again.returncode == 0, err
+    assert json.loads((out / "summary.json").read_text())["status"] == "completed"
+
+
+@contextlib.contextmanager
+def small_filesystem(path: Path, size: str, read_only=False):
+    """A tmpfs at ``path`` (root on Linux can mount one); None if this machine refuses."""
+    path.mkdir(parents=True, exist_ok=True)
+    opts = f"size={size}" + (",ro" if read_only else "")
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(path)], capture_output=True)
+    if done.returncode != 0:
+        yield None
+        return
+    try:
+        yield path
+    finally:
+        subprocess.run(["umount", "-l", str(path)], capture_output=True)
+
+
+def test_unwritable_outputs_fail_before_stepping(tmp_path, build, capsys):
+    from orchestrator.cli import main
+    scenario = hover_copy(tmp_path, 2)
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    cases = [(a_file, "is a file, not a folder"), (a_file / "below", f"{a_file} is a file"),
+             (Path("/proc/flapfsi_run"), "cannot make the folder /proc/flapfsi_run")]
+    with small_filesystem(tmp_path / "ro", "1m", read_only=True) as ro:
+        if ro is None:                                      # no mount here: a folder without write bits
+            ro = tmp_path / "ro"
+            ro.chmod(0o555)
+        cases.append((ro / "run", "cannot make the folder"))
+        for out, message in cases:
+            t0 = time.perf_counter()
+            code = main(["--build-dir", str(build), "run", str(scenario), "--out", str(out)])
+            err = capsys.readouterr().err
+            assert code == 1 and message in err and "Traceback" not in err, err
+            assert "steps computed" not in err                # refused before anything ran
+        if os.geteuid() == 0:
+            assert "Read-only file system" in err
+
+
+def test_results_larger_than_the_disk_are_refused_up_front(tmp_path, build):
+    with small_filesystem(tmp_path / "small", "256k") as small:
+        if small is None:
+            pytest.fail("this machine cannot mount a tmpfs (needs root); the check cannot run here")
+        sc = load_scenario(hover_copy(tmp_path, 25), FlapFsiLibrary(build))
+        with pytest.raises(Exception) as err:
+            Master(sc).run(small / "run")
+        assert "the results need about" in str(err.value) and "free" in str(err.value)
+        assert not (small / "run" / "results.csv").exists()
+
+
+def test_disk_full_mid_run_leaves_parseable_files(tmp_path, build, monkeypatch):
+    """A disk that fills while the run goes on (another program's file): the run stops with a
+    message naming results.csv, whose rows up to the failure parse, and summary.json is written
+    into the space reserved for it."""
+    sc = load_scenario(hover_copy(tmp_path, 40), FlapFsiLibrary(build))
+    monkeypatch.setattr(recorder_module, "FLUSH_SECONDS", 0.0)     # write every row at once
+    with small_filesystem(tmp_path / "disk", "3m") as disk:
+        if disk is None:                                    # inject the failure at the write instead
+            disk = tmp_path / "disk"
+            writes = {"n": 0}
+            original = Recorder._write
+
+            def failing(self, text):
+                writes["n"] += 1
+                if writes["n"] == 300:
+                    self._fh.write(text[: len(text) // 2])     # a torn line, as a full disk leaves
+                    self._fh.flush()
+                    self._cut_back()
+                    raise recorder_module.OutputError(f"cannot write {self.results}: No space left on device")
+                original(self, text)
+            monkeypatch.setattr(Recorder, "_write", failing)
+        else:
+            def fill():
+                wait_for(lambda: rows_in(disk / "run" / "results.csv.part") > 200, what="rows")
+                with open(disk / "filler", "wb") as fh:
+                    with contextlib.suppress(OSError):
+                        while True:
+                            fh.write(b"\0" * 65536)
+                            fh.flush()
+            filler = threading.Thread(target=fill)
+            filler.start()
+        with pytest.raises(RunError) as err:
+            Master(sc).run(disk / "run")
+        assert "No space left on device" in str(err.value) and str(disk / "run" / "results.csv") in str(err.value)
+        summary = json.loads((disk / "run" / "summary.json").read_text())
+        assert summary["status"] == "failed" and "No space left on device" in summary["error"]
+        columns, data = read_results(disk / "run")
+        assert data.shape[0] >= 200 and data.shape[1] == len(columns) and np.isfinite(data).all()
+        np.testing.assert_allclose(np.diff(data[:, 0]), sc.step, rtol=1e-6)
+        if "filler" in dir():
+            filler.join()
+
+
+def test_memory_of_a_run_does_not_grow_with_its_length(tmp_path, build):
+    """The rows go to disk in blocks; only a block and the last wingbeat of the harmonic
+    variables stay in memory (benchmarks/run_memory.py measures the process's peak)."""
+    seen = []
+    original = Recorder.open
+
+    def spy(self):
+        seen.append(self)
+        original(self)
+    for wingbeats in (2, 60):
+        sc = load_scenario(hover_copy(tmp_path, wingbeats, f"h{wingbeats}.toml"), FlapFsiLibrary(build))
+        Recorder.open = spy
+        try:
+            result = Master(sc).run(tmp_path / f"run{wingbeats}")
+        finally:
+            Recorder.open = original
+        assert result.time.size == 100 * wingbeats + 1
+    short, long = seen
+    assert long._block.shape == (BLOCK_ROWS, 21) and short._block.shape[0] <= BLOCK_ROWS
+    assert long._ring.shape == short._ring.shape == (101, 6)    # one wingbeat of the 6 harmonic columns
