@@ -9,6 +9,8 @@ same FMU built from the same source.
 """
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import json
 import os
@@ -147,15 +149,60 @@ def install_shim(fmu: Path, model: str, shim: Path | None) -> None:
     tmp.replace(fmu)
 
 
-def build_fmus(wing: Path, out_dir: Path, roles=None, table: Path | None = None) -> dict[str, Path]:
-    """Build the FMUs named in ``roles`` (default all) for ``wing`` into ``out_dir``; ``table``
-    is shipped in the table FMU as its default table."""
-    from pythonfmu.builder import FmuBuilder
-
-    wing = Path(wing).resolve()
-    WingModel.load(wing)   # refuse a broken wing before building anything
+@contextlib.contextmanager
+def build_lock(out_dir: Path):
+    """Wait for, then hold, the exclusive lock of a build folder (``<out_dir>/.build.lock``,
+    ``flock``: released by the kernel if the process dies)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    fd = os.open(out_dir / ".build.lock", os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)
+
+
+def build_fmus(wing: Path, out_dir: Path, roles=None, table: Path | None = None) -> dict[str, Path]:
+    """Build the FMUs named in ``roles`` (default all) for ``wing`` into ``out_dir``; ``table``
+    is shipped in the table FMU as its default table.
+
+    Safe with other processes building into the same folder: each build works in a folder of its
+    own, each ``.fmu`` is renamed into place whole, the manifest last, all under ``build_lock``."""
+    with build_lock(out_dir):
+        return _build_locked(wing, Path(out_dir), roles, table)
+
+
+def built_or_build(wing: Path, out_dir: Path, table: Path | None = None) -> dict[str, Path]:
+    """The FMUs of ``out_dir`` if they are this source's and this wing's, else build them there;
+    concurrent callers wait for one build and then share it."""
+    found = built_fmus(wing, out_dir)
+    if found is not None:
+        return found
+    with build_lock(out_dir):
+        return built_fmus(wing, out_dir) or _build_locked(wing, Path(out_dir), None, table)
+
+
+def _build_locked(wing: Path, out_dir: Path, roles, table: Path | None) -> dict[str, Path]:
+    wing = Path(wing).resolve()
+    WingModel.load(wing)   # refuse a broken wing before building anything
+    with tempfile.TemporaryDirectory(prefix=".build-", dir=out_dir) as private:
+        built = _build_into(wing, Path(private), roles, table)
+        final = {}
+        for name, path in built.items():
+            final[name] = out_dir / path.name
+            os.replace(path, final[name])
+        manifest = {"key": build_key(wing), "source_digest": source_digest(), "wing": str(wing),
+                    "fmus": {n: p.name for n, p in final.items()}}
+        part = out_dir / "manifest.json.part"
+        part.write_text(json.dumps(manifest, indent=2) + "\n")
+        os.replace(part, out_dir / "manifest.json")
+    return final
+
+
+def _build_into(wing: Path, out_dir: Path, roles, table: Path | None) -> dict[str, Path]:
+    from pythonfmu.builder import FmuBuilder
+
     digest = source_digest()
     built = {}
     shim_dir = tempfile.TemporaryDirectory(prefix="flapfsi_shim_")
@@ -185,9 +232,6 @@ def build_fmus(wing: Path, out_dir: Path, roles=None, table: Path | None = None)
                 canSerializeFMUstate=True))
             install_shim(built[name], role.model, shim)
     shim_dir.cleanup()
-    manifest = {"key": build_key(wing), "source_digest": digest, "wing": str(wing),
-                "fmus": {n: p.name for n, p in built.items()}}
-    (out_dir / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     return built
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .build import ROLES, build_fmus, build_key, built_fmus
+from .build import ROLES, build_key, built_fmus, built_or_build
 from .wing import WingFileError, WingModel
 
 REPO = Path(__file__).resolve().parents[1]
@@ -54,6 +54,5 @@ class FlapFsiLibrary:
         wing = self.wing_path(table, base_dir)
         found = built_fmus(wing, self.build_root)
         if found is None:
-            cache = self.build_root / "cache" / build_key(wing)
-            found = built_fmus(wing, cache) or build_fmus(wing, cache, table=default_table(wing))
+            found = built_or_build(wing, self.build_root / "cache" / build_key(wing), table=default_table(wing))
         return {n: found[n] for n in names}

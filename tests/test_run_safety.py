@@ -228,3 +228,26 @@ def test_memory_of_a_run_does_not_grow_with_its_length(tmp_path, build):
     short, long = seen
     assert long._block.shape == (BLOCK_ROWS, 21) and short._block.shape[0] <= BLOCK_ROWS
     assert long._ring.shape == short._ring.shape == (101, 6)    # one wingbeat of the 6 harmonic columns
+
+
+def test_three_concurrent_first_builds_of_a_new_wing(tmp_path, hawkmoth_wing):
+    """Three runs at once with a wing nobody has built yet: one builds, the others wait for it;
+    all three run, and every FMU they load is whole."""
+    arrays = {k: getattr(hawkmoth_wing, k) for k in ("planform_y", "planform_x_le", "planform_x_te",
+                                                     "x", "y", "dm", "phi", "zeta")}
+    wing = tmp_path / "new_wing.npz"
+    np.savez(wing, f_n=np.array([61.0, 77.0]), **arrays)
+    build = tmp_path / "empty_build"
+    scenario = hover_copy(tmp_path, 1)
+    runs = [flapfsi(build, "run", scenario, "--wing", wing, "--out", tmp_path / f"run{i}") for i in range(3)]
+    results = [p.communicate(timeout=300) for p in runs]
+    for p, (_, err) in zip(runs, results):
+        assert p.returncode == 0, err
+        assert "Traceback" not in err
+    fmus = {json.loads((tmp_path / f"run{i}" / "summary.json").read_text())["fmus"]["structure"]["file"]
+            for i in range(3)}
+    assert len(fmus) == 1                                    # one build, shared
+    cache = Path(next(iter(fmus))).parent
+    assert sorted(p.name for p in cache.glob("*.fmu")) == [
+        "BetLoad.fmu", "KinematicsDriver.fmu", "ModalStructure.fmu", "TableLoad.fmu"]
+    assert not list(cache.glob(".build-*")) and not list(cache.glob("*.tmp"))
