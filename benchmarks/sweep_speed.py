@@ -35,8 +35,8 @@ def main() -> int:
             t0 = time.perf_counter()
             counts = run_sweep(sweep, Path(out), library, workers=workers)
             times[workers] = time.perf_counter() - t0
-        assert counts["done"] == len(sweep.cases), counts
-    n = len(sweep.cases)
+        assert counts["done"] == sweep.case_count, counts
+    n = sweep.case_count
     models = "base only" if args.no_compare else "base and compared model"
     print(f"## Sensitivity sweep ({n} cases, {models}; {os.cpu_count()} cores)\n")
     print("| workers | wall time [s] | cases per second |")

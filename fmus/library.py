@@ -50,6 +50,10 @@ class FlapFsiLibrary:
             return [("file", str(exc))]
         return []
 
+    def identity(self, table: dict, base_dir: Path) -> str:
+        """What the built-in FMUs of a scenario depend on: the shipped source and the wing's bytes."""
+        return build_key(self.wing_path(table, base_dir))
+
     def resolve(self, table: dict, base_dir: Path, names: set[str]) -> dict[str, Path]:
         wing = self.wing_path(table, base_dir)
         found = built_fmus(wing, self.build_root)

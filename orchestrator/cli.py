@@ -102,9 +102,11 @@ def cmd_compare(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from .sweep import load_sweep, run_sweep, sweep_plot
+    from .sweep import SchedulerError, load_sweep, run_sweep, sweep_plot
     sweep = load_sweep(args.sweep)
     out = Path(args.out) if args.out else Path("runs") / Path(args.sweep).stem
+    if args.workers is not None and args.workers < 1:
+        raise ScenarioError(args.sweep, "--workers", f"expected at least 1 worker, got {args.workers}")
 
     def progress(c, elapsed, left):
         total = c["cases"] - c["skipped"]
@@ -114,15 +116,21 @@ def cmd_sweep(args) -> int:
         print(f"\r[{bar:<30}] {n}/{total} cases, {c['failed']} failed, {elapsed:.0f} s, {eta}   ",
               end="", file=sys.stderr, flush=True)
 
-    counts = run_sweep(sweep, out, _library(args), workers=args.workers, scheduler=args.scheduler,
-                       progress=progress)
+    try:
+        counts = run_sweep(sweep, out, _library(args), workers=args.workers, scheduler=args.scheduler,
+                           progress=progress, retry_failed=not args.keep_failed, restart=args.restart,
+                           announce=lambda text: print(f"{sweep.file}: {text}", file=sys.stderr, flush=True))
+    except SchedulerError as exc:
+        print(f"flapfsi: {exc}", file=sys.stderr)
+        return 1
     print(file=sys.stderr)
-    print(f"{sweep.file}: {counts['cases']} cases ({counts['skipped']} already done), {counts['done']} run, "
+    retried = f", {counts['retried']} failed before and retried" if counts["retried"] else ""
+    print(f"{sweep.file}: {counts['cases']} cases ({counts['skipped']} already done{retried}), {counts['done']} run, "
           f"{counts['failed']} failed, {counts['wall_time_s']:.1f} s; table {out / 'results.csv'}")
     if counts["interrupted"]:
         print("flapfsi: sweep interrupted; the finished cases are kept, run the same command to go on",
               file=sys.stderr)
-        return 130
+        return 128 + (counts["signal"] or 2)
     if sweep.compare is not None and counts["done"]:
         print(sweep_plot(out))
     return 0
@@ -333,6 +341,9 @@ def main(argv=None) -> int:
     p.add_argument("--out", help="folder (default runs/<sweep>)")
     p.add_argument("--workers", type=int, help="local worker processes (default: the cores)")
     p.add_argument("--scheduler", help="address of a running dask scheduler, e.g. tcp://10.0.0.5:8786")
+    p.add_argument("--keep-failed", action="store_true", help="on resume, do not run again the cases that failed")
+    p.add_argument("--restart", action="store_true",
+                   help="discard the finished cases of a different study found in the output folder")
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("sweep-plot", help="Fig. 9 of a sweep with a compared model (PNG)")

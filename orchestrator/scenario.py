@@ -66,6 +66,7 @@ class FmuLibrary(Protocol):
 
     def check_section(self, table: dict, base_dir: Path) -> list[tuple[str, str]]: ...
     def resolve(self, table: dict, base_dir: Path, names: set[str]) -> dict[str, Path]: ...
+    def identity(self, table: dict, base_dir: Path) -> str: ...    # what the built-in FMUs depend on
 
 
 @dataclass

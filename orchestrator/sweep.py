@@ -23,7 +23,6 @@ atomically, to ``<out>/cases/<id>.json``; running the sweep again skips them.
 from __future__ import annotations
 
 import hashlib
-import itertools
 import json
 import math
 import os
@@ -50,12 +49,86 @@ class Case:
 
 @dataclass
 class Sweep:
+    """A sweep file, read and checked; its cases are made one at a time (``cases()``), so a
+    sweep of any size costs no memory before it runs."""
+
     file: Path
     base: Path
     compare: Path | None
     mode: str
     parameters: dict      # parameter -> list of values, or {"min", "max"}
-    cases: list[Case]
+    samples: int = 0      # latin-hypercube
+    seed: int = 0
+
+    @property
+    def case_count(self) -> int:
+        lists = [len(v) for v in self.parameters.values()]
+        if self.mode == "one-at-a-time":
+            return 1 + sum(lists)
+        if self.mode == "factorial":
+            return math.prod(lists)
+        return self.samples
+
+    def values_of(self, i: int) -> dict:
+        """The parameter values of case ``i`` (0 <= i < case_count)."""
+        names = list(self.parameters)
+        if self.mode == "one-at-a-time":
+            if i == 0:
+                return {}
+            i -= 1
+            for n in names:
+                if i < len(self.parameters[n]):
+                    return {n: self.parameters[n][i]}
+                i -= len(self.parameters[n])
+            raise IndexError(i)
+        if self.mode == "factorial":
+            out = {}
+            for n in reversed(names):                # the last parameter varies fastest
+                values = self.parameters[n]
+                i, j = divmod(i, len(values))
+                out[n] = values[j]
+            return {n: out[n] for n in names}
+        out = {}
+        for d, n in enumerate(names):
+            spec = self.parameters[n]
+            lo, hi = (_number(spec["min"]), _number(spec["max"])) if isinstance(spec, dict) else \
+                (min(map(_number, spec)), max(map(_number, spec)))
+            out[n] = lo + latin_hypercube_point(i, d, self.samples, self.seed) * (hi - lo)
+        return out
+
+    def cases(self):
+        for i in range(self.case_count):
+            values = self.values_of(i)
+            digest = hashlib.sha256(json.dumps(values, sort_keys=True).encode()).hexdigest()[:8]
+            yield Case(f"case-{i:04d}-{digest}", values)
+
+
+def _blake(*parts) -> int:
+    return int.from_bytes(hashlib.blake2b(repr(parts).encode(), digest_size=8).digest(), "little")
+
+
+def _permute(i: int, n: int, key) -> int:
+    """A seeded pseudo-random permutation of range(n) evaluated at i, without building it: a
+    four-round Feistel network on the smallest even number of bits covering n, with cycle walking."""
+    half = max(1, ((n - 1).bit_length() + 1) // 2)
+    mask = (1 << half) - 1
+    x = i
+    while True:
+        left, right = x >> half, x & mask
+        for r in range(4):
+            left, right = right, left ^ (_blake(key, r, right) & mask)
+        x = (left << half) | right
+        if x < n:
+            return x
+
+
+def latin_hypercube_point(i: int, dimension: int, n: int, seed: int) -> float:
+    """Coordinate ``dimension`` of point ``i`` of an ``n``-point Latin hypercube in [0, 1): each
+    dimension's strata are a seeded permutation of the points (so every stratum holds exactly
+    one), and the position within the stratum is uniform, from the seed, the point and the
+    dimension."""
+    stratum = _permute(i, n, (seed, dimension))
+    return (stratum + _blake("u", seed, dimension, i) / 2.0 ** 64) / n
 
 
 def _number(value) -> float:
@@ -99,31 +172,15 @@ def load_sweep(path) -> Sweep:
             [_number(v) for v in (spec if isinstance(spec, list) else spec.values())]
         except (TypeError, ValueError):
             raise ScenarioError(file, f"[sweep.parameters] {name}", f"values must be numbers or \"<x> deg\", got {spec!r}") from None
-    names = list(params)
-    if mode == "one-at-a-time":
-        combos = [{}] + [{n: v} for n in names for v in params[n]]
-    elif mode == "factorial":
-        combos = [dict(zip(names, vs)) for vs in itertools.product(*(params[n] for n in names))]
-    else:
-        from scipy.stats import qmc
+    samples, seed = 0, 0
+    if mode == "latin-hypercube":
         samples = sw.get("samples")
-        if not isinstance(samples, int) or samples < 1:
+        if not isinstance(samples, int) or isinstance(samples, bool) or samples < 1:
             raise ScenarioError(file, "[sweep] samples", "latin-hypercube needs samples = <positive integer>")
-        u = qmc.LatinHypercube(d=len(names), seed=int(sw.get("seed", 0))).random(samples)
-        combos = []
-        for row in u:
-            c = {}
-            for n, x in zip(names, row):
-                spec = params[n]
-                lo, hi = (_number(spec["min"]), _number(spec["max"])) if isinstance(spec, dict) else \
-                    (min(map(_number, spec)), max(map(_number, spec)))
-                c[n] = lo + x * (hi - lo)
-            combos.append(c)
-    cases = []
-    for i, c in enumerate(combos):
-        digest = hashlib.sha256(json.dumps(c, sort_keys=True).encode()).hexdigest()[:8]
-        cases.append(Case(f"case-{i:04d}-{digest}", c))
-    return Sweep(file, base, compare, mode, params, cases)
+        seed = sw.get("seed", 0)
+        if not isinstance(seed, int) or isinstance(seed, bool):
+            raise ScenarioError(file, "[sweep] seed", f"expected an integer, got {seed!r}")
+    return Sweep(file, base, compare, mode, params, samples, seed)
 
 
 # --- what travels to the workers ------------------------------------------------------------
@@ -160,17 +217,17 @@ def package_scenario(path: Path, overrides: dict, library, sweep_file: Path) -> 
     for name, value in overrides.items():
         _apply(data, name, value, sweep_file)
     sc_file = Path(path)
-    # resolve what the case's scenario needs, by the normal loader (checks the case too)
-    tmp = Path(tempfile.mkdtemp(prefix="flapfsi_case_"))
-    case_toml = tmp / sc_file.name
     for inst, spec in data.get("fmus", {}).items():
         for k, v in spec.get("parameters", {}).items():
             if isinstance(v, str) and (sc_file.parent / v).is_file():
                 spec["parameters"][k] = str((sc_file.parent / v).resolve())
     if "wing" in data and "file" in data["wing"]:
         data["wing"]["file"] = str((sc_file.parent / data["wing"]["file"]).resolve())
-    case_toml.write_text(tomli_w.dumps(data))
-    sc = load_scenario(case_toml, library)
+    # resolve what the case's scenario needs, by the normal loader (checks the case too)
+    with tempfile.TemporaryDirectory(prefix="flapfsi_case_") as tmp:
+        case_toml = Path(tmp) / sc_file.name
+        case_toml.write_text(tomli_w.dumps(data))
+        sc = load_scenario(case_toml, library)
     files = {}
     for inst in data["fmus"]:
         key = f"fmu_{inst}.fmu"
@@ -183,6 +240,31 @@ def package_scenario(path: Path, overrides: dict, library, sweep_file: Path) -> 
                 data["fmus"][inst]["parameters"][k] = fk
     data.pop("wing", None)
     return {"toml": tomli_w.dumps(data), "files": files}
+
+
+def study_identity(sweep: Sweep, library) -> str:
+    """What a sweep's results depend on besides each case's values: the sweep file, its base and
+    compared scenarios, every file they name (wing, tables, .fmu files) and, for built-in FMUs,
+    the library's build identity (source and wing). A changed study has another identity."""
+    h = hashlib.sha256(Path(sweep.file).read_bytes())
+    for path in (sweep.base, sweep.compare):
+        if path is None:
+            continue
+        h.update(b"\0" + Path(path).read_bytes())
+        data = tomllib.loads(Path(path).read_text())
+        base = Path(path).parent
+        named = []
+        for spec in data.get("fmus", {}).values():
+            if isinstance(spec, dict):
+                named.append(spec.get("fmu"))
+                named += list((spec.get("parameters") or {}).values())
+        named += list((data.get(getattr(library, "section", ""), {}) or {}).values())
+        for value in named:
+            if isinstance(value, str) and (base / value).is_file():
+                h.update(b"\0" + _file_bytes(base / value)[1].encode())
+        if library is not None and hasattr(library, "identity"):
+            h.update(b"\0" + library.identity(data.get(library.section, {}), base).encode())
+    return h.hexdigest()[:16]
 
 
 def run_case(package: dict, case_id: str) -> dict:
@@ -234,93 +316,212 @@ def _write_atomic(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
+def _read_case(path: Path) -> dict | None:
+    """A finished case's record, or None if there is none (or it is unreadable: run it again)."""
+    try:
+        row = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return row if isinstance(row, dict) and "status" in row else None
+
+
 def write_table(out: Path, sweep: Sweep) -> Path:
-    rows = []
-    for case in sweep.cases:
-        f = out / "cases" / f"{case.id}.json"
-        if f.exists():
-            rows.append(json.loads(f.read_text()))
-    keys = []
-    for r in rows:
-        keys += [k for k in r if k not in keys]
+    """results.csv of every finished case, streamed (two passes over the case files: the columns,
+    then the rows), written beside and renamed into place."""
     import csv
+    keys: dict[str, None] = {}
+    for case in sweep.cases():
+        row = _read_case(out / "cases" / f"{case.id}.json")
+        if row is not None:
+            keys.update(dict.fromkeys(row))
     path = out / "results.csv"
     with open(path.with_suffix(".csv.part"), "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=keys)
+        w = csv.DictWriter(fh, fieldnames=list(keys))
         w.writeheader()
-        w.writerows(rows)
+        for case in sweep.cases():
+            row = _read_case(out / "cases" / f"{case.id}.json")
+            if row is not None:
+                w.writerow(row)
     os.replace(path.with_suffix(".csv.part"), path)
     try:
-        import pyarrow as pa
+        import pyarrow.csv as pacsv
         import pyarrow.parquet as pq
-        cols = {k: [r.get(k) for r in rows] for k in keys}
-        pq.write_table(pa.table(cols), out / "results.parquet")
+        pq.write_table(pacsv.read_csv(path), out / "results.parquet")
     except ImportError:
         pass
     return path
 
 
-def run_sweep(sweep: Sweep, out: Path, library, workers: int | None = None, scheduler: str | None = None,
-              progress=None, stop_after: int | None = None) -> dict:
-    """Run every case not yet finished in ``out``; returns counts. ``stop_after`` interrupts
-    (as Ctrl-C would) after that many cases, for tests."""
-    out = Path(out)
-    (out / "cases").mkdir(parents=True, exist_ok=True)
-    todo = [c for c in sweep.cases if not (out / "cases" / f"{c.id}.json").exists()]
-    skipped = len(sweep.cases) - len(todo)
-    counts = {"cases": len(sweep.cases), "skipped": skipped, "done": 0, "failed": 0, "interrupted": False}
+class SchedulerError(RuntimeError):
+    """A --scheduler address that does not answer as a Dask scheduler."""
+
+
+def check_scheduler(address: str, timeout: float = 10.0) -> None:
+    """Ask ``address`` who it is, within ``timeout`` seconds; SchedulerError unless it answers as
+    a Dask scheduler (a plain TCP server would otherwise make the client wait for ever)."""
+    import asyncio
+
+    from distributed.comm import connect
+
+    async def identity():
+        comm = await asyncio.wait_for(connect(address, timeout=timeout), timeout)
+        try:
+            await comm.write({"op": "identity"})
+            return await asyncio.wait_for(comm.read(), timeout)
+        finally:
+            comm.abort()
     try:
-        return _run(sweep, out, library, todo, counts, workers, scheduler, progress, stop_after)
-    except KeyboardInterrupt:              # Ctrl-C before the cluster was up: nothing was lost
+        answer = asyncio.run(identity())
+    except (TimeoutError, asyncio.TimeoutError):
+        raise SchedulerError(f"--scheduler {address}: no answer as a Dask scheduler within {timeout:g} s") from None
+    except Exception as exc:  # noqa: BLE001 - whatever a foreign server makes the client do
+        reason = str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__
+        raise SchedulerError(f"--scheduler {address}: not a Dask scheduler ({reason})") from None
+    if not isinstance(answer, dict) or answer.get("type") != "Scheduler":
+        raise SchedulerError(f"--scheduler {address}: answered, but not as a Dask scheduler")
+
+
+def estimate_case_seconds(sweep: Sweep, library) -> float:
+    """Seconds one case takes here: the base scenario run over at most one wingbeat (or 200
+    steps) in this process, scaled to its length; twice that with a compared model."""
+    import dataclasses
+
+    from .master import Master
+    sc = load_scenario(sweep.base, library)
+    n = min(sc.n_steps, int(round(sc.period / sc.step)) if sc.period else 200)
+    short = dataclasses.replace(sc, n_steps=n, stop=sc.start + n * sc.step)
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="flapfsi_estimate_") as tmp:
+        Master(short).run(Path(tmp) / "run")
+    return (time.perf_counter() - t0) * sc.n_steps / max(n, 1) * (2 if sweep.compare else 1)
+
+
+def prepare_folder(sweep: Sweep, out: Path, library, restart: bool = False) -> str:
+    """Make ``out``, and make sure what it holds belongs to this study (``sweep.json``); with
+    ``restart``, discard another study's results. Returns the study identity."""
+    identity = study_identity(sweep, library)
+    cases = out / "cases"
+    record = out / "sweep.json"
+    old = None
+    if record.exists():
+        try:
+            old = json.loads(record.read_text()).get("identity")
+        except (OSError, ValueError, AttributeError):
+            old = "unreadable"
+    finished = list(cases.glob("*.json")) if cases.is_dir() else []
+    if (old is not None and old != identity) or (old is None and finished):
+        if not restart:
+            raise ScenarioError(sweep.file, "(study)", f"{out} holds {len(finished)} finished cases of a different "
+                                f"study (the sweep file, its scenarios, or a file they name changed since); "
+                                f"run with --restart to discard them, or choose another --out")
+        for f in finished:
+            f.unlink()
+        for f in ("results.csv", "results.parquet", "sensitivity.png"):
+            (out / f).unlink(missing_ok=True)
+    cases.mkdir(parents=True, exist_ok=True)
+    _write_atomic(record, json.dumps({"identity": identity, "sweep": str(sweep.file), "base": str(sweep.base),
+                                      "compare": str(sweep.compare) if sweep.compare else None,
+                                      "cases": sweep.case_count}, indent=2) + "\n")
+    return identity
+
+
+def run_sweep(sweep: Sweep, out: Path, library, workers: int | None = None, scheduler: str | None = None,
+              progress=None, stop_after: int | None = None, retry_failed: bool = True,
+              restart: bool = False, announce=None) -> dict:
+    """Run every case not yet finished in ``out`` (and, with ``retry_failed``, every case that
+    failed before); returns counts. ``announce(text)`` hears the case count and the estimated
+    time before anything is submitted. ``stop_after`` interrupts (as Ctrl-C would) after that
+    many cases, for tests. SIGINT/SIGTERM keep every finished case (counts["interrupted"])."""
+    from .outputs import FolderLock, make_folder
+    out = Path(out)
+    make_folder(out)
+    lock = FolderLock(out, f"sweep {sweep.file}")
+    lock.acquire()
+    counts = {"cases": sweep.case_count, "skipped": 0, "done": 0, "failed": 0, "retried": 0,
+              "interrupted": False, "signal": None, "wall_time_s": 0.0}
+    t_start = time.perf_counter()
+    try:
+        prepare_folder(sweep, out, library, restart)
+        if scheduler:
+            check_scheduler(scheduler)
+        _run(sweep, out, library, counts, workers, scheduler, progress, stop_after, retry_failed, announce)
+    except KeyboardInterrupt as exc:         # SIGINT/SIGTERM (interrupts.Interrupted): nothing finished is lost
         counts["interrupted"] = True
-        write_table(out, sweep)
-        counts["wall_time_s"] = 0.0
-        return counts
+        counts["signal"] = getattr(exc, "signum", 2)
+    finally:
+        try:
+            write_table(out, sweep)
+        finally:
+            lock.release()
+    counts["wall_time_s"] = time.perf_counter() - t_start
+    return counts
 
 
-def _run(sweep, out, library, todo, counts, workers, scheduler, progress, stop_after) -> dict:
+def _todo(sweep: Sweep, out: Path, counts: dict, retry_failed: bool):
+    """The cases to run, lazily: not finished, or failed before (when retrying)."""
+    for case in sweep.cases():
+        row = _read_case(out / "cases" / f"{case.id}.json")
+        if row is not None and (row["status"] == "ok" or not retry_failed):
+            counts["skipped"] += 1
+            continue
+        if row is not None:
+            counts["retried"] += 1
+        yield case
+
+
+def _run(sweep, out, library, counts, workers, scheduler, progress, stop_after, retry_failed, announce) -> None:
     from distributed import Client, LocalCluster, as_completed
-    packages = {}
-    for case in todo:
-        pk = {}
-        for model, path in (("base", sweep.base), ("compare", sweep.compare)):
-            if path is None:
-                continue
-            values = {k: (v if not isinstance(v, float) else float(v)) for k, v in case.values.items()}
-            try:
-                pk[model] = package_scenario(path, values, library, sweep.file)
-            except (ScenarioError, ValueError) as exc:
-                pk = str(exc)
-                break
-        packages[case.id] = pk
+    n_workers = workers or os.cpu_count() or 1
+    todo = _todo(sweep, out, counts, retry_failed)
+    if announce is not None:
+        per_case = estimate_case_seconds(sweep, library)
+        where = f"on {scheduler}" if scheduler else f"on {n_workers} local worker{'s' * (n_workers > 1)}"
+        announce(f"{sweep.case_count} cases, about {per_case:.2g} s each here; "
+                 f"at most {human_seconds(per_case * sweep.case_count / n_workers)} {where} "
+                 f"(finished cases are skipped)")
     t_start = time.perf_counter()
     cluster = None
     if scheduler:
         client = Client(scheduler, timeout="30s")
+        n_workers = max(len(client.scheduler_info().get("workers", {})), 1)
     else:
-        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1,
                                processes=True, dashboard_address=":0", silence_logs=40)   # no fixed port
         client = Client(cluster)
     try:
-        futures = {}
-        shared = {}
-        for case in todo:
-            pk = packages[case.id]
-            if isinstance(pk, str):                      # refused before running
-                row = {"case": case.id, "status": "failed", "message": pk, **case.values}
-                _write_atomic(out / "cases" / f"{case.id}.json", json.dumps(row))
-                counts["failed"] += 1
-                continue
-            # FMU bytes are the same for most cases: ship each distinct file once
-            for model in pk.values():
-                for name, (data, key) in list(model["files"].items()):
-                    if key not in shared:
-                        shared[key] = client.scatter(data, broadcast=True)
-                    model["files"][name] = shared[key]
-            futures[client.submit(_case_task, pk, case.id, key=case.id, pure=False)] = case
-        finished = 0
-        for fut in as_completed(list(futures)):
-            case = futures[fut]
+        futures, shared, finished = {}, {}, 0
+        pending = as_completed()
+        window = 4 * n_workers               # cases in flight: memory stays bounded for any sweep size
+
+        def submit_next() -> bool:
+            for case in todo:
+                pk = {}
+                try:
+                    for model, path in (("base", sweep.base), ("compare", sweep.compare)):
+                        if path is not None:
+                            pk[model] = package_scenario(path, case.values, library, sweep.file)
+                except (ScenarioError, ValueError) as exc:            # refused before running
+                    row = {"case": case.id, "status": "failed", "message": str(exc),
+                           **{f"param:{k}": v for k, v in case.values.items()}}
+                    _write_atomic(out / "cases" / f"{case.id}.json", json.dumps(row))
+                    counts["failed"] += 1
+                    continue
+                # FMU bytes are the same for most cases: ship each distinct file once
+                for model in pk.values():
+                    for name, (data, key) in list(model["files"].items()):
+                        if key not in shared:
+                            shared[key] = client.scatter(data, broadcast=True)
+                        model["files"][name] = shared[key]
+                fut = client.submit(_case_task, pk, case.id, key=case.id, pure=False)
+                futures[fut] = case
+                pending.add(fut)
+                return True
+            return False
+
+        while len(futures) < window and submit_next():
+            pass
+        for fut in pending:
+            case = futures.pop(fut)
             try:
                 row = fut.result()
             except Exception as exc:  # noqa: BLE001 - a worker that died is one failed case
@@ -329,21 +530,27 @@ def _run(sweep, out, library, todo, counts, workers, scheduler, progress, stop_a
             _write_atomic(out / "cases" / f"{case.id}.json", json.dumps(row))
             counts["done" if row["status"] == "ok" else "failed"] += 1
             finished += 1
+            submit_next()
             if progress:
                 elapsed = time.perf_counter() - t_start
-                left = len(futures) - finished
+                left = counts["cases"] - counts["skipped"] - counts["done"] - counts["failed"]
                 progress(counts, elapsed, elapsed / finished * left if finished else None)
             if stop_after is not None and finished >= stop_after:
                 raise KeyboardInterrupt
-    except KeyboardInterrupt:
-        counts["interrupted"] = True
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
-    write_table(out, sweep)
-    counts["wall_time_s"] = time.perf_counter() - t_start
-    return counts
+
+
+def human_seconds(s: float) -> str:
+    if s < 120:
+        return f"{s:.0f} s"
+    if s < 7200:
+        return f"{s / 60:.0f} min"
+    if s < 172800:
+        return f"{s / 3600:.1f} h"
+    return f"{s / 86400:.1f} days"
 
 
 # --- Fig. 9 ---------------------------------------------------------------------------------

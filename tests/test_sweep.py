@@ -1,4 +1,5 @@
 """Sweeps on Dask: embedded cluster against runs one by one, a real scheduler, resume, failures."""
+import contextlib
 import csv
 import json
 import os
@@ -49,11 +50,11 @@ def library(hawkmoth_fmus):
 
 def test_embedded_cluster_matches_runs_one_by_one(tmp_path, library):
     sweep = small_sweep(tmp_path)
-    assert len(sweep.cases) == 4
+    assert sweep.case_count == 4
     counts = run_sweep(sweep, tmp_path / "out", library, workers=2)
     assert counts["done"] == 4 and counts["failed"] == 0
     table = rows(tmp_path / "out")
-    for case in sweep.cases:
+    for case in sweep.cases():
         text = (tmp_path / "base.toml").read_text()
         a = case.values["kinematics.alpha0"]
         text = text.replace('alpha0 = "60 deg"', f'alpha0 = "{a}"').replace("rho = 1.2", f"rho = {case.values['aero.rho']}")
@@ -144,7 +145,7 @@ def test_a_failing_case_is_recorded_and_the_sweep_goes_on(tmp_path, library):
     counts = run_sweep(sweep, tmp_path / "out", library, workers=1)
     table = rows(tmp_path / "out")
     failed = {r["case"]: r["message"] for r in table.values() if r["status"] == "failed"}
-    assert counts["failed"] == 2 and counts["done"] == len(sweep.cases) - 2 == 4
+    assert counts["failed"] == 2 and counts["done"] == sweep.case_count - 2 == 4
     assert sum("rho = -1.0 kg/m3: the fluid density cannot be negative" in m for m in failed.values()) == 1
     assert sum("[time] wingbeats" in m and "positive" in m for m in failed.values()) == 1
 
@@ -171,3 +172,116 @@ def test_ctrl_c_keeps_the_finished_cases(tmp_path, hawkmoth_fmus):
     done = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, timeout=300)
     assert done.returncode == 0 and f"({kept} already done), {8 - kept} run, 0 failed" in done.stdout
     assert len(list(cases.glob("*.json"))) == 8
+
+
+def test_a_sweep_leaves_no_temporary_folders(tmp_path, library, monkeypatch):
+    import tempfile
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    monkeypatch.setenv("TMPDIR", str(scratch))
+    monkeypatch.setattr(tempfile, "tempdir", None)            # re-read TMPDIR here and in the workers
+    counts = run_sweep(small_sweep(tmp_path), tmp_path / "out", library, workers=1)
+    assert counts["done"] == 4
+    left = [p.name for p in scratch.iterdir() if p.name.startswith("flapfsi")]
+    assert left == [], left
+
+
+def test_a_changed_study_is_recognised(tmp_path, library):
+    sweep = small_sweep(tmp_path)
+    assert run_sweep(sweep, tmp_path / "out", library, workers=1)["done"] == 4
+    again = run_sweep(small_sweep(tmp_path), tmp_path / "out", library, workers=1)
+    assert again["skipped"] == 4 and again["done"] == 0              # the same study resumes
+    base = (tmp_path / "base.toml").read_text().replace("rho = 1.2", "rho = 0.9")
+    (tmp_path / "base.toml").write_text(base)                        # the base scenario changed
+    with pytest.raises(ScenarioError, match=r"holds 4 finished cases of a different study.*--restart"):
+        run_sweep(load_sweep(tmp_path / "sweep.toml"), tmp_path / "out", library, workers=1)
+    fresh = run_sweep(load_sweep(tmp_path / "sweep.toml"), tmp_path / "out", library, workers=1, restart=True)
+    assert fresh["skipped"] == 0 and fresh["done"] == 4
+    table = rows(tmp_path / "out")
+    rho_09 = [r for r in table.values() if r["param:aero.rho"] == "1.2"]
+    assert len(rho_09) == 2                                          # the sweep's values override the base
+
+
+def test_failed_cases_are_retried_on_resume(tmp_path, library):
+    small_sweep(tmp_path)
+    text = (tmp_path / "sweep.toml").read_text().replace('"aero.rho" = [1.2, 0.0]', '"aero.rho" = [1.2, -1.0]')
+    (tmp_path / "sweep.toml").write_text(text)
+    first = run_sweep(load_sweep(tmp_path / "sweep.toml"), tmp_path / "out", library, workers=1)
+    assert first["failed"] == 2 and first["done"] == 2
+    kept = run_sweep(load_sweep(tmp_path / "sweep.toml"), tmp_path / "out", library, workers=1, retry_failed=False)
+    assert kept["skipped"] == 4 and kept["failed"] == 0 and kept["retried"] == 0
+    again = run_sweep(load_sweep(tmp_path / "sweep.toml"), tmp_path / "out", library, workers=1)
+    assert again["retried"] == 2 and again["skipped"] == 2 and again["failed"] == 2
+
+
+@pytest.mark.parametrize("server", ["silent", "chatty", "closed"])
+def test_a_scheduler_address_that_is_no_scheduler_fails_quickly(tmp_path, library, server, capsys, hawkmoth_fmus):
+    import threading
+    from orchestrator.cli import main
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(5)
+    port = srv.getsockname()[1]
+    if server == "closed":
+        srv.close()
+    else:
+        def serve():
+            with contextlib.suppress(OSError):
+                while True:
+                    conn, _ = srv.accept()
+                    if server == "chatty":
+                        conn.sendall(b"HTTP/1.0 200 OK\r\n\r\nhello, I am a web server\r\n" * 20)
+        threading.Thread(target=serve, daemon=True).start()
+    small_sweep(tmp_path)
+    t0 = time.time()
+    code = main(["--build-dir", str(hawkmoth_fmus["bet"].parent), "sweep", str(tmp_path / "sweep.toml"),
+                 "--out", str(tmp_path / "out"), "--scheduler", f"tcp://127.0.0.1:{port}"])
+    took = time.time() - t0
+    err = capsys.readouterr().err
+    assert code == 1 and took < 30 and "Traceback" not in err
+    assert f"--scheduler tcp://127.0.0.1:{port}:" in err and ("Dask scheduler" in err), err
+    if server != "closed":
+        srv.close()
+
+
+def test_case_lists_are_lazy_for_any_size(tmp_path):
+    """A million-case factorial sweep and a Latin hypercube: counted and indexed without making
+    the list; each Latin hypercube dimension holds one point per stratum."""
+    import tracemalloc
+    (tmp_path / "base.toml").write_text("")
+    values = ", ".join(str(v) for v in range(100))
+    (tmp_path / "big.toml").write_text(textwrap.dedent(f"""
+        base = "base.toml"
+        [sweep]
+        mode = "factorial"
+        [sweep.parameters]
+        "a.x" = [{values}]
+        "a.y" = [{values}]
+        "a.z" = [{values}]
+        """))
+    tracemalloc.start()
+    sweep = load_sweep(tmp_path / "big.toml")
+    assert sweep.case_count == 10 ** 6
+    assert sweep.values_of(10 ** 6 - 1) == {"a.x": 99, "a.y": 99, "a.z": 99}
+    assert sweep.values_of(123456) == {"a.x": 12, "a.y": 34, "a.z": 56}
+    first = next(sweep.cases())
+    assert first.values == {"a.x": 0, "a.y": 0, "a.z": 0}
+    assert tracemalloc.get_traced_memory()[1] < 5_000_000        # peak: nothing per case
+    tracemalloc.stop()
+    (tmp_path / "lhs.toml").write_text(textwrap.dedent("""
+        base = "base.toml"
+        [sweep]
+        mode = "latin-hypercube"
+        samples = 500
+        seed = 3
+        [sweep.parameters]
+        "a.x" = { min = 10.0, max = 20.0 }
+        "a.y" = { min = -1.0, max = 1.0 }
+        """))
+    lhs = load_sweep(tmp_path / "lhs.toml")
+    points = np.array([[c.values["a.x"], c.values["a.y"]] for c in lhs.cases()])
+    for d, (lo, hi) in enumerate(((10.0, 20.0), (-1.0, 1.0))):
+        strata = np.floor((points[:, d] - lo) / (hi - lo) * 500).astype(int)
+        assert sorted(strata) == list(range(500))
+    again = np.array([[c.values["a.x"], c.values["a.y"]] for c in load_sweep(tmp_path / "lhs.toml").cases()])
+    np.testing.assert_array_equal(points, again)                 # the seed decides
