@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from orchestrator.harmonics import harmonics
-from orchestrator.master import Master
+from orchestrator.master import Master, RunInterrupted
 from orchestrator.scenario import Scenario
 
 from .monolithic import solve_one_way
@@ -77,12 +77,22 @@ def convergence_study(sc: Scenario, steps=STEPS, input_orders=(2,)) -> list[dict
                                for i, ps in sc.parameters.items()}
             var = sc.fmus[struct].scalars["input_order"]
             sc_n.parameters[struct].append((var, order))
-            rows.append({"steps_per_wingbeat": n, "input_order": order, **errors(cosim_harmonics(sc_n), ref)})
+            try:
+                rows.append({"steps_per_wingbeat": n, "input_order": order, **errors(cosim_harmonics(sc_n), ref)})
+            except RunInterrupted as exc:      # keep the rows finished so far for the caller to write
+                _orders(rows, input_orders)
+                exc.rows = rows
+                raise
+    _orders(rows, input_orders)
+    return rows
+
+
+def _orders(rows: list[dict], input_orders) -> None:
+    """The observed order between successive refinements of each input order."""
     for order in input_orders:
         sub = [r for r in rows if r["input_order"] == order]
         for a, b in zip(sub, sub[1:]):
             b["observed_order"] = math.log(a["relative"] / b["relative"]) / math.log(b["steps_per_wingbeat"] / a["steps_per_wingbeat"])
-    return rows
 
 
 def write_study(rows: list[dict], out: Path, title: str) -> tuple[Path, Path]:

@@ -65,9 +65,19 @@ def cmd_stability_map(args) -> int:
 def cmd_accuracy(args) -> int:
     from fmus.accuracy import convergence_study, write_study
     sc = _scenario(args)
-    rows = convergence_study(sc, steps=args.steps, input_orders=args.orders)
     out = Path(args.out) if args.out else Path("runs") / (Path(args.scenario).stem + "_accuracy")
-    table, plot = write_study(rows, out, f"{Path(args.scenario).name}: co-simulation against the monolithic solution")
+    title = f"{Path(args.scenario).name}: co-simulation against the monolithic solution"
+    try:
+        rows = convergence_study(sc, steps=args.steps, input_orders=args.orders)
+    except RunInterrupted as exc:
+        rows = getattr(exc, "rows", [])
+        if rows:
+            table, _ = write_study(rows, out, title + " (interrupted)")
+            print(table.read_text(), end="")
+        print(f"flapfsi: accuracy study interrupted by {interrupts.name(exc.signum)}; "
+              f"{len(rows)} finished refinements written" + (f" to {out}" if rows else ""), file=sys.stderr)
+        return exc.exit_code
+    table, plot = write_study(rows, out, title)
     print(table.read_text(), end="")
     print(plot)
     return 0

@@ -251,3 +251,31 @@ def test_three_concurrent_first_builds_of_a_new_wing(tmp_path, hawkmoth_wing):
     assert sorted(p.name for p in cache.glob("*.fmu")) == [
         "BetLoad.fmu", "KinematicsDriver.fmu", "ModalStructure.fmu", "TableLoad.fmu"]
     assert not list(cache.glob(".build-*")) and not list(cache.glob("*.tmp"))
+
+
+@pytest.mark.parametrize("command, signum, code", [("reference", signal.SIGINT, 130), ("accuracy", signal.SIGTERM, 143)])
+def test_reference_and_accuracy_stop_cleanly(tmp_path, build, command, signum, code):
+    scenario = hover_copy(tmp_path, 400 if command == "reference" else 25)
+    out, tmpdir = tmp_path / command, tmp_path / "tmp"
+    tmpdir.mkdir()
+    extra = ["--steps", "25,50,100,3200", "--orders", "2"] if command == "accuracy" else []
+    p = flapfsi(build, command, scenario, "--out", out, *extra, tmpdir=tmpdir)
+    if command == "reference":
+        wait_for(lambda: rows_in(out / "results.csv.part") > 300, what="solved rows")
+    else:                                                   # the 3200-step refinement is under way
+        wait_for(lambda: any(rows_in(f) > 20000 for f in tmpdir.glob("*/results.csv.part")),
+                 what="the last refinement's rows")
+    p.send_signal(signum)
+    _, err = p.communicate(timeout=180)
+    assert p.returncode == code, err
+    assert "Traceback" not in err and "interrupted" in err
+    assert list(tmpdir.iterdir()) == []
+    if command == "reference":
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["status"] == "interrupted" and summary["kind"].startswith("monolithic")
+        columns, data = read_results(out)
+        assert data.shape[0] == summary["time"]["steps_done"] + 1 >= 301
+        np.testing.assert_allclose(np.diff(data[:, 0]), 4e-4, rtol=1e-6)
+    else:
+        table = (out / "accuracy.md").read_text()
+        assert "(interrupted)" in table and "| 100 | 2 |" in table and "| 3200 |" not in table
