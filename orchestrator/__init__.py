@@ -5,7 +5,12 @@ co-simulation FMUs can be wired by one.
   scenario   reading and checking scenario files
   fmi        one loaded FMU: variables by name, fast get/set, errors with context
   graph      the order in which FMUs are stepped, from the connection graph
-  master     the stepping loop (Gauss-Seidel or Jacobi), recording, results
+  master     the stepping loop (Gauss-Seidel, Jacobi, implicit)
+  coupling   implicit coupling: convergence measures and accelerations
+  recorder   results streamed to disk, the last period kept for the harmonics
+  outputs    output folders: lock, atomic files, space checked first
+  interrupts SIGINT/SIGTERM handled by the master between FMU calls
   harmonics  Fourier harmonics over the last whole period (CONVENTIONS.md)
+  sweep      parameter sweeps on Dask
   cli        the ``flapfsi`` command
 """

@@ -27,6 +27,7 @@ import json
 import math
 import os
 import re
+import shutil
 import sys
 import tempfile
 import time
@@ -39,6 +40,7 @@ import numpy as np
 from .scenario import ANGLE, ScenarioError, load_scenario, read_toml
 
 MODES = ("one-at-a-time", "factorial", "latin-hypercube")
+WORK_DIR = ".work"      # a local cluster's workers' folder inside the sweep's, removed at the end
 
 
 @dataclass
@@ -273,7 +275,12 @@ def run_case(package: dict, case_id: str) -> dict:
     from .master import Master
     t0 = time.perf_counter()
     out = {}
-    with tempfile.TemporaryDirectory(prefix=f"flapfsi_{case_id}_") as tmp:
+    try:                   # inside the worker's own folder: a local cluster's lies in the sweep's
+        from distributed import get_worker
+        where = get_worker().local_directory
+    except (ImportError, ValueError):
+        where = None
+    with tempfile.TemporaryDirectory(prefix=f"flapfsi_{case_id}_", dir=where) as tmp:
         tmp = Path(tmp)
         for name, data in package["files"].items():
             (tmp / name).write_bytes(data)
@@ -485,8 +492,9 @@ def _run(sweep, out, library, counts, workers, scheduler, progress, stop_after, 
         client = Client(scheduler, timeout="30s")
         n_workers = max(len(client.scheduler_info().get("workers", {})), 1)
     else:
-        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1,
-                               processes=True, dashboard_address=":0", silence_logs=40)   # no fixed port
+        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                               dashboard_address=":0", silence_logs=40,       # no fixed port
+                               local_directory=str(out / WORK_DIR))           # removed at the end
         client = Client(cluster)
     try:
         futures, shared, finished = {}, {}, 0
@@ -541,6 +549,7 @@ def _run(sweep, out, library, counts, workers, scheduler, progress, stop_after, 
         client.close()
         if cluster is not None:
             cluster.close()
+            shutil.rmtree(out / WORK_DIR, ignore_errors=True)
 
 
 def human_seconds(s: float) -> str:

@@ -158,7 +158,10 @@ def test_ctrl_c_keeps_the_finished_cases(tmp_path, hawkmoth_fmus):
     (tmp_path / "base.toml").write_text((tmp_path / "base.toml").read_text().replace("wingbeats = 4", "wingbeats = 25"))
     cmd = [sys.executable, "-m", "orchestrator.cli", "--build-dir", str(hawkmoth_fmus["bet"].parent),
            "sweep", str(tmp_path / "sweep.toml"), "--out", str(tmp_path / "out"), "--workers", "1"]
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO,
+                         env={**os.environ, "TMPDIR": str(scratch)},
                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     cases = tmp_path / "out" / "cases"
     deadline = time.time() + 120
@@ -169,6 +172,8 @@ def test_ctrl_c_keeps_the_finished_cases(tmp_path, hawkmoth_fmus):
     assert p.returncode == 130 and "sweep interrupted; the finished cases are kept" in err
     kept = len(list(cases.glob("*.json")))
     assert 1 <= kept < 8 and not list(cases.glob("*.part"))
+    assert not (tmp_path / "out" / ".work").exists()              # the workers' folders are gone
+    assert not [q for q in scratch.iterdir() if q.name.startswith("flapfsi")]
     done = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, timeout=300)
     assert done.returncode == 0 and f"({kept} already done), {8 - kept} run, 0 failed" in done.stdout
     assert len(list(cases.glob("*.json"))) == 8
