@@ -146,7 +146,7 @@ class Master:
         out_dir = Path(out_dir)
         t_wall0 = clock.perf_counter()
         columns = recorded_columns(sc)
-        done, error, stepping, signum = -1, None, None, None
+        done, error, stepping, signum, unexpected = -1, None, None, None, None
         with interrupts.handled():
             rec = new_recorder(sc, out_dir, columns, f"run of {sc.file}")
             rec.open()
@@ -158,6 +158,9 @@ class Master:
                 stepping = self._stepping_time
             except (FmuError, CouplingDiverged, OutputError) as exc:
                 error = exc
+                done = rec.rows_added - 1
+            except Exception as exc:  # a bug: still leave whole files behind, then let it surface
+                error, unexpected = exc, exc
                 done = rec.rows_added - 1
             finally:
                 for inst in self.instances.values():
@@ -177,6 +180,8 @@ class Master:
                 rec.finish(summary)
             except OutputError as exc:
                 error = error or exc
+        if unexpected is not None:
+            raise unexpected
         result = RunResult(out_dir, columns, summary)
         kept = (f"the {done} steps computed before are in {rec.results}" if done > 0
                 else "nothing had been computed yet")

@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .outputs import write_atomic
 from .scenario import ANGLE, ScenarioError, load_scenario, read_toml
 
 MODES = ("one-at-a-time", "factorial", "latin-hypercube")
@@ -317,12 +318,6 @@ def _case_task(packages: dict, case_id: str) -> dict:
     return row
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_suffix(path.suffix + ".part")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def _read_case(path: Path) -> dict | None:
     """A finished case's record, or None if there is none (or it is unreadable: run it again)."""
     try:
@@ -426,7 +421,7 @@ def prepare_folder(sweep: Sweep, out: Path, library, restart: bool = False) -> s
         for f in ("results.csv", "results.parquet", "sensitivity.png"):
             (out / f).unlink(missing_ok=True)
     cases.mkdir(parents=True, exist_ok=True)
-    _write_atomic(record, json.dumps({"identity": identity, "sweep": str(sweep.file), "base": str(sweep.base),
+    write_atomic(record, json.dumps({"identity": identity, "sweep": str(sweep.file), "base": str(sweep.base),
                                       "compare": str(sweep.compare) if sweep.compare else None,
                                       "cases": sweep.case_count}, indent=2) + "\n")
     return identity
@@ -511,7 +506,7 @@ def _run(sweep, out, library, counts, workers, scheduler, progress, stop_after, 
                 except (ScenarioError, ValueError) as exc:            # refused before running
                     row = {"case": case.id, "status": "failed", "message": str(exc),
                            **{f"param:{k}": v for k, v in case.values.items()}}
-                    _write_atomic(out / "cases" / f"{case.id}.json", json.dumps(row))
+                    write_atomic(out / "cases" / f"{case.id}.json", json.dumps(row))
                     counts["failed"] += 1
                     continue
                 # FMU bytes are the same for most cases: ship each distinct file once
@@ -535,7 +530,7 @@ def _run(sweep, out, library, counts, workers, scheduler, progress, stop_after, 
             except Exception as exc:  # noqa: BLE001 - a worker that died is one failed case
                 row = {"case": case.id, "status": "failed", "message": f"{type(exc).__name__}: {exc}"}
             row.update({f"param:{k}": v for k, v in case.values.items()})
-            _write_atomic(out / "cases" / f"{case.id}.json", json.dumps(row))
+            write_atomic(out / "cases" / f"{case.id}.json", json.dumps(row))
             counts["done" if row["status"] == "ok" else "failed"] += 1
             finished += 1
             submit_next()
