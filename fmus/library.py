@@ -6,6 +6,8 @@ first ``build/fmus/`` (what ``flapfsi build`` makes), else ``build/fmus/cache/<k
 """
 from __future__ import annotations
 
+import hashlib
+import zipfile
 from pathlib import Path
 
 from .build import ROLES, build_key, built_fmus, built_or_build
@@ -50,6 +52,27 @@ class FlapFsiLibrary:
             return [("file", str(exc))]
         return []
 
+    def check_scenario(self, sc) -> list[tuple[str, str]]:
+        """What only this library can see: every FMU that carries a wing (resources/wing.npz)
+        carries the scenario's wing, and a table FMU's wingbeat lasts as long as the scenario's."""
+        wing = self.wing_path(sc.library_table, sc.file.parent)
+        expected = hashlib.sha256(wing.read_bytes()).hexdigest()
+        problems = []
+        for inst, path in sc.fmu_files.items():
+            carried = fmu_wing_digest(path)
+            if carried is not None and carried != expected:
+                problems.append((f"[fmus.{inst}] fmu", f"{Path(path).name} was built for another wing than this "
+                                 f"scenario's ({wing.name}); build it for that wing (flapfsi build --wing "
+                                 f"{wing}) or name the wing it was built for in [wing] file"))
+            if sc.fmus[inst].model_description.modelName == "TableLoad" and sc.flap_frequency:
+                given = {v.name: x for v, x in sc.parameters[inst]}
+                f = float(given.get("f", sc.fmus[inst].scalars["f"].start))
+                if abs(f - sc.flap_frequency) > 1e-9 * sc.flap_frequency:
+                    problems.append((f"[fmus.{inst}.parameters] f", f"{f:g} Hz, but the scenario's flap frequency "
+                                     f"is {sc.flap_frequency:g} Hz: the table's wingbeat would drift against "
+                                     f"the kinematics; set f = {sc.flap_frequency:g}"))
+        return problems
+
     def identity(self, table: dict, base_dir: Path) -> str:
         """What the built-in FMUs of a scenario depend on: the shipped source and the wing's bytes."""
         return build_key(self.wing_path(table, base_dir))
@@ -60,3 +83,21 @@ class FlapFsiLibrary:
         if found is None:
             found = built_or_build(wing, self.build_root / "cache" / build_key(wing), table=default_table(wing))
         return {n: found[n] for n in names}
+
+
+_WING_DIGESTS: dict = {}
+
+
+def fmu_wing_digest(path: Path) -> str | None:
+    """sha256 of the wing an FMU carries (its resources/wing.npz), None if it carries none."""
+    p = Path(path)
+    st = p.stat()
+    key = (str(p.resolve()), st.st_mtime_ns, st.st_size)
+    if key not in _WING_DIGESTS:
+        try:
+            with zipfile.ZipFile(p) as z:
+                data = z.read("resources/wing.npz") if "resources/wing.npz" in z.namelist() else None
+        except (OSError, zipfile.BadZipFile):
+            data = None
+        _WING_DIGESTS[key] = None if data is None else hashlib.sha256(data).hexdigest()
+    return _WING_DIGESTS[key]

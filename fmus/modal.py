@@ -18,6 +18,9 @@ import numpy as np
 from .wing import WingModel
 
 N_KINEMATIC_INPUTS = 6   # Omega[1..3], dOmega[1..3] lead the input vector; Q[1..n] follow
+RK4_STEP_LIMIT = 1.0     # largest h_sub * rate of a substep (see ModalIntegrator.substeps_for)
+MAX_SUBSTEPS = 1000
+SAMPLES_PER_PERIOD = 10  # fewer communication samples per period of a mode: its inputs are too coarse
 
 
 @dataclass(frozen=True)
@@ -140,6 +143,21 @@ class ModalIntegrator:
                 self._weights[key] = W
         return W @ self.samples
 
+    def substeps_for(self, h: float) -> int:
+        """RK4 substeps for a step ``h``: at least ``substeps``, and enough that every mode's
+        ``h_sub * (sqrt(|stiffness|) + damping)`` stays below RK4_STEP_LIMIT (RK4 is stable up to
+        2.83 for an undamped oscillator; 1 keeps its phase error per substep below 1 %)."""
+        n = self.params.n_modes
+        rate = float(np.sqrt(np.abs(self.samples[:, :n]).max()) + max(self._damping, default=0.0))
+        needed = math.ceil(h * rate / RK4_STEP_LIMIT)
+        if needed > MAX_SUBSTEPS:
+            k = int(np.argmax(np.abs(self.samples[:, :n]).max(axis=0)))
+            raise ValueError(f"a step of {h:g} s is too long for mode {k + 1} "
+                             f"({self.params.omega[k] / (2 * math.pi):.4g} Hz): it would need {needed} RK4 substeps "
+                             f"(at most {MAX_SUBSTEPS}); the largest step it can take is "
+                             f"{MAX_SUBSTEPS * RK4_STEP_LIMIT / rate:.3g} s")
+        return max(self.substeps, needed)
+
     def _set_outputs(self, row: np.ndarray) -> None:
         n = self.params.n_modes
         self.Q_inertial = row[n:2 * n].copy()
@@ -156,7 +174,7 @@ class ModalIntegrator:
     def step(self, t: float, h: float, u) -> None:
         """Advance from ``t`` to ``t + h`` with the inputs ``u`` of this step (classical RK4)."""
         self._add_sample(t + h if self.inputs_at_step_end else t, u)
-        m, n = self.substeps, self.params.n_modes
+        m, n = self.substeps_for(h), self.params.n_modes
         rows = self._interpolate(t, h, np.arange(2 * m + 1) / (2.0 * m))
         cols = rows.T.tolist()          # per column: values at substep starts, middles, ends
         hs = h / m

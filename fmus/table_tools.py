@@ -38,8 +38,17 @@ def _run_inputs(run_dir: Path):
     try:
         summary = json.loads((run_dir / "summary.json").read_text())
     except (OSError, ValueError) as exc:
-        raise TableError(run_dir / "summary.json", f"not a run folder ({exc})") from None
-    data = np.genfromtxt(run_dir / "results.csv", delimiter=",", names=True, deletechars="")
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
+        raise TableError(run_dir / "summary.json", f"not a run folder ({reason})") from None
+    if not isinstance(summary, dict) or summary.get("status") != "completed":
+        status = summary.get("status") if isinstance(summary, dict) else "unreadable"
+        raise TableError(run_dir / "summary.json", f"the run did not complete (status {status}): "
+                         f"its last wingbeat is not a periodic state; run it again to the end")
+    try:
+        data = np.genfromtxt(run_dir / "results.csv", delimiter=",", names=True, deletechars="")
+    except (OSError, ValueError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
+        raise TableError(run_dir / "results.csv", f"cannot read the run's results ({reason})") from None
     return summary, data
 
 

@@ -14,6 +14,8 @@ at run time.
 """
 from __future__ import annotations
 
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,6 +25,7 @@ REQUIRED_KEYS = ("planform_y", "planform_x_le", "planform_x_te", "x", "y", "dm",
 TEXT_KEYS = ("name", "source")
 ORTHONORMALITY_TOLERANCE = 1e-6
 COVERAGE = 0.06        # outline points must lie within this fraction of the span of a node
+AREAL_DENSITY = (1e-3, 10.0)   # kg/m^2: wing mass over planform area, insect wings ~0.01 to 0.5
 
 
 class WingFileError(ValueError):
@@ -41,11 +44,13 @@ def wing_problems(arrays: dict) -> list[str]:
         return problems
     a = {}
     for k in REQUIRED_KEYS:
-        try:
-            a[k] = np.asarray(arrays[k], dtype=float)
-        except (TypeError, ValueError):
-            problems.append(f"{k}: not numeric")
+        raw = np.asarray(arrays[k])
+        if raw.dtype.kind not in "iuf":     # bool would read as 0/1, complex would lose its imaginary part
+            kind = {"b": "Boolean", "c": "complex", "U": "text", "S": "bytes", "O": "Python objects"}.get(
+                raw.dtype.kind, str(raw.dtype))
+            problems.append(f"{k}: {kind} values; expected real numbers")
             continue
+        a[k] = raw.astype(float)
         if not np.all(np.isfinite(a[k])):
             bad = np.argwhere(~np.isfinite(a[k]))[0].tolist()
             problems.append(f"{k}: non-finite value at index {bad}")
@@ -115,6 +120,12 @@ def wing_problems(arrays: dict) -> list[str]:
     if err > ORTHONORMALITY_TOLERANCE:
         problems.append(f"phi: not mass-normalised, max |Phi^T M Phi - I| = {err:.3g} "
                         f"(tolerance {ORTHONORMALITY_TOLERANCE:g})")
+    area = float(np.trapezoid(chord, a["planform_y"]))
+    density = mass / area if area > 0 else np.inf
+    if not AREAL_DENSITY[0] <= density <= AREAL_DENSITY[1]:
+        problems.append(f"dm: {mass * 1e6:.4g} mg over {area * 1e6:.4g} mm^2 is {density:.3g} kg/m^2, far from any "
+                        f"insect wing ({AREAL_DENSITY[0]:g} to {AREAL_DENSITY[1]:g} kg/m^2; the hawkmoth's is 0.054): "
+                        f"are the masses in kilograms and the lengths in metres?")
 
     y0, y1 = a["planform_y"][0], a["planform_y"][-1]
     tol = 1e-3 * (y1 - y0)
@@ -189,8 +200,11 @@ class WingModel:
                 arrays = {k: npz[k] for k in npz.files}
         except FileNotFoundError:
             raise WingFileError(str(path), ["file not found"]) from None
-        except (OSError, ValueError) as exc:
-            raise WingFileError(str(path), [f"not a readable .npz archive ({exc})"]) from None
+        except IsADirectoryError:
+            raise WingFileError(str(path), ["is a folder, not a wing .npz file"]) from None
+        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:
+            reason = str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__
+            raise WingFileError(str(path), [f"not a readable .npz archive ({reason}); truncated or corrupt?"]) from None
         return cls.from_arrays(arrays, origin=str(path))
 
     def save(self, path) -> None:

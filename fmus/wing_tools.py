@@ -48,8 +48,38 @@ def _normalise(phi: np.ndarray, dm: np.ndarray) -> np.ndarray:
     return mass_normalise(phi, dm)
 
 
+def _unit(csv_path, meta, key, given, units):
+    """The unit of a CSV's lengths or masses: the option, else a '# <key>: <unit>' line; no default."""
+    if given is None and key in meta:
+        lineno, value = meta[key]
+        given = value.strip()
+        if given not in units:
+            raise WingFileError(str(csv_path), [f"row {lineno}: '# {key}: {given}': expected one of {', '.join(units)}"])
+    if given is None:
+        option = "--" + key.replace("_", "-")
+        raise WingFileError(str(csv_path), [f"{key}: not given; say which unit the file uses with {option} "
+                                            f"({'|'.join(units)}) or a '# {key}: ...' line"])
+    return units[given]
+
+
+INSECT_SPAN = (1e-3, 0.2)       # m: from the smallest wasps to the largest moths
+INSECT_MASS = (1e-9, 1e-3)      # kg: a micrograms to a gram per wing
+
+
+def plausibility_warnings(wing: WingModel) -> list[str]:
+    """What is unusual about a wing for an insect (not an error: robotic wings may be larger)."""
+    out = []
+    if not INSECT_SPAN[0] <= wing.span <= INSECT_SPAN[1]:
+        out.append(f"span {wing.span * 1e3:.4g} mm is outside the range of insect wings "
+                   f"({INSECT_SPAN[0] * 1e3:g} to {INSECT_SPAN[1] * 1e3:g} mm): are the lengths in the unit you said?")
+    if not INSECT_MASS[0] <= wing.mass <= INSECT_MASS[1]:
+        out.append(f"mass {wing.mass * 1e6:.4g} mg is outside the range of insect wings "
+                   f"({INSECT_MASS[0] * 1e6:g} to {INSECT_MASS[1] * 1e6:g} mg): are the masses in the unit you said?")
+    return out
+
+
 def import_csv(csv_path, out, frequencies=None, zeta=None, planform=None, normalise=False,
-               length_unit="m", mass_unit="kg", name="") -> WingModel:
+               length_unit=None, mass_unit=None, name="") -> WingModel:
     """A wing file from an FE tool's export of nodes, lumped masses and mode shapes.
 
     The CSV (docs/wings.md) has a header row ``x,y,dm,phi_1,...,phi_n`` and may carry
@@ -84,13 +114,20 @@ def import_csv(csv_path, out, frequencies=None, zeta=None, planform=None, normal
     if header is None or not rows:
         raise WingFileError(str(csv_path), ["no header row and data rows"])
     missing = [c for c in ("x", "y", "dm") if c not in header]
-    mode_cols = sorted((c for c in header if c.startswith("phi_")), key=lambda c: int(c[4:]) if c[4:].isdigit() else 0)
+    mode_cols = [c for c in header if c.startswith("phi_")]
     if missing or not mode_cols:
         raise WingFileError(str(csv_path), [f"header: missing column(s) {', '.join(missing + ([] if mode_cols else ['phi_1']))}; "
                                             f"expected x,y,dm,phi_1,...,phi_n"])
+    expected = [f"phi_{k + 1}" for k in range(len(mode_cols))]
+    if mode_cols != expected:
+        raise WingFileError(str(csv_path), [f"header: mode columns {','.join(mode_cols)}; expected "
+                                            f"{','.join(expected)}, numbered from 1 in order"])
+    if len(set(header)) != len(header):
+        raise WingFileError(str(csv_path), [f"header: a column appears twice ({','.join(header)})"])
+    L = _unit(csv_path, meta, "length_unit", length_unit, LENGTH_UNITS)
+    Mu = _unit(csv_path, meta, "mass_unit", mass_unit, MASS_UNITS)
     data = np.array(rows)
     col = {c: data[:, header.index(c)] for c in header}
-    L, Mu = LENGTH_UNITS[length_unit], MASS_UNITS[mass_unit]
     x, y, dm = col["x"] * L, col["y"] * L, col["dm"] * Mu
     phi = np.column_stack([col[c] for c in mode_cols]) / math.sqrt(Mu)   # mass-normalised in kg^-1/2
 
@@ -112,10 +149,12 @@ def import_csv(csv_path, out, frequencies=None, zeta=None, planform=None, normal
     z = np.full(phi.shape[1], 0.05) if z is None else (np.full(phi.shape[1], z[0]) if z.size == 1 else z)
 
     if planform is not None:
-        pf = np.genfromtxt(planform, delimiter=",", names=True)
         try:
+            pf = np.genfromtxt(planform, delimiter=",", names=True)
             py, pxl, pxt = pf["y"] * L, pf["x_le"] * L, pf["x_te"] * L
-        except (ValueError, KeyError):
+        except OSError as exc:
+            raise WingFileError(str(planform), [f"cannot read the planform ({exc.strerror or exc})"]) from None
+        except (ValueError, KeyError, TypeError, IndexError):
             raise WingFileError(str(planform), ["header: expected columns y,x_le,x_te"]) from None
     else:
         stations = np.unique(np.round(y, 12))
@@ -138,7 +177,14 @@ def import_csv(csv_path, out, frequencies=None, zeta=None, planform=None, normal
         hint = "" if normalise else " (--normalise mass-normalises the modes)"
         raise WingFileError(str(csv_path), [p + (hint if p.startswith("phi: not mass") else "") for p in problems])
     wing = WingModel.from_arrays(arrays, origin=str(csv_path))
-    wing.save(out)
+    out = Path(out)
+    if out.is_dir() or out.suffix != ".npz":
+        raise WingFileError(str(out), ["--out: expected a file name ending in .npz"])
+    try:
+        with open(out, "wb") as fh:                     # np.savez would add .npz to other names
+            np.savez(fh, **{k: v for k, v in arrays.items()})
+    except OSError as exc:
+        raise WingFileError(str(out), [f"cannot write the wing file ({exc.strerror or exc})"]) from None
     return wing
 
 

@@ -2,7 +2,11 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import tempfile
+import time
+import traceback
 from pathlib import Path
 
 from . import interrupts
@@ -188,6 +192,8 @@ def cmd_wing(args) -> int:
         wing = WingModel.load(args.file)
         print(f"{args.file}: ok ({wing.x.size} nodes, {wing.n_modes} modes, span {wing.span * 1e3:.4g} mm, "
               f"mass {wing.mass * 1e6:.4g} mg)")
+        for text in wing_tools.plausibility_warnings(wing):
+            print(f"{args.file}: warning: {text}", file=sys.stderr)
         return 0
     if args.wing_command == "show":
         print(wing_tools.describe(WingModel.load(args.file), args.file))
@@ -198,6 +204,8 @@ def cmd_wing(args) -> int:
                                      length_unit=args.length_unit, mass_unit=args.mass_unit,
                                      name=args.name)
         print(wing_tools.describe(wing, args.out))
+        for text in wing_tools.plausibility_warnings(wing):
+            print(f"{args.out}: warning: {text}", file=sys.stderr)
         return 0
     out = Path(args.out) if args.out else Path(args.file).with_suffix(".png")
     print(wing_tools.plot(WingModel.load(args.file), out, n_strips=args.strips))
@@ -209,6 +217,41 @@ def _numbers(text: str) -> list[float]:
         return [float(v) for v in text.replace(",", " ").split()]
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected numbers separated by commas, got {text!r}") from None
+
+
+def _count(lo: int, hi: int):
+    """An argparse type: a whole number from lo to hi."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"expected a whole number from {lo} to {hi}, got {value}")
+        return value
+    return parse
+
+
+def _counts(lo: int, hi: int):
+    """An argparse type: whole numbers from lo to hi separated by commas."""
+    one = _count(lo, hi)
+
+    def parse(text: str) -> list[int]:
+        values = [one(v.strip()) for v in text.split(",") if v.strip()]
+        if not values:
+            raise argparse.ArgumentTypeError(f"expected whole numbers separated by commas, got {text!r}")
+        return values
+    return parse
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
 
 
 def _mesh(text: str) -> list[int]:
@@ -297,7 +340,7 @@ def main(argv=None) -> int:
 
     p = sub.add_parser("analyze", help="harmonic balance and Floquet stability of a scenario's Eq. 18")
     p.add_argument("scenario")
-    p.add_argument("--harmonics", type=int, default=5, help="harmonics in the balance (default 5)")
+    p.add_argument("--harmonics", type=_count(1, 50), default=5, help="harmonics in the balance (default 5)")
     p.add_argument("--out", help="folder for analysis.json (default runs/<scenario>_analysis)")
     add_wing_option(p)
     p.set_defaults(func=cmd_analyze)
@@ -306,17 +349,18 @@ def main(argv=None) -> int:
     p.add_argument("scenario")
     p.add_argument("--x", default="kinematics.f=5:130:126", help="NAME=START:STOP:COUNT[:deg] (default kinematics.f=5:130:126)")
     p.add_argument("--y", default="kinematics.alpha0=0:180:61:deg", help="the other axis (default kinematics.alpha0=0:180:61:deg)")
-    p.add_argument("--steps", type=int, default=600, help="RK4 steps per wingbeat for the multipliers")
+    p.add_argument("--steps", type=_count(20, 100000), default=600, help="RK4 steps per wingbeat for the multipliers")
     p.add_argument("--out", help="PNG (default runs/<scenario>_stability.png)")
     add_wing_option(p)
     p.set_defaults(func=cmd_stability_map)
 
     p = sub.add_parser("accuracy", help="step-refinement study of co-simulation against the monolithic solution")
     p.add_argument("scenario")
-    p.add_argument("--steps", type=lambda t: [int(v) for v in t.split(",")], default=[25, 50, 100, 200, 400, 800],
-                   help="steps per wingbeat (default 25,50,100,200,400,800)")
-    p.add_argument("--orders", type=lambda t: [int(v) for v in t.split(",")], default=[0, 1, 2],
-                   help="structure input_order values to compare (default 0,1,2)")
+    p.add_argument("--steps", type=_counts(7, 100000), default=[25, 50, 100, 200, 400, 800],
+                   help="steps per wingbeat, each at least 7 (the 3w harmonic needs more than 6; "
+                        "default 25,50,100,200,400,800)")
+    p.add_argument("--orders", type=_counts(0, 2), default=[0, 1, 2],
+                   help="structure input_order values to compare, 0, 1 or 2 (default 0,1,2)")
     p.add_argument("--out", help="folder for accuracy.md and accuracy.png (default runs/<scenario>_accuracy)")
     add_wing_option(p)
     p.set_defaults(func=cmd_accuracy)
@@ -331,9 +375,9 @@ def main(argv=None) -> int:
     p.add_argument("csv", help="CSV with columns time (or wingbeat_fraction), x, y, F_N (docs/tables.md)")
     p.add_argument("--out", required=True)
     p.add_argument("--wing", help="wing model .npz (default: the shipped hawkmoth wing)")
-    p.add_argument("--strips", type=int, default=20, help="spanwise strips (default 20, as BET)")
-    p.add_argument("--chordwise", type=int, default=1, help="chordwise segments per strip (default 1)")
-    p.add_argument("--period", type=float, help="wingbeat period [s] of a 'time' column")
+    p.add_argument("--strips", type=_count(1, 2000), default=20, help="spanwise strips (default 20, as BET)")
+    p.add_argument("--chordwise", type=_count(1, 100), default=1, help="chordwise segments per strip (default 1)")
+    p.add_argument("--period", type=_positive, help="wingbeat period [s] of a 'time' column")
     p = tsub.add_parser("paper", help="write the modal table rebuilt from the paper's Table 4 (CFD)")
     p.add_argument("--out", default="scenarios/tables/paper_table4_cfd.csv")
     p = tsub.add_parser("check", help="read a table against a wing and say what is wrong")
@@ -349,7 +393,7 @@ def main(argv=None) -> int:
     p = sub.add_parser("sweep", help="run a parameter sweep on Dask (local cluster, or --scheduler ADDRESS)")
     p.add_argument("sweep", help="sweep .toml file (docs/sweeps.md)")
     p.add_argument("--out", help="folder (default runs/<sweep>)")
-    p.add_argument("--workers", type=int, help="local worker processes (default: the cores)")
+    p.add_argument("--workers", type=_count(1, 1024), help="local worker processes (default: the cores)")
     p.add_argument("--scheduler", help="address of a running dask scheduler, e.g. tcp://10.0.0.5:8786")
     p.add_argument("--keep-failed", action="store_true", help="on resume, do not run again the cases that failed")
     p.add_argument("--restart", action="store_true",
@@ -374,7 +418,7 @@ def main(argv=None) -> int:
     wing = sub.add_parser("wing", help="build, show, check, import or plot wing model files")
     wsub = wing.add_subparsers(dest="wing_command", required=True)
     p = wsub.add_parser("build", help="regenerate the hawkmoth plate model (default: the shipped wing file)")
-    p.add_argument("--modes", type=int, default=2, help="number of modes (default 2: bending, torsion)")
+    p.add_argument("--modes", type=_count(1, 20), default=2, help="number of modes (default 2: bending, torsion)")
     p.add_argument("--out", help="wing .npz to write (default scenarios/wings/hawkmoth.npz)")
     p.add_argument("--keep-frequencies", action="store_true",
                    help="keep the computed frequencies instead of setting 59 Hz and 75 Hz")
@@ -390,16 +434,42 @@ def main(argv=None) -> int:
     p.add_argument("--zeta", type=_numbers, help="modal damping ratios (one value for all, default 0.05)")
     p.add_argument("--planform", help="CSV with columns y,x_le,x_te (default: the nodes' extent)")
     p.add_argument("--normalise", action="store_true", help="mass-normalise the modes against dm")
-    p.add_argument("--length-unit", choices=["m", "mm"], default="m")
-    p.add_argument("--mass-unit", choices=["kg", "g", "mg"], default="kg")
+    p.add_argument("--length-unit", choices=["m", "mm"],
+                   help="unit of x, y (required unless the file has a '# length_unit: ...' line)")
+    p.add_argument("--mass-unit", choices=["kg", "g", "mg"],
+                   help="unit of dm (required unless the file has a '# mass_unit: ...' line)")
     p.add_argument("--name", default="", help="name stored in the wing file")
     p = wsub.add_parser("plot", help="PNG of the planform, the strips and each mode shape")
     p.add_argument("file")
     p.add_argument("--out", help="PNG to write (default: the wing file with .png)")
-    p.add_argument("--strips", type=int, default=20, help="blade elements to draw (default 20)")
+    p.add_argument("--strips", type=_count(1, 2000), default=20, help="blade elements to draw (default 20)")
     wing.set_defaults(func=cmd_wing)
 
     args = parser.parse_args(argv)
+    try:
+        return _dispatch(args)
+    except BrokenPipeError:               # `flapfsi ... | head`: the reader went away; say nothing
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except OSError:
+            pass
+        return 0
+    except Exception as exc:  # noqa: BLE001 - a bug: one line for the user, the details in a file
+        report = Path(tempfile.gettempdir()) / f"flapfsi-error-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}.txt"
+        try:
+            report.write_text(f"flapfsi {' '.join(sys.argv[1:] if argv is None else argv)}\n\n"
+                              + "".join(traceback.format_exception(exc)))
+            where = f"full report in {report}"
+        except OSError:
+            where = "no report could be written"
+        print(f"flapfsi: internal error: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''} "
+              f"({where}; please report it)", file=sys.stderr)
+        return 70
+
+
+def _dispatch(args) -> int:
+    """Run the subcommand; the errors a user can cause become one line and an exit status."""
     try:
         with interrupts.handled():
             return args.func(args)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import re
 import shutil
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,6 +19,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real, fmi2ValueReference)
 
 STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
+PLATFORM = "linux64"      # the only platform whose FMU binaries flapfsi builds and tests
 ARRAY_ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
 
 
@@ -46,6 +48,16 @@ class Variable:
     variability: str
     unit: str | None
     start: object
+    min: float | None = None        # the model description's range, when it declares one
+    max: float | None = None
+    description: str = ""
+
+
+def _bound(text):
+    try:
+        return float(text) if text not in (None, "") else None
+    except (TypeError, ValueError):
+        return None
 
 
 def describe_variables(model_description) -> tuple[dict[str, Variable], dict[str, list[Variable]]]:
@@ -54,7 +66,8 @@ def describe_variables(model_description) -> tuple[dict[str, Variable], dict[str
     for v in model_description.modelVariables:
         var = Variable(v.name, v.valueReference, v.type, v.causality, v.variability,
                        getattr(v, "unit", None) or (v.declaredType.unit if v.declaredType else None),
-                       v.start)
+                       v.start, _bound(getattr(v, "min", None)), _bound(getattr(v, "max", None)),
+                       v.description or "")
         scalars[v.name] = var
         m = ARRAY_ELEMENT.match(v.name)
         if m:
@@ -72,6 +85,13 @@ class LoadedFmu:
         self.model_description = read_model_description(str(self.path), validate=False)
         if self.model_description.coSimulation is None:
             raise ValueError(f"{self.path}: not an FMI 2.0 co-simulation FMU")
+        binary = f"binaries/{PLATFORM}/{self.model_description.coSimulation.modelIdentifier}.so"
+        with zipfile.ZipFile(self.path) as z:
+            names = z.namelist()
+        if binary not in names:
+            have = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2})
+            raise ValueError(f"{self.path.name} has no binary for this platform ({binary}); "
+                             f"it has {', '.join(have) or 'no binaries at all'}")
         self.scalars, self.arrays = describe_variables(self.model_description)
 
     def lookup(self, name: str) -> list[Variable] | None:
@@ -116,6 +136,7 @@ class FmuInstance:
         self.loaded = loaded
         self.name = instance_name
         self.log: list[str] = []
+        self.warnings: list[str] = []   # distinct fmi2Warning lines (the first 20)
         self.errors_logged = 0          # log lines with status fmi2Error or worse
         self.time: float | None = None
         md = loaded.model_description
@@ -143,9 +164,13 @@ class FmuInstance:
 
     def _logger(self, env, instance, status, category, message):
         text = message.decode("utf-8", "replace") if message else ""
+        if len(self.log) >= 200:            # the recent lines are what a message needs
+            del self.log[:100]
         self.log.append(text)
         if status >= 3:
             self.errors_logged += 1
+        elif status == 1 and text not in self.warnings and len(self.warnings) < 20:
+            self.warnings.append(text)
 
     def check(self, call: str, status: int) -> None:
         if status > 1:

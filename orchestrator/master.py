@@ -43,6 +43,13 @@ class RunInterrupted(RunError):
         self.exit_code = 128 + signum
 
 
+class RunDiverged(RunError):
+    """A run whose recorded harmonic variables still grow over the last wingbeat."""
+
+
+GROWTH_LIMIT = 2.0     # max |x| over the last wingbeat against the one before: beyond, not periodic
+
+
 @dataclass
 class RunResult:
     """A finished run: its folder, recorded columns and summary. The time series are read back
@@ -150,6 +157,7 @@ class Master:
         with interrupts.handled():
             rec = new_recorder(sc, out_dir, columns, f"run of {sc.file}")
             rec.open()
+        rec.warnings[:0] = sc.warnings
         for text in rec.warnings if on_warning else ():
             on_warning(text)
         with interrupts.handled(), interrupts.deferred():
@@ -170,6 +178,24 @@ class Master:
                 signum = None          # a failure is reported as such; a finished run is finished
             status = "completed" if error is None and signum is None else (
                 "failed" if error is not None else "interrupted")
+            fmu_warnings = [w for inst in self.instances.values() for w in inst.warnings]
+            st = self.implicit_stats
+            if st is not None and st.not_converged_count:
+                first = st.not_converged[0]
+                fmu_warnings.append(f"implicit coupling did not converge in {st.not_converged_count} of {st.steps} "
+                                    f"steps (first at t = {first['time']:.6g} s, relative residual "
+                                    f"{first['residual']:.3g}; tolerance {sc.implicit.relative_tolerance:g}, "
+                                    f"max_iterations {sc.implicit.max_iterations}): the results are not the "
+                                    f"implicit solution")
+            diverging = {n: g for n, g in rec.growth().items() if g > GROWTH_LIMIT} if status == "completed" else {}
+            if diverging:
+                status = "diverged"
+                fmu_warnings.append("not periodic: over the last wingbeat " + ", ".join(
+                    f"{n} grew {g:.3g} times" for n, g in diverging.items()) + " (an unstable mode, or a "
+                    "step too coarse; see flapfsi analyze)")
+            rec.warnings.extend(fmu_warnings)
+            for text in fmu_warnings if on_warning else ():
+                on_warning(text)
             reached = sc.start + max(done, 0) * sc.step if done >= 0 else None
             summary = run_summary(sc, rec, wall=clock.perf_counter() - t_wall0, stepping=stepping,
                                   status=status, error=error, order=self.order, steps_done=max(done, 0),
@@ -187,6 +213,9 @@ class Master:
                 else "nothing had been computed yet")
         if error is not None:
             raise RunError(f"{sc.file}: run stopped: {error}; {kept}", out_dir, max(done, 0))
+        if status == "diverged":
+            raise RunDiverged(f"{sc.file}: the run diverged: {fmu_warnings[-1]}; its results are in "
+                              f"{rec.results} (summary.json: status diverged)", out_dir, max(done, 0))
         if signum is not None:
             raise RunInterrupted(f"{sc.file}: interrupted by {interrupts.name(signum)} at t = {reached:.9g} s; "
                                  f"{kept} (summary.json: status interrupted)", out_dir, max(done, 0), signum)

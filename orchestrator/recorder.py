@@ -10,6 +10,7 @@ row and raises ``OutputError``: the rows before are kept and parseable.
 from __future__ import annotations
 
 import json
+import math
 import os
 import time as clock
 from pathlib import Path
@@ -40,7 +41,8 @@ class Recorder:
         self.folder, self.columns, self.n_rows, self.what = Path(folder), list(columns), int(n_rows), what
         self.harmonic_columns = [c for c in harmonic_columns if c in self.columns]
         self._harm_index = np.array([self.columns.index(c) for c in self.harmonic_columns], dtype=int)
-        ring = int(round(period / step)) + 1 if period and step else 0
+        self._per_period = int(round(period / step)) if period and step else 0
+        ring = 2 * self._per_period + 1 if self._per_period else 0     # two periods: growth is seen
         self._ring_t = np.zeros(ring)
         self._ring = np.zeros((ring, len(self.harmonic_columns)))
         self.rows_written = 0       # rows safely in the file
@@ -132,14 +134,28 @@ class Recorder:
             pass
 
     # --- after the run -------------------------------------------------------------------
+    def _last(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """The last ``n`` rows kept (times, harmonic columns), oldest first."""
+        n = min(n, self.rows_added, self._ring_t.size)
+        idx = (self.rows_added - n + np.arange(n)) % self._ring_t.size
+        return self._ring_t[idx], self._ring[idx]
+
+    def growth(self) -> dict[str, float]:
+        """Per harmonic column, max |x| over the last period divided by max |x| over the one
+        before (needs two whole periods; a periodic steady state gives about 1)."""
+        k = self._per_period
+        if not k or self.rows_added < 2 * k + 1:
+            return {}
+        _, v = self._last(2 * k + 1)
+        before, last = np.abs(v[:k]).max(axis=0), np.abs(v[k:]).max(axis=0)
+        return {name: float(b / a) if a > 0 else (math.inf if b > 0 else 1.0)
+                for name, a, b in zip(self.harmonic_columns, before, last)}
+
     def harmonics(self, period: float, orders) -> dict:
         """Harmonics of the harmonic columns over the last whole period recorded."""
-        n = min(self.rows_added, self._ring_t.size)
-        if n == 0:
+        if self.rows_added == 0 or not self._per_period:
             return {}
-        start = (self.rows_added - n) % self._ring_t.size
-        idx = (start + np.arange(n)) % self._ring_t.size
-        t, v = self._ring_t[idx], self._ring[idx]
+        t, v = self._last(self._per_period + 1)
         out = {}
         for j, name in enumerate(self.harmonic_columns):
             h = harmonics(t, v[:, j], period, orders)

@@ -37,6 +37,7 @@ from .fmi import LoadedFmu, Variable, load_fmu
 from .graph import strongly_connected_components
 
 IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+ARRAY_KEY = re.compile(r"^(?P<base>.+)\[\d+\]$")
 CONNECTION = re.compile(r"^\s*(?P<src>[^\s\->]+)\s*->\s*(?P<dst>[^\s\->]+)\s*$")
 SCHEMES = ("gauss-seidel", "jacobi", "implicit")
 TOP_KEYS = {"title", "description", "fmus", "time", "coupling", "output"}
@@ -48,6 +49,10 @@ IMPLICIT_KEYS = {"acceleration", "relaxation", "max_iterations", "relative_toler
 ACCELERATIONS = ("constant", "aitken", "iqn-ils")
 OUTPUT_KEYS = {"record", "harmonics", "orders"}
 ANGLE = re.compile(r"^\s*(?P<value>[-+0-9.eE]+)\s*deg\s*$")
+INT32 = (-2 ** 31, 2 ** 31 - 1)
+MAX_STEPS = 10 ** 8          # a run of more steps would take hours and its results gigabytes
+MIN_SAMPLES = 10             # fewer samples per period of the highest harmonic: a warning
+RESOLUTION = 1e-9            # the step must be this fraction of the times it is added to
 
 
 class ScenarioError(ValueError):
@@ -67,6 +72,7 @@ class FmuLibrary(Protocol):
     def check_section(self, table: dict, base_dir: Path) -> list[tuple[str, str]]: ...
     def resolve(self, table: dict, base_dir: Path, names: set[str]) -> dict[str, Path]: ...
     def identity(self, table: dict, base_dir: Path) -> str: ...    # what the built-in FMUs depend on
+    def check_scenario(self, sc: "Scenario") -> list[tuple[str, str]]: ...   # cross-FMU checks (key, message)
 
 
 @dataclass
@@ -98,6 +104,7 @@ class Scenario:
     orders: list[int]
     library_table: dict = field(default_factory=dict)
     implicit: ImplicitSettings | None = None
+    warnings: list[str] = field(default_factory=list)       # said before the run, kept in the summary
 
     @property
     def period(self) -> float | None:
@@ -127,19 +134,50 @@ def _number(file, key, value, positive=False, integer=False):
     return value
 
 
+def angle(file, key, text: str) -> float | None:
+    """``"<x> deg"`` in radians; None if ``text`` is not written that way."""
+    m = ANGLE.match(text)
+    if not m:
+        return None
+    try:
+        return math.radians(float(m["value"]))
+    except ValueError:
+        raise ScenarioError(file, key, f"{text!r}: {m['value']!r} is not a number of degrees") from None
+
+
+def check_range(file, key, var: Variable, value) -> None:
+    """Refuse a value outside the range the FMU declares for ``var`` (its min and max)."""
+    lo, hi = var.min, var.max
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        u = f" {var.unit}" if var.unit and var.unit != "1" else ""
+        bounds = f"{lo:g} .. {hi:g}" if lo is not None and hi is not None else (
+            f">= {lo:g}" if lo is not None else f"<= {hi:g}")
+        about = f" ({var.description})" if var.description else ""
+        raise ScenarioError(file, key, f"{var.name} = {value!r}{u}: outside {bounds}{u}, the range the FMU "
+                                       f"declares{about}")
+
+
 def _parameter_value(file, key, var: Variable, value):
     """Convert a TOML value to the FMI type of ``var`` (Real accepts "<x> deg" when unit is rad;
-    a String naming a file next to the scenario becomes that file's absolute path)."""
+    a String naming a file next to the scenario becomes that file's absolute path), checked
+    against the range the FMU declares."""
     if var.type == "Real":
         if isinstance(value, str):
-            m = ANGLE.match(value)
-            if m and var.unit == "rad":
-                return math.radians(float(m["value"]))
-            hint = ' or "<value> deg"' if var.unit == "rad" else ""
-            raise ScenarioError(file, key, f"expected a number{hint} for Real {var.name}, got {value!r}")
-        return float(_number(file, key, value))
+            radians = angle(file, key, value) if var.unit == "rad" else None
+            if radians is None:
+                hint = ' or "<value> deg"' if var.unit == "rad" else ""
+                raise ScenarioError(file, key, f"expected a number{hint} for Real {var.name}, got {value!r}")
+            value = radians
+        value = float(_number(file, key, value))
+        check_range(file, key, var, value)
+        return value
     if var.type == "Integer":
-        return int(_number(file, key, value, integer=True))
+        value = int(_number(file, key, value, integer=True))
+        if not INT32[0] <= value <= INT32[1]:
+            raise ScenarioError(file, key, f"{value} is outside the range of an FMI Integer "
+                                           f"({INT32[0]} .. {INT32[1]})")
+        check_range(file, key, var, value)
+        return value
     if var.type == "Boolean":
         if not isinstance(value, bool):
             raise ScenarioError(file, key, f"expected true or false for Boolean {var.name}, got {value!r}")
@@ -177,11 +215,22 @@ def _variable(file, key, scenario_fmus: dict[str, LoadedFmu], ref: str, causalit
 
 
 def read_toml(file: Path) -> dict:
-    """A TOML file's contents; a missing file or bad syntax is a ScenarioError."""
+    """A TOML file's contents (a UTF-8 byte-order mark is allowed); a missing or unreadable
+    file, text that is not UTF-8, or bad syntax is a ScenarioError."""
     try:
-        return tomllib.loads(Path(file).read_text())
+        text = Path(file).read_bytes().decode("utf-8")
     except FileNotFoundError:
         raise ScenarioError(file, "(file)", "no such file") from None
+    except IsADirectoryError:
+        raise ScenarioError(file, "(file)", "is a folder, not a scenario file") from None
+    except OSError as exc:
+        raise ScenarioError(file, "(file)", f"cannot read it ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        line = exc.object[:exc.start].count(b"\n") + 1
+        raise ScenarioError(file, "(file)", f"not UTF-8 text (byte {exc.object[exc.start]:#04x} on line {line}); "
+                                            f"save it as UTF-8") from None
+    try:
+        return tomllib.loads(text.removeprefix("\ufeff"))
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(file, "(syntax)", f"not valid TOML: {exc}") from None
 
@@ -247,6 +296,10 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
             v.causality in ("parameter", "input") for v in fmus[inst].lookup(n))]
         out = []
         for name, value in params.items():
+            base = ARRAY_KEY.match(name)
+            if base and base["base"] in params:
+                raise ScenarioError(file, f"{key} {name}", f"{base['base']} already sets every element of "
+                                    f"{base['base']}; give either {base['base']} (one value or a list) or its elements")
             vars_ = fmus[inst].lookup(name)
             if vars_ is None or any(v.causality not in ("parameter", "input") for v in vars_):
                 raise ScenarioError(file, f"{key} {name}", f"not a parameter of {inst} "
@@ -264,48 +317,8 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
         parameters[inst] = out
 
     # --- time ------------------------------------------------------------------------------
-    tt = _expect_table(file, "[time]", data.get("time", {}))
-    _unknown_keys(file, "[time] ", tt, TIME_KEYS)
-    start = float(_number(file, "[time] start", tt.get("start", 0.0)))
-    f_flap = None
-    if "flap_frequency" in tt:
-        ref = tt["flap_frequency"]
-        if not isinstance(ref, str):
-            raise ScenarioError(file, "[time] flap_frequency", f"expected \"instance.parameter\", got {ref!r}")
-        inst, vars_ = _variable(file, "[time] flap_frequency", fmus, ref, "parameter")
-        if len(vars_) != 1 or vars_[0].type != "Real":
-            raise ScenarioError(file, "[time] flap_frequency", f"{ref!r} must be a scalar Real parameter")
-        given = {v.name: x for v, x in parameters[inst]}
-        f_flap = float(given.get(vars_[0].name, vars_[0].start))
-        if not (math.isfinite(f_flap) and f_flap > 0):
-            raise ScenarioError(file, "[time] flap_frequency", f"{ref} = {f_flap!r} Hz; expected a positive frequency")
-    for a, b in (("stop", "wingbeats"), ("step", "steps_per_wingbeat")):
-        if (a in tt) == (b in tt):
-            raise ScenarioError(file, f"[time] {a}", f"give exactly one of {a} and {b}")
-    for k in ("wingbeats", "steps_per_wingbeat"):
-        if k in tt and f_flap is None:
-            raise ScenarioError(file, f"[time] {k}", "needs flap_frequency = \"instance.parameter\"")
-    period = 1.0 / f_flap if f_flap else None
-    if "step" in tt:
-        step = float(_number(file, "[time] step", tt["step"], positive=True))
-        if period is not None:
-            ratio = period / step
-            if abs(ratio - round(ratio)) > 1e-9 * ratio:
-                raise ScenarioError(file, "[time] step", f"{step!r} s does not divide the wingbeat "
-                                    f"period {period!r} s ({ratio:.6g} steps); use steps_per_wingbeat")
-    else:
-        step = period / _number(file, "[time] steps_per_wingbeat", tt["steps_per_wingbeat"],
-                                positive=True, integer=True)
-    if "stop" in tt:
-        stop = float(_number(file, "[time] stop", tt["stop"]))
-        if stop <= start:
-            raise ScenarioError(file, "[time] stop", f"{stop!r} s is not after start {start!r} s")
-    else:
-        stop = start + period * _number(file, "[time] wingbeats", tt["wingbeats"], positive=True)
-    steps = (stop - start) / step
-    n_steps = int(round(steps))
-    if abs(steps - n_steps) > 1e-9 * steps:
-        raise ScenarioError(file, "[time] stop", f"{stop - start!r} s is not a whole number of steps of {step!r} s")
+    start, stop, step, n_steps, f_flap = _time(file, _expect_table(file, "[time]", data.get("time", {})),
+                                               fmus, parameters)
 
     # --- coupling --------------------------------------------------------------------------
     ct = _expect_table(file, "[coupling]", data.get("coupling", {}))
@@ -370,17 +383,112 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
     if harm and f_flap is None:
         raise ScenarioError(file, "[output] harmonics", "needs [time] flap_frequency to know the period")
     orders = ot.get("orders", [1, 3])
-    if not isinstance(orders, list) or not all(isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in orders):
+    if not isinstance(orders, list) or not orders or not all(
+            isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in orders):
         raise ScenarioError(file, "[output] orders", f"expected a list of positive integers, got {orders!r}")
+    warnings = _harmonic_checks(file, harm, orders, f_flap, step, stop - start)
 
     title = data.get("title", file.stem)
     if not isinstance(title, str):
         raise ScenarioError(file, "title", f"expected a string, got {title!r}")
-    return Scenario(file=file, title=title, fmu_files=fmu_files,
+    if not isinstance(data.get("description", ""), str):
+        raise ScenarioError(file, "description", f"expected a string, got {data['description']!r}")
+    sc = Scenario(file=file, title=title, fmu_files=fmu_files,
                     fmu_refs={i: spec["fmu"] for i, spec in fmus_table.items()}, fmus=fmus, parameters=parameters,
                     start=start, stop=stop, step=step, n_steps=n_steps, flap_frequency=f_flap,
                     scheme=scheme, connections=connections, record=record, harmonics=harm,
-                    orders=orders, library_table=lib_table, implicit=implicit)
+                    orders=orders, library_table=lib_table, implicit=implicit, warnings=warnings)
+    for key, msg in (library.check_scenario(sc) if hasattr(library, "check_scenario") else []):
+        raise ScenarioError(file, key, msg)
+    return sc
+
+
+def _harmonic_checks(file, harm, orders, f_flap, step, duration) -> list[str]:
+    """Refuse harmonics that the sampling cannot give (at or above the Nyquist order, or a run
+    shorter than one wingbeat); warn when the highest has few samples per period."""
+    if not harm:
+        return []
+    per_period = (1.0 / f_flap) / step
+    highest = max(orders)
+    if 2 * highest >= per_period:
+        raise ScenarioError(file, "[output] orders", f"harmonic {highest} needs more than {2 * highest} samples per "
+                            f"wingbeat, the run has {per_period:.6g} (it would alias onto a lower harmonic); "
+                            f"ask for orders below {per_period / 2:.6g} or take more steps per wingbeat")
+    if duration * f_flap < 1 - 1e-9:
+        raise ScenarioError(file, "[output] harmonics", f"the run lasts {duration * f_flap:.3g} wingbeats; "
+                            f"harmonics need at least one whole wingbeat")
+    if per_period / highest < MIN_SAMPLES:
+        return [f"harmonic {highest} gets {per_period / highest:.3g} samples per period (fewer than {MIN_SAMPLES}): "
+                f"its magnitude and phase will be inaccurate; take more steps per wingbeat"]
+    return []
+
+
+def _flap_frequency(file, ref, fmus, parameters) -> float:
+    key = "[time] flap_frequency"
+    if not isinstance(ref, str):
+        raise ScenarioError(file, key, f"expected \"instance.parameter\", got {ref!r}")
+    inst, vars_ = _variable(file, key, fmus, ref, "parameter")
+    if len(vars_) != 1 or vars_[0].type != "Real":
+        raise ScenarioError(file, key, f"{ref!r} must be a scalar Real parameter")
+    if vars_[0].unit not in (None, "Hz", "1/s"):
+        raise ScenarioError(file, key, f"{ref!r} is in {vars_[0].unit}, not a frequency in Hz; name the "
+                                       f"parameter that sets the wingbeat frequency (e.g. kinematics.f)")
+    given = {v.name: x for v, x in parameters[inst]}
+    f = float(given.get(vars_[0].name, vars_[0].start))
+    if not (math.isfinite(f) and f > 0):
+        raise ScenarioError(file, key, f"{ref} = {f!r} Hz; expected a positive frequency")
+    return f
+
+
+def _time(file, tt: dict, fmus, parameters):
+    """``(start, stop, step, n_steps, flap frequency or None)`` of the [time] table."""
+    _unknown_keys(file, "[time] ", tt, TIME_KEYS)
+    start = float(_number(file, "[time] start", tt.get("start", 0.0)))
+    f_flap = _flap_frequency(file, tt["flap_frequency"], fmus, parameters) if "flap_frequency" in tt else None
+    for a, b in (("stop", "wingbeats"), ("step", "steps_per_wingbeat")):
+        if (a in tt) == (b in tt):
+            raise ScenarioError(file, f"[time] {a}", f"give exactly one of {a} and {b}")
+    for k in ("wingbeats", "steps_per_wingbeat"):
+        if k in tt and f_flap is None:
+            raise ScenarioError(file, f"[time] {k}", "needs flap_frequency = \"instance.parameter\"")
+    period = 1.0 / f_flap if f_flap else None
+    if "step" in tt:
+        step = float(_number(file, "[time] step", tt["step"], positive=True))
+        if period is not None:
+            ratio = period / step
+            if abs(ratio - round(ratio)) > 1e-9 * ratio:
+                raise ScenarioError(file, "[time] step", f"{step!r} s does not divide the wingbeat "
+                                    f"period {period!r} s ({ratio:.6g} steps); use steps_per_wingbeat")
+    else:
+        per = _number(file, "[time] steps_per_wingbeat", tt["steps_per_wingbeat"], positive=True, integer=True)
+        if per > MAX_STEPS:
+            raise ScenarioError(file, "[time] steps_per_wingbeat", f"{per} steps per wingbeat: at most {MAX_STEPS}")
+        step = period / per
+    if "stop" in tt:
+        stop = float(_number(file, "[time] stop", tt["stop"]))
+        if stop <= start:
+            raise ScenarioError(file, "[time] stop", f"{stop!r} s is not after start {start!r} s")
+        key = "[time] stop"
+    else:
+        wingbeats = _number(file, "[time] wingbeats", tt["wingbeats"], positive=True)
+        if wingbeats * period / step > MAX_STEPS:
+            raise ScenarioError(file, "[time] wingbeats", f"{wingbeats!r} wingbeats of {period / step:.6g} steps "
+                                f"are more than {MAX_STEPS:.0e} steps (hours of stepping, gigabytes of results); "
+                                f"run fewer wingbeats")
+        stop = start + period * wingbeats
+        key = "[time] wingbeats"
+    latest = max(abs(start), abs(stop))
+    if step < RESOLUTION * latest:
+        raise ScenarioError(file, "[time] start", f"steps of {step:.3g} s cannot be resolved at t = {latest:.3g} s "
+                            f"(a double resolves {latest * 2.2e-16:.2g} s there); start nearer 0")
+    steps = (stop - start) / step
+    if steps > MAX_STEPS:
+        raise ScenarioError(file, key, f"{steps:.3g} steps of {step:.3g} s: at most {MAX_STEPS:.0e} "
+                            f"(hours of stepping, gigabytes of results); use a longer step or a shorter run")
+    n_steps = int(round(steps))
+    if abs(steps - n_steps) > 1e-9 * steps:
+        raise ScenarioError(file, "[time] stop", f"{stop - start!r} s is not a whole number of steps of {step!r} s")
+    return start, stop, step, n_steps, f_flap
 
 
 def _implicit_settings(file, table: dict, fmus: dict[str, LoadedFmu], connections) -> ImplicitSettings:

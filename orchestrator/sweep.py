@@ -224,7 +224,7 @@ def package_scenario(path: Path, overrides: dict, library, sweep_file: Path) -> 
         for k, v in spec.get("parameters", {}).items():
             if isinstance(v, str) and (sc_file.parent / v).is_file():
                 spec["parameters"][k] = str((sc_file.parent / v).resolve())
-    if "wing" in data and "file" in data["wing"]:
+    if isinstance(data.get("wing"), dict) and isinstance(data["wing"].get("file"), str):
         data["wing"]["file"] = str((sc_file.parent / data["wing"]["file"]).resolve())
     # resolve what the case's scenario needs, by the normal loader (checks the case too)
     with tempfile.TemporaryDirectory(prefix="flapfsi_case_") as tmp:
@@ -293,6 +293,9 @@ def run_case(package: dict, case_id: str) -> dict:
             base = col.split(".", 1)[1].split("[")[0]
             if base in ("Q", "Q_inertial", "q"):
                 h = harmonics(result.time, result.column(col), T, (1, 3))
+                if h is None:
+                    raise ValueError(f"the case lasts {sc.stop - sc.start:g} s, less than one wingbeat "
+                                     f"({T:g} s): no harmonics")
                 for n in ("1", "3"):
                     out[f"{col}|{n}w|mag"] = h["orders"][n]["magnitude"]
                     out[f"{col}|{n}w|phase"] = h["orders"][n]["phase"]
@@ -472,7 +475,7 @@ def _todo(sweep: Sweep, out: Path, counts: dict, retry_failed: bool):
 
 
 def _run(sweep, out, library, counts, workers, scheduler, progress, stop_after, retry_failed, announce) -> None:
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, as_completed
     n_workers = workers or os.cpu_count() or 1
     todo = _todo(sweep, out, counts, retry_failed)
     if announce is not None:
@@ -487,9 +490,7 @@ def _run(sweep, out, library, counts, workers, scheduler, progress, stop_after, 
         client = Client(scheduler, timeout="30s")
         n_workers = max(len(client.scheduler_info().get("workers", {})), 1)
     else:
-        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", silence_logs=40,       # no fixed port
-                               local_directory=str(out / WORK_DIR))           # removed at the end
+        cluster = _quiet_cluster(n_workers, out / WORK_DIR)
         client = Client(cluster)
     try:
         futures, shared, finished = {}, {}, 0
@@ -503,8 +504,9 @@ def _run(sweep, out, library, counts, workers, scheduler, progress, stop_after, 
                     for model, path in (("base", sweep.base), ("compare", sweep.compare)):
                         if path is not None:
                             pk[model] = package_scenario(path, case.values, library, sweep.file)
-                except (ScenarioError, ValueError) as exc:            # refused before running
-                    row = {"case": case.id, "status": "failed", "message": str(exc),
+                except Exception as exc:  # noqa: BLE001 - refused before running: one failed case
+                    text = str(exc) if isinstance(exc, ScenarioError | ValueError) else f"{type(exc).__name__}: {exc}"
+                    row = {"case": case.id, "status": "failed", "message": text,
                            **{f"param:{k}": v for k, v in case.values.items()}}
                     write_atomic(out / "cases" / f"{case.id}.json", json.dumps(row))
                     counts["failed"] += 1
@@ -547,6 +549,27 @@ def _run(sweep, out, library, counts, workers, scheduler, progress, stop_after, 
             shutil.rmtree(out / WORK_DIR, ignore_errors=True)
 
 
+def _quiet_cluster(n_workers: int, work_dir: Path):
+    """A local cluster whose processes ignore SIGINT: Ctrl-C at a terminal reaches the whole
+    process group, and the workers would each print a traceback; this process handles it."""
+    import signal
+
+    from distributed import LocalCluster
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if _main_thread() else None
+    try:
+        return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                            dashboard_address=":0", silence_logs=40,        # no fixed port
+                            local_directory=str(work_dir))                 # removed at the end
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+
+
+def _main_thread() -> bool:
+    import threading
+    return threading.current_thread() is threading.main_thread()
+
+
 def human_seconds(s: float) -> str:
     if s < 120:
         return f"{s:.0f} s"
@@ -572,7 +595,12 @@ def sweep_plot(out: Path, sweep: Sweep | None = None) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     out = Path(out)
-    rows = [r for r in csv.DictReader(open(out / "results.csv")) if r["status"] == "ok"]
+    try:
+        with open(out / "results.csv") as fh:
+            rows = [r for r in csv.DictReader(fh) if r.get("status") == "ok"]
+    except OSError as exc:
+        raise ValueError(f"{out / 'results.csv'}: cannot read the sweep's table ({exc.strerror or exc}); "
+                         f"is {out} a sweep folder?") from None
     qcols = sorted({k.split("|")[0] for k in rows[0] if re.match(r"^[^:|]+\.Q\[\d\]\|", k)}) if rows else []
     if not rows or not any(k.startswith("compare:") for k in rows[0]):
         raise ValueError(f"{out / 'results.csv'}: no compared model in this sweep (add compare = ... to the sweep file)")

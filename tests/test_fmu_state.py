@@ -100,12 +100,12 @@ def test_save_step_restore_is_bit_identical(hawkmoth_fmus, unzipped, role, befor
 
 
 BAD = [
-    ("kinematics", {"f": -25.0}, "f = -25.0 Hz: the flap frequency must be positive"),
+    ("kinematics", {"f": -25.0}, "f = -25.0 Hz: outside 0.01 .. 1000 Hz"),
     ("kinematics", {"beta0": float("nan")}, "beta0 = nan is not finite"),
-    ("bet", {"rho": -1.2}, "rho = -1.2 kg/m3: the fluid density cannot be negative"),
+    ("bet", {"rho": -1.2}, "rho = -1.2 kg/m3: outside 0 .. 2000 kg/m3"),
     ("bet", {"Omega[2]": float("nan")}, "Omega[2] = nan is not finite"),
-    ("structure", {"zeta[1]": -0.01}, "zeta[1] = -0.01: damping ratios cannot be negative"),
-    ("structure", {"f_n[2]": 0.0}, "f_n[2] = 0.0 Hz: natural frequencies must be positive"),
+    ("structure", {"zeta[1]": -0.01}, "zeta[1] = -0.01: outside 0 .. 10"),
+    ("structure", {"f_n[2]": 0.0}, "f_n[2] = 0.0 Hz: outside 0.01 .. 100000 Hz"),
     ("structure", {"Q[1]": float("inf")}, "Q[1] = inf is not finite"),
 ]
 

@@ -98,7 +98,7 @@ def test_c_host_gets_fmi2error_for_a_bad_parameter(hawkmoth_fmus, c_host, tmp_pa
     rho = next(v.valueReference for v in md.modelVariables if v.name == "rho")
     done = run_c_host(c_host, hawkmoth_fmus["bet"], tmp_path, extra=["--set", f"{rho}=-2.5"])
     assert done.returncode == 1
-    assert "rho = -2.5 kg/m3: the fluid density cannot be negative" in done.stderr
+    assert "rho = -2.5 kg/m3: outside 0 .. 2000 kg/m3" in done.stderr
     assert "fmi2ExitInitializationMode(c) failed with status 3" in done.stderr   # fmi2Error, not Fatal
 
 

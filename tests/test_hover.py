@@ -110,10 +110,10 @@ def test_bad_wing_file_is_refused(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("old, new, message", [
-    ("rho = 1.2", "rho = -1.0", "rho = -1.0 kg/m3: the fluid density cannot be negative"),
-    ("n_strips = 20", "n_strips = 0", "n_strips = 0: needs at least one strip"),
-    ("zeta = 0.05", "zeta = [0.05, -0.1]", "zeta[2] = -0.1: damping ratios cannot be negative"),
-    ("f = 25.0", "f = -25.0", "[time] flap_frequency"),
+    ("rho = 1.2", "rho = -1.0", "rho = -1.0 kg/m3: outside 0 .. 2000 kg/m3"),
+    ("n_strips = 20", "n_strips = 0", "n_strips = 0: outside 1 .. 2000"),
+    ("zeta = 0.05", "zeta = [0.05, -0.1]", "zeta[2] = -0.1: outside 0 .. 10"),
+    ("f = 25.0", "f = -25.0", "f = -25.0 Hz: outside 0.01 .. 1000 Hz"),
 ])
 def test_bad_fmu_parameters_stop_the_run_cleanly(tmp_path, hawkmoth_fmus, capsys, old, new, message):
     text = (REPO / "scenarios" / "hover.toml").read_text()

@@ -146,7 +146,7 @@ def test_a_failing_case_is_recorded_and_the_sweep_goes_on(tmp_path, library):
     table = rows(tmp_path / "out")
     failed = {r["case"]: r["message"] for r in table.values() if r["status"] == "failed"}
     assert counts["failed"] == 2 and counts["done"] == sweep.case_count - 2 == 4
-    assert sum("rho = -1.0 kg/m3: the fluid density cannot be negative" in m for m in failed.values()) == 1
+    assert sum("rho = -1.0 kg/m3: outside 0 .. 2000 kg/m3" in m for m in failed.values()) == 1
     assert sum("[time] wingbeats" in m and "positive" in m for m in failed.values()) == 1
 
 
@@ -161,15 +161,16 @@ def test_ctrl_c_keeps_the_finished_cases(tmp_path, hawkmoth_fmus):
     scratch = tmp_path / "scratch"
     scratch.mkdir()
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO,
-                         env={**os.environ, "TMPDIR": str(scratch)},
+                         env={**os.environ, "TMPDIR": str(scratch)}, start_new_session=True,
                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     cases = tmp_path / "out" / "cases"
     deadline = time.time() + 120
     while not list(cases.glob("*.json")) and time.time() < deadline:   # interrupt after the first case
         time.sleep(0.05)
-    p.send_signal(signal.SIGINT)
+    os.killpg(p.pid, signal.SIGINT)              # as Ctrl-C at a terminal: the whole process group
     out, err = p.communicate(timeout=120)
     assert p.returncode == 130 and "sweep interrupted; the finished cases are kept" in err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err      # the workers stay quiet
     kept = len(list(cases.glob("*.json")))
     assert 1 <= kept < 8 and not list(cases.glob("*.part"))
     assert not (tmp_path / "out" / ".work").exists()              # the workers' folders are gone
@@ -290,3 +291,30 @@ def test_case_lists_are_lazy_for_any_size(tmp_path):
         assert sorted(strata) == list(range(500))
     again = np.array([[c.values["a.x"], c.values["a.y"]] for c in load_sweep(tmp_path / "lhs.toml").cases()])
     np.testing.assert_array_equal(points, again)                 # the seed decides
+
+
+def test_cases_that_cannot_run_are_recorded_not_fatal(tmp_path, library):
+    """A sweep value of the wrong type, and a case too short for harmonics: each is one failed
+    case with its reason; the others run."""
+    small_sweep(tmp_path)
+    text = (tmp_path / "sweep.toml").read_text().replace('mode = "factorial"', 'mode = "one-at-a-time"')
+    text = text.replace('"aero.rho" = [1.2, 0.0]', '"wing.file" = [1.0]\n"time.wingbeats" = [0.5]')
+    (tmp_path / "sweep.toml").write_text(text)
+    counts = run_sweep(load_sweep(tmp_path / "sweep.toml"), tmp_path / "out", library, workers=1)
+    table = rows(tmp_path / "out")
+    failed = [r["message"] for r in table.values() if r["status"] == "failed"]
+    assert counts["done"] == 3 and counts["failed"] == 2
+    assert any("[wing] file" in m and "expected a path" in m for m in failed), failed
+    assert any("at least one whole wingbeat" in m for m in failed), failed
+
+
+def test_a_truncated_case_file_is_run_again(tmp_path, library):
+    """A case file cut short (a disk that filled, a copy interrupted) is not a finished case:
+    the next run does it again instead of failing on it every time."""
+    sweep = small_sweep(tmp_path)
+    assert run_sweep(sweep, tmp_path / "out", library, workers=1)["done"] == 4
+    case = next(iter(sorted((tmp_path / "out" / "cases").glob("*.json"))))
+    case.write_text(case.read_text()[:25])                      # 'Unterminated string ...'
+    again = run_sweep(small_sweep(tmp_path), tmp_path / "out", library, workers=1)
+    assert again["skipped"] == 3 and again["done"] == 1
+    assert json.loads(case.read_text())["status"] == "ok"

@@ -26,17 +26,48 @@ VARIABILITY = {"fixed": Fmi2Variability.fixed, "tunable": Fmi2Variability.tunabl
 
 
 class UnitReal(Real):
-    """A Real with a ``unit`` attribute (pythonfmu's Real has none)."""
+    """A Real with ``unit`` and the physical range ``min``..``max`` (pythonfmu's Real has neither)."""
 
-    def __init__(self, name, unit=None, **kwargs):
+    def __init__(self, name, unit=None, min=None, max=None, **kwargs):
         super().__init__(name, **kwargs)
-        self.unit = unit
+        self.unit, self.min, self.max = unit, min, max
 
     def to_xml(self):
         node = super().to_xml()
+        real = node.find("Real")
         if self.unit:
-            node.find("Real").set("unit", self.unit)
+            real.set("unit", self.unit)
+        for key in ("min", "max"):
+            if getattr(self, key) is not None:
+                real.set(key, f"{getattr(self, key):.16g}")
         return node
+
+
+class RangedInteger(Integer):
+    """An Integer with the range ``min``..``max`` in the model description."""
+
+    def __init__(self, name, min=None, max=None, **kwargs):
+        super().__init__(name, **kwargs)
+        self.min, self.max = min, max
+
+    def to_xml(self):
+        node = super().to_xml()
+        for key in ("min", "max"):
+            if getattr(self, key) is not None:
+                node.find("Integer").set(key, str(getattr(self, key)))
+        return node
+
+
+def out_of_range(name: str, value, lo, hi, unit: str | None, why: str | None) -> str | None:
+    """The refusal of a value outside ``[lo, hi]`` (or not finite), or None when it is fine."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return f"{name} = {value!r} is not finite"
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        u = f" {unit}" if unit and unit != "1" else ""
+        bounds = f"{lo:g} .. {hi:g}" if lo is not None and hi is not None else (
+            f">= {lo:g}" if lo is not None else f"<= {hi:g}")
+        return f"{name} = {value!r}{u}: outside {bounds}{u}" + (f" ({why})" if why else "")
+    return None
 
 
 class FlapFsiSlave(Fmi2Slave):
@@ -51,7 +82,7 @@ class FlapFsiSlave(Fmi2Slave):
 
     author = "flapfsi"
     license = "MIT"
-    STATE = {"start_time": "f8", "failure": "str?", "initialized": "b1", "inputs_changed": "b1"}
+    STATE = {"start_time": "f8", "failure": "str?", "initialized": "b1", "stepping": "b1", "inputs_changed": "b1"}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -60,30 +91,47 @@ class FlapFsiSlave(Fmi2Slave):
         self.initialized = False          # set once initialize() succeeded
         self.parameters_changed = True    # set by every parameter setter; physics rebuilds on it
         self.inputs_changed = False       # set by every input setter; see refresh()
+        self.stepping = False             # after fmi2ExitInitializationMode: fixed parameters stay
+        self._ranges_dirty = True
         self._units: list[str] = []
         self._real_get: dict = {}
         self._real_set: dict = {}
+        self._outputs: list = []          # (name, getter) of every Real output
+        self._ranges: list = []           # (name, getter, min, max, unit, why) of ranged parameters
 
     # --- declarations --------------------------------------------------------------------
-    def _declare(self, var, unit=None):
+    def _declare(self, var, unit=None, why=None):
         if unit and unit not in self._units:
             self._units.append(unit)
         if var.causality in (Fmi2Causality.parameter, Fmi2Causality.input) and var.setter is not None:
             setter = var.setter
             flag = "parameters_changed" if var.causality == Fmi2Causality.parameter else "inputs_changed"
+            fixed = var.variability == Fmi2Variability.fixed and var.causality == Fmi2Causality.parameter
 
-            def mark_and_set(v, setter=setter, flag=flag):
+            def mark_and_set(v, setter=setter, flag=flag, fixed=fixed, name=var.name):
+                if fixed and self.stepping:
+                    raise ValueError(f"{name} is a fixed parameter: it can only be set before "
+                                     f"fmi2ExitInitializationMode (fmi2Reset the FMU to change it)")
                 setter(v)
                 setattr(self, flag, True)
+                if flag == "parameters_changed":
+                    self._ranges_dirty = True
             var.setter = mark_and_set
         self.register_variable(var)
         if isinstance(var, Real):
             self._real_get[var.value_reference] = var.getter
             if var.setter is not None:
                 self._real_set[var.value_reference] = var.setter
+        if var.causality == Fmi2Causality.output and isinstance(var, Real):
+            self._outputs.append((var.name, var.getter))
+        if var.causality == Fmi2Causality.parameter and (getattr(var, "min", None) is not None
+                                                         or getattr(var, "max", None) is not None):
+            self._ranges.append((var.name, var.getter, var.min, var.max, unit, why))
 
-    def real(self, name, causality, variability, unit, description, attr=None, index=None):
-        """Declare the Real ``name`` bound to ``self.<attr>`` (or ``self.<attr>[index]``)."""
+    def real(self, name, causality, variability, unit, description, attr=None, index=None,
+             min=None, max=None, why=None):
+        """Declare the Real ``name`` bound to ``self.<attr>`` (or ``self.<attr>[index]``), with its
+        physical range ``min``..``max`` (and ``why``, said when a value is refused)."""
         attr = attr or name
         if index is None:
             getter = lambda: float(getattr(self, attr))
@@ -94,30 +142,52 @@ class FlapFsiSlave(Fmi2Slave):
         initial = Fmi2Initial.exact if causality in ("output", "parameter") else None
         if causality == "output":
             setter = None
-        self._declare(UnitReal(name, unit=unit, causality=CAUSALITY[causality],
+        self._declare(UnitReal(name, unit=unit, min=min, max=max, causality=CAUSALITY[causality],
                                variability=VARIABILITY[variability], initial=initial,
-                               description=description, getter=getter, setter=setter), unit)
+                               description=description, getter=getter, setter=setter), unit, why)
 
-    def vector(self, name, causality, variability, unit, description):
+    def vector(self, name, causality, variability, unit, description, min=None, max=None, why=None):
         """Declare ``name[1..len]`` as FMI array elements bound to the numpy array ``self.<name>``."""
         for i in range(len(getattr(self, name))):
             self.real(f"{name}[{i + 1}]", causality, variability, unit,
-                      f"{description}, component {i + 1}", attr=name, index=i)
+                      f"{description}, component {i + 1}", attr=name, index=i, min=min, max=max, why=why)
 
-    def _parameter(self, kind, convert, name, variability, description):
+    def _parameter(self, kind, convert, name, variability, description, **ranged):
+        why = ranged.pop("why", None)
         self._declare(kind(name, causality=Fmi2Causality.parameter, variability=VARIABILITY[variability],
                            initial=Fmi2Initial.exact, description=description,
                            getter=lambda: convert(getattr(self, name)),
-                           setter=lambda v: setattr(self, name, convert(v))))
+                           setter=lambda v: setattr(self, name, convert(v)), **ranged), why=why)
 
-    def integer(self, name, variability, description):
-        self._parameter(Integer, int, name, variability, description)
+    def integer(self, name, variability, description, min=None, max=None, why=None):
+        self._parameter(RangedInteger, int, name, variability, description, min=min, max=max, why=why)
 
     def string(self, name, variability, description):
         self._parameter(String, str, name, variability, description)
 
     def boolean(self, name, variability, description):
         self._parameter(Boolean, bool, name, variability, description)
+
+    def check_ranges(self) -> None:
+        """Raise naming the first parameter outside its declared range."""
+        self._ranges_dirty = False
+        for name, getter, lo, hi, unit, why in self._ranges:
+            problem = out_of_range(name, getter(), lo, hi, unit, why)
+            if problem:
+                raise ValueError(problem)
+
+    def check_outputs(self) -> None:
+        """Raise naming the first output that is not finite (an overflow from absurd inputs)."""
+        for name, getter in self._outputs:
+            value = getter()
+            if not math.isfinite(value):
+                raise ValueError(f"output {name} = {value!r} is not finite; the inputs "
+                                 f"{self.describe_inputs()} are outside what this FMU can compute")
+
+    def describe_inputs(self) -> str:
+        values = [f"{v.name} = {v.getter():.6g}" for v in self.vars.values()
+                  if v.causality == Fmi2Causality.input and isinstance(v, Real)]
+        return ", ".join(values[:8]) + (", ..." if len(values) > 8 else "") if values else "(none)"
 
     def to_xml(self, model_options=dict()) -> Element:
         root = super().to_xml(model_options)
@@ -264,19 +334,38 @@ class FlapFsiSlave(Fmi2Slave):
     def exit_initialization_mode(self):
         self.failure = None
         self.initialized = False
+        self.stepping = True
         try:
+            self.check_ranges()
             self.initialize()
+            self.check_outputs()
             self.initialized = True
         except Exception as exc:  # noqa: BLE001 - see the module docstring
             self.failure = str(exc)
             self.log(f"{self.instance_name}: initialization: {exc}", Fmi2Status.error)
 
     def do_step(self, current_time, step_size):
+        where = f"step at t={current_time:.9g} s"
+        if not self.stepping:
+            self.log(f"{self.instance_name}: fmi2DoStep before the FMU was initialised "
+                     f"(call fmi2EnterInitializationMode and fmi2ExitInitializationMode first)", Fmi2Status.error)
+            return False
         if self.failure is not None:
-            self.log(f"{self.instance_name}: step at t={current_time:.9g} s refused, initialization "
+            self.log(f"{self.instance_name}: {where} refused, initialization "
                      f"failed: {self.failure}", Fmi2Status.error)
             return False
-        return self._guard(f"step at t={current_time:.9g} s", self.advance, current_time, step_size)
+        if not (math.isfinite(step_size) and step_size > 0 and math.isfinite(current_time)):
+            self.log(f"{self.instance_name}: fmi2DoStep(t = {current_time!r} s, h = {step_size!r} s) refused: "
+                     f"the time must be finite and the step a positive finite number", Fmi2Status.error)
+            return False
+        if self._ranges_dirty:
+            if not self._guard(where, self.check_ranges):
+                return False
+        return self._guard(where, self._advance_checked, current_time, step_size)
+
+    def _advance_checked(self, t: float, h: float) -> None:
+        self.advance(t, h)
+        self.check_outputs()
 
     def terminate(self):
         self._guard("fmi2Terminate", lambda: None)

@@ -9,6 +9,7 @@ from ..wing import WingModel
 from ._base import FlapFsiSlave, require, require_finite
 
 DEFAULTS = AeroCoefficients()
+MAX_STRIPS = 2000
 
 
 class BetLoad(FlapFsiSlave):
@@ -36,11 +37,15 @@ class BetLoad(FlapFsiSlave):
         self.F_N = 0.0
         self._elements = None
 
-        self.integer("n_strips", "fixed", "Number of blade elements (strips of equal width)")
-        self.real("rho", "parameter", "tunable", "kg/m3", "Fluid density (0 for vacuum)")
-        self.real("CLmax", "parameter", "tunable", "1", "Maximum lift coefficient (Eq. 20)")
-        self.real("CDmax", "parameter", "tunable", "1", "Maximum drag coefficient (Eq. 21)")
-        self.real("CD0", "parameter", "tunable", "1", "Drag coefficient at zero angle of attack (Eq. 21)")
+        self.integer("n_strips", "fixed", "Number of blade elements (strips of equal width)", min=1,
+                     max=MAX_STRIPS, why="more strips cost time and memory without changing the loads")
+        self.real("rho", "parameter", "tunable", "kg/m3", "Fluid density (0 for vacuum)", min=0.0, max=2000.0,
+                  why="a fluid: 0 is vacuum, air 1.2, water 1000")
+        for name, text in (("CLmax", "Maximum lift coefficient (Eq. 20)"),
+                           ("CDmax", "Maximum drag coefficient (Eq. 21)"),
+                           ("CD0", "Drag coefficient at zero angle of attack (Eq. 21)")):
+            self.real(name, "parameter", "tunable", "1", text, min=0.0, max=10.0,
+                      why="an aerodynamic coefficient: not negative, measured ones are below 4")
         self.boolean("two_way", "fixed", "Two-way BET: the wing's elastic twist, normal velocity and "
                      "acceleration (inputs q, dq, ddq) act on the air; false: rigid wing, one way")
         self.vector("Omega", "input", "continuous", "rad/s", "Angular velocity in the wing frame")
@@ -55,6 +60,8 @@ class BetLoad(FlapFsiSlave):
         values = dict(rho=self.rho, CLmax=self.CLmax, CDmax=self.CDmax, CD0=self.CD0)
         require_finite(**values)
         require(self.rho >= 0, f"rho = {self.rho!r} kg/m3: the fluid density cannot be negative")
+        require(self.CDmax >= self.CD0, f"CDmax = {self.CDmax!r} is below CD0 = {self.CD0!r}: the drag at 90 deg "
+                "(Eq. 21) cannot be less than at zero angle of attack")
         return AeroCoefficients(**values)
 
     def _evaluate(self) -> None:
@@ -67,8 +74,9 @@ class BetLoad(FlapFsiSlave):
         if self.two_way:
             require_finite(q=self.q, dq=self.dq, ddq=self.ddq)
             elastic = self._elements.elastic_motion(self.q, self.dq, self.ddq)
-        loads = strip_loads(self._elements, self._coef, self.Omega, self.dOmega, elastic)
-        Q, self.F_N = modal_forces(self._elements, loads)
+        with np.errstate(all="ignore"):       # an overflow is refused by check_outputs, with its inputs
+            loads = strip_loads(self._elements, self._coef, self.Omega, self.dOmega, elastic)
+            Q, self.F_N = modal_forces(self._elements, loads)
         self.Q[:] = Q
 
     def refresh(self) -> None:

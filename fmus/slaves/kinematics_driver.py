@@ -10,6 +10,7 @@ from ..kinematics import HarmonicKinematics
 from ._base import FlapFsiSlave, require, require_finite
 
 HOVER = HarmonicKinematics()   # Table 3
+F_MIN, F_MAX = 0.01, 1000.0    # Hz
 
 
 class KinematicsDriver(FlapFsiSlave):
@@ -27,11 +28,14 @@ class KinematicsDriver(FlapFsiSlave):
         self.Omega = np.zeros(3)
         self.dOmega = np.zeros(3)
 
-        self.real("f", "parameter", "tunable", "Hz", "Flap frequency")
+        self.real("f", "parameter", "tunable", "Hz", "Flap frequency", min=F_MIN, max=F_MAX,
+                  why="a flap frequency; insects flap at about 5 to 1000 Hz")
         for eta in ("alpha", "beta", "gamma"):
-            self.real(f"{eta}0", "parameter", "tunable", "rad", f"Amplitude of {eta}")
+            self.real(f"{eta}0", "parameter", "tunable", "rad", f"Amplitude of {eta}", min=-math.pi, max=math.pi,
+                      why="an amplitude of at most 180 deg either way")
         for eta in ("alpha", "beta", "gamma"):
-            self.real(f"phi_{eta}", "parameter", "tunable", "rad", f"Phase of {eta}")
+            self.real(f"phi_{eta}", "parameter", "tunable", "rad", f"Phase of {eta}",
+                      min=-2 * math.pi, max=2 * math.pi, why="a phase within one turn either way")
         self.real("alpha", "output", "continuous", "rad", "Roll angle about X")
         self.real("beta", "output", "continuous", "rad", "Pitch angle about y''")
         self.real("gamma", "output", "continuous", "rad", "Yaw angle about z'")

@@ -3,8 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 from pythonfmu.default_experiment import DefaultExperiment
+from pythonfmu.enums import Fmi2Status
 
-from ..modal import ModalIntegrator, ModalParameters
+from ..modal import MAX_SUBSTEPS, SAMPLES_PER_PERIOD, ModalIntegrator, ModalParameters
 from ..wing import WingModel
 from ._base import FlapFsiSlave, require, require_finite
 
@@ -39,14 +40,22 @@ class ModalStructure(FlapFsiSlave):
         self.ddq = np.zeros(n)
         self.Q_inertial = np.zeros(n)
         self.integrator = None
+        self._warned_step = None
 
-        self.vector("f_n", "parameter", "fixed", "Hz", "Natural frequency")
-        self.vector("zeta", "parameter", "fixed", "1", "Modal damping ratio")
-        self.vector("q0", "parameter", "fixed", "m.sqrt(kg)", "Initial modal response")
-        self.vector("dq0", "parameter", "fixed", "m.sqrt(kg)/s", "Initial modal velocity")
+        self.vector("f_n", "parameter", "fixed", "Hz", "Natural frequency", min=0.01, max=1e5,
+                    why="a natural frequency of a wing mode")
+        self.vector("zeta", "parameter", "fixed", "1", "Modal damping ratio", min=0.0, max=10.0,
+                    why="a damping ratio: 0 undamped, 1 critical")
+        self.vector("q0", "parameter", "fixed", "m.sqrt(kg)", "Initial modal response", min=-1.0, max=1.0,
+                    why="modal responses of insect wings are of order 1e-4")
+        self.vector("dq0", "parameter", "fixed", "m.sqrt(kg)/s", "Initial modal velocity", min=-1e4, max=1e4,
+                    why="modal velocities of insect wings are of order 0.1")
         self.integer("input_order", "fixed",
-                     "Degree of the polynomial through the last input samples used within a step (0, 1 or 2)")
-        self.integer("substeps", "fixed", "RK4 substeps per communication step")
+                     "Degree of the polynomial through the last input samples used within a step (0, 1 or 2)",
+                     min=0, max=2, why="0 holds the inputs, 1 is linear, 2 quadratic")
+        self.integer("substeps", "fixed", "Least number of RK4 substeps per communication step (more are "
+                     "taken where a mode needs them to stay stable)", min=1, max=MAX_SUBSTEPS,
+                     why="each substep costs time; the FMU adds substeps itself where a mode needs them")
         self.boolean("inputs_at_step_end", "fixed",
                      "Inputs set before doStep(t, h) are the values at t + h (Gauss-Seidel master); "
                      "false: at t (FMI semantics)")
@@ -109,5 +118,19 @@ class ModalStructure(FlapFsiSlave):
         self._publish()
 
     def advance(self, t: float, h: float) -> None:
+        if h != self._warned_step:
+            self._warn_coarse(h)
         self.integrator.step(t, h, self._inputs())
         self._publish()
+
+    def _warn_coarse(self, h: float) -> None:
+        """Say once per step size when a mode gets fewer than SAMPLES_PER_PERIOD communication
+        samples per period: it is integrated stably, but its inputs are sampled too coarsely."""
+        self._warned_step = h
+        for k, f in enumerate(self.f_n):
+            per_period = 1.0 / (float(f) * h)
+            if per_period < SAMPLES_PER_PERIOD:
+                self.log(f"{self.instance_name}: a communication step of {h:.4g} s gives mode {k + 1} "
+                         f"({float(f):.4g} Hz) {per_period:.3g} samples per period (fewer than "
+                         f"{SAMPLES_PER_PERIOD}): its response will be inaccurate; use a step below "
+                         f"{1.0 / (SAMPLES_PER_PERIOD * float(f)):.3g} s", Fmi2Status.warning)

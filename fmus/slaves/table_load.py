@@ -29,8 +29,10 @@ class TableLoad(FlapFsiSlave):
         self._table = None
 
         self.string("table", "fixed", "Table file (CSV, docs/tables.md); empty: the table shipped in the FMU")
-        self.real("f", "parameter", "tunable", "Hz", "Flap frequency: the table's wingbeat lasts 1/f")
-        self.real("phase", "parameter", "tunable", "1", "Wingbeat fraction of the table at t = 0")
+        self.real("f", "parameter", "tunable", "Hz", "Flap frequency: the table's wingbeat lasts 1/f",
+                  min=0.01, max=1000.0, why="a flap frequency; insects flap at about 5 to 1000 Hz")
+        self.real("phase", "parameter", "tunable", "1", "Wingbeat fraction of the table at t = 0",
+                  min=-1.0, max=1.0, why="a fraction of one wingbeat")
         self.vector("Omega", "input", "continuous", "rad/s", "Angular velocity in the wing frame (not used)")
         self.vector("dOmega", "input", "continuous", "rad/s2", "Time derivative of Omega (not used)")
         self.vector("Q", "output", "continuous", "N/sqrt(kg)", "Aerodynamic modal force (Eq. 16)")

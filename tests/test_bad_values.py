@@ -1,0 +1,481 @@
+"""Every bad value refused, every unstable run stopped: the cases of issue 12, one by one, and fuzzing."""
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy.fmi2 import FMU2Slave
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from orchestrator.cli import main
+from tests.conftest import REPO
+
+SCEN = REPO / "scenarios"
+
+
+def hover_text(wingbeats=25):
+    text = (SCEN / "hover.toml").read_text().replace("wings/", str(SCEN / "wings") + "/")
+    return text.replace("wingbeats = 25", f"wingbeats = {wingbeats}")
+
+
+def edited(tmp_path, *pairs, wingbeats=3, name="bad.toml") -> Path:
+    text = hover_text(wingbeats)
+    for old, new in pairs:
+        assert old in text, old
+        text = text.replace(old, new, 1)
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def run_cli(build, capsys, *args):
+    code = main(["--build-dir", str(build), *map(str, args)])
+    out, err = capsys.readouterr()
+    assert "Traceback" not in err and "Traceback" not in out
+    return code, out, err
+
+
+@pytest.fixture(scope="module")
+def build(hawkmoth_fmus):
+    return hawkmoth_fmus["bet"].parent
+
+
+SCENARIO_CASES = [
+    # (what is changed, key named in the message, words of the message)
+    (("steps_per_wingbeat = 100", "steps_per_wingbeat = 3"), "[output] orders", "harmonic 3 needs more than 6 samples"),
+    (("steps_per_wingbeat = 100", "steps_per_wingbeat = 2"), "[output] orders", "harmonic 3 needs more than 6 samples"),
+    (('flap_frequency = "kinematics.f"', 'flap_frequency = "aero.rho"'), "[time] flap_frequency", "not a frequency in Hz"),
+    (("n_strips = 20", "n_strips = 4294967297"), "n_strips", "outside the range of an FMI Integer"),
+    (("inputs_at_step_end = true", "inputs_at_step_end = true, substeps = 4294967297"), "substeps",
+     "outside the range of an FMI Integer"),
+    (("inputs_at_step_end = true", "inputs_at_step_end = true, input_order = 4294967296"), "input_order",
+     "outside the range of an FMI Integer"),
+    (("n_strips = 20", "n_strips = 9223372036854775807"), "n_strips", "9223372036854775807 is outside the range"),
+    (("inputs_at_step_end = true", "inputs_at_step_end = true, substeps = 1000000000"), "substeps",
+     "substeps = 1000000000: outside 1 .. 1000"),
+    (("orders = [1, 3]", "orders = [1, 99, 101]"), "[output] orders", "harmonic 101 needs more than 202 samples"),
+    (("orders = [1, 3]", "orders = [1000000]"), "[output] orders", "harmonic 1000000 needs more than"),
+    (("CLmax = 1.68", "CLmax = -1.0"), "CLmax", "CLmax = -1.0: outside 0 .. 10"),
+    (("CDmax = 3.06", "CDmax = -3.0"), "CDmax", "CDmax = -3.0: outside 0 .. 10"),
+    (("CD0 = 0.07", "CD0 = -0.07"), "CD0", "CD0 = -0.07: outside 0 .. 10"),
+    (("rho = 1.2", "rho = 1e30"), "rho", "rho = 1e+30 kg/m3: outside 0 .. 2000 kg/m3"),
+    (("zeta = 0.05,", 'zeta = 0.05, "zeta[2]" = 0.5,'), "zeta[2]", "zeta already sets every element"),
+    (('title = "hover in air (BET)"', 'title = "hover in air (BET)"\ndescription = 42'), "description",
+     "expected a string, got 42"),
+    (("f = 25.0", "f = 0.0"), "[fmus.kinematics.parameters] f", "f = 0.0 Hz: outside 0.01 .. 1000 Hz"),
+    (("f = 25.0", "f = 1e-6"), "[fmus.kinematics.parameters] f", "outside 0.01 .. 1000 Hz"),
+    (('alpha0 = "60 deg"', 'alpha0 = "6-0e deg"'), "alpha0", "'6-0e' is not a number of degrees"),
+    (('alpha0 = "60 deg"', 'alpha0 = "1e9 deg"'), "alpha0", "outside -3.14159 .. 3.14159 rad"),
+    (("zeta = 0.05,", "zeta = 1e6,"), "zeta", "outside 0 .. 10"),
+    (("zeta = 0.05,", "zeta = 0.05, f_n = 1e9,"), "f_n", "outside 0.01 .. 100000 Hz"),
+    (("steps_per_wingbeat = 100", "step = 1e-300"), "[time] wingbeats", "more than 1e+08 steps"),
+    (('flap_frequency = "kinematics.f"', 'flap_frequency = "kinematics.f"\nstart = 1e12'), "[time] start",
+     "cannot be resolved at t = 1e+12 s"),
+    (("wingbeats = 3", "wingbeats = 1e7"), "[time] wingbeats", "more than 1e+08 steps"),
+    (("wingbeats = 3", "wingbeats = 0.5"), "[output] harmonics", "harmonics need at least one whole wingbeat"),
+]
+
+
+@pytest.mark.parametrize("change, key, words", SCENARIO_CASES, ids=[c[0][1][:40] for c in SCENARIO_CASES])
+def test_bad_scenario_values_are_refused(tmp_path, build, capsys, change, key, words):
+    path = edited(tmp_path, change)
+    code, out, err = run_cli(build, capsys, "run", path, "--out", tmp_path / "run")
+    assert code == 2, err
+    assert str(path) in err and key in err and words in err, err
+    assert len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "run" / "results.csv").exists()
+
+
+def test_a_table_frequency_other_than_the_kinematics_is_refused(tmp_path, build, capsys):
+    text = (SCEN / "hover_cfd_table.toml").read_text().replace("wings/", str(SCEN / "wings") + "/")
+    text = text.replace("tables/", str(SCEN / "tables") + "/").replace("f = 25.0 }", "f = 10.0 }")
+    (tmp_path / "t.toml").write_text(text)
+    code, _, err = run_cli(build, capsys, "run", tmp_path / "t.toml", "--out", tmp_path / "run")
+    assert code == 2 and "[fmus.aero.parameters] f" in err and "the table's wingbeat would drift" in err
+
+
+def test_fmus_built_for_another_wing_are_not_mixed(tmp_path, build, capsys, hawkmoth_wing, fmus_for):
+    from tests.conftest import plate_wing
+    other = plate_wing(0.0, 0.05, [0.0, 0.0], [0.012, 0.012], [lambda x, y: y, lambda x, y: x - 0.25 * y])
+    bet = fmus_for(other, "bet")
+    path = edited(tmp_path, ('fmu = "bet"', f'fmu = "{bet}"'))
+    code, _, err = run_cli(build, capsys, "run", path, "--out", tmp_path / "run")
+    assert code == 2 and "[fmus.aero] fmu" in err and "was built for another wing" in err
+
+
+@pytest.mark.parametrize("content, words", [
+    ("title = 'caf\xe9'\n".encode("latin-1"), "not UTF-8 text (byte 0xe9 on line 1)"),
+    (b"\x00\x01\x02\xff\xfe binary", "not UTF-8 text"),
+])
+def test_text_that_is_not_utf8_is_named(tmp_path, build, capsys, content, words):
+    (tmp_path / "s.toml").write_bytes(content)
+    code, _, err = run_cli(build, capsys, "run", tmp_path / "s.toml")
+    assert code == 2 and "s.toml: (file):" in err and words in err
+
+
+def test_a_byte_order_mark_is_accepted(tmp_path, build, capsys):
+    path = edited(tmp_path)
+    path.write_bytes(b"\xef\xbb\xbf" + path.read_bytes())
+    code, out, err = run_cli(build, capsys, "run", path, "--out", tmp_path / "run")
+    assert code == 0, err
+
+
+def test_a_folder_given_as_scenario(tmp_path, build, capsys):
+    code, _, err = run_cli(build, capsys, "run", tmp_path)
+    assert code == 2 and "is a folder, not a scenario file" in err
+
+
+# --- runs that go wrong --------------------------------------------------------------------
+def test_a_coarse_step_warns_and_stays_stable(tmp_path, build, capsys):
+    """8 steps per wingbeat: mode 2 (75 Hz) gets 2.7 samples per period. The structure FMU takes
+    the substeps it needs (stable, finite) and says the step is too coarse; the master passes
+    that on to the console and the summary."""
+    path = edited(tmp_path, ("steps_per_wingbeat = 100", "steps_per_wingbeat = 8"), ("orders = [1, 3]", "orders = [1]"))
+    code, _, err = run_cli(build, capsys, "run", path, "--out", tmp_path / "run")
+    assert code == 0, err
+    assert "warning" in err and "mode 2 (75 Hz) 2.67 samples per period" in err
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert any("mode 2 (75 Hz)" in w for w in summary["warnings"])
+    assert summary["status"] == "completed"
+    q2 = summary["harmonics"]["structure.q[2]"]["orders"]["1"]["magnitude"]
+    assert math.isfinite(q2) and q2 < 1e-3
+    assert any("harmonic 1 gets 8 samples" in w for w in summary["warnings"])
+
+
+def test_a_growing_run_is_reported_diverged_not_ok(tmp_path, build, capsys):
+    """120 Hz with 150 deg of roll in vacuum: centrifugal softening beats the stiffness and the
+    modes grow without bound; the run says so and exits non-zero."""
+    path = edited(tmp_path, ("f = 25.0", "f = 120.0"), ('alpha0 = "60 deg"', 'alpha0 = "150 deg"'),
+                  ("rho = 1.2", "rho = 0.0"), wingbeats=6)
+    code, _, err = run_cli(build, capsys, "run", path, "--out", tmp_path / "run")
+    assert code == 1 and "the run diverged" in err and "grew" in err
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["status"] == "diverged"
+
+
+def test_implicit_non_convergence_is_said_on_the_console(tmp_path, build, capsys):
+    text = (SCEN / "hover_bilateral.toml").read_text().replace("wings/", str(SCEN / "wings") + "/")
+    text = text.replace("wingbeats = 25", "wingbeats = 2").replace("max_iterations = 100", "max_iterations = 3")
+    (tmp_path / "nc.toml").write_text(text)
+    code, _, err = run_cli(build, capsys, "run", tmp_path / "nc.toml", "--out", tmp_path / "run")
+    assert code == 0
+    assert "warning: implicit coupling did not converge in 200 of 200 steps" in err
+
+
+# --- the command line ----------------------------------------------------------------------
+@pytest.mark.parametrize("args, words", [
+    (["accuracy", "SCEN", "--steps", "0"], "expected a whole number from 7"),
+    (["accuracy", "SCEN", "--steps", "1,2"], "expected a whole number from 7"),
+    (["stability-map", "SCEN", "--steps", "0"], "expected a whole number from 20"),
+    (["analyze", "SCEN", "--harmonics", "-3"], "expected a whole number from 1 to 50"),
+    (["sweep", "SWEEP", "--workers", "-1"], "expected a whole number from 1"),
+    (["wing", "plot", "WING", "--strips", "0"], "expected a whole number from 1"),
+    (["wing", "plot", "WING", "--strips", "-4"], "expected a whole number from 1"),
+])
+def test_bad_options_are_refused(tmp_path, build, capsys, args, words):
+    subs = {"SCEN": str(edited(tmp_path)), "SWEEP": str(SCEN / "sensitivity.toml"),
+            "WING": str(SCEN / "wings" / "hawkmoth.npz")}
+    with pytest.raises(SystemExit) as exit_:
+        main(["--build-dir", str(build)] + [subs.get(a, a) for a in args])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert words in err and "Traceback" not in err
+
+
+def test_compare_and_table_of_a_failed_run(tmp_path, build, capsys):
+    run = tmp_path / "failed"
+    run.mkdir()
+    (run / "summary.json").write_text(json.dumps({"status": "failed", "error": "x"}))
+    (run / "results.csv").write_text("time\n0\n")
+    for args in (["compare", run, run], ["table", "from-run", run]):
+        code, _, err = run_cli(build, capsys, *args)
+        assert code == 2 and "the run did not complete (status failed)" in err
+    (run / "summary.json").write_text(json.dumps({"status": "completed"}))
+    (run / "results.csv").unlink()
+    (run / "results.csv").mkdir()
+    code, _, err = run_cli(build, capsys, "compare", run, run)
+    assert code == 2 and "cannot read the run's results" in err
+
+
+def test_sweep_plot_of_a_missing_folder(tmp_path, build, capsys):
+    code, _, err = run_cli(build, capsys, "sweep-plot", tmp_path / "nothing")
+    assert code == 2 and "is " in err and "a sweep folder" in err
+
+
+def test_an_internal_error_is_one_line_and_a_report(tmp_path, build, capsys, monkeypatch):
+    import orchestrator.cli as cli
+    monkeypatch.setattr(cli, "cmd_compare", lambda args: {}["boom"])
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
+    monkeypatch.setattr("tempfile.tempdir", None)
+    code, _, err = run_cli(build, capsys, "compare", "a", "b")
+    assert code == 70 and err.startswith("flapfsi: internal error: KeyError") and len(err.strip().splitlines()) == 1
+    report = next(tmp_path.glob("flapfsi-error-*.txt"))
+    assert "Traceback" in report.read_text() and str(report) in err
+
+
+def test_a_closed_pipe_is_quiet():
+    p = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "wing", "show", str(SCEN / "wings" / "hawkmoth.npz")],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=REPO)
+    p.stdout.readline()
+    p.stdout.close()                                   # like `| head -1`
+    err = p.stderr.read().decode()
+    p.wait(timeout=60)
+    assert "Traceback" not in err and "BrokenPipe" not in err
+
+
+# --- wings ---------------------------------------------------------------------------------
+def wing_arrays(wing):
+    return {k: getattr(wing, k).copy() for k in ("planform_y", "planform_x_le", "planform_x_te",
+                                                  "x", "y", "dm", "phi", "f_n", "zeta")}
+
+
+def test_truncated_and_empty_wing_files(tmp_path, build, capsys):
+    good = (SCEN / "wings" / "hawkmoth.npz").read_bytes()
+    for name, data in (("empty", b""), ("truncated", good[: len(good) // 2]), ("garbage", b"PK\x03\x04" + b"\0" * 200)):
+        path = tmp_path / f"{name}.npz"
+        path.write_bytes(data)
+        for args in (["wing", "check", path], ["wing", "show", path], ["build", "--wing", path, "--out", tmp_path / "b"],
+                     ["run", edited(tmp_path), "--wing", path, "--out", tmp_path / "r"]):
+            code, _, err = run_cli(build, capsys, *args)
+            assert code in (1, 2) and "not a readable .npz archive" in err and str(path) in err, (name, args, err)
+
+
+def test_masses_in_grams_are_flagged(tmp_path, build, capsys, hawkmoth_wing):
+    a = wing_arrays(hawkmoth_wing)
+    a["dm"] = a["dm"] * 1e3                  # grams written as kilograms
+    a["phi"] = a["phi"] / math.sqrt(1e3)     # and modes normalised to those masses: a consistent file
+    np.savez(tmp_path / "g.npz", **a)
+    code, _, err = run_cli(build, capsys, "wing", "check", tmp_path / "g.npz")
+    assert code == 1 and "far from any insect wing" in err and "kilograms" in err
+    code, _, err = run_cli(build, capsys, "run", edited(tmp_path), "--wing", tmp_path / "g.npz", "--out", tmp_path / "r")
+    assert code == 2 and "far from any insect wing" in err
+
+
+@pytest.mark.parametrize("key, value, words", [
+    ("f_n", np.array([True, True]), "f_n: Boolean values; expected real numbers"),
+    ("f_n", np.array([59.0 + 1j, 75.0]), "f_n: complex values; expected real numbers"),
+    ("dm", np.array(["a"] * 352), "dm: text values"),
+])
+def test_wing_arrays_of_the_wrong_kind(tmp_path, hawkmoth_wing, key, value, words, capsys, build):
+    a = wing_arrays(hawkmoth_wing)
+    a[key] = value
+    np.savez(tmp_path / "w.npz", **a)
+    code, _, err = run_cli(build, capsys, "wing", "check", tmp_path / "w.npz")
+    assert code == 1 and words in err
+
+
+def write_nodes(path, wing, header_lines=("# f_n: 59, 75",), columns=None, length=1e3, mass=1e6):
+    cols = columns or ["x", "y", "dm"] + [f"phi_{k + 1}" for k in range(wing.n_modes)]
+    rows = [",".join(cols)]
+    for x, y, dm, phi in zip(wing.x, wing.y, wing.dm, wing.phi):
+        rows.append(",".join(f"{v:.17g}" for v in [x * length, y * length, dm * mass, *(phi / math.sqrt(mass))]))
+    path.write_text("\n".join(list(header_lines) + rows) + "\n")
+
+
+def test_wing_import_needs_its_units(tmp_path, build, capsys, hawkmoth_wing):
+    csv = tmp_path / "nodes.csv"
+    write_nodes(csv, hawkmoth_wing)                      # mm and mg, but the file does not say so
+    out = tmp_path / "w.npz"
+    code, _, err = run_cli(build, capsys, "wing", "import", csv, "--out", out)
+    assert code == 2 and "length_unit: not given" in err and "--length-unit" in err and not out.exists()
+    code, _, err = run_cli(build, capsys, "wing", "import", csv, "--out", out, "--length-unit", "mm")
+    assert code == 2 and "mass_unit: not given" in err and "--mass-unit" in err and not out.exists()
+    write_nodes(csv, hawkmoth_wing, header_lines=("# f_n: 59, 75", "# length_unit: mm", "# mass_unit: mg"))
+    code, _, err = run_cli(build, capsys, "wing", "import", csv, "--out", out)
+    assert code == 0, err
+    from fmus.wing import WingModel
+    assert WingModel.load(out).mass == pytest.approx(47e-6, rel=1e-9)
+    # the same numbers said to be in kilograms: the masses are implausible for a wing's area
+    code, _, err = run_cli(build, capsys, "wing", "import", csv, "--out", tmp_path / "kg.npz",
+                           "--length-unit", "mm", "--mass-unit", "kg", "--normalise")
+    assert code == 2 and "far from any insect wing" in err
+
+
+def test_wing_import_mode_columns_in_order(tmp_path, build, capsys, hawkmoth_wing):
+    csv = tmp_path / "nodes.csv"
+    write_nodes(csv, hawkmoth_wing, header_lines=("# f_n: 59, 75", "# length_unit: mm", "# mass_unit: mg"),
+                columns=["x", "y", "dm", "phi_1", "phi_b"])
+    code, _, err = run_cli(build, capsys, "wing", "import", csv, "--out", tmp_path / "w.npz")
+    assert code == 2 and "mode columns phi_1,phi_b; expected phi_1,phi_2" in err
+    write_nodes(csv, hawkmoth_wing, header_lines=("# f_n: 59, 75", "# length_unit: mm", "# mass_unit: mg"),
+                columns=["x", "y", "dm", "phi_2", "phi_1"])
+    code, _, err = run_cli(build, capsys, "wing", "import", csv, "--out", tmp_path / "w.npz")
+    assert code == 2 and "numbered from 1 in order" in err
+
+
+@pytest.mark.parametrize("extra, words", [
+    (["--planform", "missing.csv"], "cannot read the planform"),
+    (["--out", "no/such/dir/w.npz"], "cannot write the wing file"),
+    (["--out", "."], "expected a file name ending in .npz"),
+])
+def test_wing_import_paths(tmp_path, build, capsys, hawkmoth_wing, extra, words, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    write_nodes(tmp_path / "nodes.csv", hawkmoth_wing, header_lines=("# f_n: 59, 75", "# length_unit: mm",
+                                                                      "# mass_unit: mg"))
+    args = ["wing", "import", "nodes.csv"] + (["--out", "w.npz"] if "--out" not in extra else []) + extra
+    code, _, err = run_cli(build, capsys, *args)
+    assert code == 2 and words in err
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_corrupted_wing_bytes_give_a_clear_error_or_a_wing(tmp_path, data):
+    """Flip, drop or cut bytes of the shipped wing file: loading it gives a WingModel or a
+    WingFileError naming the file, never another exception."""
+    from fmus.wing import WingFileError, WingModel
+    raw = bytearray((SCEN / "wings" / "hawkmoth.npz").read_bytes())
+    for _ in range(data.draw(st.integers(1, 8))):
+        i = data.draw(st.integers(0, len(raw) - 1))
+        raw[i] = data.draw(st.integers(0, 255))
+    if data.draw(st.booleans()):
+        raw = raw[: data.draw(st.integers(0, len(raw)))]
+    path = tmp_path / "c.npz"
+    path.write_bytes(bytes(raw))
+    try:
+        wing = WingModel.load(path)
+    except WingFileError as exc:
+        assert str(path) in str(exc) and "\n" not in str(exc)
+        return
+    assert np.isfinite(wing.phi).all() and wing.mass > 0
+
+
+VALUE = st.one_of(st.floats(allow_nan=False, allow_infinity=False, width=64), st.integers(-2 ** 70, 2 ** 70),
+                  st.booleans(), st.text(max_size=6), st.sampled_from(["60 deg", "-1e400 deg", "nan deg", "1 deg"]))
+WHERE = {"f": "kinematics", "alpha0": "kinematics", "phi_beta": "kinematics", "n_strips": "aero", "rho": "aero",
+         "CDmax": "aero", "CD0": "aero", "zeta": "structure", "substeps": "structure", "input_order": "structure",
+         "q0": "structure", "f_n": "structure"}
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(name=st.sampled_from(sorted(WHERE)), value=VALUE)
+def test_fuzzed_parameter_values(tmp_path, build, capsys, name, value):
+    """Any value for a parameter gives a completed run with finite results, or one clear line and a
+    non-zero exit; never a traceback, never a non-finite result reported as ok."""
+    import tomllib
+
+    import tomli_w
+    data = tomllib.loads(hover_text(2))
+    data["fmus"][WHERE[name]]["parameters"][name] = value
+    path = tmp_path / "fuzz.toml"
+    path.write_text(tomli_w.dumps(data))
+    out = tmp_path / "run"
+    code, _, err = run_cli(build, capsys, "run", path, "--out", out)
+    if code == 0:
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["status"] == "completed"
+        data = np.loadtxt(out / "results.csv", delimiter=",", skiprows=1)
+        assert np.isfinite(data).all()
+    else:
+        assert code in (1, 2) and err.startswith("flapfsi: ") and len(err.strip().splitlines()) <= 3, err
+
+
+# --- FMUs driven directly ------------------------------------------------------------------
+def slave(fmu, tmp_path, name="x"):
+    from fmpy import calloc, free
+    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                           fmi2CallbackLoggerTYPE)
+    log = []
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(lambda env, n, status, cat, text: log.append((status, text.decode())))
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    md = fmpy.read_model_description(str(fmu))
+    s = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(str(fmu), str(tmp_path / name)),
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    s.instantiate(callbacks=cb, loggingOn=True)
+    s._keep = cb
+    return s, log, {v.name: v.valueReference for v in md.modelVariables}
+
+
+def refused(call, log, words):
+    log.clear()
+    with pytest.raises(fmpy.fmi1.FMICallException) as err:
+        call()
+    assert err.value.status == 3, log                       # fmi2Error, never fmi2OK or fmi2Fatal
+    assert any(status == 3 and words in text for status, text in log), log
+
+
+@pytest.mark.parametrize("role", ["kinematics", "bet", "structure", "table"])
+def test_fmus_refuse_bad_calls(hawkmoth_fmus, tmp_path, role):
+    s, log, vr = slave(hawkmoth_fmus[role], tmp_path)
+    s.setupExperiment(startTime=0.0)
+    refused(lambda: s.doStep(0.0, 1e-3), log, "fmi2DoStep before the FMU was initialised")
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    for h in (float("nan"), float("inf"), -1e-3, 0.0):
+        refused(lambda: s.doStep(0.0, h), log, "the time must be finite and the step a positive finite number")
+    s.doStep(0.0, 1e-3)                                      # still usable after refused calls
+    s.terminate()
+    s.freeInstance()
+
+
+def test_fmus_refuse_overflowing_inputs_and_late_fixed_parameters(hawkmoth_fmus, tmp_path):
+    bet, log, vr = slave(hawkmoth_fmus["bet"], tmp_path, "bet")
+    bet.setupExperiment(startTime=0.0)
+    bet.enterInitializationMode()
+    bet.exitInitializationMode()
+    bet.setReal([vr["Omega[1]"]], [1e200])                   # finite, but its square overflows
+    refused(lambda: bet.doStep(0.0, 1e-3), log, "output Q[1] = inf is not finite")
+    refused(lambda: bet.setInteger([vr["n_strips"]], [40]), log, "n_strips is a fixed parameter")
+    bet.setReal([vr["rho"]], [1e30])                         # tunable, but out of its range
+    refused(lambda: bet.doStep(0.0, 1e-3), log, "rho = 1e+30 kg/m3: outside 0 .. 2000 kg/m3")
+    st_, log2, vr2 = slave(hawkmoth_fmus["structure"], tmp_path, "structure")
+    st_.setupExperiment(startTime=0.0)
+    st_.enterInitializationMode()
+    st_.exitInitializationMode()
+    refused(lambda: st_.setReal([vr2["f_n[1]"]], [80.0]), log2, "f_n[1] is a fixed parameter")
+    for x in (bet, st_):
+        x.terminate()
+        x.freeInstance()
+
+
+def test_cdmax_below_cd0_is_refused(hawkmoth_fmus, tmp_path):
+    bet, log, vr = slave(hawkmoth_fmus["bet"], tmp_path, "bet")
+    bet.setupExperiment(startTime=0.0)
+    bet.setReal([vr["CDmax"], vr["CD0"]], [0.5, 1.0])
+    bet.enterInitializationMode()
+    refused(bet.exitInitializationMode, log, "CDmax = 0.5 is below CD0 = 1.0")
+    bet.freeInstance()
+
+
+def test_structure_substeps_keep_a_coarse_step_stable(hawkmoth_fmus, tmp_path):
+    """A step of 10 ms (w_2 h = 4.7, beyond RK4's 2.83): the FMU takes substeps and its free decay
+    matches the closed form; it also warns that the step is too coarse for the mode."""
+    s, log, vr = slave(hawkmoth_fmus["structure"], tmp_path)
+    s.setupExperiment(startTime=0.0)
+    s.setReal([vr["q0[2]"]], [1e-4])
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    h, w = 0.01, 2 * math.pi * 75.0
+    for k in range(20):
+        s.doStep(k * h, h)
+    q = s.getReal([vr["q[2]"]])[0]
+    zw = 0.05 * w
+    wd = w * math.sqrt(1 - 0.05 ** 2)
+    t = 20 * h
+    exact = 1e-4 * math.exp(-zw * t) * (math.cos(wd * t) + zw / wd * math.sin(wd * t))
+    assert abs(q - exact) < 5e-3 * 1e-4                     # 0.2 s of decay, within 0.5 % of q0
+    rk4 = abs(1 + sum((-1j * w * h) ** n / math.factorial(n) for n in range(1, 5)))
+    assert rk4 ** 20 > 1e15                                  # one RK4 step per 10 ms would have blown up
+    assert any(status == 1 and "mode 2 (75 Hz) 1.33 samples per period" in text for status, text in log)
+    s.terminate()
+    s.freeInstance()
+
+
+def test_an_fmu_without_a_linux_binary(tmp_path, build, capsys, hawkmoth_fmus):
+    import zipfile
+    src = hawkmoth_fmus["bet"]
+    bad = tmp_path / "WinOnly.fmu"
+    with zipfile.ZipFile(src) as z, zipfile.ZipFile(bad, "w") as out:
+        for item in z.infolist():
+            name = item.filename.replace("binaries/linux64/", "binaries/win64/")
+            out.writestr(name, z.read(item.filename))
+    path = edited(tmp_path, ('fmu = "bet"', f'fmu = "{bad}"'))
+    code, _, err = run_cli(build, capsys, "run", path, "--out", tmp_path / "run")
+    assert code == 2 and "[fmus.aero] fmu" in err and "has no binary for this platform" in err and "win64" in err

@@ -1,0 +1,40 @@
+"""The documentation's parameter table says what the FMUs declare."""
+import math
+import re
+
+import fmpy
+import pytest
+
+from tests.conftest import REPO
+
+ROLE_FILES = {"kinematics": "kinematics", "bet": "bet", "structure": "structure", "table": "table"}
+
+
+def documented_ranges():
+    text = (REPO / "docs" / "scenarios.md").read_text()
+    out = {}
+    for line in text.splitlines():
+        m = re.match(r"^\| (kinematics|bet|structure|table) \| (.+?) \| (Real|Integer|Boolean|String) \| (\w+) \|", line)
+        if m:
+            for name in re.findall(r"`([^`]+)`", m[2]):
+                out[(m[1], name.replace("[k]", "[1]"))] = (m[3], m[4], line)
+    return out
+
+
+def test_parameter_table_matches_the_model_descriptions(hawkmoth_fmus):
+    documented = documented_ranges()
+    declared = {}
+    for role, path in hawkmoth_fmus.items():
+        for v in fmpy.read_model_description(str(path)).modelVariables:
+            if v.causality == "parameter" and not re.match(r".*\[[2-9]\]$", v.name):
+                declared[(role, v.name)] = v
+    assert set(documented) == set(declared)
+    for key, (kind, variability, line) in documented.items():
+        v = declared[key]
+        assert (v.type, v.variability) == (kind, variability), key
+        if v.min is not None:
+            lo, hi = float(v.min), float(v.max)
+            if math.isclose(abs(lo), math.pi) or math.isclose(abs(lo), 2 * math.pi):
+                assert ("π" in line) and (("2π" in line) == math.isclose(abs(lo), 2 * math.pi)), key
+            else:
+                assert f"{lo:g} .. {hi:g}" in line.replace("\u2212", "-"), (key, line)
