@@ -11,6 +11,8 @@ run: fmus
 	$(BIN)/flapfsi run scenarios/hover.toml
 
 test: fmus
+	$(BIN)/ruff check .
+	$(BIN)/python -m tests.layers
 	$(BIN)/python -m pytest
 
 fmus: $(STAMP)

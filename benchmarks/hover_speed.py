@@ -23,10 +23,10 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from fmus.library import FlapFsiLibrary  # noqa: E402
-from orchestrator import fmi  # noqa: E402
-from orchestrator.master import Master  # noqa: E402
-from orchestrator.scenario import load_scenario  # noqa: E402
+from flapfsi.library import FlapFsiLibrary  # noqa: E402
+from flapfsi.orchestrator import fmi  # noqa: E402
+from flapfsi.orchestrator.master import Master  # noqa: E402
+from flapfsi.orchestrator.scenario import load_scenario  # noqa: E402
 
 
 def stepping_time(scenario_path: Path, library) -> tuple[float, int]:
@@ -43,17 +43,24 @@ def instrumented(scenario_path: Path, library) -> tuple[dict, int, float]:
     clock = time.perf_counter
 
     def do_step(self, t, h):
-        t0 = clock(); originals[0](self, t, h); spent[(self.name, "doStep")] += clock() - t0
+        t0 = clock()
+        originals[0](self, t, h)
+        spent[(self.name, "doStep")] += clock() - t0
 
     def read(self):
-        t0 = clock(); originals[1](self); spent[(self.instance.name, "getReal")] += clock() - t0
+        t0 = clock()
+        originals[1](self)
+        spent[(self.instance.name, "getReal")] += clock() - t0
 
     def write(self):
-        t0 = clock(); originals[2](self); spent[(self.instance.name, "setReal")] += clock() - t0
+        t0 = clock()
+        originals[2](self)
+        spent[(self.instance.name, "setReal")] += clock() - t0
 
     t0 = clock()
     for _ in range(100000):
-        t1 = clock(); spent[("_", "_")] += clock() - t1
+        t1 = clock()
+        spent[("_", "_")] += clock() - t1
     overhead = (clock() - t0) / 100000
     spent.clear()
     fmi.FmuInstance.do_step, fmi.RealPort.read, fmi.RealPort.write = do_step, read, write

@@ -8,7 +8,6 @@ set size (ru_maxrss of the child). Prints a Markdown table for docs/benchmarks.m
 from __future__ import annotations
 
 import argparse
-import resource
 import subprocess
 import sys
 import tempfile
@@ -26,7 +25,7 @@ def peak_rss_mb(wingbeats: int, build: Path) -> tuple[float, float, int]:
         scenario = Path(tmp) / "hover.toml"
         scenario.write_text(text)
         cmd = [sys.executable, "-c",
-               "import resource, sys; from orchestrator.cli import main; code = main(sys.argv[1:]); "
+               "import resource, sys; from flapfsi.cli import main; code = main(sys.argv[1:]); "
                "print('RSS', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss); sys.exit(code)",
                "--build-dir", str(build), "run", str(scenario), "--out", str(Path(tmp) / "run")]
         t0 = time.perf_counter()

@@ -33,7 +33,7 @@ class TableError(ValueError):
 
     def __init__(self, path, message: str, row: int | None = None, column: str | None = None):
         where = "".join([f", row {row}" if row is not None else "", f", column {column!r}" if column else ""])
-        self.path, self.row, self.column = str(path), row, column
+        self.path, self.row, self.column, self.reason = str(path), row, column, message
         super().__init__(f"{path}{where}: {message}")
 
 
@@ -96,23 +96,33 @@ class AeroTable:
         return v[..., :n], (v[..., n] if self.F_N is not None else np.zeros(np.shape(fraction)))
 
 
-def read_csv_table(path: Path, numeric=None):
-    """A CSV with ``# key: value`` header lines (the keys of HEADER_KEYS are kept), a header row and
-    rows of numbers: ``(header, columns, [(line number, values)])``. Only the columns in
-    ``numeric`` (default all) must hold finite numbers; the others read as NaN."""
-    header, columns, rows = {}, None, []
+class CsvHeader(dict):
+    """The ``# key: value`` lines of a CSV (key -> value), with ``lines`` (key -> line number)."""
+
+    def __init__(self):
+        super().__init__()
+        self.lines: dict[str, int] = {}
+
+
+def read_csv_table(path: Path, numeric=None, header_keys=HEADER_KEYS):
+    """A CSV with ``# key: value`` header lines (those in ``header_keys`` are kept; None: all), a
+    header row and rows of numbers: ``(header, columns, [(line number, values)])``. Only the
+    columns in ``numeric`` (default all) must hold finite numbers; the others read as NaN.
+    Problems are TableErrors naming the row and the column."""
+    header, columns, rows = CsvHeader(), None, []
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise TableError(path, f"cannot read the table ({exc.strerror})") from None
+        text = Path(path).read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise TableError(path, f"cannot read the file ({getattr(exc, 'strerror', None) or exc})") from None
     for lineno, line in enumerate(text.splitlines(), start=1):
         s = line.strip()
         if not s:
             continue
         if s.startswith("#"):
             k, sep, v = s[1:].partition(":")
-            if sep and k.strip() in HEADER_KEYS:
+            if sep and (header_keys is None or k.strip() in header_keys):
                 header[k.strip()] = v.strip()
+                header.lines[k.strip()] = lineno
             continue
         cells = [c.strip() for c in next(csv.reader([s]))]
         if columns is None:
@@ -120,22 +130,22 @@ def read_csv_table(path: Path, numeric=None):
             continue
         if len(cells) != len(columns):
             raise TableError(path, f"{len(cells)} values, the header has {len(columns)} columns", row=lineno)
-        values = []
-        for c, name in zip(cells, columns):
-            if numeric is not None and name not in numeric:
-                values.append(math.nan)
-                continue
-            try:
-                v = float(c)
-            except ValueError:
-                raise TableError(path, f"{c!r} is not a number", row=lineno, column=name) from None
-            if not math.isfinite(v):
-                raise TableError(path, f"{c} is not finite", row=lineno, column=name)
-            values.append(v)
-        rows.append((lineno, values))
+        rows.append((lineno, [_cell(path, c, name, lineno, numeric) for c, name in zip(cells, columns)]))
     if columns is None or not rows:
         raise TableError(path, "no header row and data rows")
     return header, columns, rows
+
+
+def _cell(path, text: str, name: str, lineno: int, numeric) -> float:
+    if numeric is not None and name not in numeric:
+        return math.nan
+    try:
+        v = float(text)
+    except ValueError:
+        raise TableError(path, f"not a number: {text!r}", row=lineno, column=name) from None
+    if not math.isfinite(v):
+        raise TableError(path, f"{text} is not finite", row=lineno, column=name)
+    return v
 
 
 def read_table(path, wing: WingModel) -> AeroTable:
@@ -143,10 +153,9 @@ def read_table(path, wing: WingModel) -> AeroTable:
     path = Path(path)
     header, columns, rows = read_csv_table(path)
     col = {c: i for i, c in enumerate(columns)}
-    aliases = {"r": "y", "x_cp": "x"}
-    for a, b in aliases.items():
-        if a in col and b not in col:
-            col[b] = col[a]
+    for alias, name in (("r", "y"), ("x_cp", "x")):
+        if alias in col and name not in col:
+            col[name] = col[alias]
     if "wingbeat_fraction" in col:
         tname, scale = "wingbeat_fraction", 1.0
     elif "time" in col:
@@ -163,41 +172,52 @@ def read_table(path, wing: WingModel) -> AeroTable:
     lines = np.array([r[0] for r in rows])
     data = np.array([r[1] for r in rows])
     frac = data[:, col[tname]] * scale
+    instants = _modal_instants if form == "modal" else _distributed_instants
+    t_u, Q, F, t_rows = instants(path, wing, columns, col, data, lines, frac, tname)
+    t_u, Q, F = _one_period(path, t_u, Q, F, t_rows, tname)
+    return AeroTable(str(path), form, t_u, Q, F, header.get("description", ""))
 
-    if form == "modal":
-        n = wing.n_modes
-        qcols = [f"Q[{k + 1}]" for k in range(n)]
-        for c in qcols:
-            if c not in col:
-                raise TableError(path, f"missing column for mode {c[2:-1]} of the wing ({n} modes)", column=c)
-        extra = [c for c in columns if c.startswith("Q[") and c not in qcols]
-        if extra:
-            raise TableError(path, f"the wing has {n} modes, the table has more", column=extra[0])
-        t_u, Q = frac, data[:, [col[c] for c in qcols]]
-        F = data[:, col["F_N"]] if "F_N" in col else None
-        t_rows = lines
-    else:
-        for c in ("x", "y", "F_N"):
-            if c not in col:
-                raise TableError(path, "missing column for distributed loads (x or x_cp, y or r, F_N)", column=c)
-        x, y, F_all = data[:, col["x"]], data[:, col["y"]], data[:, col["F_N"]]
-        tol = 1e-6 * wing.span
-        outside = (y < wing.y_root - tol) | (y > wing.y_tip + tol)
-        outside |= (x < wing.x_le(y) - tol - 1e-3 * wing.span) | (x > wing.x_te(y) + tol + 1e-3 * wing.span)
-        if outside.any():
-            i = int(np.argmax(outside))
-            bad = "y" if (y[i] < wing.y_root - tol or y[i] > wing.y_tip + tol) else "x"
-            raise TableError(path, f"load at ({x[i]:.6g}, {y[i]:.6g}) m lies outside the wing's planform "
-                             f"(span {wing.y_root:.6g} .. {wing.y_tip:.6g} m)", row=int(lines[i]), column=bad)
-        phi = wing.modes_at(x, y)
-        t_u, starts = np.unique(frac, return_index=True)
-        order = np.argsort(starts)
-        if not np.array_equal(order, np.arange(order.size)):
-            j = int(np.argmax(np.diff(frac) < 0)) + 1
-            raise TableError(path, "time is not increasing", row=int(lines[j]), column=tname)
-        Q = np.array([(F_all[frac == tu][:, None] * phi[frac == tu]).sum(axis=0) for tu in t_u])
-        F = np.array([F_all[frac == tu].sum() for tu in t_u])
-        t_rows = lines[np.sort(starts)]
+
+def _modal_instants(path, wing, columns, col, data, lines, frac, tname):
+    """A modal table's instants: its Q[k] columns (and F_N) as they are."""
+    n = wing.n_modes
+    qcols = [f"Q[{k + 1}]" for k in range(n)]
+    for c in qcols:
+        if c not in col:
+            raise TableError(path, f"missing column for mode {c[2:-1]} of the wing ({n} modes)", column=c)
+    extra = [c for c in columns if c.startswith("Q[") and c not in qcols]
+    if extra:
+        raise TableError(path, f"the wing has {n} modes, the table has more", column=extra[0])
+    return frac, data[:, [col[c] for c in qcols]], (data[:, col["F_N"]] if "F_N" in col else None), lines
+
+
+def _distributed_instants(path, wing, columns, col, data, lines, frac, tname):
+    """A distributed table's instants: per instant, its point loads projected on the modes (Eq. 16)."""
+    for c in ("x", "y", "F_N"):
+        if c not in col:
+            raise TableError(path, "missing column for distributed loads (x or x_cp, y or r, F_N)", column=c)
+    x, y, F_all = data[:, col["x"]], data[:, col["y"]], data[:, col["F_N"]]
+    tol = 1e-6 * wing.span
+    outside = (y < wing.y_root - tol) | (y > wing.y_tip + tol)
+    outside |= (x < wing.x_le(y) - tol - 1e-3 * wing.span) | (x > wing.x_te(y) + tol + 1e-3 * wing.span)
+    if outside.any():
+        i = int(np.argmax(outside))
+        bad = "y" if (y[i] < wing.y_root - tol or y[i] > wing.y_tip + tol) else "x"
+        raise TableError(path, f"load at ({x[i]:.6g}, {y[i]:.6g}) m lies outside the wing's planform "
+                         f"(span {wing.y_root:.6g} .. {wing.y_tip:.6g} m)", row=int(lines[i]), column=bad)
+    phi = wing.modes_at(x, y)
+    t_u, starts = np.unique(frac, return_index=True)
+    order = np.argsort(starts)
+    if not np.array_equal(order, np.arange(order.size)):
+        j = int(np.argmax(np.diff(frac) < 0)) + 1
+        raise TableError(path, "time is not increasing", row=int(lines[j]), column=tname)
+    Q = np.array([(F_all[frac == tu][:, None] * phi[frac == tu]).sum(axis=0) for tu in t_u])
+    F = np.array([F_all[frac == tu].sum() for tu in t_u])
+    return t_u, Q, F, lines[np.sort(starts)]
+
+
+def _one_period(path, t_u, Q, F, t_rows, tname):
+    """Check that the instants cover one wingbeat, and close the period (the last row = the first)."""
     d = np.diff(t_u)
     if np.any(d <= 0):
         j = int(np.argmax(d <= 0)) + 1
@@ -224,7 +244,7 @@ def read_table(path, wing: WingModel) -> AeroTable:
             F = np.r_[F, F[0]]
     if t_u.size < 4:
         raise TableError(path, f"{t_u.size - 1} instants: a periodic spline needs at least 3")
-    return AeroTable(str(path), form, t_u, Q, F, header.get("description", ""))
+    return t_u, Q, F
 
 
 def write_table(path, form: str, fractions, columns: dict[str, np.ndarray], description: str) -> Path:

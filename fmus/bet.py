@@ -1,6 +1,6 @@
 """Blade-element aerodynamics (Sec. 2.2.1, Eqs. 19-26) and its modal projection (Eq. 16).
 
-Formulas as decided in CONVENTIONS.md: ``A = atan2(V_z, V_x)``, the added mass of Eq. 25 written
+Formulas as decided in docs/conventions.md: ``A = atan2(V_z, V_x)``, the added mass of Eq. 25 written
 from the mid-chord normal acceleration, and the centre of pressure of Eq. 26 measured from the
 edge the flow meets first.
 """
@@ -58,13 +58,13 @@ class BladeElements:
         return (te - le) / self.c[:, None], self.modes_at(np.full(self.n_strips, 0.5))
 
     def elastic_motion(self, q, dq, ddq):
-        """Two-way BET (CONVENTIONS.md): elastic twist ``theta`` (chordwise slope of W), normal
+        """Two-way BET (docs/conventions.md): elastic twist ``theta`` (chordwise slope of W), normal
         velocity ``Wd`` and acceleration ``Wdd`` at mid-chord, per strip."""
         slope, mid = self._twist_and_mid
         return (slope @ np.asarray(q, dtype=float), mid @ np.asarray(dq, dtype=float),
                 mid @ np.asarray(ddq, dtype=float))
 
-    def added_mass_matrix(self, coef: "AeroCoefficients", s_cp) -> np.ndarray:
+    def added_mass_matrix(self, coef: AeroCoefficients, s_cp) -> np.ndarray:
         """``M_a[k, j]``: modal force k of the elastic added mass per unit ``ddq_j``, i.e. the
         two-way ``Q = Q(ddq = 0) - M_a @ ddq``."""
         mid = self._twist_and_mid[1]
@@ -119,7 +119,7 @@ class StripLoads:
 def strip_loads(el: BladeElements, coef: AeroCoefficients, Omega, dOmega, elastic=None) -> StripLoads:
     """Eqs. 19-26 for every strip with angular velocity ``Omega``, ``dOmega``: of the rigid wing
     (one-way), or with ``elastic = (theta, Wd, Wdd)`` per strip from ``el.elastic_motion``
-    (two-way BET of CONVENTIONS.md: twist, normal velocity and elastic added mass)."""
+    (two-way BET of docs/conventions.md: twist, normal velocity and elastic added mass)."""
     Ox, Oy, Oz = Omega
     dOx, dOy, _ = dOmega
     r, c, dr = el.r, el.c, el.dr

@@ -27,9 +27,10 @@ from pathlib import Path
 from .wing import WingModel
 
 PACKAGE_DIR = Path(__file__).parent
-# What the slaves import; the rest of the package (builder, plate FE, reference solvers) is
-# build- or analysis-time only and would drag scikit-fem or scipy into the FMUs.
-SHIPPED = ("__init__.py", "kinematics.py", "wing.py", "bet.py", "modal.py", "aero_table.py", "slaves/*.py")
+# Every module of this package goes into the FMUs except this builder: the package is what the
+# FMUs ship (numpy and the standard library only); wing pre-processing and studies live in the
+# application package on top.
+NOT_SHIPPED = ("build.py",)
 SHIM_SOURCE = PACKAGE_DIR / "native" / "flapfsi_shim.c"
 
 
@@ -77,7 +78,8 @@ ROLES = {
 
 
 def shipped_sources() -> list[Path]:
-    return sorted(p for pattern in SHIPPED for p in PACKAGE_DIR.glob(pattern))
+    return sorted(p for p in PACKAGE_DIR.rglob("*.py")
+                  if p.name not in NOT_SHIPPED and "__pycache__" not in p.parts)
 
 
 def source_digest() -> str:

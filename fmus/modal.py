@@ -17,7 +17,6 @@ import numpy as np
 
 from .wing import WingModel
 
-N_KINEMATIC_INPUTS = 6   # Omega[1..3], dOmega[1..3] lead the input vector; Q[1..n] follow
 RK4_STEP_LIMIT = 1.0     # largest h_sub * rate of a substep (see ModalIntegrator.substeps_for)
 MAX_SUBSTEPS = 1000
 SAMPLES_PER_PERIOD = 10  # fewer communication samples per period of a mode: its inputs are too coarse
@@ -33,7 +32,7 @@ class ModalParameters:
     b: np.ndarray   # (n_modes, 3)
 
     @classmethod
-    def from_wing(cls, wing: WingModel, f_n=None, zeta=None) -> "ModalParameters":
+    def from_wing(cls, wing: WingModel, f_n=None, zeta=None) -> ModalParameters:
         f_n = wing.f_n if f_n is None else np.asarray(f_n, dtype=float)
         zeta = wing.zeta if zeta is None else np.asarray(zeta, dtype=float)
         return cls(omega=2 * math.pi * np.asarray(f_n, dtype=float),
@@ -112,8 +111,7 @@ class ModalIntegrator:
         """Eq. 18 at one instant: ``(w^2 - Omega_x^2 - Omega_y^2, inertial force, total force)``."""
         u = np.asarray(u, dtype=float)
         Om, dOm = u[0:3], u[3:6]
-        p = self.params
-        inertial = p.b @ dOm - Om[2] * (p.a @ Om)
+        inertial = inertial_forces(self.params, Om, dOm)
         return np.concatenate([self._omega2 - (Om[0] ** 2 + Om[1] ** 2), inertial, inertial + u[6:]])
 
     def _add_sample(self, t: float, u) -> None:

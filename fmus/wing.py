@@ -1,4 +1,4 @@
-"""The wing model file of CONVENTIONS.md and the wing quantities of Sec. 2.1.
+"""The wing model file of docs/conventions.md and the wing quantities of Sec. 2.1.
 
 A wing is one ``.npz`` archive (SI units):
   planform_y, planform_x_le, planform_x_te   outline stations, linear in between
@@ -38,10 +38,24 @@ class WingFileError(ValueError):
 
 
 def wing_problems(arrays: dict) -> list[str]:
-    """Every way ``arrays`` breaks the wing-file format, as ``'key: what is wrong'`` lines."""
+    """Every way ``arrays`` breaks the wing-file format, as ``'key: what is wrong'`` lines: the
+    checks run in stages, and a stage runs only when the ones before found nothing."""
     problems = [f"{k}: missing" for k in REQUIRED_KEYS if k not in arrays]
     if problems:
         return problems
+    a, problems = _as_float_arrays(arrays)
+    if problems:
+        return problems
+    for stage in (_shape_problems, _size_problems, _value_problems, _unit_problems,
+                  _normalisation_and_node_problems, _coverage_problems):
+        problems = stage(a)
+        if problems:
+            return problems
+    return []
+
+
+def _as_float_arrays(arrays: dict) -> tuple[dict, list[str]]:
+    problems = []
     a = {}
     for k in REQUIRED_KEYS:
         raw = np.asarray(arrays[k])
@@ -54,16 +68,24 @@ def wing_problems(arrays: dict) -> list[str]:
         if not np.all(np.isfinite(a[k])):
             bad = np.argwhere(~np.isfinite(a[k]))[0].tolist()
             problems.append(f"{k}: non-finite value at index {bad}")
-    if problems:
-        return problems
+    return a, problems
+
+
+def _shape_problems(a: dict) -> list[str]:
+    """One-dimensional arrays, phi two-dimensional."""
+    problems = []
 
     for k in ("planform_y", "planform_x_le", "planform_x_te", "x", "y", "dm", "f_n", "zeta"):
         if a[k].ndim != 1:
             problems.append(f"{k}: expected a 1-D array, got shape {a[k].shape}")
     if a["phi"].ndim != 2:
         problems.append(f"phi: expected shape (n_nodes, n_modes), got {a['phi'].shape}")
-    if problems:
-        return problems
+    return problems
+
+
+def _size_problems(a: dict) -> list[str]:
+    """Arrays whose sizes agree."""
+    problems = []
 
     n_st = a["planform_y"].size
     if n_st < 2:
@@ -83,8 +105,12 @@ def wing_problems(arrays: dict) -> list[str]:
     for k in ("f_n", "zeta"):
         if a[k].size != n_modes:
             problems.append(f"{k}: {a[k].size} values, phi has {n_modes} modes")
-    if problems:
-        return problems
+    return problems
+
+
+def _value_problems(a: dict) -> list[str]:
+    """Ordered stations, a chord, positive masses and frequencies, damping."""
+    problems = []
 
     if np.any(np.diff(a["planform_y"]) <= 0):
         i = int(np.argmax(np.diff(a["planform_y"]) <= 0))
@@ -103,8 +129,12 @@ def wing_problems(arrays: dict) -> list[str]:
     if np.any(a["zeta"] < 0):
         i = int(np.argmin(a["zeta"]))
         problems.append(f"zeta: negative damping ratio {a['zeta'][i]:.6g} for mode {i + 1}")
-    if problems:
-        return problems
+    return problems
+
+
+def _unit_problems(a: dict) -> list[str]:
+    """A span and a mass in metres and kilograms."""
+    problems = []
 
     span, mass = a["planform_y"][-1] - a["planform_y"][0], a["dm"].sum()
     if not 1e-4 <= span <= 10.0:
@@ -112,8 +142,15 @@ def wing_problems(arrays: dict) -> list[str]:
                         f"(a span in millimetres would read 1000 times too large)")
     if not 1e-9 <= mass <= 100.0:
         problems.append(f"dm: wing mass {mass:.6g} kg; wing files are in kilograms")
-    if problems:
-        return problems
+    return problems
+
+
+def _normalisation_and_node_problems(a: dict) -> list[str]:
+    """Mass-normalised modes, a plausible areal density, nodes on the planform and apart."""
+    problems = []
+    n_modes = a["phi"].shape[1]
+    chord = a["planform_x_te"] - a["planform_x_le"]
+    mass = a["dm"].sum()
 
     gram = a["phi"].T @ (a["dm"][:, None] * a["phi"])
     err = np.abs(gram - np.eye(n_modes)).max()
@@ -144,8 +181,14 @@ def wing_problems(arrays: dict) -> list[str]:
         i = int(first[np.argmax(counts > 1)])
         problems.append(f"x, y: {int(counts.max())} nodes share the position ({xs[i]:.6g}, {ys[i]:.6g}) m "
                         f"(node {i} and others); each node needs its own place")
-    if problems:
-        return problems
+    return problems
+
+
+def _coverage_problems(a: dict) -> list[str]:
+    """Nodes near every point of the outline."""
+    problems = []
+    y0, y1 = a["planform_y"][0], a["planform_y"][-1]
+    xs, ys = a["x"], a["y"]
     # Every point of the outline must have a node near it (phi is interpolated, not extrapolated).
     reach = COVERAGE * (y1 - y0)
     stations = np.linspace(y0, y1, 21)
@@ -183,7 +226,7 @@ class WingModel:
     _interpolator: object = field(default=None, repr=False, compare=False)
 
     @classmethod
-    def from_arrays(cls, arrays: dict, origin: str = "wing arrays") -> "WingModel":
+    def from_arrays(cls, arrays: dict, origin: str = "wing arrays") -> WingModel:
         problems = wing_problems(arrays)
         if problems:
             raise WingFileError(origin, problems)
@@ -193,7 +236,7 @@ class WingModel:
         return cls(**kw)
 
     @classmethod
-    def load(cls, path) -> "WingModel":
+    def load(cls, path) -> WingModel:
         path = Path(path)
         try:
             with np.load(path, allow_pickle=False) as npz:

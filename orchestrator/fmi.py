@@ -15,8 +15,17 @@ from pathlib import Path
 
 import numpy as np
 from fmpy import calloc, extract, free, read_model_description
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real, fmi2ValueReference)
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2Real,
+    fmi2ValueReference,
+)
+
+from .filecache import FileCache
 
 STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 PLATFORM = "linux64"      # the only platform whose FMU binaries flapfsi builds and tests
@@ -113,20 +122,13 @@ class LoadedFmu:
         return out
 
 
-_LOADED: dict = {}
+_LOADED = FileCache()
 
 
 def load_fmu(path) -> LoadedFmu:
     """``LoadedFmu(path)``, reused while the file is unchanged (sweeps read the same FMUs for
     every case)."""
-    p = Path(path)
-    st = p.stat()
-    key = (str(p.resolve()), st.st_mtime_ns, st.st_size)
-    if key not in _LOADED:
-        if len(_LOADED) > 64:
-            _LOADED.clear()
-        _LOADED[key] = LoadedFmu(p)
-    return _LOADED[key]
+    return _LOADED(path, LoadedFmu)
 
 
 class FmuInstance:
@@ -194,12 +196,6 @@ class FmuInstance:
         setter = {"Real": s.setReal, "Integer": s.setInteger, "Boolean": s.setBoolean,
                   "String": s.setString}[var.type]
         self.call(f"fmi2Set{var.type}({var.name})", setter, [var.vr], [value])
-
-    def get_value(self, var: Variable):
-        s = self.slave
-        getter = {"Real": s.getReal, "Integer": s.getInteger, "Boolean": s.getBoolean,
-                  "String": s.getString}[var.type]
-        return self.call(f"fmi2Get{var.type}({var.name})", getter, [var.vr])[0]
 
     def get_state(self):
         return self.call("fmi2GetFMUstate", self.slave.getFMUstate)

@@ -1,4 +1,4 @@
-"""Harmonics of a periodic signal over its last whole period (CONVENTIONS.md, Table 4 style).
+"""Harmonics of a periodic signal over its last whole period (docs/conventions.md, Table 4 style).
 
 ``X_n = (2/T) * integral over the last period of x(t) exp(-i n w t) dt``, so that
 ``x ~ X_0/2 + sum_n |X_n| cos(n w t + angle(X_n))``. On samples spaced evenly over the period
@@ -36,3 +36,8 @@ def harmonics(time: np.ndarray, x: np.ndarray, period: float, orders=(1, 3)) -> 
         X = 2.0 / t.size * np.sum(v * np.exp(-1j * n * w * t))
         out["orders"][str(n)] = {"magnitude": float(abs(X)), "phase": float(np.angle(X))}
     return out
+
+
+def as_complex(h: dict) -> dict[int, complex]:
+    """``{n: X_n}`` from the ``harmonics`` dict (magnitude and phase per order)."""
+    return {int(n): v["magnitude"] * np.exp(1j * v["phase"]) for n, v in h["orders"].items()}

@@ -18,8 +18,17 @@ from pathlib import Path
 import numpy as np
 
 from .harmonics import harmonics
-from .outputs import (WARN_BYTES, FolderLock, OutputError, fill_reserved, free_bytes, fsync_dir,
-                      human_bytes, make_folder, reserve)
+from .outputs import (
+    WARN_BYTES,
+    FolderLock,
+    OutputError,
+    fill_reserved,
+    free_bytes,
+    fsync_dir,
+    human_bytes,
+    make_folder,
+    reserve,
+)
 
 BLOCK_ROWS = 4096
 FLUSH_SECONDS = 1.0

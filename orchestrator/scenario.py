@@ -35,32 +35,19 @@ from typing import Protocol
 from .coupling import ImplicitSettings
 from .fmi import LoadedFmu, Variable, load_fmu
 from .graph import strongly_connected_components
+from .schema import SCENARIO, ScenarioError, with_section
+from .schema import check as check_structure
 
 IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 ARRAY_KEY = re.compile(r"^(?P<base>.+)\[\d+\]$")
 CONNECTION = re.compile(r"^\s*(?P<src>[^\s\->]+)\s*->\s*(?P<dst>[^\s\->]+)\s*$")
-SCHEMES = ("gauss-seidel", "jacobi", "implicit")
-TOP_KEYS = {"title", "description", "fmus", "time", "coupling", "output"}
-FMU_KEYS = {"fmu", "parameters"}
-TIME_KEYS = {"start", "stop", "wingbeats", "step", "steps_per_wingbeat", "flap_frequency"}
-COUPLING_KEYS = {"scheme", "connections", "implicit"}
-IMPLICIT_KEYS = {"acceleration", "relaxation", "max_iterations", "relative_tolerance", "absolute_tolerance",
-                 "reuse", "filter", "accelerated", "on_divergence"}
+SCHEMES = ("gauss-seidel", "jacobi", "implicit")   # orchestrator.schemes
 ACCELERATIONS = ("constant", "aitken", "iqn-ils")
-OUTPUT_KEYS = {"record", "harmonics", "orders"}
 ANGLE = re.compile(r"^\s*(?P<value>[-+0-9.eE]+)\s*deg\s*$")
 INT32 = (-2 ** 31, 2 ** 31 - 1)
 MAX_STEPS = 10 ** 8          # a run of more steps would take hours and its results gigabytes
 MIN_SAMPLES = 10             # fewer samples per period of the highest harmonic: a warning
 RESOLUTION = 1e-9            # the step must be this fraction of the times it is added to
-
-
-class ScenarioError(ValueError):
-    """A scenario file that cannot run: which file, which key, what was expected."""
-
-    def __init__(self, file, key: str, message: str):
-        self.file, self.key, self.message = str(file), key, message
-        super().__init__(f"{file}: {key}: {message}")
 
 
 class FmuLibrary(Protocol):
@@ -72,7 +59,7 @@ class FmuLibrary(Protocol):
     def check_section(self, table: dict, base_dir: Path) -> list[tuple[str, str]]: ...
     def resolve(self, table: dict, base_dir: Path, names: set[str]) -> dict[str, Path]: ...
     def identity(self, table: dict, base_dir: Path) -> str: ...    # what the built-in FMUs depend on
-    def check_scenario(self, sc: "Scenario") -> list[tuple[str, str]]: ...   # cross-FMU checks (key, message)
+    def check_scenario(self, sc: Scenario) -> list[tuple[str, str]]: ...   # cross-FMU checks (key, message)
 
 
 @dataclass
@@ -109,19 +96,6 @@ class Scenario:
     @property
     def period(self) -> float | None:
         return 1.0 / self.flap_frequency if self.flap_frequency else None
-
-
-def _expect_table(file, key, value) -> dict:
-    if not isinstance(value, dict):
-        raise ScenarioError(file, key, f"expected a table, got {type(value).__name__} {value!r}")
-    return value
-
-
-def _unknown_keys(file, where: str, table: dict, allowed: set[str]) -> None:
-    for k in table:
-        if k not in allowed:
-            raise ScenarioError(file, f"{where}{k}" if where else k,
-                                f"unknown key; expected one of {', '.join(sorted(allowed))}")
 
 
 def _number(file, key, value, positive=False, integer=False):
@@ -236,101 +210,121 @@ def read_toml(file: Path) -> dict:
 
 
 def load_scenario(path, library: FmuLibrary | None = None, library_overrides: dict | None = None) -> Scenario:
-    """Read and check a scenario file; ``library_overrides`` replace keys of the library table."""
+    """Read and check a scenario file; ``library_overrides`` replace keys of the library table.
+    First the structure (orchestrator.schema), then each section against the FMUs."""
     file = Path(path)
     data = read_toml(file)
-    base = file.parent
-    allowed = TOP_KEYS | ({library.section} if library else set())
-    _unknown_keys(file, "", data, allowed)
+    check_structure(file, data, with_section(SCENARIO, library.section if library else None))
+    lib_table = _library_section(file, data, library, library_overrides)
+    fmu_files, fmus = _load_fmus(file, data.get("fmus", {}), library, lib_table)
+    parameters = {inst: _parameters(file, inst, fmus[inst], spec.get("parameters", {}))
+                  for inst, spec in data["fmus"].items()}
+    start, stop, step, n_steps, f_flap = _time(file, data.get("time", {}), fmus, parameters)
+    ct = data.get("coupling", {})
+    scheme = ct.get("scheme", "gauss-seidel")
+    if scheme not in SCHEMES:
+        raise ScenarioError(file, "[coupling] scheme", f"unknown scheme {scheme!r}; expected one of {', '.join(SCHEMES)}")
+    connections = _connections(file, ct.get("connections", []), fmus)
+    if ct.get("implicit") and scheme != "implicit":
+        raise ScenarioError(file, "[coupling.implicit]", f"only for scheme = \"implicit\" (scheme is {scheme!r})")
+    implicit = _implicit_settings(file, ct.get("implicit", {}), fmus, connections) if scheme == "implicit" else None
+    ot = data.get("output", {})
+    record = _refs(file, ot, "record", list(fmus), fmus)
+    harm = _refs(file, ot, "harmonics", [], fmus)
+    record += [r for r in harm if r not in record]
+    if harm and f_flap is None:
+        raise ScenarioError(file, "[output] harmonics", "needs [time] flap_frequency to know the period")
+    orders = ot.get("orders", [1, 3])
+    if not orders or any(n < 1 for n in orders):
+        raise ScenarioError(file, "[output] orders", f"expected a list of positive integers, got {orders!r}")
+    sc = Scenario(file=file, title=data.get("title", file.stem), fmu_files=fmu_files,
+                  fmu_refs={i: spec["fmu"] for i, spec in data["fmus"].items()}, fmus=fmus, parameters=parameters,
+                  start=start, stop=stop, step=step, n_steps=n_steps, flap_frequency=f_flap,
+                  scheme=scheme, connections=connections, record=record, harmonics=harm, orders=orders,
+                  library_table=lib_table, implicit=implicit,
+                  warnings=_harmonic_checks(file, harm, orders, f_flap, step, stop - start))
+    for key, msg in (library.check_scenario(sc) if hasattr(library, "check_scenario") else []):
+        raise ScenarioError(file, key, msg)
+    return sc
 
-    lib_table = dict(data.get(library.section, {})) if library else {}
-    if library:
-        _expect_table(file, f"[{library.section}]", lib_table)
-        lib_table.update(library_overrides or {})
-        for key, msg in library.check_section(lib_table, base):
-            raise ScenarioError(file, f"[{library.section}] {key}", msg)
 
-    # --- FMUs ------------------------------------------------------------------------------
-    fmus_table = _expect_table(file, "[fmus]", data.get("fmus", {}))
+def _library_section(file, data: dict, library, overrides) -> dict:
+    """The FMU library's own table (e.g. [wing]), with the overrides, as the library checks it."""
+    if library is None:
+        return {}
+    table = dict(data.get(library.section, {}))
+    table.update(overrides or {})
+    for key, msg in library.check_section(table, file.parent):
+        raise ScenarioError(file, f"[{library.section}] {key}", msg)
+    return table
+
+
+def _load_fmus(file, fmus_table: dict, library, lib_table: dict):
+    """``(instance -> .fmu path, instance -> LoadedFmu)``: built-in names resolved by the library."""
     if not fmus_table:
         raise ScenarioError(file, "[fmus]", "no FMUs; expected [fmus.<instance>] tables with fmu = ...")
     builtin = set(library.builtin_names) if library else set()
-    needed_builtin, fmu_files = set(), {}
+    names = f"({', '.join(sorted(builtin)) or 'none'})"
+    needed, fmu_files = set(), {}
     for inst, spec in fmus_table.items():
         key = f"[fmus.{inst}]"
         if not IDENTIFIER.match(inst):
             raise ScenarioError(file, key, "instance names must be identifiers (letters, digits, _)")
-        _expect_table(file, key, spec)
-        _unknown_keys(file, f"{key} ", spec, FMU_KEYS)
         ref = spec.get("fmu")
         if not isinstance(ref, str):
-            raise ScenarioError(file, f"{key} fmu", f"expected a built-in name "
-                                f"({', '.join(sorted(builtin)) or 'none'}) or a path to a .fmu, got {ref!r}")
+            raise ScenarioError(file, f"{key} fmu", f"expected a built-in name {names} or a path to a .fmu, got {ref!r}")
         if ref.endswith(".fmu"):
-            p = (base / ref).resolve()
+            p = (file.parent / ref).resolve()
             if not p.is_file():
                 raise ScenarioError(file, f"{key} fmu", f"no such file {p}")
             fmu_files[inst] = p
         elif ref in builtin:
-            needed_builtin.add(ref)
+            needed.add(ref)
         else:
-            raise ScenarioError(file, f"{key} fmu", f"unknown FMU {ref!r}; expected a built-in name "
-                                f"({', '.join(sorted(builtin)) or 'none'}) or a path ending in .fmu")
-    if needed_builtin:
-        built = library.resolve(lib_table, base, needed_builtin)
-        for inst, spec in fmus_table.items():
-            if spec["fmu"] in built:
-                fmu_files[inst] = built[spec["fmu"]]
+            raise ScenarioError(file, f"{key} fmu", f"unknown FMU {ref!r}; expected a built-in name {names} "
+                                                    f"or a path ending in .fmu")
+    if needed:
+        built = library.resolve(lib_table, file.parent, needed)
+        fmu_files.update({inst: built[spec["fmu"]] for inst, spec in fmus_table.items() if spec["fmu"] in built})
     fmus = {}
     for inst in fmus_table:
         try:
             fmus[inst] = load_fmu(fmu_files[inst])
         except Exception as exc:  # noqa: BLE001 - a broken .fmu file is a scenario mistake
             raise ScenarioError(file, f"[fmus.{inst}] fmu", f"cannot read {fmu_files[inst]}: {exc}") from None
+    return fmu_files, fmus
 
-    parameters = {}
-    for inst, spec in fmus_table.items():
-        key = f"[fmus.{inst}.parameters]"
-        params = _expect_table(file, key, spec.get("parameters", {}))
-        settable = [n for n in fmus[inst].names() if all(
-            v.causality in ("parameter", "input") for v in fmus[inst].lookup(n))]
-        out = []
-        for name, value in params.items():
-            base = ARRAY_KEY.match(name)
-            if base and base["base"] in params:
-                raise ScenarioError(file, f"{key} {name}", f"{base['base']} already sets every element of "
-                                    f"{base['base']}; give either {base['base']} (one value or a list) or its elements")
-            vars_ = fmus[inst].lookup(name)
-            if vars_ is None or any(v.causality not in ("parameter", "input") for v in vars_):
-                raise ScenarioError(file, f"{key} {name}", f"not a parameter of {inst} "
-                                    f"({fmus[inst].path.name}); its parameters: {', '.join(settable)}")
-            if len(vars_) > 1:
-                if not isinstance(value, list):
-                    value = [value] * len(vars_)          # one value for every element
-                if len(value) != len(vars_):
-                    raise ScenarioError(file, f"{key} {name}", f"expected one value or a list of "
-                                        f"{len(vars_)} values, got {value!r}")
-                out += [(v, _parameter_value(file, f"{key} {name}[{i + 1}]", v, x))
-                        for i, (v, x) in enumerate(zip(vars_, value))]
-            else:
-                out.append((vars_[0], _parameter_value(file, f"{key} {name}", vars_[0], value)))
-        parameters[inst] = out
 
-    # --- time ------------------------------------------------------------------------------
-    start, stop, step, n_steps, f_flap = _time(file, _expect_table(file, "[time]", data.get("time", {})),
-                                               fmus, parameters)
+def _parameters(file, inst: str, fmu: LoadedFmu, params: dict) -> list[tuple[Variable, object]]:
+    """The ``[fmus.<inst>.parameters]`` table as (variable, value) pairs of the FMU's types."""
+    key = f"[fmus.{inst}.parameters]"
+    settable = [n for n in fmu.names() if all(v.causality in ("parameter", "input") for v in fmu.lookup(n))]
+    out = []
+    for name, value in params.items():
+        element = ARRAY_KEY.match(name)
+        if element and element["base"] in params:
+            array = element["base"]
+            raise ScenarioError(file, f"{key} {name}", f"{array} already sets every element of {array}; "
+                                                       f"give either {array} (one value or a list) or its elements")
+        vars_ = fmu.lookup(name)
+        if vars_ is None or any(v.causality not in ("parameter", "input") for v in vars_):
+            raise ScenarioError(file, f"{key} {name}", f"not a parameter of {inst} ({fmu.path.name}); "
+                                                       f"its parameters: {', '.join(settable)}")
+        if len(vars_) == 1:
+            out.append((vars_[0], _parameter_value(file, f"{key} {name}", vars_[0], value)))
+            continue
+        if not isinstance(value, list):
+            value = [value] * len(vars_)          # one value for every element
+        if len(value) != len(vars_):
+            raise ScenarioError(file, f"{key} {name}", f"expected one value or a list of {len(vars_)} values, "
+                                                       f"got {value!r}")
+        out += [(v, _parameter_value(file, f"{key} {name}[{i + 1}]", v, x)) for i, (v, x) in enumerate(zip(vars_, value))]
+    return out
 
-    # --- coupling --------------------------------------------------------------------------
-    ct = _expect_table(file, "[coupling]", data.get("coupling", {}))
-    _unknown_keys(file, "[coupling] ", ct, COUPLING_KEYS)
-    scheme = ct.get("scheme", "gauss-seidel")
-    if scheme not in SCHEMES:
-        raise ScenarioError(file, "[coupling] scheme", f"unknown scheme {scheme!r}; expected one of {', '.join(SCHEMES)}")
-    conn_list = ct.get("connections", [])
-    if not isinstance(conn_list, list):
-        raise ScenarioError(file, "[coupling] connections", "expected a list of \"a.y -> b.u\" strings")
+
+def _connections(file, texts: list, fmus: dict) -> list[Connection]:
     connections, fed = [], {}
-    for i, text in enumerate(conn_list):
+    for i, text in enumerate(texts):
         key = f"[coupling] connections[{i + 1}]"
         m = CONNECTION.match(text) if isinstance(text, str) else None
         if not m:
@@ -343,64 +337,27 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
             raise ScenarioError(file, key, "connects an FMU to itself")
         for sv, dv in zip(svars, dvars):
             if sv.type != "Real" or dv.type != "Real":
-                raise ScenarioError(file, key, f"only Real variables can be connected ({sv.name}: {sv.type}, {dv.name}: {dv.type})")
+                raise ScenarioError(file, key, f"only Real variables can be connected ({sv.name}: {sv.type}, "
+                                               f"{dv.name}: {dv.type})")
             if (dst, dv.name) in fed:
                 raise ScenarioError(file, key, f"{dst}.{dv.name} is already fed by {fed[(dst, dv.name)]}")
             fed[(dst, dv.name)] = text
         connections.append(Connection(text.strip(), src, dst, svars, dvars))
+    return connections
 
-    implicit = None
-    it = _expect_table(file, "[coupling.implicit]", ct.get("implicit", {}))
-    if it and scheme != "implicit":
-        raise ScenarioError(file, "[coupling.implicit]", f"only for scheme = \"implicit\" (scheme is {scheme!r})")
-    if scheme == "implicit":
-        implicit = _implicit_settings(file, it, fmus, connections)
 
-    # --- output ----------------------------------------------------------------------------
-    ot = _expect_table(file, "[output]", data.get("output", {}))
-    _unknown_keys(file, "[output] ", ot, OUTPUT_KEYS)
-
-    def refs(key, default):
-        value = ot.get(key, default)
-        if not isinstance(value, list) or not all(isinstance(x, str) for x in value):
-            raise ScenarioError(file, f"[output] {key}", f"expected a list of \"instance.variable\" strings, got {value!r}")
-        out = []
-        for i, r in enumerate(value):
-            k = f"[output] {key}[{i + 1}]"
-            inst, vars_ = _variable(file, k, fmus, r, None, allow_instance=True)
-            if "." not in r:
-                vars_ = [v for v in vars_ if v.type == "Real"]
-            elif any(v.type != "Real" for v in vars_):
-                raise ScenarioError(file, k, f"{r!r} is {vars_[0].type}; only Real variables are recorded")
-            out += [(inst, v) for v in vars_ if (inst, v) not in out]
-        return out
-
-    record = refs("record", list(fmus))
-    harm = refs("harmonics", [])
-    for inst, v in harm:
-        if (inst, v) not in record:
-            record.append((inst, v))
-    if harm and f_flap is None:
-        raise ScenarioError(file, "[output] harmonics", "needs [time] flap_frequency to know the period")
-    orders = ot.get("orders", [1, 3])
-    if not isinstance(orders, list) or not orders or not all(
-            isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in orders):
-        raise ScenarioError(file, "[output] orders", f"expected a list of positive integers, got {orders!r}")
-    warnings = _harmonic_checks(file, harm, orders, f_flap, step, stop - start)
-
-    title = data.get("title", file.stem)
-    if not isinstance(title, str):
-        raise ScenarioError(file, "title", f"expected a string, got {title!r}")
-    if not isinstance(data.get("description", ""), str):
-        raise ScenarioError(file, "description", f"expected a string, got {data['description']!r}")
-    sc = Scenario(file=file, title=title, fmu_files=fmu_files,
-                    fmu_refs={i: spec["fmu"] for i, spec in fmus_table.items()}, fmus=fmus, parameters=parameters,
-                    start=start, stop=stop, step=step, n_steps=n_steps, flap_frequency=f_flap,
-                    scheme=scheme, connections=connections, record=record, harmonics=harm,
-                    orders=orders, library_table=lib_table, implicit=implicit, warnings=warnings)
-    for key, msg in (library.check_scenario(sc) if hasattr(library, "check_scenario") else []):
-        raise ScenarioError(file, key, msg)
-    return sc
+def _refs(file, ot: dict, key: str, default: list, fmus: dict) -> list[tuple[str, Variable]]:
+    """The (instance, variable) pairs an ``[output]`` list names (an instance: all its Real outputs)."""
+    out = []
+    for i, r in enumerate(ot.get(key, default)):
+        k = f"[output] {key}[{i + 1}]"
+        inst, vars_ = _variable(file, k, fmus, r, None, allow_instance=True)
+        if "." not in r:
+            vars_ = [v for v in vars_ if v.type == "Real"]
+        elif any(v.type != "Real" for v in vars_):
+            raise ScenarioError(file, k, f"{r!r} is {vars_[0].type}; only Real variables are recorded")
+        out += [(inst, v) for v in vars_ if (inst, v) not in out]
+    return out
 
 
 def _harmonic_checks(file, harm, orders, f_flap, step, duration) -> list[str]:
@@ -442,7 +399,6 @@ def _flap_frequency(file, ref, fmus, parameters) -> float:
 
 def _time(file, tt: dict, fmus, parameters):
     """``(start, stop, step, n_steps, flap frequency or None)`` of the [time] table."""
-    _unknown_keys(file, "[time] ", tt, TIME_KEYS)
     start = float(_number(file, "[time] start", tt.get("start", 0.0)))
     f_flap = _flap_frequency(file, tt["flap_frequency"], fmus, parameters) if "flap_frequency" in tt else None
     for a, b in (("stop", "wingbeats"), ("step", "steps_per_wingbeat")):
@@ -493,7 +449,6 @@ def _time(file, tt: dict, fmus, parameters):
 
 def _implicit_settings(file, table: dict, fmus: dict[str, LoadedFmu], connections) -> ImplicitSettings:
     key = "[coupling.implicit]"
-    _unknown_keys(file, f"{key} ", table, IMPLICIT_KEYS)
     st = ImplicitSettings()
     acc = table.get("acceleration", st.acceleration)
     if acc not in ACCELERATIONS:

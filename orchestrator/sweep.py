@@ -26,19 +26,18 @@ import hashlib
 import json
 import math
 import os
-import re
 import shutil
-import sys
 import tempfile
 import time
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
+from .filecache import FileCache
 from .outputs import write_atomic
-from .scenario import ANGLE, ScenarioError, load_scenario, read_toml
+from .scenario import ScenarioError, angle, load_scenario, read_toml
+from .schema import SWEEP
+from .schema import check as check_structure
 
 MODES = ("one-at-a-time", "factorial", "latin-hypercube")
 WORK_DIR = ".work"      # a local cluster's workers' folder inside the sweep's, removed at the end
@@ -135,20 +134,19 @@ def latin_hypercube_point(i: int, dimension: int, n: int, seed: int) -> float:
 
 
 def _number(value) -> float:
+    """A sweep value as a number: ``"60 deg"`` in radians, or the number itself."""
     if isinstance(value, str):
-        m = ANGLE.match(value)
-        if m:
-            return math.radians(float(m["value"]))
+        radians = angle(None, "", value)
+        if radians is not None:
+            return radians
     return float(value)
 
 
 def load_sweep(path) -> Sweep:
     file = Path(path)
     data = read_toml(file)
-    for k in data:
-        if k not in ("base", "compare", "sweep", "title", "description"):
-            raise ScenarioError(file, k, "unknown key; expected base, compare, sweep")
-    if not isinstance(data.get("base"), str):
+    check_structure(file, data, SWEEP)
+    if "base" not in data:
         raise ScenarioError(file, "base", "expected the path of the base scenario")
     base = (file.parent / data["base"]).resolve()
     compare = (file.parent / data["compare"]).resolve() if "compare" in data else None
@@ -156,9 +154,6 @@ def load_sweep(path) -> Sweep:
         if p is not None and not p.is_file():
             raise ScenarioError(file, key, f"no such scenario file {p}")
     sw = data.get("sweep", {})
-    for k in sw:
-        if k not in ("mode", "samples", "seed", "parameters"):
-            raise ScenarioError(file, f"[sweep] {k}", "unknown key; expected mode, samples, seed, parameters")
     mode = sw.get("mode", "one-at-a-time")
     if mode not in MODES:
         raise ScenarioError(file, "[sweep] mode", f"unknown mode {mode!r}; expected one of {', '.join(MODES)}")
@@ -177,55 +172,53 @@ def load_sweep(path) -> Sweep:
             raise ScenarioError(file, f"[sweep.parameters] {name}", f"values must be numbers or \"<x> deg\", got {spec!r}") from None
     samples, seed = 0, 0
     if mode == "latin-hypercube":
-        samples = sw.get("samples")
-        if not isinstance(samples, int) or isinstance(samples, bool) or samples < 1:
+        samples, seed = sw.get("samples"), sw.get("seed", 0)
+        if samples is None or samples < 1:
             raise ScenarioError(file, "[sweep] samples", "latin-hypercube needs samples = <positive integer>")
-        seed = sw.get("seed", 0)
-        if not isinstance(seed, int) or isinstance(seed, bool):
-            raise ScenarioError(file, "[sweep] seed", f"expected an integer, got {seed!r}")
     return Sweep(file, base, compare, mode, params, samples, seed)
 
 
 # --- what travels to the workers ------------------------------------------------------------
-def _apply(data: dict, name: str, value, file: Path) -> None:
-    """Set ``instance.parameter`` (an FMU parameter) or ``time.key`` / ``coupling.key`` ..."""
+def _apply(data: dict, name: str, value, file: Path, section: str | None) -> None:
+    """Set ``instance.parameter`` (an FMU parameter) or ``time.key`` / ``coupling.key`` / the
+    FMU library's section (e.g. ``wing.file``)."""
     head, _, rest = name.partition(".")
     if head in data.get("fmus", {}):
         data["fmus"][head].setdefault("parameters", {})[rest] = value
-    elif head in ("time", "coupling", "output", "wing"):
+    elif head in ("time", "coupling", "output") or (section and head == section):
         data.setdefault(head, {})[rest] = value
     else:
+        extra = f", {section}.<key>" if section else ""
         raise ScenarioError(file, f"[sweep.parameters] {name}",
-                            f"expected instance.parameter (instances: {', '.join(data.get('fmus', {}))}) or time.<key>")
+                            f"expected instance.parameter (instances: {', '.join(data.get('fmus', {}))}), "
+                            f"time.<key>, coupling.<key>{extra}")
 
 
-_BYTES: dict = {}
+_BYTES = FileCache()
 
 
 def _file_bytes(path) -> tuple[bytes, str]:
     """A file's bytes and their digest, read once while the file is unchanged."""
-    p = Path(path)
-    st = p.stat()
-    key = (str(p.resolve()), st.st_mtime_ns, st.st_size)
-    if key not in _BYTES:
+    def read(p: Path):
         data = p.read_bytes()
-        _BYTES[key] = (data, hashlib.sha256(data).hexdigest())
-    return _BYTES[key]
+        return data, hashlib.sha256(data).hexdigest()
+    return _BYTES(path, read)
 
 
 def package_scenario(path: Path, overrides: dict, library, sweep_file: Path) -> dict:
     """The case's scenario as TOML text with FMUs and files by name, and the bytes of those files."""
     import tomli_w
-    data = tomllib.loads(Path(path).read_text())
+    data = read_toml(Path(path))
+    section = getattr(library, "section", None)
     for name, value in overrides.items():
-        _apply(data, name, value, sweep_file)
+        _apply(data, name, value, sweep_file, section)
     sc_file = Path(path)
-    for inst, spec in data.get("fmus", {}).items():
-        for k, v in spec.get("parameters", {}).items():
+    named = [spec.get("parameters", {}) for spec in data.get("fmus", {}).values()]
+    named += [data[section]] if section and isinstance(data.get(section), dict) else []
+    for table in named:                       # files next to the scenario: by absolute path
+        for k, v in table.items():
             if isinstance(v, str) and (sc_file.parent / v).is_file():
-                spec["parameters"][k] = str((sc_file.parent / v).resolve())
-    if isinstance(data.get("wing"), dict) and isinstance(data["wing"].get("file"), str):
-        data["wing"]["file"] = str((sc_file.parent / data["wing"]["file"]).resolve())
+                table[k] = str((sc_file.parent / v).resolve())
     # resolve what the case's scenario needs, by the normal loader (checks the case too)
     with tempfile.TemporaryDirectory(prefix="flapfsi_case_") as tmp:
         case_toml = Path(tmp) / sc_file.name
@@ -241,7 +234,8 @@ def package_scenario(path: Path, overrides: dict, library, sweep_file: Path) -> 
                 fk = f"file_{inst}_{k}{Path(v).suffix}"
                 files[fk] = _file_bytes(v)
                 data["fmus"][inst]["parameters"][k] = fk
-    data.pop("wing", None)
+    if section:
+        data.pop(section, None)               # the workers get FMU files, not the library's section
     return {"toml": tomli_w.dumps(data), "files": files}
 
 
@@ -270,9 +264,10 @@ def study_identity(sweep: Sweep, library) -> str:
     return h.hexdigest()[:16]
 
 
-def run_case(package: dict, case_id: str) -> dict:
-    """On a worker: write the files, run the scenario, return harmonics and timing."""
-    from .harmonics import harmonics
+def run_case(package: dict, case_id: str, case_metrics=None) -> dict:
+    """On a worker: write the files, run the scenario, return the harmonics of its summary
+    (``<variable>|<n>w|mag`` and ``|phase``), what ``case_metrics(result, scenario)`` adds, and
+    the wall time."""
     from .master import Master
     t0 = time.perf_counter()
     out = {}
@@ -288,33 +283,21 @@ def run_case(package: dict, case_id: str) -> dict:
         (tmp / "case.toml").write_text(package["toml"])
         sc = load_scenario(tmp / "case.toml")
         result = Master(sc).run(tmp / "run")
-        T = sc.period
-        for col in result.columns:
-            base = col.split(".", 1)[1].split("[")[0]
-            if base in ("Q", "Q_inertial", "q"):
-                h = harmonics(result.time, result.column(col), T, (1, 3))
-                if h is None:
-                    raise ValueError(f"the case lasts {sc.stop - sc.start:g} s, less than one wingbeat "
-                                     f"({T:g} s): no harmonics")
-                for n in ("1", "3"):
-                    out[f"{col}|{n}w|mag"] = h["orders"][n]["magnitude"]
-                    out[f"{col}|{n}w|phase"] = h["orders"][n]["phase"]
-        fn = [c for c in result.columns if c.endswith(".F_N")]
-        al = [c for c in result.columns if c.endswith(".alpha")]
-        be = [c for c in result.columns if c.endswith(".beta")]
-        if fn and al and be:
-            last = result.time >= result.time[-1] - T + 0.5 * sc.step
-            lift = result.column(fn[0]) * np.cos(result.column(al[0])) * np.cos(result.column(be[0]))
-            out["mean_lift"] = float(lift[last][:-1].mean())
+        for var, h in result.summary["harmonics"].items():
+            for n, z in h["orders"].items():
+                out[f"{var}|{n}w|mag"] = z["magnitude"]
+                out[f"{var}|{n}w|phase"] = z["phase"]
+        if case_metrics is not None:
+            out.update(case_metrics(result, sc))
     out["wall_time_s"] = time.perf_counter() - t0
     return out
 
 
-def _case_task(packages: dict, case_id: str) -> dict:
+def _case_task(packages: dict, case_id: str, case_metrics=None) -> dict:
     row = {"case": case_id, "status": "ok", "message": ""}
     try:
         for model, package in packages.items():
-            for k, v in run_case(package, f"{case_id}_{model}").items():
+            for k, v in run_case(package, f"{case_id}_{model}", case_metrics).items():
                 row[k if model == "base" else f"{model}:{k}"] = v
     except Exception as exc:  # noqa: BLE001 - a failing case is recorded and the sweep goes on
         row["status"], row["message"] = "failed", f"{type(exc).__name__}: {exc}"
@@ -377,7 +360,7 @@ def check_scheduler(address: str, timeout: float = 10.0) -> None:
             comm.abort()
     try:
         answer = asyncio.run(identity())
-    except (TimeoutError, asyncio.TimeoutError):
+    except TimeoutError:
         raise SchedulerError(f"--scheduler {address}: no answer as a Dask scheduler within {timeout:g} s") from None
     except Exception as exc:  # noqa: BLE001 - whatever a foreign server makes the client do
         reason = str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__
@@ -432,11 +415,12 @@ def prepare_folder(sweep: Sweep, out: Path, library, restart: bool = False) -> s
 
 def run_sweep(sweep: Sweep, out: Path, library, workers: int | None = None, scheduler: str | None = None,
               progress=None, stop_after: int | None = None, retry_failed: bool = True,
-              restart: bool = False, announce=None) -> dict:
+              restart: bool = False, announce=None, case_metrics=None) -> dict:
     """Run every case not yet finished in ``out`` (and, with ``retry_failed``, every case that
     failed before); returns counts. ``announce(text)`` hears the case count and the estimated
-    time before anything is submitted. ``stop_after`` interrupts (as Ctrl-C would) after that
-    many cases, for tests. SIGINT/SIGTERM keep every finished case (counts["interrupted"])."""
+    time before anything is submitted. ``case_metrics(result, scenario) -> dict`` adds columns
+    of the application's own (it runs on the workers: a module-level function). ``stop_after``
+    interrupts (as Ctrl-C would) after that many cases, for tests. SIGINT/SIGTERM keep every finished case (counts["interrupted"])."""
     from .outputs import FolderLock, make_folder
     out = Path(out)
     make_folder(out)
@@ -449,7 +433,8 @@ def run_sweep(sweep: Sweep, out: Path, library, workers: int | None = None, sche
         prepare_folder(sweep, out, library, restart)
         if scheduler:
             check_scheduler(scheduler)
-        _run(sweep, out, library, counts, workers, scheduler, progress, stop_after, retry_failed, announce)
+        _run(sweep, out, library, counts, workers, scheduler, progress, stop_after, retry_failed, announce,
+             case_metrics)
     except KeyboardInterrupt as exc:         # SIGINT/SIGTERM (interrupts.Interrupted): nothing finished is lost
         counts["interrupted"] = True
         counts["signal"] = getattr(exc, "signum", 2)
@@ -474,7 +459,8 @@ def _todo(sweep: Sweep, out: Path, counts: dict, retry_failed: bool):
         yield case
 
 
-def _run(sweep, out, library, counts, workers, scheduler, progress, stop_after, retry_failed, announce) -> None:
+def _run(sweep, out, library, counts, workers, scheduler, progress, stop_after, retry_failed, announce,
+         case_metrics) -> None:
     from distributed import Client, as_completed
     n_workers = workers or os.cpu_count() or 1
     todo = _todo(sweep, out, counts, retry_failed)
@@ -517,7 +503,7 @@ def _run(sweep, out, library, counts, workers, scheduler, progress, stop_after, 
                         if key not in shared:
                             shared[key] = client.scatter(data, broadcast=True)
                         model["files"][name] = shared[key]
-                fut = client.submit(_case_task, pk, case.id, key=case.id, pure=False)
+                fut = client.submit(_case_task, pk, case.id, case_metrics, key=case.id, pure=False)
                 futures[fut] = case
                 pending.add(fut)
                 return True
@@ -578,57 +564,3 @@ def human_seconds(s: float) -> str:
     if s < 172800:
         return f"{s / 3600:.1f} h"
     return f"{s / 86400:.1f} days"
-
-
-# --- Fig. 9 ---------------------------------------------------------------------------------
-def _display(v):
-    if isinstance(v, str) and ANGLE.match(v):
-        return float(ANGLE.match(v)["value"]), "deg"
-    return float(v), ""
-
-
-def sweep_plot(out: Path, sweep: Sweep | None = None) -> Path:
-    """Fig. 9: per varied parameter, the % magnitude difference and the phase difference at w and
-    3w of Q_1 and Q_2 between the base model and the compared one."""
-    import csv
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    out = Path(out)
-    try:
-        with open(out / "results.csv") as fh:
-            rows = [r for r in csv.DictReader(fh) if r.get("status") == "ok"]
-    except OSError as exc:
-        raise ValueError(f"{out / 'results.csv'}: cannot read the sweep's table ({exc.strerror or exc}); "
-                         f"is {out} a sweep folder?") from None
-    qcols = sorted({k.split("|")[0] for k in rows[0] if re.match(r"^[^:|]+\.Q\[\d\]\|", k)}) if rows else []
-    if not rows or not any(k.startswith("compare:") for k in rows[0]):
-        raise ValueError(f"{out / 'results.csv'}: no compared model in this sweep (add compare = ... to the sweep file)")
-    params = [k for k in rows[0] if k.startswith("param:")]
-    varied = {p: [r for r in rows if r.get(p)] for p in params}
-    fig, axes = plt.subplots(2, len(params), figsize=(3.6 * len(params), 6), squeeze=False, constrained_layout=True)
-    for j, p in enumerate(params):
-        rs = sorted(varied[p], key=lambda r: _display(r[p])[0])
-        x = [_display(r[p])[0] for r in rs]
-        unit = _display(rs[0][p])[1] if rs else ""
-        for q in qcols[:2]:
-            for n, style in (("1", "o-"), ("3", "s--")):
-                a = np.array([float(r[f"{q}|{n}w|mag"]) for r in rs])
-                b = np.array([float(r[f"compare:{q}|{n}w|mag"]) for r in rs])
-                pa_ = np.array([float(r[f"{q}|{n}w|phase"]) for r in rs])
-                pb = np.array([float(r[f"compare:{q}|{n}w|phase"]) for r in rs])
-                label = f"{q.split('.')[1]} {'w' if n == '1' else '3w'}"
-                axes[0, j].plot(x, 100 * (a - b) / b, style, label=label)
-                axes[1, j].plot(x, np.angle(np.exp(1j * (pb - pa_))), style, label=label)
-        axes[0, j].set_title(p.split(":", 1)[1], fontsize=9)
-        axes[1, j].set_xlabel(unit or "value")
-        for ax in axes[:, j]:
-            ax.grid(lw=0.3)
-    axes[0, 0].set_ylabel("magnitude difference [%]")
-    axes[1, 0].set_ylabel("phase difference [rad]")
-    axes[0, 0].legend(fontsize=7)
-    fig.suptitle("Sensitivity of the modal forces: base model against the compared one (Fig. 9)", fontsize=10)
-    path = out / "sensitivity.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from fmus.analysis import fourier, harmonic_balance, monodromy, multipliers, verdict
+from flapfsi.studies.analysis import fourier, harmonic_balance, monodromy, multipliers, verdict
 
 T = 2 * math.pi
 
@@ -74,11 +74,11 @@ def test_harmonic_balance_of_a_forced_damped_oscillator():
 # --- the hover scenarios ---------------------------------------------------------------------
 import json  # noqa: E402
 
-from fmus.accuracy import convergence_study  # noqa: E402
-from fmus.library import FlapFsiLibrary  # noqa: E402
-from orchestrator.cli import main  # noqa: E402
-from orchestrator.scenario import load_scenario  # noqa: E402
-from tests.conftest import REPO  # noqa: E402
+from flapfsi.cli import main  # noqa: E402
+from flapfsi.library import FlapFsiLibrary  # noqa: E402
+from flapfsi.orchestrator.scenario import load_scenario  # noqa: E402
+from flapfsi.studies.accuracy import convergence_study  # noqa: E402
+from tests.support import REPO  # noqa: E402
 
 
 def hover(name, hawkmoth_fmus):
@@ -119,9 +119,10 @@ def test_stability_map_and_run_warning(hawkmoth_fmus, tmp_path, capsys):
     assert "warning" in err and "mode 1: unstable: negative mean stiffness" in err
 
 
+@pytest.mark.slow
 def test_cosimulation_order_in_vacuum_and_in_air(hawkmoth_fmus):
     """The structure's quadratic input interpolation makes the coupling third order for smooth
-    forcing (vacuum). In air, Eq. 26 as decided in CONVENTIONS.md moves x_cp from 0.39 c to 0.61 c
+    forcing (vacuum). In air, Eq. 26 as decided in docs/conventions.md moves x_cp from 0.39 c to 0.61 c
     when V_x changes sign, so Q_k jumps twice a wingbeat and sampled inputs converge at first order."""
     vac = convergence_study(hover("hover_vacuum", hawkmoth_fmus), steps=(50, 100, 200), input_orders=(2,))
     assert all(r["observed_order"] > 2.7 for r in vac[1:])

@@ -1,8 +1,6 @@
 """Every bad value refused, every unstable run stopped: the cases of issue 12, one by one, and fuzzing."""
 import json
 import math
-import os
-import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -10,11 +8,11 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
-from fmpy.fmi2 import FMU2Slave
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
-from orchestrator.cli import main
-from tests.conftest import REPO
+from flapfsi.cli import main
+from tests.support import REPO, logging_slave, plate_wing
 
 SCEN = REPO / "scenarios"
 
@@ -101,7 +99,6 @@ def test_a_table_frequency_other_than_the_kinematics_is_refused(tmp_path, build,
 
 
 def test_fmus_built_for_another_wing_are_not_mixed(tmp_path, build, capsys, hawkmoth_wing, fmus_for):
-    from tests.conftest import plate_wing
     other = plate_wing(0.0, 0.05, [0.0, 0.0], [0.012, 0.012], [lambda x, y: y, lambda x, y: x - 0.25 * y])
     bet = fmus_for(other, "bet")
     path = edited(tmp_path, ('fmu = "bet"', f'fmu = "{bet}"'))
@@ -209,7 +206,7 @@ def test_sweep_plot_of_a_missing_folder(tmp_path, build, capsys):
 
 
 def test_an_internal_error_is_one_line_and_a_report(tmp_path, build, capsys, monkeypatch):
-    import orchestrator.cli as cli
+    import flapfsi.cli as cli
     monkeypatch.setattr(cli, "cmd_compare", lambda args: {}["boom"])
     monkeypatch.setenv("TMPDIR", str(tmp_path))
     monkeypatch.setattr("tempfile.tempdir", None)
@@ -219,8 +216,9 @@ def test_an_internal_error_is_one_line_and_a_report(tmp_path, build, capsys, mon
     assert "Traceback" in report.read_text() and str(report) in err
 
 
+@pytest.mark.integration
 def test_a_closed_pipe_is_quiet():
-    p = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "wing", "show", str(SCEN / "wings" / "hawkmoth.npz")],
+    p = subprocess.Popen([sys.executable, "-m", "flapfsi.cli", "wing", "show", str(SCEN / "wings" / "hawkmoth.npz")],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=REPO)
     p.stdout.readline()
     p.stdout.close()                                   # like `| head -1`
@@ -289,7 +287,7 @@ def test_wing_import_needs_its_units(tmp_path, build, capsys, hawkmoth_wing):
     write_nodes(csv, hawkmoth_wing, header_lines=("# f_n: 59, 75", "# length_unit: mm", "# mass_unit: mg"))
     code, _, err = run_cli(build, capsys, "wing", "import", csv, "--out", out)
     assert code == 0, err
-    from fmus.wing import WingModel
+    from flapfsi.fmus.wing import WingModel
     assert WingModel.load(out).mass == pytest.approx(47e-6, rel=1e-9)
     # the same numbers said to be in kilograms: the masses are implausible for a wing's area
     code, _, err = run_cli(build, capsys, "wing", "import", csv, "--out", tmp_path / "kg.npz",
@@ -323,12 +321,13 @@ def test_wing_import_paths(tmp_path, build, capsys, hawkmoth_wing, extra, words,
     assert code == 2 and words in err
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_corrupted_wing_bytes_give_a_clear_error_or_a_wing(tmp_path, data):
     """Flip, drop or cut bytes of the shipped wing file: loading it gives a WingModel or a
     WingFileError naming the file, never another exception."""
-    from fmus.wing import WingFileError, WingModel
+    from flapfsi.fmus.wing import WingFileError, WingModel
     raw = bytearray((SCEN / "wings" / "hawkmoth.npz").read_bytes())
     for _ in range(data.draw(st.integers(1, 8))):
         i = data.draw(st.integers(0, len(raw) - 1))
@@ -352,6 +351,7 @@ WHERE = {"f": "kinematics", "alpha0": "kinematics", "phi_beta": "kinematics", "n
          "q0": "structure", "f_n": "structure"}
 
 
+@pytest.mark.slow
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(name=st.sampled_from(sorted(WHERE)), value=VALUE)
 def test_fuzzed_parameter_values(tmp_path, build, capsys, name, value):
@@ -371,26 +371,16 @@ def test_fuzzed_parameter_values(tmp_path, build, capsys, name, value):
         assert summary["status"] == "completed"
         data = np.loadtxt(out / "results.csv", delimiter=",", skiprows=1)
         assert np.isfinite(data).all()
-    else:
-        assert code in (1, 2) and err.startswith("flapfsi: ") and len(err.strip().splitlines()) <= 3, err
+    else:                     # warnings first (if any), then one line that says what stopped it
+        lines = err.strip().splitlines()
+        assert code in (1, 2) and all(line.startswith("flapfsi: ") for line in lines), err
+        assert not lines[-1].startswith("flapfsi: warning:"), err
 
 
 # --- FMUs driven directly ------------------------------------------------------------------
 def slave(fmu, tmp_path, name="x"):
-    from fmpy import calloc, free
-    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                           fmi2CallbackLoggerTYPE)
-    log = []
-    cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(lambda env, n, status, cat, text: log.append((status, text.decode())))
-    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    md = fmpy.read_model_description(str(fmu))
-    s = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(str(fmu), str(tmp_path / name)),
-                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-    s.instantiate(callbacks=cb, loggingOn=True)
-    s._keep = cb
-    return s, log, {v.name: v.valueReference for v in md.modelVariables}
+    """A fresh instance of ``fmu`` (not yet set up), its log and its value references."""
+    return logging_slave(fmu, fmpy.extract(str(fmu), str(tmp_path / name)), name, initialise=False)
 
 
 def refused(call, log, words):
@@ -409,7 +399,7 @@ def test_fmus_refuse_bad_calls(hawkmoth_fmus, tmp_path, role):
     s.enterInitializationMode()
     s.exitInitializationMode()
     for h in (float("nan"), float("inf"), -1e-3, 0.0):
-        refused(lambda: s.doStep(0.0, h), log, "the time must be finite and the step a positive finite number")
+        refused(lambda h=h: s.doStep(0.0, h), log, "the time must be finite and the step a positive finite number")
     s.doStep(0.0, 1e-3)                                      # still usable after refused calls
     s.terminate()
     s.freeInstance()

@@ -5,40 +5,9 @@ import fmpy
 import numpy as np
 import pytest
 
-from fmus.bet import AeroCoefficients, blade_elements, modal_forces, strip_loads
-from fmus.kinematics import HarmonicKinematics
-from tests.conftest import plate_wing
-
-RHO, CLMAX, CDMAX, CD0 = 1.2, 1.68, 3.06, 0.07
-
-
-def linear_modes(wing):
-    """Exact (c0, c1, c2) of each mode phi = c0 + c1 x + c2 y, fitted to the node values."""
-    A = np.column_stack([np.ones_like(wing.x), wing.x, wing.y])
-    coeffs, *_ = np.linalg.lstsq(A, wing.phi, rcond=None)
-    assert np.abs(A @ coeffs - wing.phi).max() < 1e-9 * np.abs(wing.phi).max()
-    return coeffs.T
-
-
-def hand_strip(r, dr, x_le, x_te, Omega, dOmega, rho=RHO):
-    """One blade element by hand, in the order of Sec. 2.2.1 (scalar math only)."""
-    Ox, Oy, Oz = Omega
-    dOx, dOy, _ = dOmega
-    c = x_te - x_le
-    x_mc = 0.5 * (x_le + x_te)
-    Vx, Vz = r * Oz, -r * Ox
-    A = math.atan2(Vz, Vx)
-    V2 = Vx ** 2 + Vz ** 2
-    CL = CLMAX * math.sin(2 * A)
-    CD = (CDMAX + CD0) / 2 - (CDMAX - CD0) / 2 * math.cos(2 * A)
-    q = 0.5 * rho * V2 * c * dr
-    dL, dD = CL * q, CD * q
-    dFN = dD * math.sin(A) + dL * math.cos(A)
-    dFAM = (-(math.pi / 4) * rho * c ** 2 * r * (dOx + Oy * Oz) * dr
-            + (math.pi / 4) * rho * c ** 2 * x_mc * dOy * dr)
-    Ahat = min(abs(A), math.pi - abs(A))
-    x_cp = x_le + c * Ahat / 4 if Vx >= 0 else x_te - c * Ahat / 4
-    return dict(A=A, dL=dL, dD=dD, dFN=dFN, dFAM=dFAM, x_cp=x_cp)
+from flapfsi.fmus.bet import AeroCoefficients, blade_elements, strip_loads
+from flapfsi.fmus.kinematics import HarmonicKinematics
+from tests.support import CDMAX, RHO, hand_strip, linear_modes, plate_wing
 
 
 def fmu_outputs(fmu, n_modes, Omega, dOmega, **params):

@@ -5,7 +5,7 @@ import fmpy
 import pytest
 from fmpy.validation import validate_fmu
 
-from fmus.build import ROLES, source_digest
+from flapfsi.fmus.build import ROLES, source_digest
 
 
 def test_model_descriptions_validate(hawkmoth_fmus):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from fmpy.util import read_csv
 
-from orchestrator.cli import main
+from flapfsi.cli import main
 
 
 @pytest.fixture(scope="module")

@@ -3,9 +3,8 @@ import math
 import re
 
 import fmpy
-import pytest
 
-from tests.conftest import REPO
+from tests.support import REPO
 
 ROLE_FILES = {"kinematics": "kinematics", "bet": "bet", "structure": "structure", "table": "table"}
 

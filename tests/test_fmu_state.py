@@ -3,9 +3,11 @@ import fmpy
 import numpy as np
 import pytest
 from fmpy.fmi2 import FMU2Slave
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from fmus.kinematics import HarmonicKinematics
+from flapfsi.fmus.kinematics import HarmonicKinematics
+from tests.support import logging_slave
 
 H = 4e-4
 KIN = HarmonicKinematics(gamma0=0.2, phi_gamma=0.7)
@@ -117,9 +119,13 @@ def test_bad_values_give_fmi2error_and_the_instance_can_be_reused(hawkmoth_fmus,
     def logger(env, name, status, category, text):
         log.append((status, text.decode()))
 
-    from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, \
-        fmi2CallbackFreeMemoryTYPE
     from fmpy import calloc, free
+    from fmpy.fmi2 import (
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+    )
     cb = fmi2CallbackFunctions()
     cb.logger = fmi2CallbackLoggerTYPE(logger)
     cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
@@ -152,27 +158,6 @@ def test_bad_values_give_fmi2error_and_the_instance_can_be_reused(hawkmoth_fmus,
     s.freeInstance()
 
 
-def logging_slave(fmu, unzipped_dir, name="s"):
-    """An instantiated FMU2Slave whose log lines land in the returned list as (status, text)."""
-    from fmpy import calloc, free
-    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                           fmi2CallbackLoggerTYPE)
-    log = []
-    cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(lambda env, n, status, cat, text: log.append((status, text.decode())))
-    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    md = fmpy.read_model_description(str(fmu))
-    s = FMU2Slave(guid=md.guid, unzipDirectory=unzipped_dir, modelIdentifier=md.coSimulation.modelIdentifier,
-                  instanceName=name)
-    s.instantiate(callbacks=cb, loggingOn=True)
-    s._keep = cb                                  # the callbacks must outlive the instance
-    s.setupExperiment(startTime=0.0)
-    s.enterInitializationMode()
-    s.exitInitializationMode()
-    return s, log
-
-
 class CreatesAFile:
     """A pickle that, when unpickled, creates a file: what an attacker's state blob would do."""
 
@@ -194,11 +179,11 @@ def _valid_blob(slave):
 def test_malicious_and_foreign_state_blobs_are_refused(hawkmoth_fmus, unzipped, role, tmp_path):
     import pickle
     import struct
-    s, log = logging_slave(hawkmoth_fmus[role], unzipped[role])
+    s, log, _ = logging_slave(hawkmoth_fmus[role], unzipped[role])
     marker = tmp_path / "executed"
     good = _valid_blob(s)
     other_role = "bet" if role != "bet" else "structure"
-    o, _ = logging_slave(hawkmoth_fmus[other_role], unzipped[other_role], "other")
+    o, _, _ = logging_slave(hawkmoth_fmus[other_role], unzipped[other_role], "other")
     foreign = _valid_blob(o)
     version = struct.unpack_from("<I", good, 16)[0]
     blobs = {
@@ -230,7 +215,7 @@ def test_state_blob_is_versioned_data(hawkmoth_fmus, unzipped):
     model and lists every declared field with its kind and shape."""
     import json
     import struct
-    s, _ = logging_slave(hawkmoth_fmus["structure"], unzipped["structure"])
+    s, _, _ = logging_slave(hawkmoth_fmus["structure"], unzipped["structure"])
     blob = _valid_blob(s)
     assert blob[:16] == b"FLAPFSI\x00STATE\x00\x00\x00"
     version, length = struct.unpack_from("<II", blob, 16)

@@ -10,7 +10,9 @@ import fmpy
 import numpy as np
 import pytest
 
-from fmus.kinematics import HarmonicKinematics
+from flapfsi.fmus.kinematics import HarmonicKinematics
+
+pytestmark = [pytest.mark.integration]   # a C compiler, a fresh venv, OSP libcosim
 
 HERE = Path(__file__).parent
 HEADERS = Path(fmpy.__file__).parent / "c-code"
@@ -114,7 +116,7 @@ def test_runs_in_a_fresh_environment_without_this_project(hawkmoth_fmus, tmp_pat
     alone = tmp_path / "alone"
     alone.mkdir()
     script = ["import fmpy, numpy as np, sys"]
-    for role, fmu in hawkmoth_fmus.items():
+    for fmu in hawkmoth_fmus.values():
         shutil.copy(fmu, alone / fmu.name)
         md = fmpy.read_model_description(str(fmu))
         sig = input_signal(md)
@@ -169,8 +171,9 @@ def test_another_python_master_libcosim(hawkmoth_fmus, tmp_path):
     FMUs, then passes the outputs on (Jacobi, inputs at the start of the step). Our master's Jacobi
     scheme with the structure in FMI semantics must give the same wing response."""
     import json
-    from orchestrator.cli import main
-    from tests.conftest import REPO
+
+    from flapfsi.cli import main
+    from tests.support import REPO
     done = subprocess.run([sys.executable, "-c", LIBCOSIM_SCRIPT,
                            json.dumps({k: str(v) for k, v in hawkmoth_fmus.items()})],
                           capture_output=True, text=True, timeout=300)

@@ -4,12 +4,12 @@ import json
 import numpy as np
 import pytest
 
-from fmus.bet import AeroCoefficients
-from fmus.kinematics import HarmonicKinematics
-from fmus.monolithic import solve_one_way
-from orchestrator.cli import main
-from orchestrator.harmonics import harmonics
-from tests.conftest import REPO
+from flapfsi.cli import main
+from flapfsi.fmus.bet import AeroCoefficients
+from flapfsi.fmus.kinematics import HarmonicKinematics
+from flapfsi.orchestrator.harmonics import harmonics
+from flapfsi.studies.monolithic import solve_one_way
+from tests.support import REPO
 
 
 @pytest.fixture(scope="module")
@@ -94,7 +94,7 @@ def test_wing_override_and_build_command(tmp_path, hawkmoth_wing, hawkmoth_fmus,
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert str(tmp_path / "fmus") in summary["fmus"]["structure"]["file"]
     t = 4e-4 * np.arange(2501)
-    from fmus.wing import WingModel
+    from flapfsi.fmus.wing import WingModel
     ref = solve_one_way(WingModel.load(stiffer), HarmonicKinematics(), AeroCoefficients(), t)
     m_ref = harmonics(t, ref["q"][:, 0], 0.04)["orders"]["1"]["magnitude"]
     assert summary["harmonics"]["structure.q[1]"]["orders"]["1"]["magnitude"] == pytest.approx(m_ref, rel=5e-3)

@@ -7,9 +7,9 @@ import pytest
 from pythonfmu.builder import FmuBuilder
 from scipy.linalg import eigh
 
-from orchestrator.master import Master, RunError
-from orchestrator.scenario import ScenarioError, load_scenario
-from tests.conftest import TOY_FMUS
+from flapfsi.orchestrator.master import Master, RunError
+from flapfsi.orchestrator.scenario import ScenarioError, load_scenario
+from tests.support import TOY_FMUS
 
 M = np.diag([1.0, 1.0])
 K = np.diag([1.0, 2.0])

@@ -5,7 +5,7 @@ import fmpy
 import numpy as np
 import pytest
 
-from fmus.kinematics import HarmonicKinematics
+from flapfsi.fmus.kinematics import HarmonicKinematics
 
 
 def rotation(a, b, g):

@@ -1,18 +1,17 @@
 """The master on toy FMUs with exact answers, scenario checking, and failures mid-run."""
 import json
 import textwrap
-from pathlib import Path
 
 import numpy as np
 import pytest
 from pythonfmu.builder import FmuBuilder
 
-from orchestrator.cli import main
-from orchestrator.graph import stepping_order
-from orchestrator.harmonics import harmonics
-from orchestrator.master import Master, RunError
-from orchestrator.scenario import ScenarioError, load_scenario
-from tests.conftest import TOY_FMUS
+from flapfsi.cli import main
+from flapfsi.orchestrator.graph import stepping_order
+from flapfsi.orchestrator.harmonics import harmonics
+from flapfsi.orchestrator.master import Master, RunError
+from flapfsi.orchestrator.scenario import ScenarioError, load_scenario
+from tests.support import TOY_FMUS
 
 
 @pytest.fixture(scope="module")

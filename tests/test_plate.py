@@ -5,9 +5,16 @@ import numpy as np
 import pytest
 from skfem import MeshTri
 
-from fmus.hawkmoth import (AREA, MASS, SPAN, build_hawkmoth_wing, hawkmoth_material,
-                           hawkmoth_planform, identify_modes)
-from fmus.plate import PlateMaterial, mapped_mesh, plate_modes
+from flapfsi.wings.hawkmoth import (
+    AREA,
+    MASS,
+    SPAN,
+    build_hawkmoth_wing,
+    hawkmoth_material,
+    hawkmoth_planform,
+    identify_modes,
+)
+from flapfsi.wings.plate import PlateMaterial, mapped_mesh, plate_modes
 
 # Leissa, Vibration of Plates (NASA SP-160, 1969), square cantilever plate (one edge clamped),
 # nu = 0.3: lambda = w a^2 sqrt(rho h / D) for the first five modes.
@@ -26,6 +33,7 @@ def test_cantilever_square_plate_against_leissa():
     assert fraction[0] < 0.05 and fraction[1] > 0.5
 
 
+@pytest.mark.slow
 def test_hawkmoth_plate_mesh_convergence():
     """Like Fig. 4: the first two frequencies settle as the mesh is refined (from above: the
     Argyris element is conforming)."""

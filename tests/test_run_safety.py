@@ -12,12 +12,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fmus.library import FlapFsiLibrary
-from orchestrator import recorder as recorder_module
-from orchestrator.master import Master, RunError
-from orchestrator.recorder import BLOCK_ROWS, Recorder, read_results
-from orchestrator.scenario import load_scenario
-from tests.conftest import REPO
+from flapfsi.library import FlapFsiLibrary
+from flapfsi.orchestrator import recorder as recorder_module
+from flapfsi.orchestrator.master import Master, RunError
+from flapfsi.orchestrator.recorder import BLOCK_ROWS, Recorder, read_results
+from flapfsi.orchestrator.scenario import load_scenario
+from tests.support import REPO
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow]   # subprocesses, signals, mounts
 
 SCEN = REPO / "scenarios"
 
@@ -39,7 +41,7 @@ def flapfsi(build: Path, *args, tmpdir: Path | None = None, **kw):
     env = dict(os.environ)
     if tmpdir is not None:
         env["TMPDIR"] = str(tmpdir)
-    cmd = [sys.executable, "-m", "orchestrator.cli", "--build-dir", str(build), *map(str, args)]
+    cmd = [sys.executable, "-m", "flapfsi.cli", "--build-dir", str(build), *map(str, args)]
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, env=env,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL), **kw)
 
@@ -133,7 +135,7 @@ def small_filesystem(path: Path, size: str, read_only=False):
 
 
 def test_unwritable_outputs_fail_before_stepping(tmp_path, build, capsys):
-    from orchestrator.cli import main
+    from flapfsi.cli import main
     scenario = hover_copy(tmp_path, 2)
     a_file = tmp_path / "a_file"
     a_file.write_text("x")
@@ -145,7 +147,6 @@ def test_unwritable_outputs_fail_before_stepping(tmp_path, build, capsys):
             ro.chmod(0o555)
         cases.append((ro / "run", "cannot make the folder"))
         for out, message in cases:
-            t0 = time.perf_counter()
             code = main(["--build-dir", str(build), "run", str(scenario), "--out", str(out)])
             err = capsys.readouterr().err
             assert code == 1 and message in err and "Traceback" not in err, err

@@ -12,13 +12,14 @@ import time
 import numpy as np
 import pytest
 
-from fmus.library import FlapFsiLibrary
-from orchestrator.harmonics import harmonics
-from orchestrator.master import Master
-from orchestrator.scenario import load_scenario
-from orchestrator.scenario import ScenarioError
-from orchestrator.sweep import load_sweep, run_sweep
-from tests.conftest import REPO
+from flapfsi.library import FlapFsiLibrary
+from flapfsi.orchestrator.harmonics import harmonics
+from flapfsi.orchestrator.master import Master
+from flapfsi.orchestrator.scenario import ScenarioError, load_scenario
+from flapfsi.orchestrator.sweep import load_sweep, run_sweep
+from tests.support import REPO
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow]   # Dask clusters and schedulers
 
 SCEN = REPO / "scenarios"
 
@@ -156,7 +157,7 @@ def test_ctrl_c_keeps_the_finished_cases(tmp_path, hawkmoth_fmus):
     import signal
     small_sweep(tmp_path, values=('"50 deg"', '"55 deg"', '"65 deg"', '"70 deg"'))
     (tmp_path / "base.toml").write_text((tmp_path / "base.toml").read_text().replace("wingbeats = 4", "wingbeats = 25"))
-    cmd = [sys.executable, "-m", "orchestrator.cli", "--build-dir", str(hawkmoth_fmus["bet"].parent),
+    cmd = [sys.executable, "-m", "flapfsi.cli", "--build-dir", str(hawkmoth_fmus["bet"].parent),
            "sweep", str(tmp_path / "sweep.toml"), "--out", str(tmp_path / "out"), "--workers", "1"]
     scratch = tmp_path / "scratch"
     scratch.mkdir()
@@ -223,7 +224,8 @@ def test_failed_cases_are_retried_on_resume(tmp_path, library):
 @pytest.mark.parametrize("server", ["silent", "chatty", "closed"])
 def test_a_scheduler_address_that_is_no_scheduler_fails_quickly(tmp_path, library, server, capsys, hawkmoth_fmus):
     import threading
-    from orchestrator.cli import main
+
+    from flapfsi.cli import main
     srv = socket.socket()
     srv.bind(("127.0.0.1", 0))
     srv.listen(5)

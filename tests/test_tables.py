@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from scipy.interpolate import CubicSpline
 
-from fmus.aero_table import PeriodicCubicSpline, TableError, read_table, write_table
-from fmus.table_tools import compare, import_cfd
-from orchestrator.cli import main
-from tests.conftest import REPO, plate_wing
+from flapfsi.cli import main
+from flapfsi.fmus.aero_table import PeriodicCubicSpline, TableError, read_table
+from flapfsi.tables import compare, import_cfd
+from tests.support import REPO, logging_slave, plate_wing
 
 SCEN = REPO / "scenarios"
 
@@ -131,9 +131,16 @@ def test_malformed_tables_are_refused(tmp_path, hawkmoth_wing, hawkmoth_fmus, ca
     assert main(["table", "check", str(path)]) == 2
     assert message in capsys.readouterr().err
     # the FMU refuses it when it initialises, with fmi2Error and the same message
-    with pytest.raises(Exception):
-        fmpy.simulate_fmu(str(hawkmoth_fmus["table"]), stop_time=1e-3, step_size=1e-3,
-                          start_values={"table": str(path)})
+    s, log, vr = logging_slave(hawkmoth_fmus["table"], fmpy.extract(str(hawkmoth_fmus["table"]), str(tmp_path / "u")),
+                               "table", initialise=False)
+    s.setupExperiment(startTime=0.0)
+    s.setString([vr["table"]], [str(path)])
+    s.enterInitializationMode()
+    with pytest.raises(fmpy.fmi1.FMICallException) as err:
+        s.exitInitializationMode()
+    assert err.value.status == 3                                  # fmi2Error
+    assert any(status == 3 and message in text for status, text in log), log
+    s.freeInstance()
 
 
 def test_periodic_spline_matches_scipy():

@@ -4,12 +4,14 @@ import json
 import numpy as np
 import pytest
 
-from fmus.accuracy import reference_harmonics
-from fmus.library import FlapFsiLibrary
-from orchestrator.harmonics import harmonics
-from orchestrator.master import Master
-from orchestrator.scenario import load_scenario
-from tests.conftest import REPO
+from flapfsi.library import FlapFsiLibrary
+from flapfsi.orchestrator.harmonics import harmonics
+from flapfsi.orchestrator.master import Master
+from flapfsi.orchestrator.scenario import load_scenario
+from flapfsi.studies.accuracy import reference_harmonics
+from tests.support import REPO
+
+pytestmark = [pytest.mark.slow]   # implicit two-way runs over several wingbeats
 
 SCEN = REPO / "scenarios"
 

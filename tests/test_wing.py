@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from fmus.hawkmoth import build_hawkmoth_wing
-from fmus.library import DEFAULT_WING
-from fmus.wing import ThinPlateSpline, WingFileError, WingModel
+from flapfsi.fmus.wing import ThinPlateSpline, WingFileError, WingModel
+from flapfsi.library import DEFAULT_WING
+from flapfsi.wings.hawkmoth import build_hawkmoth_wing
 
 
 def test_shipped_wing_is_the_generated_one(hawkmoth_wing):
@@ -56,4 +56,10 @@ def test_missing_wing_file(tmp_path):
 
 
 def test_default_wing_ships_in_the_repository():
+    """The wing every scenario defaults to is a valid hawkmoth file with Table 1's figures."""
     assert DEFAULT_WING.is_file() and DEFAULT_WING.suffix == ".npz"
+    wing = WingModel.load(DEFAULT_WING)
+    assert "Manduca sexta" in wing.name and wing.n_modes == 2
+    assert wing.span == pytest.approx(0.054, rel=1e-9) and wing.area == pytest.approx(867e-6, rel=1e-6)
+    assert wing.mass == pytest.approx(47e-6, rel=1e-9)
+    np.testing.assert_allclose(wing.f_n, [59.0, 75.0])

@@ -6,12 +6,11 @@ import fmpy
 import numpy as np
 import pytest
 
-from fmus.bet import blade_elements
-from fmus.kinematics import HarmonicKinematics
-from fmus.wing import WingModel
-from orchestrator.cli import main
-from tests.conftest import REPO, plate_wing
-from tests.test_bet import hand_strip, linear_modes
+from flapfsi.cli import main
+from flapfsi.fmus.bet import blade_elements
+from flapfsi.fmus.kinematics import HarmonicKinematics
+from flapfsi.fmus.wing import WingModel
+from tests.support import REPO, hand_strip, linear_modes, plate_wing
 
 
 def write_csv(path, wing, length=1e3, mass=1e6, mode_scale=(1.0, 1.0), header_lines=("# f_n: 59, 75",)):
@@ -36,7 +35,8 @@ def test_import_from_an_fe_export_in_mm_and_mg(tmp_path, hawkmoth_wing, capsys):
     np.testing.assert_allclose(w.x, hawkmoth_wing.x, rtol=1e-12)
     np.testing.assert_allclose(w.dm, hawkmoth_wing.dm, rtol=1e-12)
     np.testing.assert_allclose(w.phi * [1, -1], hawkmoth_wing.phi, rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(w.f_n, [59, 75]) and np.testing.assert_allclose(w.zeta, [0.03, 0.03])
+    np.testing.assert_allclose(w.f_n, [59, 75])
+    np.testing.assert_allclose(w.zeta, [0.03, 0.03])
     assert w.area == pytest.approx(hawkmoth_wing.area, rel=5e-3)
     assert w.span == pytest.approx(hawkmoth_wing.span, rel=1e-12)
 
@@ -75,7 +75,7 @@ def test_check_show_plot(tmp_path, hawkmoth_wing, capsys):
     sub = {k: (v[outer] if k in ("x", "y") else v) for k, v in arrays.items() if k != "phi"}
     phi = hawkmoth_wing.phi[outer]
     dm = hawkmoth_wing.dm[outer]
-    from fmus.hawkmoth import mass_normalise
+    from flapfsi.wings.hawkmoth import mass_normalise
     np.savez(tmp_path / "short.npz", **{**sub, "phi": mass_normalise(phi, dm), "dm": dm})
     assert main(["wing", "check", str(tmp_path / "short.npz")]) == 1
     err = capsys.readouterr().err

@@ -189,8 +189,8 @@ class FlapFsiSlave(Fmi2Slave):
                   if v.causality == Fmi2Causality.input and isinstance(v, Real)]
         return ", ".join(values[:8]) + (", ..." if len(values) > 8 else "") if values else "(none)"
 
-    def to_xml(self, model_options=dict()) -> Element:
-        root = super().to_xml(model_options)
+    def to_xml(self, model_options=None) -> Element:
+        root = super().to_xml(model_options if model_options is not None else {})
         if self._units:
             units = Element("UnitDefinitions")
             for u in self._units:
@@ -392,5 +392,3 @@ def require(condition: bool, message: str) -> None:
     if not condition:
         raise ValueError(message)
 
-
-DEG = math.pi / 180.0

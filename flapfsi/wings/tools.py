@@ -1,13 +1,14 @@
 """``flapfsi wing ...``: build, show, check, import and plot wing model files."""
 from __future__ import annotations
 
-import csv
 import math
 from pathlib import Path
 
 import numpy as np
 
-from .wing import WingFileError, WingModel, wing_problems
+from flapfsi.fmus.aero_table import TableError, read_csv_table
+from flapfsi.fmus.wing import WingFileError, WingModel, wing_problems
+from flapfsi.plotting import pyplot
 
 PAPER_A = {1: (-0.57e-4, -2.0e-4), 2: (-0.42e-4, -0.06e-4)}   # Sec. 3.1, a_1 and a_2 (x, y)
 LENGTH_UNITS = {"m": 1.0, "mm": 1e-3}
@@ -44,15 +45,14 @@ def check(path) -> list[str]:
 
 
 def _normalise(phi: np.ndarray, dm: np.ndarray) -> np.ndarray:
-    from .hawkmoth import mass_normalise
+    from flapfsi.wings.hawkmoth import mass_normalise
     return mass_normalise(phi, dm)
 
 
 def _unit(csv_path, meta, key, given, units):
     """The unit of a CSV's lengths or masses: the option, else a '# <key>: <unit>' line; no default."""
     if given is None and key in meta:
-        lineno, value = meta[key]
-        given = value.strip()
+        lineno, given = meta.lines[key], meta[key]
         if given not in units:
             raise WingFileError(str(csv_path), [f"row {lineno}: '# {key}: {given}': expected one of {', '.join(units)}"])
     if given is None:
@@ -78,6 +78,33 @@ def plausibility_warnings(wing: WingModel) -> list[str]:
     return out
 
 
+def _planform(path, L: float):
+    """Outline stations ``(y, x_le, x_te)`` from a CSV with those columns, in metres."""
+    try:
+        pf = np.genfromtxt(path, delimiter=",", names=True)
+        return pf["y"] * L, pf["x_le"] * L, pf["x_te"] * L
+    except OSError as exc:
+        raise WingFileError(str(path), [f"cannot read the planform ({exc.strerror or exc})"]) from None
+    except (ValueError, KeyError, TypeError, IndexError):
+        raise WingFileError(str(path), ["header: expected columns y,x_le,x_te"]) from None
+
+
+def _node_extent(x: np.ndarray, y: np.ndarray):
+    """An outline from the nodes themselves: their extent along the chord at each station."""
+    stations = np.unique(np.round(y, 12))
+    if stations.size > 200 or stations.size < 2:
+        stations = np.linspace(y.min(), y.max(), 41)
+    half = 0.5 * np.min(np.diff(stations)) if stations.size > 1 else 0.0
+    py, pxl, pxt = [], [], []
+    for s in stations:
+        near = np.abs(y - s) <= half + 1e-12
+        if near.any():
+            py.append(s)
+            pxl.append(x[near].min())
+            pxt.append(x[near].max())
+    return np.array(py), np.array(pxl), np.array(pxt)
+
+
 def import_csv(csv_path, out, frequencies=None, zeta=None, planform=None, normalise=False,
                length_unit=None, mass_unit=None, name="") -> WingModel:
     """A wing file from an FE tool's export of nodes, lumped masses and mode shapes.
@@ -87,32 +114,13 @@ def import_csv(csv_path, out, frequencies=None, zeta=None, planform=None, normal
     ``y,x_le,x_te``; without it the outline is the nodes' extent along the chord at each station.
     """
     csv_path = Path(csv_path)
-    meta, rows, header = {}, [], None
     try:
-        text = csv_path.read_text()
-    except OSError as exc:
-        raise WingFileError(str(csv_path), [f"cannot read ({exc.strerror})"]) from None
-    for lineno, line in enumerate(text.splitlines(), start=1):
-        stripped = line.strip()
-        if not stripped:
-            continue
-        if stripped.startswith("#"):
-            key, sep, value = stripped[1:].partition(":")
-            if sep:
-                meta[key.strip()] = (lineno, value)
-            continue
-        cells = next(csv.reader([stripped]))
-        if header is None:
-            header = [c.strip() for c in cells]
-            continue
-        try:
-            rows.append([float(c) for c in cells])
-        except ValueError:
-            raise WingFileError(str(csv_path), [f"row {lineno}: not a number in {stripped!r}"]) from None
-        if len(rows[-1]) != len(header):
-            raise WingFileError(str(csv_path), [f"row {lineno}: {len(rows[-1])} values, the header has {len(header)}"])
-    if header is None or not rows:
-        raise WingFileError(str(csv_path), ["no header row and data rows"])
+        meta, header, rows = read_csv_table(csv_path, header_keys=None)
+    except TableError as exc:
+        where = f"row {exc.row}: " if exc.row is not None else ""
+        column = f" (column {exc.column})" if exc.column else ""
+        raise WingFileError(str(csv_path), [f"{where}{exc.reason}{column}"]) from None
+    rows = [values for _, values in rows]
     missing = [c for c in ("x", "y", "dm") if c not in header]
     mode_cols = [c for c in header if c.startswith("phi_")]
     if missing or not mode_cols:
@@ -135,7 +143,7 @@ def import_csv(csv_path, out, frequencies=None, zeta=None, planform=None, normal
         if given is not None:
             return np.asarray(given, dtype=float)
         if key in meta:
-            lineno, value = meta[key]
+            lineno, value = meta.lines[key], meta[key]
             try:
                 return np.array([float(v) for v in value.replace(",", " ").split()])
             except ValueError:
@@ -148,25 +156,7 @@ def import_csv(csv_path, out, frequencies=None, zeta=None, planform=None, normal
     z = listed("zeta", zeta)
     z = np.full(phi.shape[1], 0.05) if z is None else (np.full(phi.shape[1], z[0]) if z.size == 1 else z)
 
-    if planform is not None:
-        try:
-            pf = np.genfromtxt(planform, delimiter=",", names=True)
-            py, pxl, pxt = pf["y"] * L, pf["x_le"] * L, pf["x_te"] * L
-        except OSError as exc:
-            raise WingFileError(str(planform), [f"cannot read the planform ({exc.strerror or exc})"]) from None
-        except (ValueError, KeyError, TypeError, IndexError):
-            raise WingFileError(str(planform), ["header: expected columns y,x_le,x_te"]) from None
-    else:
-        stations = np.unique(np.round(y, 12))
-        if stations.size > 200 or stations.size < 2:
-            stations = np.linspace(y.min(), y.max(), 41)
-        half = 0.5 * np.min(np.diff(stations)) if stations.size > 1 else 0.0
-        py, pxl, pxt = [], [], []
-        for s in stations:
-            near = np.abs(y - s) <= half + 1e-12
-            if near.any():
-                py.append(s); pxl.append(x[near].min()); pxt.append(x[near].max())
-        py, pxl, pxt = map(np.array, (py, pxl, pxt))
+    py, pxl, pxt = _planform(planform, L) if planform is not None else _node_extent(x, y)
     if normalise:
         phi = _normalise(phi, dm)
     arrays = dict(planform_y=py, planform_x_le=pxl, planform_x_te=pxt, x=x, y=y, dm=dm, phi=phi,
@@ -190,9 +180,7 @@ def import_csv(csv_path, out, frequencies=None, zeta=None, planform=None, normal
 
 def plot(wing: WingModel, out, n_strips: int = 20) -> Path:
     """A PNG like Fig. 3: the planform with its blade elements, and each mode shape with its nodal lines."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     from matplotlib.tri import Triangulation
 
     n = wing.n_modes

@@ -9,7 +9,7 @@ Harmonic balance (Eqs. A2-A5, with the modal damping the paper's A1 leaves out):
 q = sum Q_n e^{i n w t}, f = sum F_n e^{i n w t}, g = sum G_m e^{i m w t} (only even m for
 harmonic kinematics), every harmonic n in [-N, N] gives
     (-(n w)^2 + i c n w) Q_n + sum_m G_{n-m} Q_m = F_n,
-a (2N+1) x (2N+1) linear system. X_n = 2 Q_n are the harmonics of CONVENTIONS.md.
+a (2N+1) x (2N+1) linear system. X_n = 2 Q_n are the harmonics of docs/conventions.md.
 
 Floquet: the monodromy matrix of the homogeneous equation over one period, from the fundamental
 solution (classical RK4, vectorised over modes and parameter points). Its multipliers decide:
@@ -24,10 +24,10 @@ import math
 
 import numpy as np
 
-from .bet import blade_elements, modal_forces, strip_loads
-from .kinematics import HarmonicKinematics
-from .modal import ModalParameters
-from .reference import OneWayModel
+from flapfsi.fmus.bet import blade_elements, modal_forces, strip_loads
+from flapfsi.fmus.kinematics import HarmonicKinematics
+from flapfsi.fmus.modal import ModalParameters, inertial_forces
+from flapfsi.studies.model import OneWayModel
 
 STEPS_PER_PERIOD = 2000     # RK4 steps for the monodromy matrix
 SAMPLES = 1024              # forcing samples per period for the Fourier coefficients
@@ -52,7 +52,7 @@ def forcing(m: OneWayModel, t: np.ndarray) -> np.ndarray:
     for ti in t:
         _, Om, dOm = m.kinematics.state(ti)
         Q, _ = modal_forces(el, strip_loads(el, m.coef, Om, dOm))
-        out.append(p.b @ np.asarray(dOm) - Om[2] * (p.a @ np.asarray(Om)) + Q)
+        out.append(inertial_forces(p, Om, dOm) + Q)
     return np.array(out)
 
 
@@ -88,7 +88,7 @@ def periodic_solution(m: OneWayModel, N: int = 5, samples: int = SAMPLES) -> dic
 
 
 def harmonics_of(Qn: np.ndarray, N: int, orders=(1, 3)) -> dict:
-    """CONVENTIONS.md harmonics X_n = 2 Q_n from the HB coefficients."""
+    """docs/conventions.md harmonics X_n = 2 Q_n from the HB coefficients."""
     out = {"mean": float(Qn[N].real), "orders": {}}
     for n in orders:
         X = 2 * Qn[N + n] if n <= N else 0j

@@ -8,15 +8,13 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.harmonics import harmonics
-
-from .aero_table import TableError, read_csv_table, read_table, write_table
-from .bet import blade_elements, strip_loads
-from .wing import WingModel
+from flapfsi.fmus.aero_table import TableError, read_csv_table, read_table, write_table
+from flapfsi.fmus.bet import blade_elements, strip_loads
+from flapfsi.fmus.wing import WingModel
+from flapfsi.orchestrator.harmonics import as_complex, harmonics
 
 # Table 4 of the paper: CFD modal forces of the hovering hawkmoth, magnitude and phase (rad).
 PAPER_TABLE4_CFD = {1: {1: (2.84, -0.04), 3: (0.69, 1.6)}, 2: {1: (1.91, 3.03), 3: (0.35, 4.23)}}
-PAPER_TABLE4_BET = {1: {1: (4.52, 0.08), 3: (0.67, 1.34)}, 2: {1: (1.92, 3.25), 3: (0.34, 4.21)}}
 
 
 def paper_table(out, instants: int = 200) -> Path:
@@ -54,10 +52,9 @@ def _run_inputs(run_dir: Path):
 
 def from_run(run_dir, out, form: str = "modal", library=None) -> Path:
     """Freeze the last wingbeat of a BET run into a table (modal, or distributed by strips)."""
-    from orchestrator.scenario import load_scenario
-
-    from .library import FlapFsiLibrary
-    from .reference import one_way_model
+    from flapfsi.library import FlapFsiLibrary
+    from flapfsi.orchestrator.scenario import load_scenario
+    from flapfsi.studies.reference import one_way_model
     summary, data = _run_inputs(run_dir)
     sc = load_scenario(summary["scenario"], library or FlapFsiLibrary())
     m = one_way_model(sc)
@@ -149,8 +146,8 @@ def run_harmonics(run_dir) -> dict[int, dict]:
             h = summary.get("harmonics", {}).get(name) or harmonics(data["time"], data[name], summary["period"], (1, 3))
             if h is None or not all(str(n) in h["orders"] for n in (1, 3)):
                 h = harmonics(data["time"], data[name], summary["period"], (1, 3))
-            out[int(m["k"])] = {n: h["orders"][str(n)]["magnitude"] * np.exp(1j * h["orders"][str(n)]["phase"])
-                                for n in (1, 3)}
+            z = as_complex(h)
+            out[int(m["k"])] = {n: z[n] for n in (1, 3)}
     if not out:
         raise TableError(Path(run_dir) / "results.csv", "no recorded aerodynamic modal force '<instance>.Q[k]'")
     return out

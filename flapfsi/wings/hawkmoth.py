@@ -24,8 +24,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .plate import PlateMaterial, lumped_vertex_masses, mapped_mesh, plate_modes
-from .wing import WingModel
+from flapfsi.fmus.wing import WingModel
+from flapfsi.wings.plate import PlateMaterial, lumped_vertex_masses, mapped_mesh, plate_modes
 
 SPAN = 0.054            # m
 AREA = 867e-6           # m^2

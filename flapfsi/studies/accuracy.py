@@ -14,12 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.harmonics import harmonics
-from orchestrator.master import Master, RunInterrupted
-from orchestrator.scenario import Scenario
-
-from .monolithic import solve_one_way
-from .reference import one_way_model
+from flapfsi.orchestrator.harmonics import as_complex, harmonics
+from flapfsi.orchestrator.master import Master, RunInterrupted
+from flapfsi.orchestrator.scenario import Scenario
+from flapfsi.plotting import pyplot
+from flapfsi.studies.monolithic import solve_one_way
+from flapfsi.studies.reference import one_way_model
 
 STEPS = (25, 50, 100, 200, 400, 800)
 
@@ -41,11 +41,7 @@ def reference_harmonics(sc: Scenario, samples: int = 1000) -> dict:
     t = np.concatenate([[sc.start], sc.stop - T + T * np.arange(samples + 1) / samples])
     sol = solve_one_way(m.wing, m.kinematics, m.coef, t, m.n_strips, zeta=m.zeta, f_n=m.f_n, q0=m.q0, dq0=m.dq0,
                         two_way=m.two_way)
-    return {k: _complex(harmonics(sol["time"][1:], sol["q"][1:, k], T, (1, 3))) for k in range(m.wing.n_modes)}
-
-
-def _complex(h: dict) -> dict:
-    return {int(n): v["magnitude"] * np.exp(1j * v["phase"]) for n, v in h["orders"].items()}
+    return {k: as_complex(harmonics(sol["time"][1:], sol["q"][1:, k], T, (1, 3))) for k in range(m.wing.n_modes)}
 
 
 def cosim_harmonics(sc: Scenario) -> dict:
@@ -54,7 +50,7 @@ def cosim_harmonics(sc: Scenario) -> dict:
     inst = m.instances["structure"]
     with tempfile.TemporaryDirectory() as tmp:
         result = Master(sc).run(Path(tmp))
-        return {k: _complex(harmonics(result.time, result.column(f"{inst}.q[{k + 1}]"), sc.period, (1, 3)))
+        return {k: as_complex(harmonics(result.time, result.column(f"{inst}.q[{k + 1}]"), sc.period, (1, 3)))
                 for k in range(m.wing.n_modes)}
 
 
@@ -96,9 +92,7 @@ def _orders(rows: list[dict], input_orders) -> None:
 
 
 def write_study(rows: list[dict], out: Path, title: str) -> tuple[Path, Path]:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     lines = [f"# {title}", "",

@@ -7,10 +7,10 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .bet import AeroCoefficients, blade_elements, modal_forces, strip_loads
-from .kinematics import HarmonicKinematics
-from .modal import ModalParameters, inertial_forces, modal_acceleration
-from .wing import WingModel
+from flapfsi.fmus.bet import AeroCoefficients, blade_elements, modal_forces, strip_loads
+from flapfsi.fmus.kinematics import HarmonicKinematics
+from flapfsi.fmus.modal import ModalParameters, inertial_forces, modal_acceleration
+from flapfsi.fmus.wing import WingModel
 
 
 def solve_one_way(wing: WingModel, kinematics: HarmonicKinematics, coef: AeroCoefficients,
@@ -19,7 +19,7 @@ def solve_one_way(wing: WingModel, kinematics: HarmonicKinematics, coef: AeroCoe
     """Everything a run records, at ``t_eval``: kinematics, ``Q``, ``F_N``, ``q``, ``dq``, ``ddq``
     and ``Q_inertial``. DOP853 with tight tolerances; the modes start from q0, dq0.
 
-    ``two_way``: the BET sees the wing's elastic motion (CONVENTIONS.md). Its elastic added mass
+    ``two_way``: the BET sees the wing's elastic motion (docs/conventions.md). Its elastic added mass
     is linear in ``ddq``, ``Q = Q(ddq = 0) - M_a ddq``, so Eq. 18 is solved for ``ddq`` directly:
     ``(I + M_a) ddq = f(t, q, dq) + Q(ddq = 0) - c dq - g q``."""
     params = ModalParameters.from_wing(wing, f_n=f_n, zeta=zeta)
@@ -33,7 +33,7 @@ def solve_one_way(wing: WingModel, kinematics: HarmonicKinematics, coef: AeroCoe
             Q, F_N = modal_forces(elements, strip_loads(elements, coef, Omega, dOmega))
             return Omega, dOmega, modal_acceleration(params, q, dq, Omega, dOmega, Q), Q, F_N
         loads = strip_loads(elements, coef, Omega, dOmega, elements.elastic_motion(q, dq, np.zeros(n)))
-        Q0, F0 = modal_forces(elements, loads)
+        Q0, _ = modal_forces(elements, loads)
         Ma = elements.added_mass_matrix(coef, loads.s_cp)
         ddq = np.linalg.solve(np.eye(n) + Ma, modal_acceleration(params, q, dq, Omega, dOmega, Q0))
         loads = strip_loads(elements, coef, Omega, dOmega, elements.elastic_motion(q, dq, ddq))

@@ -1,22 +1,21 @@
-"""A scenario's one-way hover model, read back from its built-in FMUs' parameters, and the
-monolithic reference run of it (``flapfsi reference``)."""
+"""A scenario's model (flapfsi.studies.model), read back from its built-in FMUs' parameters, and
+the monolithic reference run of it (``flapfsi reference``)."""
 from __future__ import annotations
 
 import time as clock
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from orchestrator import interrupts
-from orchestrator.master import RunInterrupted, RunResult, new_recorder, run_summary
-from orchestrator.scenario import Scenario
-
-from .bet import AeroCoefficients
-from .kinematics import HarmonicKinematics
-from .library import FlapFsiLibrary
-from .monolithic import solve_one_way
-from .wing import WingModel
+from flapfsi.fmus.bet import AeroCoefficients
+from flapfsi.fmus.kinematics import HarmonicKinematics
+from flapfsi.fmus.wing import WingModel
+from flapfsi.library import FlapFsiLibrary
+from flapfsi.orchestrator import interrupts
+from flapfsi.orchestrator.master import RunInterrupted, RunResult, new_recorder, run_summary
+from flapfsi.orchestrator.scenario import Scenario
+from flapfsi.studies.model import OneWayModel
+from flapfsi.studies.monolithic import solve_one_way
 
 WIRING = {("kinematics", "Omega", "bet", "Omega"), ("kinematics", "dOmega", "bet", "dOmega"),
           ("kinematics", "Omega", "structure", "Omega"), ("kinematics", "dOmega", "structure", "dOmega"),
@@ -27,20 +26,6 @@ FEEDBACK = {("structure", v, "bet", v) for v in ("q", "dq", "ddq")}
 class NotOneWayScenario(ValueError):
     """The scenario is not the wiring of the built-in kinematics, BET and structure FMUs (one-way,
     or two-way with the structure's q, dq, ddq fed back to a two-way BET)."""
-
-
-@dataclass
-class OneWayModel:
-    instances: dict[str, str]          # role -> instance name
-    wing: WingModel
-    kinematics: HarmonicKinematics
-    coef: AeroCoefficients
-    n_strips: int
-    f_n: np.ndarray
-    zeta: np.ndarray
-    q0: np.ndarray
-    dq0: np.ndarray
-    two_way: bool = False
 
 
 def _values(sc: Scenario, inst: str) -> dict:

@@ -8,11 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.scenario import Scenario
-
-from .accuracy import reference_harmonics
-from .analysis import floquet, harmonics_of, periodic_solution, stability_map
-from .reference import NotOneWayScenario, one_way_model
+from flapfsi.orchestrator.scenario import Scenario
+from flapfsi.plotting import pyplot
+from flapfsi.studies.accuracy import reference_harmonics
+from flapfsi.studies.analysis import floquet, harmonics_of, periodic_solution, stability_map
+from flapfsi.studies.reference import NotOneWayScenario, one_way_model
 
 CONVERGENCE = (1, 2, 3, 4, 5, 6, 7, 9, 11)
 
@@ -93,9 +93,7 @@ def parse_axis(text: str) -> tuple[str, np.ndarray, bool]:
 
 
 def map_stability(sc: Scenario, x: str, y: str, out: Path, steps: int = 600) -> dict:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     m = one_way_model(sc)
     (xn, xs, xdeg), (yn, ys, ydeg) = parse_axis(x), parse_axis(y)
     rho = stability_map(m, (xn, xs), (yn, ys), steps=steps)

@@ -9,21 +9,21 @@ import time
 import traceback
 from pathlib import Path
 
-from . import interrupts
-from .fmi import FmuError
-from .master import Master, RunError, RunInterrupted
-from .outputs import OutputError
-from .scenario import ScenarioError, load_scenario
+from flapfsi.orchestrator import interrupts
+from flapfsi.orchestrator.fmi import FmuError
+from flapfsi.orchestrator.master import Master, RunError, RunInterrupted
+from flapfsi.orchestrator.outputs import OutputError
+from flapfsi.orchestrator.scenario import ScenarioError, load_scenario
 
 
 def _library(args):
-    from fmus.library import FlapFsiLibrary
+    from flapfsi.library import FlapFsiLibrary
     return FlapFsiLibrary(Path(args.build_dir))
 
 
 def cmd_build(args) -> int:
-    from fmus.build import build_fmus
-    from fmus.library import DEFAULT_WING, default_table
+    from flapfsi.fmus.build import build_fmus
+    from flapfsi.library import DEFAULT_WING, default_table
     wing = Path(args.wing) if args.wing else DEFAULT_WING
     built = build_fmus(wing, Path(args.out), table=Path(args.table) if args.table else default_table(wing))
     for name, path in built.items():
@@ -33,7 +33,7 @@ def cmd_build(args) -> int:
 
 
 def cmd_reference(args) -> int:
-    from fmus.reference import reference_run
+    from flapfsi.studies.reference import reference_run
     scenario = _scenario(args)
     out = Path(args.out) if args.out else Path("runs") / (Path(args.scenario).stem + "_reference")
     result = reference_run(scenario, out)
@@ -48,7 +48,7 @@ def _scenario(args):
 
 
 def cmd_analyze(args) -> int:
-    from fmus.analysis_report import analyze, format_analysis, write_analysis
+    from flapfsi.studies.report import analyze, format_analysis, write_analysis
     result = analyze(_scenario(args), args.harmonics)
     print(format_analysis(result))
     out = Path(args.out) if args.out else Path("runs") / (Path(args.scenario).stem + "_analysis")
@@ -57,7 +57,7 @@ def cmd_analyze(args) -> int:
 
 
 def cmd_stability_map(args) -> int:
-    from fmus.analysis_report import map_stability
+    from flapfsi.studies.report import map_stability
     out = Path(args.out) if args.out else Path("runs") / (Path(args.scenario).stem + "_stability.png")
     info = map_stability(_scenario(args), args.x, args.y, out, steps=args.steps)
     for k, frac in enumerate(info["unstable_fraction"]):
@@ -67,7 +67,7 @@ def cmd_stability_map(args) -> int:
 
 
 def cmd_accuracy(args) -> int:
-    from fmus.accuracy import convergence_study, write_study
+    from flapfsi.studies.accuracy import convergence_study, write_study
     sc = _scenario(args)
     out = Path(args.out) if args.out else Path("runs") / (Path(args.scenario).stem + "_accuracy")
     title = f"{Path(args.scenario).name}: co-simulation against the monolithic solution"
@@ -88,10 +88,10 @@ def cmd_accuracy(args) -> int:
 
 
 def cmd_table(args) -> int:
-    from fmus import table_tools
-    from fmus.aero_table import read_table
-    from fmus.library import DEFAULT_WING
-    from fmus.wing import WingModel
+    from flapfsi import tables as table_tools
+    from flapfsi.fmus.aero_table import read_table
+    from flapfsi.fmus.wing import WingModel
+    from flapfsi.library import DEFAULT_WING
     wing = WingModel.load(Path(args.wing) if getattr(args, "wing", None) else DEFAULT_WING)
     if args.table_command == "from-run":
         out = Path(args.out) if args.out else Path(args.run_dir) / f"table_{args.form}.csv"
@@ -110,13 +110,14 @@ def cmd_table(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from fmus.table_tools import compare
+    from flapfsi.tables import compare
     print(compare(args.run_a, args.run_b))
     return 0
 
 
 def cmd_sweep(args) -> int:
-    from .sweep import SchedulerError, load_sweep, run_sweep, sweep_plot
+    from flapfsi.orchestrator.sweep import SchedulerError, load_sweep, run_sweep
+    from flapfsi.sweeps import sweep_plot, wing_metrics
     sweep = load_sweep(args.sweep)
     out = Path(args.out) if args.out else Path("runs") / Path(args.sweep).stem
     if args.workers is not None and args.workers < 1:
@@ -133,6 +134,7 @@ def cmd_sweep(args) -> int:
     try:
         counts = run_sweep(sweep, out, _library(args), workers=args.workers, scheduler=args.scheduler,
                            progress=progress, retry_failed=not args.keep_failed, restart=args.restart,
+                           case_metrics=wing_metrics,
                            announce=lambda text: print(f"{sweep.file}: {text}", file=sys.stderr, flush=True))
     except SchedulerError as exc:
         print(f"flapfsi: {exc}", file=sys.stderr)
@@ -151,16 +153,17 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_sweep_plot(args) -> int:
-    from .sweep import sweep_plot
+    from flapfsi.sweeps import sweep_plot
     print(sweep_plot(Path(args.dir)))
     return 0
 
 
 def cmd_crosscheck(args) -> int:
-    from fmus.build import build_fmus
-    from fmus.crosscheck import write_crosscheck
-    from fmus.library import DEFAULT_WING, default_table
     import tempfile
+
+    from flapfsi.crosscheck import write_crosscheck
+    from flapfsi.fmus.build import build_fmus
+    from flapfsi.library import DEFAULT_WING, default_table
     with tempfile.TemporaryDirectory() as tmp:
         wing = Path(args.wing) if args.wing else DEFAULT_WING
         fmus = build_fmus(wing, Path(tmp), table=default_table(wing))
@@ -171,11 +174,11 @@ def cmd_crosscheck(args) -> int:
 
 def cmd_wing(args) -> int:
     """``flapfsi wing ...``: the wing-model tools live in fmus.wing_tools."""
-    from fmus import wing_tools
-    from fmus.wing import WingModel
+    from flapfsi.fmus.wing import WingModel
+    from flapfsi.wings import tools as wing_tools
     if args.wing_command == "build":
-        from fmus.hawkmoth import build_hawkmoth_wing
-        from fmus.library import DEFAULT_WING
+        from flapfsi.library import DEFAULT_WING
+        from flapfsi.wings.hawkmoth import build_hawkmoth_wing
         out = Path(args.out) if args.out else DEFAULT_WING
         wing = build_hawkmoth_wing(args.modes, adjust_frequencies=not args.keep_frequencies,
                                    mesh_cells=tuple(args.mesh))
@@ -292,8 +295,8 @@ def format_summary(summary: dict) -> str:
 
 def stability_warnings(scenario) -> list[str]:
     """Floquet verdicts of a one-way scenario's modes that are not stable (none otherwise)."""
-    from fmus.analysis import floquet
-    from fmus.reference import NotOneWayScenario, one_way_model
+    from flapfsi.studies.analysis import floquet
+    from flapfsi.studies.reference import NotOneWayScenario, one_way_model
     try:
         model = one_way_model(scenario)
     except NotOneWayScenario:
@@ -317,20 +320,28 @@ def add_wing_option(p) -> None:
     p.add_argument("--wing", help="wing model .npz, instead of the scenario's [wing] file")
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="flapfsi", description=(
-        "FMI co-simulation of flapping, flexible insect wings: kinematics, blade-element "
-        "aerodynamics and a modal structure, each an FMU, stepped by a Python master."))
-    parser.add_argument("--build-dir", default="build/fmus",
-                        help="where built-in FMUs are built and looked up (default build/fmus)")
-    sub = parser.add_subparsers(dest="command", required=True)
-
+def _add_build_commands(sub) -> None:
+    """``flapfsi build, run, crosscheck``."""
     p = sub.add_parser("build", help="build the kinematics, BET, table and structure FMUs for a wing")
     p.add_argument("--wing", help="wing model .npz (default: the shipped hawkmoth wing)")
     p.add_argument("--table", help="aerodynamic table to ship in the table FMU as its default")
     p.add_argument("--out", default="build/fmus", help="output folder (default build/fmus)")
     p.set_defaults(func=cmd_build)
 
+    p = sub.add_parser("crosscheck", help="write reference results of each FMU in the FMI cross-check layout")
+    p.add_argument("--wing", help="wing model .npz (default: the shipped hawkmoth wing)")
+    p.add_argument("--out", default="build/crosscheck", help="output folder (default build/crosscheck)")
+    p.set_defaults(func=cmd_crosscheck)
+
+    p = sub.add_parser("run", help="run a scenario file and print its summary")
+    p.add_argument("scenario", help="scenario .toml file")
+    p.add_argument("--out", help="run folder for results.csv and summary.json (default runs/<scenario>)")
+    add_wing_option(p)
+    p.set_defaults(func=cmd_run)
+
+
+def _add_study_commands(sub) -> None:
+    """``flapfsi reference, analyze, stability-map, accuracy``."""
     p = sub.add_parser("reference", help="solve a one-way scenario's equations directly (no FMI), "
                                          "writing the same results and summary as a run")
     p.add_argument("scenario", help="scenario .toml file (built-in kinematics, bet and structure FMUs)")
@@ -365,6 +376,9 @@ def main(argv=None) -> int:
     add_wing_option(p)
     p.set_defaults(func=cmd_accuracy)
 
+
+def _add_table_commands(sub) -> None:
+    """``flapfsi table ..., compare``."""
     table = sub.add_parser("table", help="make and check aerodynamic tables for the table FMU")
     tsub = table.add_subparsers(dest="table_command", required=True)
     p = tsub.add_parser("from-run", help="freeze the last wingbeat of a BET run into a table")
@@ -390,6 +404,9 @@ def main(argv=None) -> int:
     p.add_argument("run_b", help="run folder it is compared against (e.g. CFD table)")
     p.set_defaults(func=cmd_compare)
 
+
+def _add_sweep_commands(sub) -> None:
+    """``flapfsi sweep, sweep-plot``."""
     p = sub.add_parser("sweep", help="run a parameter sweep on Dask (local cluster, or --scheduler ADDRESS)")
     p.add_argument("sweep", help="sweep .toml file (docs/sweeps.md)")
     p.add_argument("--out", help="folder (default runs/<sweep>)")
@@ -404,17 +421,9 @@ def main(argv=None) -> int:
     p.add_argument("dir", help="sweep output folder")
     p.set_defaults(func=cmd_sweep_plot)
 
-    p = sub.add_parser("crosscheck", help="write reference results of each FMU in the FMI cross-check layout")
-    p.add_argument("--wing", help="wing model .npz (default: the shipped hawkmoth wing)")
-    p.add_argument("--out", default="build/crosscheck", help="output folder (default build/crosscheck)")
-    p.set_defaults(func=cmd_crosscheck)
 
-    p = sub.add_parser("run", help="run a scenario file and print its summary")
-    p.add_argument("scenario", help="scenario .toml file")
-    p.add_argument("--out", help="run folder for results.csv and summary.json (default runs/<scenario>)")
-    add_wing_option(p)
-    p.set_defaults(func=cmd_run)
-
+def _add_wing_commands(sub) -> None:
+    """``flapfsi wing ...``."""
     wing = sub.add_parser("wing", help="build, show, check, import or plot wing model files")
     wsub = wing.add_subparsers(dest="wing_command", required=True)
     p = wsub.add_parser("build", help="regenerate the hawkmoth plate model (default: the shipped wing file)")
@@ -444,6 +453,17 @@ def main(argv=None) -> int:
     p.add_argument("--out", help="PNG to write (default: the wing file with .png)")
     p.add_argument("--strips", type=_count(1, 2000), default=20, help="blade elements to draw (default 20)")
     wing.set_defaults(func=cmd_wing)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="flapfsi", description=(
+        "FMI co-simulation of flapping, flexible insect wings: kinematics, blade-element "
+        "aerodynamics and a modal structure, each an FMU, stepped by a Python master."))
+    parser.add_argument("--build-dir", default="build/fmus",
+                        help="where built-in FMUs are built and looked up (default build/fmus)")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add in (_add_build_commands, _add_study_commands, _add_table_commands, _add_sweep_commands, _add_wing_commands):
+        add(sub)
 
     args = parser.parse_args(argv)
     try:

@@ -10,8 +10,9 @@ import hashlib
 import zipfile
 from pathlib import Path
 
-from .build import ROLES, build_key, built_fmus, built_or_build
-from .wing import WingFileError, WingModel
+from flapfsi.fmus.build import ROLES, build_key, built_fmus, built_or_build
+from flapfsi.fmus.wing import WingFileError, WingModel
+from flapfsi.orchestrator.filecache import FileCache
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_WING = REPO / "scenarios" / "wings" / "hawkmoth.npz"
@@ -21,7 +22,7 @@ PAPER_TABLE = REPO / "scenarios" / "tables" / "paper_table4_cfd.csv"
 
 def default_table(wing: Path) -> Path | None:
     """The table the table FMU ships by default: the paper's Table 4, if it fits the wing's modes."""
-    from .aero_table import TableError, read_table
+    from flapfsi.fmus.aero_table import TableError, read_table
     try:
         read_table(PAPER_TABLE, WingModel.load(wing))
     except (TableError, WingFileError):
@@ -85,19 +86,16 @@ class FlapFsiLibrary:
         return {n: found[n] for n in names}
 
 
-_WING_DIGESTS: dict = {}
+_WING_DIGESTS = FileCache()
 
 
 def fmu_wing_digest(path: Path) -> str | None:
     """sha256 of the wing an FMU carries (its resources/wing.npz), None if it carries none."""
-    p = Path(path)
-    st = p.stat()
-    key = (str(p.resolve()), st.st_mtime_ns, st.st_size)
-    if key not in _WING_DIGESTS:
+    def digest(p: Path):
         try:
             with zipfile.ZipFile(p) as z:
                 data = z.read("resources/wing.npz") if "resources/wing.npz" in z.namelist() else None
         except (OSError, zipfile.BadZipFile):
             data = None
-        _WING_DIGESTS[key] = None if data is None else hashlib.sha256(data).hexdigest()
-    return _WING_DIGESTS[key]
+        return None if data is None else hashlib.sha256(data).hexdigest()
+    return _WING_DIGESTS(path, digest)

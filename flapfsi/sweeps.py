@@ -1,0 +1,80 @@
+"""Sweeps of wing scenarios: what each case adds to the table (the mean lift), and Fig. 9.
+
+The sweep machinery itself is FMI-generic (flapfsi.orchestrator.sweep); this is what a wing study
+adds on top of it.
+"""
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+
+from flapfsi.orchestrator.scenario import angle
+from flapfsi.plotting import pyplot
+
+
+def wing_metrics(result, sc) -> dict:
+    """The case's mean lift: the mean over the last wingbeat of ``F_N cos(alpha) cos(beta)``, the
+    vertical part of the normal force with Z vertical (the paper does not define it). Runs on
+    the Dask workers (``run_sweep(..., case_metrics=wing_metrics)``)."""
+    fn = [c for c in result.columns if c.endswith(".F_N")]
+    al = [c for c in result.columns if c.endswith(".alpha")]
+    be = [c for c in result.columns if c.endswith(".beta")]
+    if not (fn and al and be and sc.period):
+        return {}
+    last = result.time >= result.time[-1] - sc.period + 0.5 * sc.step
+    lift = result.column(fn[0]) * np.cos(result.column(al[0])) * np.cos(result.column(be[0]))
+    return {"mean_lift": float(lift[last][:-1].mean())}
+
+
+def _display(v):
+    """A sweep value for an axis: ``"60 deg"`` -> (60.0, "deg"), a number -> (value, "")."""
+    radians = angle(None, "", v) if isinstance(v, str) else None
+    return (math.degrees(radians), "deg") if radians is not None else (float(v), "")
+
+
+def sweep_plot(out: Path) -> Path:
+    """Fig. 9: per varied parameter, the % magnitude difference and the phase difference at w and
+    3w of Q_1 and Q_2 between the base model and the compared one."""
+    import csv
+    plt = pyplot()
+    out = Path(out)
+    try:
+        with open(out / "results.csv") as fh:
+            rows = [r for r in csv.DictReader(fh) if r.get("status") == "ok"]
+    except OSError as exc:
+        raise ValueError(f"{out / 'results.csv'}: cannot read the sweep's table ({exc.strerror or exc}); "
+                         f"is {out} a sweep folder?") from None
+    qcols = sorted({k.split("|")[0] for k in rows[0] if re.match(r"^[^:|]+\.Q\[\d\]\|", k)}) if rows else []
+    if not rows or not any(k.startswith("compare:") for k in rows[0]):
+        raise ValueError(f"{out / 'results.csv'}: no compared model in this sweep (add compare = ... to the sweep file)")
+    params = [k for k in rows[0] if k.startswith("param:")]
+    varied = {p: [r for r in rows if r.get(p)] for p in params}
+    fig, axes = plt.subplots(2, len(params), figsize=(3.6 * len(params), 6), squeeze=False, constrained_layout=True)
+    for j, p in enumerate(params):
+        rs = sorted(varied[p], key=lambda r: _display(r[p])[0])
+        x = [_display(r[p])[0] for r in rs]
+        unit = _display(rs[0][p])[1] if rs else ""
+        for q in qcols[:2]:
+            for n, style in (("1", "o-"), ("3", "s--")):
+                a = np.array([float(r[f"{q}|{n}w|mag"]) for r in rs])
+                b = np.array([float(r[f"compare:{q}|{n}w|mag"]) for r in rs])
+                pa_ = np.array([float(r[f"{q}|{n}w|phase"]) for r in rs])
+                pb = np.array([float(r[f"compare:{q}|{n}w|phase"]) for r in rs])
+                label = f"{q.split('.')[1]} {'w' if n == '1' else '3w'}"
+                axes[0, j].plot(x, 100 * (a - b) / b, style, label=label)
+                axes[1, j].plot(x, np.angle(np.exp(1j * (pb - pa_))), style, label=label)
+        axes[0, j].set_title(p.split(":", 1)[1], fontsize=9)
+        axes[1, j].set_xlabel(unit or "value")
+        for ax in axes[:, j]:
+            ax.grid(lw=0.3)
+    axes[0, 0].set_ylabel("magnitude difference [%]")
+    axes[1, 0].set_ylabel("phase difference [rad]")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle("Sensitivity of the modal forces: base model against the compared one (Fig. 9)", fontsize=10)
+    path = out / "sensitivity.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,268 @@
+"""Coupling schemes: what one communication step does with the FMUs (preCICE's pattern: a scheme,
+and for the implicit one an acceleration and a convergence measure, each its own class).
+
+  GaussSeidel  the FMUs step one after another in the graph's order; each takes the outputs its
+               sources have just produced (their end-of-step values)
+  Jacobi       every input is set from the outputs at the start of the step, then every FMU
+               steps (they could run in parallel; a one-step lag per connection)
+  Implicit     as Gauss-Seidel, but the FMUs of each feedback loop are stepped again and again
+               from their state saved at the start of the step until the fed-back values
+               converge (orchestrator.coupling: measures, accelerations)
+
+A scheme sees the FMUs only through ``Ports``: one output read and one input write per instance
+and step, through ctypes buffers built once.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .coupling import ConvergenceMeasure, make_acceleration
+from .fmi import FmuInstance, RealPort
+from .scenario import Scenario
+
+
+class CouplingDiverged(RuntimeError):
+    """An implicit step that did not converge, with on_divergence = "stop"."""
+
+
+class Ports:
+    """The readers (instance -> port of every output that is connected or recorded) and the
+    inputs (instance -> port, with where each input value comes from)."""
+
+    def __init__(self, sc: Scenario, order: list[str], instances: dict[str, FmuInstance]):
+        wanted = {n: [] for n in order}
+        for c in sc.connections:
+            wanted[c.source] += [v.vr for v in c.source_vars]
+        for inst, var in sc.record:
+            if var.type == "Real":
+                wanted[inst].append(var.vr)
+        self.readers = {n: RealPort(instances[n], sorted(set(vrs))) for n, vrs in wanted.items() if vrs}
+        self.inputs = {}
+        for n in order:
+            conns = [c for c in sc.connections if c.target == n]
+            if not conns:
+                continue
+            port = RealPort(instances[n], [v.vr for c in conns for v in c.target_vars])
+            gathers = []
+            for src in dict.fromkeys(c.source for c in conns):
+                r = self.readers[src]
+                pairs = [(r.index[sv.vr], port.index[dv.vr]) for c in conns if c.source == src
+                         for sv, dv in zip(c.source_vars, c.target_vars)]
+                gathers.append((r, np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])))
+            self.inputs[n] = (port, gathers)
+
+    def set_inputs(self, name: str) -> None:
+        """Copy the instance's inputs from its sources' last read outputs and write them."""
+        entry = self.inputs.get(name)
+        if entry is not None:
+            write_inputs(entry)
+
+    def read(self, name: str) -> None:
+        reader = self.readers.get(name)
+        if reader is not None:
+            reader.read()
+
+
+def write_inputs(entry) -> None:
+    port, gathers = entry
+    for r, src, dst in gathers:
+        port.values[dst] = r.values[src]
+    port.write()
+
+
+class Scheme:
+    """One communication step of every FMU; ``last`` is what the results record of it."""
+
+    columns: tuple[str, ...] = ()
+
+    def __init__(self, sc: Scenario, order: list[str], loops: list[list[str]], instances: dict, ports: Ports):
+        self.sc, self.order, self.instances, self.ports = sc, order, instances, ports
+        self.steps = [(instances[n], n) for n in order]
+
+    def step(self, t: float, h: float) -> None:
+        raise NotImplementedError
+
+    def record(self) -> tuple:
+        return ()
+
+    def summary(self) -> dict | None:
+        return None
+
+    def warnings(self) -> list[str]:
+        return []
+
+
+class GaussSeidel(Scheme):
+    def __init__(self, sc, order, loops, instances, ports):
+        super().__init__(sc, order, loops, instances, ports)
+        self.plan = [(instances[n], ports.inputs.get(n), ports.readers.get(n)) for n in order]
+
+    def step(self, t, h):
+        for inst, inputs, reader in self.plan:
+            if inputs is not None:
+                write_inputs(inputs)
+            inst.do_step(t, h)
+            if reader is not None:
+                reader.read()
+
+
+class Jacobi(Scheme):
+    def step(self, t, h):
+        ports = self.ports
+        for name in ports.inputs:
+            ports.set_inputs(name)
+        for inst, _ in self.steps:
+            inst.do_step(t, h)
+        for reader in ports.readers.values():
+            reader.read()
+
+
+class ImplicitStats:
+    """Running totals of the implicit iteration (bounded memory for any run length)."""
+
+    FIRST = 20
+
+    def __init__(self):
+        self.steps = self.total = self.max_iterations = 0
+        self.residual_sum = self.residual_max = 0.0
+        self.not_converged_count = 0
+        self.not_converged: list = []          # the first FIRST of them
+
+    def add(self, iterations: int, residual: float, converged: bool, t_end: float) -> None:
+        self.steps += 1
+        self.total += iterations
+        self.max_iterations = max(self.max_iterations, iterations)
+        self.residual_sum += residual
+        self.residual_max = max(self.residual_max, residual)
+        if not converged:
+            self.not_converged_count += 1
+            if len(self.not_converged) < self.FIRST:
+                self.not_converged.append({"time": t_end, "residual": residual})
+
+
+class Implicit(Scheme):
+    """Gauss-Seidel outside feedback loops; each loop iterated to convergence within the step."""
+
+    columns = ("coupling.iterations", "coupling.residual")
+
+    def __init__(self, sc, order, loops, instances, ports):
+        super().__init__(sc, order, loops, instances, ports)
+        self.settings = st = sc.implicit
+        self.measure = ConvergenceMeasure(st.relative_tolerance, st.absolute_tolerance)
+        in_loop = {n: i for i, loop in enumerate(loops) for n in loop}
+        self.units, seen = [], set()          # a name, or the names of one loop
+        for n in order:
+            i = in_loop.get(n)
+            if i is None:
+                self.units.append(n)
+            elif i not in seen:
+                seen.add(i)
+                self.units.append([m for m in order if in_loop.get(m) == i])
+        self.plans = {tuple(u): self._plan(u) for u in self.units if isinstance(u, list)}
+        self.stats = ImplicitStats()
+        self.last = (0, 0.0)
+
+    def _plan(self, loop: list[str]):
+        """Which reader entries are the loop's coupling data, grouped by variable."""
+        sc, members = self.sc, set(loop)
+        fed = [(c.source, v) for c in sc.connections if c.source in members and c.target in members
+               for v in c.source_vars]
+        if self.settings.accelerated:
+            wanted = set()
+            for ref in self.settings.accelerated:
+                inst, _, name = ref.partition(".")
+                wanted |= {(inst, v.name) for v in sc.fmus[inst].lookup(name)}
+            fed = [(i, v) for i, v in fed if (i, v.name) in wanted]
+        entries, groups, start = [], [], 0
+        by_group: dict[tuple[str, str], list] = {}
+        for inst, var in dict.fromkeys(fed):
+            by_group.setdefault((inst, var.name.split("[")[0]), []).append((inst, var))
+        for items in by_group.values():
+            for inst, var in items:
+                r = self.ports.readers[inst]
+                entries.append((r, r.index[var.vr]))
+            groups.append(slice(start, start + len(items)))
+            start += len(items)
+        accel = make_acceleration(self.settings.acceleration, self.settings.relaxation,
+                                  int(self.settings.reuse), self.settings.filter)
+        return entries, groups, accel
+
+    def step(self, t, h):
+        ports = self.ports
+        for unit in self.units:
+            if isinstance(unit, list):
+                self._iterate(unit, t, h)
+            else:
+                ports.set_inputs(unit)
+                self.instances[unit].do_step(t, h)
+                ports.read(unit)
+
+    def _iterate(self, loop: list[str], t: float, h: float) -> None:
+        entries, groups, accel = self.plans[tuple(loop)]
+        inst = [self.instances[n] for n in loop]
+        saved = [i.get_state() for i in inst]
+        x = np.array([r.values[j] for r, j in entries])
+        converged, worst, k = False, np.inf, 0
+        try:
+            for k in range(1, int(self.settings.max_iterations) + 1):
+                if k > 1:
+                    for i, s in zip(inst, saved):
+                        i.set_state(s)
+                for (r, j), v in zip(entries, x):
+                    r.values[j] = v
+                for i, n in zip(inst, loop):
+                    self.ports.set_inputs(n)
+                    i.do_step(t, h)
+                    self.ports.read(n)
+                hx = np.array([r.values[j] for r, j in entries])
+                if k == 1:
+                    accel.start_step(_group_scale(hx, groups))
+                converged, worst = self.measure.check(hx - x, hx, groups)
+                if converged:
+                    break
+                x = accel.next(x, hx)
+        finally:
+            for i, s in zip(inst, saved):
+                i.free_state(s)
+        accel.end_step()
+        self.stats.add(k, worst, converged, t + h)
+        self.last = (k, worst)
+        if not converged and self.settings.on_divergence == "stop":
+            raise CouplingDiverged(f"implicit coupling of {', '.join(loop)} did not converge in the step "
+                                   f"to t = {t + h:.9g} s: relative residual {worst:.3g} after {k} iterations "
+                                   f"(relative_tolerance {self.settings.relative_tolerance:g})")
+
+    def record(self) -> tuple:
+        return self.last
+
+    def summary(self) -> dict:
+        st, s = self.settings, self.stats
+        n = max(s.steps, 1)
+        return {"acceleration": st.acceleration, "relaxation": st.relaxation,
+                "max_iterations": st.max_iterations, "relative_tolerance": st.relative_tolerance,
+                "absolute_tolerance": st.absolute_tolerance, "reuse": st.reuse,
+                "iterations": {"mean": s.total / n, "max": s.max_iterations, "total": s.total},
+                "residual": {"mean": s.residual_sum / n, "max": s.residual_max},
+                "not_converged": {"count": s.not_converged_count, "first": s.not_converged}}
+
+    def warnings(self) -> list[str]:
+        s = self.stats
+        if not s.not_converged_count:
+            return []
+        first = s.not_converged[0]
+        return [f"implicit coupling did not converge in {s.not_converged_count} of {s.steps} steps (first at "
+                f"t = {first['time']:.6g} s, relative residual {first['residual']:.3g}; tolerance "
+                f"{self.settings.relative_tolerance:g}, max_iterations {self.settings.max_iterations}): "
+                f"the results are not the implicit solution"]
+
+
+def _group_scale(hx: np.ndarray, groups: list[slice]) -> np.ndarray:
+    """Value preconditioning: each group divided by its size at the first sweep of the step."""
+    scale = np.ones_like(hx)
+    for g in groups:
+        size = np.abs(hx[g]).max()
+        scale[g] = 1.0 / size if size > 0 else 1.0
+    return scale
+
+
+SCHEMES = {"gauss-seidel": GaussSeidel, "jacobi": Jacobi, "implicit": Implicit}

@@ -1,0 +1,47 @@
+"""The layers are enforced: the tree passes the check, and the check catches a wrong-way import."""
+import ast
+from pathlib import Path
+
+import pytest
+
+from tests import layers
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_the_tree_keeps_its_layers():
+    assert layers.check() == []
+
+
+@pytest.mark.parametrize("module, source, words", [
+    ("flapfsi.orchestrator.master", "from flapfsi.fmus.bet import strip_loads\n", "the master knows FMI, not the fmus"),
+    ("flapfsi.orchestrator.sweep", "def f():\n    from flapfsi.sweeps import wing_metrics\n", "not the app"),
+    ("flapfsi.fmus.bet", "from ..orchestrator.harmonics import harmonics\n", "must not depend on the orchestrator"),
+    ("flapfsi.fmus.modal", "import scipy.integrate\n", "ship only numpy, pythonfmu and the standard library"),
+    ("flapfsi.fmus.slaves.bet_load", "from ...cli import main\n", "must not depend on the app"),
+    ("flapfsi.studies.analysis", "from flapfsi.studies.reference import one_way_model\n", "needs no FMI"),
+])
+def test_the_check_catches_a_bad_edge(module, source, words):
+    found = layers.violations(module, source)
+    assert len(found) == 1 and words in found[0] and module in found[0]
+
+
+def test_allowed_edges_pass():
+    assert layers.violations("flapfsi.cli", "from flapfsi.orchestrator.master import Master\n"
+                             "from flapfsi.fmus.build import build_fmus\n") == []
+    assert layers.violations("flapfsi.fmus.slaves.bet_load", "from ..bet import strip_loads\nimport numpy\n") == []
+
+
+MAX_LINES = 80
+
+
+def test_no_function_is_longer_than_80_lines():
+    long = []
+    for folder in ("fmus", "orchestrator", "flapfsi"):
+        for path in (REPO / folder).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                    n = node.end_lineno - node.lineno + 1
+                    if n > MAX_LINES:
+                        long.append(f"{path.relative_to(REPO)}:{node.lineno} {node.name} ({n} lines)")
+    assert long == [], "\n".join(long)
