@@ -25,7 +25,8 @@ def cmd_build(args) -> int:
     from flapfsi.fmus.build import build_fmus
     from flapfsi.library import DEFAULT_WING, default_table
     wing = Path(args.wing) if args.wing else DEFAULT_WING
-    built = build_fmus(wing, Path(args.out), table=Path(args.table) if args.table else default_table(wing))
+    built = build_fmus(wing, Path(args.out), table=Path(args.table) if args.table else default_table(wing),
+                       kinematics_table=Path(args.kinematics_table) if args.kinematics_table else None)
     for name, path in built.items():
         print(f"{name:<11} {path}")
     print(f"wing        {wing}")
@@ -153,8 +154,8 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_sweep_plot(args) -> int:
-    from flapfsi.sweeps import sweep_plot
-    print(sweep_plot(Path(args.dir)))
+    from flapfsi.sweeps import advance_ratio_plot, sweep_plot
+    print(advance_ratio_plot(Path(args.dir), _library(args)) if args.x == "advance-ratio" else sweep_plot(Path(args.dir)))
     return 0
 
 
@@ -325,6 +326,8 @@ def _add_build_commands(sub) -> None:
     p = sub.add_parser("build", help="build the kinematics, BET, table and structure FMUs for a wing")
     p.add_argument("--wing", help="wing model .npz (default: the shipped hawkmoth wing)")
     p.add_argument("--table", help="aerodynamic table to ship in the table FMU as its default")
+    p.add_argument("--kinematics-table", help="kinematics table to ship in the kinematics driver (used when its "
+                                              "table parameter is empty)")
     p.add_argument("--out", default="build/fmus", help="output folder (default build/fmus)")
     p.set_defaults(func=cmd_build)
 
@@ -417,9 +420,45 @@ def _add_sweep_commands(sub) -> None:
                    help="discard the finished cases of a different study found in the output folder")
     p.set_defaults(func=cmd_sweep)
 
-    p = sub.add_parser("sweep-plot", help="Fig. 9 of a sweep with a compared model (PNG)")
+    p = sub.add_parser("sweep-plot", help="Fig. 9 of a sweep with a compared model, or a speed sweep (PNG)")
     p.add_argument("dir", help="sweep output folder")
+    p.add_argument("--x", choices=["parameters", "advance-ratio"], default="parameters",
+                   help="parameters: Fig. 9 (default); advance-ratio: |Q_k|, |q_k| of a sweep over kinematics.U")
     p.set_defaults(func=cmd_sweep_plot)
+
+
+def cmd_kinematics(args) -> int:
+    from flapfsi import kinematics_tools as kt
+    if args.kinematics_command == "check":
+        print(kt.describe(args.file, args.f))
+    elif args.kinematics_command == "plot":
+        kin, label = kt.load_kinematics(args.file, args.f)
+        out = Path(args.out) if args.out else Path(args.file).with_suffix(".png")
+        print(kt.plot(kin, label, out))
+    else:
+        k = kt.fourier_from_file(args.file)
+        from flapfsi.orchestrator.scenario import read_toml
+        source = read_toml(Path(args.file)).get("source", f"Fourier coefficients in {Path(args.file).name}")
+        print(kt.write_kinematics_table(args.out, k, str(source), samples=args.samples))
+    return 0
+
+
+def _add_kinematics_commands(sub) -> None:
+    """``flapfsi kinematics ...``."""
+    kin = sub.add_parser("kinematics", help="check and plot kinematics; Fourier coefficients to a table")
+    ksub = kin.add_subparsers(dest="kinematics_command", required=True)
+    p = ksub.add_parser("check", help="read a kinematics table (degrees) and say what is wrong")
+    p.add_argument("file")
+    p.add_argument("--f", type=_positive, default=25.0, help="flap frequency [Hz] (default 25)")
+    p = ksub.add_parser("plot", help="PNG of the angles and Omega over one wingbeat (table, coefficients or scenario)")
+    p.add_argument("file", help="kinematics table .csv, Fourier coefficient .toml, or scenario .toml")
+    p.add_argument("--f", type=_positive, help="flap frequency [Hz] of a table (default 25)")
+    p.add_argument("--out", help="PNG (default: the file with .png)")
+    p = ksub.add_parser("from-fourier", help="turn published Fourier coefficients (.toml) into a kinematics table")
+    p.add_argument("file", help="TOML: f, source, [alpha] [beta] [gamma] with mean and harmonics (docs/kinematics.md)")
+    p.add_argument("--out", required=True, help="kinematics table .csv to write")
+    p.add_argument("--samples", type=_count(8, 100000), default=200, help="samples per wingbeat (default 200)")
+    kin.set_defaults(func=cmd_kinematics)
 
 
 def _add_wing_commands(sub) -> None:
@@ -462,7 +501,8 @@ def main(argv=None) -> int:
     parser.add_argument("--build-dir", default="build/fmus",
                         help="where built-in FMUs are built and looked up (default build/fmus)")
     sub = parser.add_subparsers(dest="command", required=True)
-    for add in (_add_build_commands, _add_study_commands, _add_table_commands, _add_sweep_commands, _add_wing_commands):
+    for add in (_add_kinematics_commands, _add_build_commands, _add_study_commands, _add_table_commands,
+                _add_sweep_commands, _add_wing_commands):
         add(sub)
 
     args = parser.parse_args(argv)

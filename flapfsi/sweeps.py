@@ -78,3 +78,57 @@ def sweep_plot(out: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def advance_ratio_plot(out: Path, library=None) -> Path:
+    """|Q_k| and |q_k| at w, 2w and 3w against the advance ratio ``J = |U| / (2 (2 alpha0) f R)``
+    (the flight speed over the mean wingtip speed of the stroke) for a sweep over the hinge's
+    velocity ``kinematics.U``; the plotted numbers also go to a CSV beside the PNG."""
+    import csv
+    import json
+
+    from flapfsi.library import FlapFsiLibrary
+    from flapfsi.orchestrator.scenario import load_scenario
+    from flapfsi.studies.analysis import kinematics_parameters
+    from flapfsi.studies.reference import one_way_model
+    out = Path(out)
+    try:
+        info = json.loads((out / "sweep.json").read_text())
+        with open(out / "results.csv") as fh:
+            rows = [r for r in csv.DictReader(fh) if r.get("status") == "ok"]
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{out}: not a finished sweep folder ({getattr(exc, 'strerror', None) or exc})") from None
+    m = one_way_model(load_scenario(info["base"], library or FlapFsiLibrary()))
+    k = kinematics_parameters(m.kinematics)
+    tip_speed = 4 * abs(k.get("alpha0", 0.0)) * m.kinematics.f * m.wing.span
+    base_U = np.linalg.norm(m.U) if m.U is not None else 0.0
+    speeds = [np.linalg.norm(json.loads(r["param:kinematics.U"])) if r.get("param:kinematics.U") else base_U
+              for r in rows]
+    order = np.argsort(speeds)
+    J = np.array(speeds)[order] / tip_speed
+    plt = pyplot()
+    fig, axes = plt.subplots(2, 2, figsize=(9, 6.5), constrained_layout=True)
+    table = {"advance_ratio": J}
+    for col, (var, label) in enumerate((("aero.Q", "|Q_k| [N/sqrt(kg)]"), ("structure.q", "|q_k| [m sqrt(kg)]"))):
+        for k_ in (1, 2):
+            ax = axes[k_ - 1, col]
+            for n, style in (("1", "o-"), ("2", "^:"), ("3", "s--")):
+                key = f"{var}[{k_}]|{n}w|mag"
+                if key not in rows[0]:
+                    continue
+                y = np.array([float(rows[i][key]) for i in order])
+                table[key] = y
+                ax.plot(J, y, style, label=f"{n}w")
+            ax.set_title(f"{var.split('.')[1]}_{k_}", fontsize=9)
+            ax.set_ylabel(label)
+            ax.set_xlabel("advance ratio J")
+            ax.grid(lw=0.3)
+            ax.legend(fontsize=8)
+    fig.suptitle(f"Forward flight: modal forces and responses against advance ratio (mean tip speed "
+                 f"{tip_speed:.3g} m/s)", fontsize=10)
+    path = out / "advance_ratio.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    np.savetxt(out / "advance_ratio.csv", np.column_stack(list(table.values())), delimiter=",",
+               header=",".join(table), comments="")
+    return path

@@ -116,14 +116,18 @@ class StripLoads:
     x_cp: np.ndarray    # centre of pressure, Eq. 26
 
 
-def strip_loads(el: BladeElements, coef: AeroCoefficients, Omega, dOmega, elastic=None) -> StripLoads:
+def strip_loads(el: BladeElements, coef: AeroCoefficients, Omega, dOmega, elastic=None, V_inf=None) -> StripLoads:
     """Eqs. 19-26 for every strip with angular velocity ``Omega``, ``dOmega``: of the rigid wing
     (one-way), or with ``elastic = (theta, Wd, Wdd)`` per strip from ``el.elastic_motion``
-    (two-way BET of docs/conventions.md: twist, normal velocity and elastic added mass)."""
+    (two-way BET of docs/conventions.md: twist, normal velocity and elastic added mass). In
+    forward flight ``V_inf`` is the air's velocity relative to the hinge in the wing frame; its
+    spanwise part is ignored (strip theory)."""
     Ox, Oy, Oz = Omega
     dOx, dOy, _ = dOmega
     r, c, dr = el.r, el.c, el.dr
     Vx, Vz = r * Oz, r * -Ox                       # air relative to the strip, hover
+    if V_inf is not None and (V_inf[0] or V_inf[2]):
+        Vx, Vz = Vx + V_inf[0], Vz + V_inf[2]
     if elastic is not None:
         theta, Wd, Wdd = elastic
         Vz = Vz - Wd

@@ -165,14 +165,16 @@ def build_lock(out_dir: Path):
         os.close(fd)
 
 
-def build_fmus(wing: Path, out_dir: Path, roles=None, table: Path | None = None) -> dict[str, Path]:
+def build_fmus(wing: Path, out_dir: Path, roles=None, table: Path | None = None,
+               kinematics_table: Path | None = None) -> dict[str, Path]:
     """Build the FMUs named in ``roles`` (default all) for ``wing`` into ``out_dir``; ``table``
-    is shipped in the table FMU as its default table.
+    is shipped in the table FMU as its default table, ``kinematics_table`` in the kinematics
+    driver (used when its ``table`` parameter is empty).
 
     Safe with other processes building into the same folder: each build works in a folder of its
     own, each ``.fmu`` is renamed into place whole, the manifest last, all under ``build_lock``."""
     with build_lock(out_dir):
-        return _build_locked(wing, Path(out_dir), roles, table)
+        return _build_locked(wing, Path(out_dir), roles, table, kinematics_table)
 
 
 def built_or_build(wing: Path, out_dir: Path, table: Path | None = None) -> dict[str, Path]:
@@ -185,11 +187,11 @@ def built_or_build(wing: Path, out_dir: Path, table: Path | None = None) -> dict
         return built_fmus(wing, out_dir) or _build_locked(wing, Path(out_dir), None, table)
 
 
-def _build_locked(wing: Path, out_dir: Path, roles, table: Path | None) -> dict[str, Path]:
+def _build_locked(wing: Path, out_dir: Path, roles, table: Path | None, kinematics_table=None) -> dict[str, Path]:
     wing = Path(wing).resolve()
     WingModel.load(wing)   # refuse a broken wing before building anything
     with tempfile.TemporaryDirectory(prefix=".build-", dir=out_dir) as private:
-        built = _build_into(wing, Path(private), roles, table)
+        built = _build_into(wing, Path(private), roles, table, kinematics_table)
         final = {}
         for name, path in built.items():
             final[name] = out_dir / path.name
@@ -202,7 +204,7 @@ def _build_locked(wing: Path, out_dir: Path, roles, table: Path | None) -> dict[
     return final
 
 
-def _build_into(wing: Path, out_dir: Path, roles, table: Path | None) -> dict[str, Path]:
+def _build_into(wing: Path, out_dir: Path, roles, table: Path | None, kinematics_table=None) -> dict[str, Path]:
     from pythonfmu.builder import FmuBuilder
 
     digest = source_digest()
@@ -223,6 +225,11 @@ def _build_into(wing: Path, out_dir: Path, roles, table: Path | None) -> dict[st
             script = stage / f"flapfsi_{name}_{digest}.py"
             script.write_text(ENTRY_SCRIPT.format(model=role.model, package=package, module=role.module))
             files = [pkg_dir] + ([staged_wing] if role.needs_wing else [])
+            if name == "kinematics" and kinematics_table is not None:
+                from .kinematics import kinematics_table as read_kinematics
+                read_kinematics(kinematics_table, 25.0)        # refuse a broken table now
+                shutil.copy2(kinematics_table, stage / "kinematics.csv")
+                files.append(stage / "kinematics.csv")
             if name == "table" and table is not None:
                 from .aero_table import read_table
                 read_table(table, WingModel.load(wing))        # refuse a broken table now

@@ -142,6 +142,10 @@ def _number(value) -> float:
     return float(value)
 
 
+def _names_file(file: Path, value) -> bool:
+    return isinstance(value, str) and angle(None, "", value) is None and (Path(file).parent / value).is_file()
+
+
 def load_sweep(path) -> Sweep:
     file = Path(path)
     data = read_toml(file)
@@ -166,10 +170,17 @@ def load_sweep(path) -> Sweep:
             raise ScenarioError(file, f"[sweep.parameters] {name}", "expected a list of values or { min = .., max = .. }")
         if mode != "latin-hypercube" and isinstance(spec, dict):
             raise ScenarioError(file, f"[sweep.parameters] {name}", f"ranges are for latin-hypercube; {mode} needs a list")
+        if isinstance(spec, list):            # files (a kinematics table, a wing) by absolute path
+            spec[:] = [str((file.parent / v).resolve()) if _names_file(file, v) else v for v in spec]
         try:
-            [_number(v) for v in (spec if isinstance(spec, list) else spec.values())]
+            for v in (spec if isinstance(spec, list) else spec.values()):
+                if isinstance(v, list) and mode != "latin-hypercube" and v:   # a whole FMI array per case
+                    [_number(x) for x in v]
+                elif not (isinstance(v, str) and Path(v).is_absolute() and Path(v).is_file()):
+                    _number(v)
         except (TypeError, ValueError):
-            raise ScenarioError(file, f"[sweep.parameters] {name}", f"values must be numbers or \"<x> deg\", got {spec!r}") from None
+            raise ScenarioError(file, f"[sweep.parameters] {name}", f"values must be numbers, \"<x> deg\", (for an "
+                                f"array parameter) lists of them, or files next to the sweep file, got {spec!r}") from None
     samples, seed = 0, 0
     if mode == "latin-hypercube":
         samples, seed = sw.get("samples"), sw.get("seed", 0)

@@ -49,13 +49,14 @@ def linear_modes(wing):
     return coeffs.T
 
 
-def hand_strip(r, dr, x_le, x_te, Omega, dOmega, rho=RHO):
-    """One blade element by hand, in the order of Sec. 2.2.1 (scalar math only)."""
+def hand_strip(r, dr, x_le, x_te, Omega, dOmega, rho=RHO, V_inf=(0.0, 0.0, 0.0)):
+    """One blade element by hand, in the order of Sec. 2.2.1 (scalar math only); ``V_inf`` is the
+    air's velocity relative to the hinge in the wing frame (forward flight)."""
     Ox, Oy, Oz = Omega
     dOx, dOy, _ = dOmega
     c = x_te - x_le
     x_mc = 0.5 * (x_le + x_te)
-    Vx, Vz = r * Oz, -r * Ox
+    Vx, Vz = r * Oz + V_inf[0], -r * Ox + V_inf[2]
     A = math.atan2(Vz, Vx)
     V2 = Vx ** 2 + Vz ** 2
     CL = CLMAX * math.sin(2 * A)

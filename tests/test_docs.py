@@ -16,7 +16,9 @@ def documented_ranges():
         m = re.match(r"^\| (kinematics|bet|structure|table) \| (.+?) \| (Real|Integer|Boolean|String) \| (\w+) \|", line)
         if m:
             for name in re.findall(r"`([^`]+)`", m[2]):
-                out[(m[1], name.replace("[k]", "[1]"))] = (m[3], m[4], line)
+                names = [name.replace("<n>", str(n)) for n in range(2, 9)] if "<n>" in name else [name]
+                for one in names:
+                    out[(m[1], one.replace("[k]", "[1]"))] = (m[3], m[4], line)
     return out
 
 

@@ -10,7 +10,8 @@ import pytest
 from scipy.interpolate import CubicSpline
 
 from flapfsi.cli import main
-from flapfsi.fmus.aero_table import PeriodicCubicSpline, TableError, read_table
+from flapfsi.fmus.aero_table import TableError, read_table
+from flapfsi.fmus.spline import PeriodicCubicSpline
 from flapfsi.tables import compare, import_cfd
 from tests.support import REPO, logging_slave, plate_wing
 

@@ -18,7 +18,7 @@ from flapfsi.orchestrator.harmonics import as_complex, harmonics
 from flapfsi.orchestrator.master import Master, RunInterrupted
 from flapfsi.orchestrator.scenario import Scenario
 from flapfsi.plotting import pyplot
-from flapfsi.studies.monolithic import solve_one_way
+from flapfsi.studies.monolithic import solve_model
 from flapfsi.studies.reference import one_way_model
 
 STEPS = (25, 50, 100, 200, 400, 800)
@@ -39,8 +39,7 @@ def reference_harmonics(sc: Scenario, samples: int = 1000) -> dict:
     m = one_way_model(sc)
     T = sc.period
     t = np.concatenate([[sc.start], sc.stop - T + T * np.arange(samples + 1) / samples])
-    sol = solve_one_way(m.wing, m.kinematics, m.coef, t, m.n_strips, zeta=m.zeta, f_n=m.f_n, q0=m.q0, dq0=m.dq0,
-                        two_way=m.two_way)
+    sol = solve_model(m, t)
     return {k: as_complex(harmonics(sol["time"][1:], sol["q"][1:, k], T, (1, 3))) for k in range(m.wing.n_modes)}
 
 

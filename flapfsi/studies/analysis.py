@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from flapfsi.fmus.bet import blade_elements, modal_forces, strip_loads
-from flapfsi.fmus.kinematics import HarmonicKinematics
+from flapfsi.fmus.kinematics import FourierKinematics, HarmonicKinematics, air_velocity
 from flapfsi.fmus.modal import ModalParameters, inertial_forces
 from flapfsi.studies.model import OneWayModel
 
@@ -49,9 +49,10 @@ def forcing(m: OneWayModel, t: np.ndarray) -> np.ndarray:
     p = _params(m)
     el = blade_elements(m.wing, m.n_strips)
     out = []
+    U = m.U if m.U is not None and np.any(m.U) else None
     for ti in t:
-        _, Om, dOm = m.kinematics.state(ti)
-        Q, _ = modal_forces(el, strip_loads(el, m.coef, Om, dOm))
+        angles, Om, dOm = m.kinematics.state(ti)
+        Q, _ = modal_forces(el, strip_loads(el, m.coef, Om, dOm, None, None if U is None else air_velocity(angles, U)))
         out.append(inertial_forces(p, Om, dOm) + Q)
     return np.array(out)
 
@@ -164,8 +165,8 @@ def floquet(m: OneWayModel, steps: int = STEPS_PER_PERIOD) -> list[dict]:
 def with_parameter(m: OneWayModel, name: str, value: float) -> OneWayModel:
     """``kinematics.<field>``, ``structure.f_n``/``zeta`` (every mode) or ``structure.f_n[k]``."""
     role, _, par = name.partition(".")
-    if role == "kinematics" and par in {f.name for f in dataclasses.fields(HarmonicKinematics)}:
-        return dataclasses.replace(m, kinematics=dataclasses.replace(m.kinematics, **{par: value}))
+    if role == "kinematics" and par in kinematics_parameters(m.kinematics):
+        return dataclasses.replace(m, kinematics=with_kinematics_parameter(m.kinematics, par, value))
     base, _, idx = par.partition("[")
     if role == "structure" and base in ("f_n", "zeta"):
         arr = getattr(m, base).copy()
@@ -174,8 +175,23 @@ def with_parameter(m: OneWayModel, name: str, value: float) -> OneWayModel:
         else:
             arr[:] = value
         return dataclasses.replace(m, **{base: arr})
-    raise ValueError(f"{name!r}: expected kinematics.<f, alpha0, beta0, gamma0, phi_alpha, phi_beta, "
-                     f"phi_gamma> or structure.<f_n, zeta>[k]")
+    raise ValueError(f"{name!r}: expected kinematics.<one of {', '.join(kinematics_parameters(m.kinematics))}> "
+                     f"or structure.<f_n, zeta>[k]")
+
+
+def kinematics_parameters(kin) -> dict:
+    """The kinematics' parameters by their FMU names (a table has only f)."""
+    if isinstance(kin, FourierKinematics):
+        return kin.parameters
+    if isinstance(kin, HarmonicKinematics):
+        return {f.name: getattr(kin, f.name) for f in dataclasses.fields(kin)}
+    return {"f": kin.f}
+
+
+def with_kinematics_parameter(kin, name: str, value: float):
+    if isinstance(kin, HarmonicKinematics):
+        return dataclasses.replace(kin, **{name: value})
+    return kin.with_parameter(name, value)
 
 
 def stability_map(m: OneWayModel, x: tuple[str, np.ndarray], y: tuple[str, np.ndarray],

@@ -8,7 +8,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from flapfsi.fmus.bet import AeroCoefficients
-from flapfsi.fmus.kinematics import HarmonicKinematics
 from flapfsi.fmus.wing import WingModel
 
 
@@ -16,7 +15,7 @@ from flapfsi.fmus.wing import WingModel
 class OneWayModel:
     instances: dict[str, str]          # role -> instance name
     wing: WingModel
-    kinematics: HarmonicKinematics
+    kinematics: object                 # HarmonicKinematics, FourierKinematics or TableKinematics
     coef: AeroCoefficients
     n_strips: int
     f_n: np.ndarray
@@ -24,3 +23,4 @@ class OneWayModel:
     q0: np.ndarray
     dq0: np.ndarray
     two_way: bool = False
+    U: np.ndarray | None = None        # hinge velocity in XYZ (forward flight); None or 0: hover

@@ -8,14 +8,14 @@ from pathlib import Path
 import numpy as np
 
 from flapfsi.fmus.bet import AeroCoefficients
-from flapfsi.fmus.kinematics import HarmonicKinematics
+from flapfsi.fmus.kinematics import FourierKinematics, default_parameters, kinematics_table
 from flapfsi.fmus.wing import WingModel
 from flapfsi.library import FlapFsiLibrary
 from flapfsi.orchestrator import interrupts
 from flapfsi.orchestrator.master import RunInterrupted, RunResult, new_recorder, run_summary
 from flapfsi.orchestrator.scenario import Scenario
 from flapfsi.studies.model import OneWayModel
-from flapfsi.studies.monolithic import solve_one_way
+from flapfsi.studies.monolithic import solve_model
 
 WIRING = {("kinematics", "Omega", "bet", "Omega"), ("kinematics", "dOmega", "bet", "dOmega"),
           ("kinematics", "Omega", "structure", "Omega"), ("kinematics", "dOmega", "structure", "dOmega"),
@@ -68,13 +68,18 @@ def one_way_model(sc: Scenario) -> OneWayModel:
         raise NotOneWayScenario(f"{sc.file}: {roles['bet']}.two_way is on, but the structure's "
                                 "q, dq and ddq are not all connected to it")
     n = wing.n_modes
+    if k.get("table"):
+        kinematics = kinematics_table(k["table"], k["f"])
+    else:
+        kinematics = FourierKinematics({p: k[p] for p in default_parameters() if p in k})
+    U = _vector(k, "U", 3) if "U[1]" in k else np.zeros(3)
+    if np.any(U) and ("kinematics", "V_inf", "bet", "V_inf") not in wired:
+        U = np.zeros(3)             # the BET of this wiring never sees the air's velocity: neither does the model
     return OneWayModel(
-        instances=roles, wing=wing,
-        kinematics=HarmonicKinematics(**{p: k[p] for p in ("f", "alpha0", "beta0", "gamma0", "phi_alpha",
-                                                           "phi_beta", "phi_gamma")}),
+        instances=roles, wing=wing, kinematics=kinematics,
         coef=AeroCoefficients(rho=a["rho"], CLmax=a["CLmax"], CDmax=a["CDmax"], CD0=a["CD0"]),
         n_strips=int(a["n_strips"]), f_n=_vector(s, "f_n", n), zeta=_vector(s, "zeta", n),
-        q0=_vector(s, "q0", n), dq0=_vector(s, "dq0", n), two_way=two_way)
+        q0=_vector(s, "q0", n), dq0=_vector(s, "dq0", n), two_way=two_way, U=U)
 
 
 def _columns(sc: Scenario, m: OneWayModel) -> list[tuple[str, str, int | None]]:
@@ -87,7 +92,7 @@ def _columns(sc: Scenario, m: OneWayModel) -> list[tuple[str, str, int | None]]:
         k = int(idx[:-1]) - 1 if idx else None
         if role == "kinematics" and base in ("alpha", "beta", "gamma"):
             out.append((f"{inst}.{name}", "angles", ("alpha", "beta", "gamma").index(base)))
-        elif (role == "kinematics" and base in ("Omega", "dOmega")) or (
+        elif (role == "kinematics" and base in ("Omega", "dOmega", "V_inf")) or (
                 role == "structure" and base in ("q", "dq", "ddq", "Q_inertial")) or (role == "bet" and base == "Q"):
             out.append((f"{inst}.{name}", base, k))
         elif role == "bet" and base == "F_N":
@@ -112,8 +117,7 @@ def reference_run(sc: Scenario, out_dir: Path) -> RunResult:
         while k < sc.n_steps and signum is None:
             n = min(chunk, sc.n_steps - k)
             times = sc.start + sc.step * np.arange(k, k + n + 1)
-            sol = solve_one_way(m.wing, m.kinematics, m.coef, times, m.n_strips, zeta=m.zeta, f_n=m.f_n,
-                                q0=q, dq0=dq, two_way=m.two_way)
+            sol = solve_model(m, times, q, dq)
             block = np.column_stack([sol[key] if j is None else sol[key][:, j] for _, key, j in cols])
             for i in range(0 if k == 0 else 1, n + 1):
                 rec.add(times[i], block[i])

@@ -11,7 +11,7 @@ import numpy as np
 from flapfsi.orchestrator.scenario import Scenario
 from flapfsi.plotting import pyplot
 from flapfsi.studies.accuracy import reference_harmonics
-from flapfsi.studies.analysis import floquet, harmonics_of, periodic_solution, stability_map
+from flapfsi.studies.analysis import floquet, harmonics_of, kinematics_parameters, periodic_solution, stability_map
 from flapfsi.studies.reference import NotOneWayScenario, one_way_model
 
 CONVERGENCE = (1, 2, 3, 4, 5, 6, 7, 9, 11)
@@ -104,7 +104,7 @@ def map_stability(sc: Scenario, x: str, y: str, out: Path, steps: int = 600) -> 
     here = []
     for name, deg in ((xn, xdeg), (yn, ydeg)):
         role, _, par = name.partition(".")
-        value = getattr(m.kinematics, par) if role == "kinematics" else getattr(m, par.split("[")[0])[0]
+        value = kinematics_parameters(m.kinematics)[par] if role == "kinematics" else getattr(m, par.split("[")[0])[0]
         here.append(math.degrees(value) if deg else value)
     for k in range(n):
         ax = axes[0, k]

@@ -18,7 +18,7 @@ class BetLoad(FlapFsiSlave):
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.08, step_size=4e-4)
     STATE = FlapFsiSlave.STATE | {"n_strips": "i8", "rho": "f8", "CLmax": "f8", "CDmax": "f8", "CD0": "f8",
                                   "two_way": "b1", "F_N": "f8"} | {
-        name: "f8[]" for name in ("Omega", "dOmega", "q", "dq", "ddq", "Q")}
+        name: "f8[]" for name in ("Omega", "dOmega", "V_inf", "q", "dq", "ddq", "Q")}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -28,6 +28,7 @@ class BetLoad(FlapFsiSlave):
                                                       DEFAULTS.CDmax, DEFAULTS.CD0)
         self.Omega = np.zeros(3)
         self.dOmega = np.zeros(3)
+        self.V_inf = np.zeros(3)
         n = self.wing.n_modes
         self.two_way = False
         self.q = np.zeros(n)
@@ -50,6 +51,8 @@ class BetLoad(FlapFsiSlave):
                      "acceleration (inputs q, dq, ddq) act on the air; false: rigid wing, one way")
         self.vector("Omega", "input", "continuous", "rad/s", "Angular velocity in the wing frame")
         self.vector("dOmega", "input", "continuous", "rad/s2", "Time derivative of Omega")
+        self.vector("V_inf", "input", "continuous", "m/s", "Air velocity relative to the hinge in the wing frame "
+                    "(forward flight; 0: hover)")
         self.vector("q", "input", "continuous", "m.sqrt(kg)", "Modal response (two-way only)")
         self.vector("dq", "input", "continuous", "m.sqrt(kg)/s", "Modal velocity (two-way only)")
         self.vector("ddq", "input", "continuous", "m.sqrt(kg)/s2", "Modal acceleration (two-way only)")
@@ -69,13 +72,13 @@ class BetLoad(FlapFsiSlave):
             self._coef = self._coefficients()
             self.parameters_changed = False
         self.inputs_changed = False
-        require_finite(Omega=self.Omega, dOmega=self.dOmega)
+        require_finite(Omega=self.Omega, dOmega=self.dOmega, V_inf=self.V_inf)
         elastic = None
         if self.two_way:
             require_finite(q=self.q, dq=self.dq, ddq=self.ddq)
             elastic = self._elements.elastic_motion(self.q, self.dq, self.ddq)
         with np.errstate(all="ignore"):       # an overflow is refused by check_outputs, with its inputs
-            loads = strip_loads(self._elements, self._coef, self.Omega, self.dOmega, elastic)
+            loads = strip_loads(self._elements, self._coef, self.Omega, self.dOmega, elastic, self.V_inf)
             Q, self.F_N = modal_forces(self._elements, loads)
         self.Q[:] = Q
 
