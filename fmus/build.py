@@ -235,13 +235,26 @@ def _build_into(wing: Path, out_dir: Path, roles, table: Path | None, kinematics
                 read_table(table, WingModel.load(wing))        # refuse a broken table now
                 shutil.copy2(table, stage / "table.csv")
                 files.append(stage / "table.csv")
-            built[name] = Path(FmuBuilder.build_FMU(
-                script, dest=out_dir / f"{role.model}.fmu", project_files=files,
-                canHandleVariableCommunicationStepSize=True, canGetAndSetFMUstate=True,
-                canSerializeFMUstate=True))
+            try:
+                built[name] = Path(FmuBuilder.build_FMU(
+                    script, dest=out_dir / f"{role.model}.fmu", project_files=files,
+                    canHandleVariableCommunicationStepSize=True, canGetAndSetFMUstate=True,
+                    canSerializeFMUstate=True))
+            finally:
+                _forget_staged(script.stem, package)
             install_shim(built[name], role.model, shim)
     shim_dir.cleanup()
     return built
+
+
+def _forget_staged(script: str, package: str) -> None:
+    """pythonfmu's builder imports the entry script (to write the model description), which
+    leaves the staged package in sys.modules with its path in the deleted staging folder: an FMU
+    of the same build later instantiated in this process would find that stale package, and any
+    submodule it imports then fails. Forget them, so instances load the extracted FMU's own."""
+    for name in list(sys.modules):
+        if name == script or name == package or name.startswith(package + "."):
+            del sys.modules[name]
 
 
 def built_fmus(wing: Path, out_dir: Path) -> dict[str, Path] | None:

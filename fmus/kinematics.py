@@ -15,6 +15,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .aero_table import TableError, read_csv_table
+from .spline import PeriodicCubicSpline
+
 TWO_PI = 2.0 * math.pi
 ANGLES = ("alpha", "beta", "gamma")
 HARMONICS = 8                 # harmonics per angle the kinematics driver FMU takes
@@ -187,8 +190,6 @@ WRAP_JUMP = 5.0               # a jump across the wingbeat's end this many times
 def kinematics_table(path, f: float) -> TableKinematics:
     """A kinematics table (docs/conventions.md): ``wingbeat_fraction,alpha,beta,gamma`` in degrees,
     fractions increasing in [0, 1), one periodic wingbeat. TableError names what is wrong."""
-    from .aero_table import TableError, read_csv_table
-    from .spline import PeriodicCubicSpline
     header, columns, rows = read_csv_table(path, header_keys=("description", "source", "units"))
     missing = [c for c in KINEMATICS_COLUMNS if c not in columns]
     if missing:

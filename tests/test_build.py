@@ -2,6 +2,7 @@
 import zipfile
 
 import fmpy
+import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
 
@@ -43,3 +44,19 @@ def test_units_and_descriptions(hawkmoth_fmus):
     assert by_name["Omega[1]"].unit == "rad/s" and by_name["f_n[2]"].unit == "Hz"
     assert all(v.description for v in md.modelVariables)
     assert float(md.defaultExperiment.stepSize) == pytest.approx(4e-4)
+
+
+def test_building_leaves_no_staged_modules_behind(tmp_path):
+    """pythonfmu's builder imports the staged entry script; the build must not leave that package
+    (whose folder it deletes) in sys.modules, or instances of the same build in this process
+    would find it there and fail on any module they import later."""
+    import sys
+
+    from flapfsi.fmus.build import build_fmus, source_digest
+    from flapfsi.library import DEFAULT_WING
+    build_fmus(DEFAULT_WING, tmp_path, roles=["kinematics"])
+    staged = [m for m in sys.modules if m.startswith(f"flapfsi_kinematics_{source_digest()}")]
+    assert staged == []
+    res = fmpy.simulate_fmu(str(tmp_path / "KinematicsDriver.fmu"), stop_time=2e-3, step_size=1e-3,
+                            start_values={"table": str(DEFAULT_WING.parents[1] / "kinematics" / "synthetic_hover.csv")})
+    assert res["alpha"][0] == pytest.approx(np.radians(2.0), rel=1e-9)
