@@ -17,6 +17,7 @@ from .wing import WingModel
 QUARTER_PI = math.pi / 4
 CHORD_SAMPLES = 33     # points per strip at which phi is sampled along the chord
 CHORD_DEGREE = 6       # degree of the chordwise polynomial fitted to those samples
+REVERSAL = 1e-9        # |V_x| below this fraction of the strip's speed scale: stroke reversal
 
 
 @dataclass(frozen=True)
@@ -64,12 +65,22 @@ class BladeElements:
         return (slope @ np.asarray(q, dtype=float), mid @ np.asarray(dq, dtype=float),
                 mid @ np.asarray(ddq, dtype=float))
 
-    def added_mass_matrix(self, coef: AeroCoefficients, s_cp) -> np.ndarray:
+    def added_mass_matrix(self, coef: AeroCoefficients, loads: StripLoads) -> np.ndarray:
         """``M_a[k, j]``: modal force k of the elastic added mass per unit ``ddq_j``, i.e. the
-        two-way ``Q = Q(ddq = 0) - M_a @ ddq``."""
+        two-way ``Q = Q(ddq = 0) - M_a @ ddq`` (with the loads' points of application)."""
         mid = self._twist_and_mid[1]
         w = QUARTER_PI * coef.rho * self.c * self.c * self.dr
-        return self.modes_at(np.asarray(s_cp)).T @ (w[:, None] * mid)
+        return self.load_shapes(loads).T @ (w[:, None] * mid)
+
+    def load_shapes(self, loads: StripLoads) -> np.ndarray:
+        """``phi_k`` where each strip's load acts, (n_strips, n_modes): at its centre of pressure;
+        at stroke reversal (docs/conventions.md) the mean of both sides of Eq. 26; at rest, mid-chord."""
+        phi = self.modes_at(loads.s_cp)
+        both = loads.reversal & ~loads.at_rest
+        if both.any():
+            front, back = self.modes_at(loads.s_front), self.modes_at(1.0 - loads.s_front)
+            phi[both] = 0.5 * (front[both] + back[both])
+        return phi
 
     def modes_at(self, s: np.ndarray) -> np.ndarray:
         """``phi_k(x_le + s*c, r)`` for each strip, ``s`` of shape (n_strips,) -> (n_strips, n_modes)."""
@@ -113,7 +124,10 @@ class StripLoads:
     dF_A: np.ndarray    # axial force, Eq. 23
     dF_AM: np.ndarray   # added-mass normal force, Eq. 25
     s_cp: np.ndarray    # centre of pressure as a chord fraction from the leading edge, Eq. 26
-    x_cp: np.ndarray    # centre of pressure, Eq. 26
+    x_cp: np.ndarray    # centre of pressure, Eq. 26 (mid-chord at stroke reversal and at rest)
+    s_front: np.ndarray     # Ahat/4: the chord fraction of Eq. 26 from the edge the air meets first
+    reversal: np.ndarray    # V_x zero to round-off: both sides of Eq. 26 count, half each
+    at_rest: np.ndarray     # |V| zero to round-off: only added mass acts, at mid-chord
 
 
 def strip_loads(el: BladeElements, coef: AeroCoefficients, Omega, dOmega, elastic=None, V_inf=None) -> StripLoads:
@@ -147,12 +161,24 @@ def strip_loads(el: BladeElements, coef: AeroCoefficients, Omega, dOmega, elasti
         dF_AM = dF_AM - (QUARTER_PI * coef.rho * dr) * (c * c) * Wdd
     A_hat = np.abs(A)
     A_hat = np.minimum(A_hat, math.pi - A_hat)
-    s_cp = np.where(Vx >= 0.0, 0.25 * A_hat, 1.0 - 0.25 * A_hat)               # Eq. 26
+    s_front = 0.25 * A_hat
+    s_cp = np.where(Vx >= 0.0, s_front, 1.0 - s_front)                        # Eq. 26
+    # Stroke reversal: where V_x is zero to round-off (against the strip's speed scale) the side
+    # of Eq. 26 would be picked by the sign of round-off in t; take both halves, or mid-chord if
+    # the strip is at rest relative to the air (docs/conventions.md).
+    V_ref = r * math.sqrt(Ox * Ox + Oy * Oy + Oz * Oz)
+    if V_inf is not None:
+        V_ref = V_ref + math.sqrt(V_inf[0] ** 2 + V_inf[1] ** 2 + V_inf[2] ** 2)
+    tol = REVERSAL * V_ref
+    reversal = np.abs(Vx) <= tol
+    at_rest = V2 <= tol * tol
+    if reversal.any():
+        s_cp = np.where(reversal, 0.5, s_cp)
     return StripLoads(A=A, V2=V2, dL=dL, dD=dD, dF_N=dF_N, dF_A=dF_A, dF_AM=dF_AM,
-                      s_cp=s_cp, x_cp=el.x_le + s_cp * c)
+                      s_cp=s_cp, x_cp=el.x_le + s_cp * c, s_front=s_front, reversal=reversal, at_rest=at_rest)
 
 
 def modal_forces(el: BladeElements, loads: StripLoads) -> tuple[np.ndarray, float]:
     """Eq. 16 with point loads: ``Q_k = sum_i (dF_N + dF_AM)_i phi_k(x_cp_i, r_i)``; and total ``F_N``."""
     dF = loads.dF_N + loads.dF_AM
-    return dF @ el.modes_at(loads.s_cp), float(dF.sum())
+    return dF @ el.load_shapes(loads), float(dF.sum())

@@ -205,11 +205,10 @@ def test_forward_flight_breaks_the_stroke_symmetry(tmp_path, hawkmoth_fmus):
         res = Master(load_scenario(path, library)).run(tmp_path / f"run{U}{bool(extra)}")
         out[U + extra] = harmonics(res.time, res.column("aero.Q[1]"), 0.04, (1, 2, 3))["orders"]
     along_x, inclined = out["-1.4"], out['-1.4, "U[3]" = -0.5']
-    # Not exactly zero: at 100 steps per wingbeat the stroke reversals fall on samples where V_x
-    # is zero to round-off, and the centre of pressure picks an edge by the sign of 1e-14 (the
-    # stroke-reversal rule of docs/conventions.md, issue 15, removes this): about 1e-4 of |X_1|.
+    # Zero to round-off: hover's reversals fall on samples, where the stroke-reversal rule of
+    # docs/conventions.md keeps the load independent of the sign of 1e-14 (without it, 1e-4).
     for h in (out["0.0"], along_x):
-        assert h["2"]["magnitude"] < 1e-3 * h["1"]["magnitude"]
+        assert h["2"]["magnitude"] < 1e-9 * h["1"]["magnitude"]
     assert inclined["2"]["magnitude"] > 0.05 * inclined["1"]["magnitude"]
 
 
@@ -259,7 +258,7 @@ def test_a_forward_speed_sweep_on_dask_resumes(tmp_path, hawkmoth_fmus):
     np.testing.assert_allclose(plotted[:, 0], [0.0, math.hypot(1.35, 0.5) / 5.6549, math.hypot(2.0, 0.7) / 5.6549],
                                rtol=1e-3)
     hover = next(r for r in rows if r.get("param:kinematics.U") == "[0.0, 0.0, 0.0]")
-    assert float(hover["aero.Q[1]|2w|mag"]) < 1e-3 * float(hover["aero.Q[1]|1w|mag"])   # see the test above
+    assert float(hover["aero.Q[1]|2w|mag"]) < 1e-9 * float(hover["aero.Q[1]|1w|mag"])   # see the test above
     assert plotted[-1, 2] == pytest.approx(max(float(r["aero.Q[1]|2w|mag"]) for r in rows))
 
 

@@ -47,14 +47,18 @@ def test_feedback_off_is_the_one_way_bet_bit_for_bit(tmp_path, hawkmoth_fmus):
     assert it.max() <= 3 and it.mean() < 2.1     # after the first step: one sweep and one check
 
 
-def test_implicit_two_way_matches_the_monolithic_two_way_solution(tmp_path, hawkmoth_fmus):
-    sc, res = run(variant(tmp_path, "hover_bilateral", 10), hawkmoth_fmus, tmp_path / "iqn")
+@pytest.mark.parametrize("steps, tolerance", [(100, 0.02), (102, 1e-3)])
+def test_implicit_two_way_matches_the_monolithic_two_way_solution(tmp_path, hawkmoth_fmus, steps, tolerance):
+    """At 100 steps the samples at t = T/4, 3T/4 take the stroke-reversal rule, not the limit of Q:
+    1.6 % in q_2 at 3w; at 102 steps no sample falls there: 0.015 % (docs/accuracy.md)."""
+    steps_line = {"steps_per_wingbeat = 100": f"steps_per_wingbeat = {steps}"}
+    sc, res = run(variant(tmp_path, "hover_bilateral", 10, **steps_line), hawkmoth_fmus, tmp_path / "iqn")
     ref = reference_harmonics(sc)
     for k in range(2):
         h = harmonics(res.time, res.column(f"structure.q[{k + 1}]"), sc.period, (1, 3))
         for n in (1, 3):
             z = h["orders"][str(n)]["magnitude"] * np.exp(1j * h["orders"][str(n)]["phase"])
-            assert abs(z - ref[k][n]) / abs(ref[k][n]) < 0.01, (k, n)
+            assert abs(z - ref[k][n]) / abs(ref[k][n]) < tolerance, (k, n)
     s = res.summary["implicit"]
     assert s["not_converged"]["count"] == 0 and s["iterations"]["max"] <= 10
     summary = json.loads((tmp_path / "iqn" / "summary.json").read_text())

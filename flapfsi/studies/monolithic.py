@@ -40,7 +40,7 @@ def solve_one_way(wing: WingModel, kinematics, coef: AeroCoefficients,
             return Omega, dOmega, modal_acceleration(params, q, dq, Omega, dOmega, Q), Q, F_N
         loads = strip_loads(elements, coef, Omega, dOmega, elements.elastic_motion(q, dq, np.zeros(n)), V_inf)
         Q0, _ = modal_forces(elements, loads)
-        Ma = elements.added_mass_matrix(coef, loads.s_cp)
+        Ma = elements.added_mass_matrix(coef, loads)
         ddq = np.linalg.solve(np.eye(n) + Ma, modal_acceleration(params, q, dq, Omega, dOmega, Q0))
         loads = strip_loads(elements, coef, Omega, dOmega, elements.elastic_motion(q, dq, ddq), V_inf)
         Q, F_N = modal_forces(elements, loads)
