@@ -204,9 +204,56 @@ def _build_locked(wing: Path, out_dir: Path, roles, table: Path | None, kinemati
     return final
 
 
-def _build_into(wing: Path, out_dir: Path, roles, table: Path | None, kinematics_table=None) -> dict[str, Path]:
-    from pythonfmu.builder import FmuBuilder
+@contextlib.contextmanager
+def installed_pythonfmu():
+    """The installed pythonfmu, imported for the duration of a build. An FMU run in this process
+    imports pythonfmu from its own resources if no pythonfmu was imported before; that runtime copy
+    has no FMU binaries, and a builder imported from it writes FMUs without any. So hide whatever
+    pythonfmu is loaded, and the modules of FMUs running here (``flapfsi_*``, which hold classes of
+    that pythonfmu), import the installed one, and put the others back afterwards."""
+    import importlib.metadata
+    root = Path(importlib.metadata.distribution("pythonfmu").locate_file("pythonfmu")).resolve()
+    loaded = sys.modules.get("pythonfmu")
+    if loaded is not None and Path(loaded.__file__).resolve().parent == root:
+        yield
+        return
+    saved = {n: m for n, m in sys.modules.items() if _hidden_during_build(n)}
+    for n in saved:
+        del sys.modules[n]
+    sys.path.insert(0, str(root.parent))
+    try:
+        yield
+    finally:
+        sys.path.remove(str(root.parent))
+        # put back what was loaded, unless its FMU has finished and its folder is gone: then the
+        # installed pythonfmu stays, and a stale module would only mislead a later instance
+        keep = {n: m for n, m in saved.items() if _still_there(m)}
+        for n in [n for n in sys.modules if _hidden_during_build(n)]:
+            if n in keep or not n.startswith("pythonfmu") or "pythonfmu" in keep:
+                del sys.modules[n]
+        sys.modules.update(keep)
 
+
+def _still_there(module) -> bool:
+    where = getattr(module, "__file__", None)
+    return where is None or Path(where).exists()
+
+
+def _hidden_during_build(name: str) -> bool:
+    return name == "pythonfmu" or name.startswith(("pythonfmu.", "flapfsi_"))
+
+
+def _build_into(wing: Path, out_dir: Path, roles, table: Path | None, kinematics_table=None) -> dict[str, Path]:
+    with installed_pythonfmu():
+        return _build_with_installed_pythonfmu(wing, out_dir, roles, table, kinematics_table)
+
+
+def _build_with_installed_pythonfmu(wing: Path, out_dir: Path, roles, table, kinematics_table) -> dict[str, Path]:
+    from pythonfmu import builder
+
+    if not any((Path(builder.__file__).parent / "resources" / "binaries").rglob("*.so")):
+        raise RuntimeError(f"pythonfmu at {Path(builder.__file__).parent} has no FMU binaries: reinstall pythonfmu")
+    FmuBuilder = builder.FmuBuilder
     digest = source_digest()
     built = {}
     shim_dir = tempfile.TemporaryDirectory(prefix="flapfsi_shim_")

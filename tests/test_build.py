@@ -60,3 +60,25 @@ def test_building_leaves_no_staged_modules_behind(tmp_path):
     res = fmpy.simulate_fmu(str(tmp_path / "KinematicsDriver.fmu"), stop_time=2e-3, step_size=1e-3,
                             start_values={"table": str(DEFAULT_WING.parents[1] / "kinematics" / "synthetic_hover.csv")})
     assert res["alpha"][0] == pytest.approx(np.radians(2.0), rel=1e-9)
+
+
+def test_a_build_after_an_fmu_ran_in_a_fresh_process_has_binaries(hawkmoth_fmus, tmp_path):
+    """An FMU run before anything imported pythonfmu imports pythonfmu from its own resources,
+    a runtime copy without FMU binaries; a build afterwards in that process must still use the
+    installed pythonfmu (it once wrote FMUs with no binaries at all, and cached them)."""
+    import subprocess
+    import sys
+    script = f"""
+import sys, zipfile, fmpy
+fmpy.simulate_fmu({str(hawkmoth_fmus["kinematics"])!r}, stop_time=2e-3, step_size=1e-3)
+assert "pythonfmu" in sys.modules and "resources" in sys.modules["pythonfmu"].__file__
+from flapfsi.fmus.build import build_fmus
+from flapfsi.library import DEFAULT_WING
+fmu = build_fmus(DEFAULT_WING, {str(tmp_path)!r}, roles=["kinematics"])["kinematics"]
+names = zipfile.ZipFile(fmu).namelist()
+assert "binaries/linux64/KinematicsDriver.so" in names, names
+res = fmpy.simulate_fmu(str(fmu), stop_time=2e-3, step_size=1e-3)
+print("ok", res["alpha"][-1])
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0 and done.stdout.startswith("ok"), done.stderr[-3000:]
