@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import tempfile
@@ -284,14 +285,29 @@ def format_summary(summary: dict) -> str:
         period = summary["period"]
         lines.append(f"  harmonics over the last wingbeat (t = {t['stop'] - period:.6g} .. "
                      f"{t['stop']:.6g} s); phase in rad:")
-        head = f"  {'variable':<26}" + "".join(f"{'|X' + n + '|':>12}{'phase ' + n:>10}" for n in orders)
+        est = (summary.get("error_estimate") or {}).get("harmonics", {})
+        head = f"  {'variable':<26}" + "".join(f"{'|X' + n + '|':>12}{'phase ' + n:>10}"
+                                              + (f"{'error ' + n + ' (order)':>22}" if est else "") for n in orders)
         lines.append(head)
         for name, h in harm.items():
             row = f"  {name:<26}"
             for n in orders:
                 row += f"{h['orders'][n]['magnitude']:>12.4g}{h['orders'][n]['phase']:>10.3f}"
+                if est:
+                    row += f"{_estimate_text(est.get(name, {}).get(n)):>22}"
             lines.append(row)
+        if est:
+            lines.append(f"  error: estimated relative error of X_n (magnitude and phase), from "
+                         f"{', '.join(map(str, summary['error_estimate']['steps_per_wingbeat']))} steps per wingbeat")
     return "\n".join(lines)
+
+
+def _estimate_text(e: dict | None) -> str:
+    if not e or e["absolute"] is None:
+        return "not converging"
+    if e["relative"] is None:
+        return f"{e['absolute']:.2g} (abs)"
+    return f"{100 * e['relative']:.2g} %" + (f" ({e['order']:.1f})" if e["order"] is not None else " (converged)")
 
 
 def stability_warnings(scenario) -> list[str]:
@@ -312,7 +328,22 @@ def cmd_run(args) -> int:
         print(f"flapfsi: warning: {args.scenario}: {text}", file=sys.stderr)
     out = Path(args.out) if args.out else Path("runs") / Path(args.scenario).stem
     result = Master(scenario).run(out, on_warning=lambda text: print(f"flapfsi: warning: {text}", file=sys.stderr))
-    print(format_summary(result.summary))
+    summary = result.summary
+    if args.estimate_error and not summary.get("harmonics"):
+        print(f"flapfsi: warning: {args.scenario}: no harmonics in [output]: no error to estimate", file=sys.stderr)
+    elif args.estimate_error:
+        from flapfsi.orchestrator.outputs import write_atomic
+        from flapfsi.studies.accuracy import estimate_errors
+        print(f"flapfsi: estimating the error: the run again at 2 and 4 times "
+              f"{int(round(scenario.period / scenario.step))} steps per wingbeat", file=sys.stderr)
+        try:
+            summary = {**summary, "error_estimate": estimate_errors(scenario, summary, out)}
+        except RunInterrupted as exc:
+            print(f"flapfsi: {exc}", file=sys.stderr)
+            print(f"flapfsi: error estimate abandoned; the run itself is complete in {out}", file=sys.stderr)
+            return exc.exit_code
+        write_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    print(format_summary(summary))
     print(f"  results: {out / 'results.csv'}, {out / 'summary.json'}")
     return 0
 
@@ -339,6 +370,9 @@ def _add_build_commands(sub) -> None:
     p = sub.add_parser("run", help="run a scenario file and print its summary")
     p.add_argument("scenario", help="scenario .toml file")
     p.add_argument("--out", help="run folder for results.csv and summary.json (default runs/<scenario>)")
+    p.add_argument("--estimate-error", action="store_true",
+                   help="repeat the run at 1/2 and 1/4 of the step and report each harmonic's estimated "
+                        "error (Richardson, with the observed order) in the summary")
     add_wing_option(p)
     p.set_defaults(func=cmd_run)
 

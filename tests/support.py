@@ -97,3 +97,17 @@ def logging_slave(fmu, unzipped_dir, name="s", initialise=True):
         s.enterInitializationMode()
         s.exitInitializationMode()
     return s, log, {v.name: v.valueReference for v in md.modelVariables}
+
+
+def second_wing(tmp_path):
+    """A tapered plate with assumed modes (bending, torsion about an axis at 40 % chord),
+    independent of the hawkmoth code; 30 mg over 540 mm^2."""
+    wing = plate_wing(0.001, 0.046, [-0.004, -0.001], [0.013, 0.006],
+                      [lambda x, y: (y - 0.001) ** 2, lambda x, y: (x - 0.3 * 0.012 + 0.002) * (y - 0.001)],
+                      n_span=15, n_chord=7, f_n=[48.0, 90.0], zeta=[0.04, 0.06])
+    a = {k: getattr(wing, k) for k in ("planform_y", "planform_x_le", "planform_x_te", "x", "y", "f_n", "zeta")}
+    a["dm"] = wing.dm * 0.03                  # 30 mg: modes renormalised to the masses
+    a["phi"] = wing.phi / math.sqrt(0.03)
+    path = tmp_path / "tapered.npz"
+    np.savez(path, **a)
+    return path

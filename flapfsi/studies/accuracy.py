@@ -126,3 +126,36 @@ def write_study(rows: list[dict], out: Path, title: str) -> tuple[Path, Path]:
     fig.savefig(plot, dpi=110)
     plt.close(fig)
     return table, plot
+
+
+ESTIMATE_FOLDER = "error_estimate"
+
+
+def richardson(x_h: complex, x_h2: complex, x_h4: complex) -> dict:
+    """Estimated error of ``x_h`` from the same quantity at h/2 and h/4: the observed order
+    ``p = log2(|x_h - x_h2| / |x_h2 - x_h4|)`` and ``|x_h - x_h2| / (1 - 2**-p)``. Where the
+    differences do not shrink the refinements are not in the asymptotic range: no estimate."""
+    d1, d2 = abs(x_h - x_h2), abs(x_h2 - x_h4)
+    scale = abs(x_h)
+    if d1 <= 1e-13 * max(scale, abs(x_h2)):            # already converged to round-off
+        return {"absolute": float(d1), "relative": float(d1 / scale) if scale else None, "order": None}
+    if d2 >= d1:
+        return {"absolute": None, "relative": None, "order": None}
+    p = math.log2(d1 / d2)
+    err = d1 / (1 - 2.0 ** -p)
+    return {"absolute": float(err), "relative": float(err / scale) if scale else None, "order": float(p)}
+
+
+def estimate_errors(sc: Scenario, summary: dict, out: Path) -> dict:
+    """The run's harmonics' errors, estimated by repeating it at half and a quarter of the step
+    (runs kept in ``out/error_estimate/steps_<n>``): ``{variable: {order: richardson(...)}}``."""
+    steps = int(round(sc.period / sc.step))
+    finer = []
+    for n in (2 * steps, 4 * steps):
+        result = Master(with_steps(sc, n)).run(Path(out) / ESTIMATE_FOLDER / f"steps_{n}")
+        finer.append(result.summary.get("harmonics") or {})
+    estimate = {}
+    for name, h in (summary.get("harmonics") or {}).items():
+        x_h, x_h2, x_h4 = as_complex(h), as_complex(finer[0][name]), as_complex(finer[1][name])
+        estimate[name] = {str(n): richardson(x_h[n], x_h2[n], x_h4[n]) for n in x_h}
+    return {"steps_per_wingbeat": [steps, 2 * steps, 4 * steps], "harmonics": estimate}
