@@ -4,6 +4,7 @@ import json
 import numpy as np
 import pytest
 
+from flapfsi.cli import main
 from flapfsi.library import FlapFsiLibrary
 from flapfsi.orchestrator.harmonics import harmonics
 from flapfsi.orchestrator.master import Master
@@ -75,3 +76,16 @@ def test_implicit_results_do_not_depend_on_the_acceleration(tmp_path, hawkmoth_f
             assert np.abs(a - b).max() <= 1e-6 * np.abs(b).max(), (name, col)
     its = {n: r.summary["implicit"]["iterations"]["mean"] for n, r in runs.items()}
     assert its["hover_bilateral"] < its["hover_bilateral_aitken"] < its["hover_bilateral_constant"]
+
+
+def test_the_accuracy_command_on_a_two_way_scenario(tmp_path, hawkmoth_fmus, capsys):
+    """`flapfsi accuracy` on hover_bilateral compares with the monolithic two-way solution."""
+    out = tmp_path / "acc"
+    assert main(["--build-dir", str(hawkmoth_fmus["bet"].parent), "accuracy", str(variant(tmp_path, "hover_bilateral", 10)),
+                 "--steps", "50,102", "--orders", "2", "--out", str(out)]) == 0
+    rows = [line.split("|")[1:-1] for line in (out / "accuracy.md").read_text().splitlines()
+            if line.startswith("| 50 ") or line.startswith("| 102 ")]
+    (n50, _, e50, *_), (n102, _, e102, _, _, order) = [[c.strip() for c in r] for r in rows]
+    assert (n50, n102) == ("50", "102")
+    assert float(e102) < 1e-3 < float(e50) < 1e-2 and float(order) > 3, rows
+    assert (out / "accuracy.png").stat().st_size > 0
