@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import tempfile
@@ -333,16 +332,16 @@ def cmd_run(args) -> int:
         print(f"flapfsi: warning: {args.scenario}: no harmonics in [output]: no error to estimate", file=sys.stderr)
     elif args.estimate_error:
         from flapfsi.orchestrator.outputs import write_atomic
+        from flapfsi.orchestrator.recorder import SUMMARY, summary_text
         from flapfsi.studies.accuracy import estimate_errors
-        print(f"flapfsi: estimating the error: the run again at 2 and 4 times "
-              f"{int(round(scenario.period / scenario.step))} steps per wingbeat", file=sys.stderr)
+        print("flapfsi: estimating the error: the run again at 1/2 and 1/4 of its step", file=sys.stderr)
         try:
             summary = {**summary, "error_estimate": estimate_errors(scenario, summary, out)}
         except RunInterrupted as exc:
             print(f"flapfsi: {exc}", file=sys.stderr)
             print(f"flapfsi: error estimate abandoned; the run itself is complete in {out}", file=sys.stderr)
             return exc.exit_code
-        write_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
+        write_atomic(out / SUMMARY, summary_text(summary))
     print(format_summary(summary))
     print(f"  results: {out / 'results.csv'}, {out / 'summary.json'}")
     return 0

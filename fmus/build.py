@@ -229,7 +229,7 @@ def installed_pythonfmu():
         # installed pythonfmu stays, and a stale module would only mislead a later instance
         keep = {n: m for n, m in saved.items() if _still_there(m)}
         for n in [n for n in sys.modules if _hidden_during_build(n)]:
-            if n in keep or not n.startswith("pythonfmu") or "pythonfmu" in keep:
+            if "pythonfmu" in keep or not n.startswith("pythonfmu"):
                 del sys.modules[n]
         sys.modules.update(keep)
 

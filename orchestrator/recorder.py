@@ -188,7 +188,7 @@ class Recorder:
         except OSError as exc:
             error = error or OutputError(f"cannot write {self.results}: {exc.strerror or exc}")
         try:
-            text = json.dumps(summary, indent=2, allow_nan=False, default=_json_default) + "\n"
+            text = summary_text(summary)
             fill_reserved(self._summary_part, self.summary_path, text)
         except OutputError as exc:
             error = error or exc
@@ -210,6 +210,11 @@ class Recorder:
             except OSError:
                 pass
         self._lock.release()
+
+
+def summary_text(summary: dict) -> str:
+    """summary.json's text: strict JSON (no NaN), numpy scalars as numbers."""
+    return json.dumps(summary, indent=2, allow_nan=False, default=_json_default) + "\n"
 
 
 def _json_default(x):

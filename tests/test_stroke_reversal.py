@@ -2,6 +2,7 @@
 of Eq. 26, half each; a strip at rest relative to the air loads at mid-chord. So no result depends
 on how a host accumulates time."""
 import math
+import shutil
 
 import fmpy
 import numpy as np
@@ -67,6 +68,12 @@ def instance(path, name):
     return s, vr
 
 
+def release(s) -> None:
+    s.terminate()
+    s.freeInstance()
+    shutil.rmtree(s.unzipDirectory, ignore_errors=True)     # fmpy.extract's folder
+
+
 def host_loop(fmus, accumulate: bool, U=(0.0, 0.0, 0.0), steps=300, h=4e-4):
     """The kinematics driver feeding the BET load in a host that computes time as ``t += h`` or as
     ``t = n h``; returns the BET's Q at every step."""
@@ -87,8 +94,7 @@ def host_loop(fmus, accumulate: bool, U=(0.0, 0.0, 0.0), steps=300, h=4e-4):
         b.doStep(t - h, h)
         Q.append(b.getReal([bv["Q[1]"], bv["Q[2]"]]))
     for s in (k, b):
-        s.terminate()
-        s.freeInstance()
+        release(s)
     return np.array(Q)
 
 
