@@ -12,6 +12,7 @@ from functools import cached_property
 
 import numpy as np
 
+from .sampled import GAUSS_FRACTIONS
 from .wing import WingModel
 
 QUARTER_PI = math.pi / 4
@@ -83,9 +84,9 @@ class BladeElements:
         return phi
 
     def modes_at(self, s: np.ndarray) -> np.ndarray:
-        """``phi_k(x_le + s*c, r)`` for each strip, ``s`` of shape (n_strips,) -> (n_strips, n_modes)."""
-        s = s[:, None]
-        out = self.phi_coeffs[0].copy()
+        """``phi_k(x_le + s*c, r)`` for each strip, ``s`` of shape (..., n_strips) -> (..., n_strips, n_modes)."""
+        s = s[..., None]
+        out = self.phi_coeffs[0] * np.ones_like(s) if s.ndim > 2 else self.phi_coeffs[0].copy()
         for coeff in self.phi_coeffs[1:]:
             out *= s
             out += coeff
@@ -140,7 +141,7 @@ def strip_loads(el: BladeElements, coef: AeroCoefficients, Omega, dOmega, elasti
     dOx, dOy, _ = dOmega
     r, c, dr = el.r, el.c, el.dr
     Vx, Vz = r * Oz, r * -Ox                       # air relative to the strip, hover
-    if V_inf is not None and (V_inf[0] or V_inf[2]):
+    if V_inf is not None and (np.any(V_inf[0]) or np.any(V_inf[2])):
         Vx, Vz = Vx + V_inf[0], Vz + V_inf[2]
     if elastic is not None:
         theta, Wd, Wdd = elastic
@@ -166,9 +167,9 @@ def strip_loads(el: BladeElements, coef: AeroCoefficients, Omega, dOmega, elasti
     # Stroke reversal: where V_x is zero to round-off (against the strip's speed scale) the side
     # of Eq. 26 would be picked by the sign of round-off in t; take both halves, or mid-chord if
     # the strip is at rest relative to the air (docs/conventions.md).
-    V_ref = r * math.sqrt(Ox * Ox + Oy * Oy + Oz * Oz)
+    V_ref = r * np.sqrt(Ox * Ox + Oy * Oy + Oz * Oz)
     if V_inf is not None:
-        V_ref = V_ref + math.sqrt(V_inf[0] ** 2 + V_inf[1] ** 2 + V_inf[2] ** 2)
+        V_ref = V_ref + np.sqrt(V_inf[0] ** 2 + V_inf[1] ** 2 + V_inf[2] ** 2)
     tol = REVERSAL * V_ref
     reversal = np.abs(Vx) <= tol
     at_rest = V2 <= tol * tol
@@ -182,3 +183,54 @@ def modal_forces(el: BladeElements, loads: StripLoads) -> tuple[np.ndarray, floa
     """Eq. 16 with point loads: ``Q_k = sum_i (dF_N + dF_AM)_i phi_k(x_cp_i, r_i)``; and total ``F_N``."""
     dF = loads.dF_N + loads.dF_AM
     return dF @ el.load_shapes(loads), float(dF.sum())
+
+
+# Step means (docs/coupling.md): the BET's load averaged over a communication step.
+def _root_in_step(f0, fm, f1):
+    """Per strip, where the quadratic through ``f(0), f(1/2), f(1)`` changes sign inside the
+    step; 1/2 where its ends share a sign (no jump to respect)."""
+    a, b = 2.0 * f0 - 4.0 * fm + 2.0 * f1, -3.0 * f0 + 4.0 * fm - f1
+    crosses = f0 * f1 < 0.0
+    tau = np.full(f0.shape, 0.5)
+    if crosses.any():
+        a, b, c = a[crosses], b[crosses], f0[crosses]
+        disc = np.sqrt(np.maximum(b * b - 4.0 * a * c, 0.0))
+        qq = -0.5 * (b + np.copysign(disc, b))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r1, r2 = qq / a, c / qq
+        ok1 = np.isfinite(r1) & (r1 >= 0.0) & (r1 <= 1.0)
+        root = np.where(ok1, r1, r2)
+        linear = c / (c - f1[crosses])          # a quadratic that fails: the chord's root
+        tau[crosses] = np.where(np.isfinite(root) & (root >= 0.0) & (root <= 1.0), root, linear)
+    return tau
+
+
+def step_mean_forces(el: BladeElements, coef: AeroCoefficients, inputs, two_way: bool = False):
+    """Mean over one communication step of Eq. 16's ``Q`` and of ``F_N``.
+
+    ``inputs(fractions)``: the FMU's inputs ``(Omega, dOmega, V_inf[, q, dq, ddq])`` as rows at
+    those fractions of the step (the polynomial through its samples). A strip whose ``V_x``
+    changes sign inside the step (its centre of pressure jumps from one edge to the other) is
+    integrated on each side of the change separately, two Gauss points each; any other strip
+    over the two halves of the step. The mean is then exact to O(h^4) on smooth loads and to
+    the accuracy of the located change across a jump, where a sample is O(1) wrong."""
+    n = el.n_strips
+    ends = inputs(np.array([0.0, 0.5, 1.0]))
+    Vx = el.r[None, :] * ends[:, 2:3] + ends[:, 6:7]               # V_x of every strip at 0, 1/2, 1
+    tau = _root_in_step(Vx[0], Vx[1], Vx[2])
+    g = GAUSS_FRACTIONS[:, None]
+    fractions = np.vstack([g * tau, tau + g * (1.0 - tau)])        # (4, n_strips)
+    weights = np.vstack([0.5 * np.broadcast_to(tau, (2, n)), 0.5 * np.broadcast_to(1.0 - tau, (2, n))])
+    rows = inputs(fractions.ravel()).reshape(4, n, -1)
+    Omega, dOmega, V_inf = (rows[..., 0:3].transpose(2, 0, 1), rows[..., 3:6].transpose(2, 0, 1),
+                            rows[..., 6:9].transpose(2, 0, 1))
+    elastic = None
+    if two_way:
+        m = el.phi_coeffs.shape[2]
+        q, dq, ddq = rows[..., 9:9 + m], rows[..., 9 + m:9 + 2 * m], rows[..., 9 + 2 * m:9 + 3 * m]
+        slope, mid = el._twist_and_mid
+        elastic = (np.einsum("pik,ik->pi", q, slope), np.einsum("pik,ik->pi", dq, mid),
+                   np.einsum("pik,ik->pi", ddq, mid))
+    loads = strip_loads(el, coef, Omega, dOmega, elastic, V_inf)
+    dF = weights * (loads.dF_N + loads.dF_AM)
+    return np.einsum("pi,pik->k", dF, el.load_shapes(loads)), float(dF.sum())

@@ -6,7 +6,9 @@
 The integrator only sees its inputs (``Omega``, ``dOmega``, ``Q``) at communication points, since
 FMI 2 gives no input derivatives here. It keeps the last few samples and integrates each step
 with classical RK4 against the Lagrange polynomial through them (quadratic by default), so the
-coupling error falls as h^3 rather than the h of held inputs.
+coupling error falls as h^3 rather than the h of held inputs. ``Q`` may instead be the mean over
+each step (an aerodynamic FMU's ``Q_mean``), read back by fmus.sampled.CellMeans: a load that
+jumps inside a step then costs O(h^2), not O(h).
 """
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .sampled import CellMeans, SampleHistory
 from .wing import WingModel
 
 RK4_STEP_LIMIT = 1.0     # largest h_sub * rate of a substep (see ModalIntegrator.substeps_for)
@@ -56,16 +59,6 @@ def modal_acceleration(p: ModalParameters, q, dq, Omega, dOmega, Q) -> np.ndarra
             - 2.0 * p.zeta * p.omega * np.asarray(dq) - stiffness * np.asarray(q))
 
 
-def lagrange_weights(nodes: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """``W[i, j]`` = j-th Lagrange basis polynomial on ``nodes`` evaluated at ``points[i]``."""
-    W = np.ones((points.size, nodes.size))
-    for j, tj in enumerate(nodes):
-        for m, tm in enumerate(nodes):
-            if m != j:
-                W[:, j] *= (points - tm) / (tj - tm)
-    return W
-
-
 class ModalIntegrator:
     """Eq. 18 advanced over communication steps from sampled inputs.
 
@@ -73,73 +66,78 @@ class ModalIntegrator:
     says which instant they belong to: the start of the step (FMI semantics, a Jacobi master) or
     its end (a Gauss-Seidel master that has already advanced the upstream FMUs). Each sample is
     turned into the coefficients of Eq. 18 (stiffness, inertial force, total force per mode),
-    and those are interpolated in time.
+    and those are interpolated in time. With ``Q_step_mean`` the ``Q`` of a sample is the mean
+    over the step that ends at the sample's instant; it is read back by CellMeans and added to the
+    interpolated inertial force.
     """
 
     def __init__(self, params: ModalParameters, q0=None, dq0=None, input_order: int = 2,
-                 substeps: int = 1, inputs_at_step_end: bool = False):
+                 substeps: int = 1, inputs_at_step_end: bool = False, Q_step_mean: bool = False):
         n = params.n_modes
         self.params = params
         self.input_order = int(input_order)
         self.substeps = int(substeps)
         self.inputs_at_step_end = bool(inputs_at_step_end)
+        self.Q_step_mean = bool(Q_step_mean)
         self.t = 0.0
         self.q = np.zeros(n) if q0 is None else np.array(q0, dtype=float)
         self.dq = np.zeros(n) if dq0 is None else np.array(dq0, dtype=float)
-        self.sample_t: list[float] = []             # the last input_order + 1 sample times
-        self.samples = np.zeros((0, 3 * n))         # rows: stiffness, inertial force, total force
+        # rows: stiffness, inertial force, total force (inertial force again with Q_step_mean)
+        self.inputs = SampleHistory(self.input_order, 3 * n)
+        self.Q_means = CellMeans(self.input_order, n) if self.Q_step_mean else None
         self.ddq = np.zeros(n)
         self.Q_inertial = np.zeros(n)
         self._omega2 = params.omega ** 2
         self._damping = (2.0 * params.zeta * params.omega).tolist()
-        self._weights: dict = {}
+
+    @property
+    def sample_t(self) -> list[float]:
+        return self.inputs.times
+
+    @property
+    def samples(self) -> np.ndarray:
+        return self.inputs.rows
 
     # --- state, for FMU state save/restore -----------------------------------------------
     def get_state(self) -> dict:
-        return {"t": self.t, "q": self.q.copy(), "dq": self.dq.copy(), "ddq": self.ddq.copy(),
-                "Q_inertial": self.Q_inertial.copy(), "sample_t": np.array(self.sample_t),
-                "samples": self.samples.copy()}
+        state = {"t": self.t, "q": self.q.copy(), "dq": self.dq.copy(), "ddq": self.ddq.copy(),
+                 "Q_inertial": self.Q_inertial.copy(), "sample_t": np.array(self.inputs.times),
+                 "samples": self.inputs.rows.copy()}
+        if self.Q_means is not None:
+            state.update({f"Q_means.{k}": v for k, v in self.Q_means.get_state().items()})
+        return state
 
     def set_state(self, state: dict) -> None:
         self.t = float(state["t"])
-        for k in ("q", "dq", "ddq", "Q_inertial", "samples"):
+        for k in ("q", "dq", "ddq", "Q_inertial"):
             setattr(self, k, np.array(state[k], dtype=float))
-        self.sample_t = [float(x) for x in state["sample_t"]]
+        self.inputs.times = [float(x) for x in state["sample_t"]]
+        self.inputs.rows = np.array(state["samples"], dtype=float)
+        if self.Q_means is not None:
+            self.Q_means.set_state({k: state[f"Q_means.{k}"] for k in ("ends", "means", "start_value")})
 
     # --- stepping ------------------------------------------------------------------------
     def coefficients(self, u) -> np.ndarray:
-        """Eq. 18 at one instant: ``(w^2 - Omega_x^2 - Omega_y^2, inertial force, total force)``."""
+        """Eq. 18 at one instant: ``(w^2 - Omega_x^2 - Omega_y^2, inertial force, total force)``;
+        with ``Q_step_mean`` the last block leaves ``Q`` out (it is not a value at this instant)."""
         u = np.asarray(u, dtype=float)
         Om, dOm = u[0:3], u[3:6]
         inertial = inertial_forces(self.params, Om, dOm)
-        return np.concatenate([self._omega2 - (Om[0] ** 2 + Om[1] ** 2), inertial, inertial + u[6:]])
+        total = inertial if self.Q_step_mean else inertial + u[6:]
+        return np.concatenate([self._omega2 - (Om[0] ** 2 + Om[1] ** 2), inertial, total])
 
     def _add_sample(self, t: float, u) -> None:
-        row = self.coefficients(u)
-        times = self.sample_t
-        if times and abs(times[-1] - t) <= 1e-12 * max(1.0, abs(t)):
-            self.samples[-1] = row
-            return
-        if len(times) == self.input_order + 1:
-            del times[0]
-            self.samples[:-1] = self.samples[1:]
-            self.samples[-1] = row
-        else:
-            self.samples = np.vstack([self.samples, row[None, :]])
-        times.append(float(t))
+        self.inputs.add(t, self.coefficients(u))
+        if self.Q_means is not None:
+            self.Q_means.add(t, np.asarray(u, dtype=float)[6:])
 
     def _interpolate(self, t: float, h: float, fractions: np.ndarray) -> np.ndarray:
-        """Lagrange interpolation of the samples at ``t + h*fractions``, shape (len, 3n)."""
-        # Equal steps give the same weights every step: keep them. The weights are computed from
-        # the rounded key itself (in units of h from t), so they never depend on which step first
-        # filled the cache: a restored FMU state continues bit for bit.
-        key = (tuple(round((s - t) / h, 9) for s in self.sample_t), fractions.size)
-        W = self._weights.get(key)
-        if W is None:
-            W = lagrange_weights(np.array(key[0]), fractions)
-            if len(self._weights) < 64:
-                self._weights[key] = W
-        return W @ self.samples
+        """The coefficients at ``t + h*fractions``, shape (len, 3n)."""
+        rows = self.inputs.at(t, h, fractions)
+        if self.Q_means is not None:
+            n = self.params.n_modes
+            rows[:, 2 * n:] += self.Q_means.at(t, h, fractions)
+        return rows
 
     def substeps_for(self, h: float) -> int:
         """RK4 substeps for a step ``h``: at least ``substeps``, and enough that every mode's
@@ -164,10 +162,11 @@ class ModalIntegrator:
     def start(self, t0: float, u0) -> None:
         """Initial inputs at ``t0``; outputs become valid."""
         self.t = float(t0)
-        self.sample_t = []
-        self.samples = np.zeros((0, self.samples.shape[1]))
-        self._add_sample(self.t, u0)
-        self._set_outputs(self.samples[-1])
+        self.inputs.clear()
+        self.inputs.add(self.t, self.coefficients(u0))
+        if self.Q_means is not None:
+            self.Q_means.start(self.t, np.asarray(u0, dtype=float)[6:])
+        self._set_outputs(self._interpolate(self.t, 1.0, np.zeros(1))[0])
 
     def step(self, t: float, h: float, u) -> None:
         """Advance from ``t`` to ``t + h`` with the inputs ``u`` of this step (classical RK4)."""

@@ -4,7 +4,8 @@ from __future__ import annotations
 import numpy as np
 from pythonfmu.default_experiment import DefaultExperiment
 
-from ..bet import AeroCoefficients, blade_elements, modal_forces, strip_loads
+from ..bet import AeroCoefficients, blade_elements, modal_forces, step_mean_forces, strip_loads
+from ..sampled import SampleHistory
 from ..wing import WingModel
 from ._base import FlapFsiSlave, require, require_finite
 
@@ -17,8 +18,9 @@ class BetLoad(FlapFsiSlave):
                    "optionally two-way (the wing's elastic motion acts on the air)")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.08, step_size=4e-4)
     STATE = FlapFsiSlave.STATE | {"n_strips": "i8", "rho": "f8", "CLmax": "f8", "CDmax": "f8", "CD0": "f8",
-                                  "two_way": "b1", "F_N": "f8"} | {
-        name: "f8[]" for name in ("Omega", "dOmega", "V_inf", "q", "dq", "ddq", "Q")}
+                                  "two_way": "b1", "inputs_at_step_end": "b1", "F_N": "f8"} | {
+        name: "f8[]" for name in ("Omega", "dOmega", "V_inf", "q", "dq", "ddq", "Q", "Q_mean")} | {
+        "history.times": "f8[]", "history.rows": "f8[,]"}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -35,8 +37,12 @@ class BetLoad(FlapFsiSlave):
         self.dq = np.zeros(n)
         self.ddq = np.zeros(n)
         self.Q = np.zeros(n)
+        self.Q_mean = np.zeros(n)
         self.F_N = 0.0
+        self.inputs_at_step_end = False
         self._elements = None
+        # the input samples, for the step mean: Omega, dOmega, V_inf, q, dq, ddq
+        self.history = SampleHistory(2, 9 + 3 * n)
 
         self.integer("n_strips", "fixed", "Number of blade elements (strips of equal width)", min=1,
                      max=MAX_STRIPS, why="more strips cost time and memory without changing the loads")
@@ -49,6 +55,9 @@ class BetLoad(FlapFsiSlave):
                       why="an aerodynamic coefficient: not negative, measured ones are below 4")
         self.boolean("two_way", "fixed", "Two-way BET: the wing's elastic twist, normal velocity and "
                      "acceleration (inputs q, dq, ddq) act on the air; false: rigid wing, one way")
+        self.boolean("inputs_at_step_end", "fixed",
+                     "Inputs set before doStep(t, h) are the values at t + h (Gauss-Seidel master); "
+                     "false: at t (FMI semantics). Only Q_mean depends on it")
         self.vector("Omega", "input", "continuous", "rad/s", "Angular velocity in the wing frame")
         self.vector("dOmega", "input", "continuous", "rad/s2", "Time derivative of Omega")
         self.vector("V_inf", "input", "continuous", "m/s", "Air velocity relative to the hinge in the wing frame "
@@ -57,6 +66,9 @@ class BetLoad(FlapFsiSlave):
         self.vector("dq", "input", "continuous", "m.sqrt(kg)/s", "Modal velocity (two-way only)")
         self.vector("ddq", "input", "continuous", "m.sqrt(kg)/s2", "Modal acceleration (two-way only)")
         self.vector("Q", "output", "continuous", "N/sqrt(kg)", "Aerodynamic modal force (Eq. 16)")
+        self.vector("Q_mean", "output", "continuous", "N/sqrt(kg)",
+                    "Mean of Q over the last communication step (its input samples' polynomial; "
+                    "for a structure with Q_step_mean, docs/coupling.md)")
         self.real("F_N", "output", "continuous", "N", "Total aerodynamic normal force incl. added mass")
 
     def _coefficients(self) -> AeroCoefficients:
@@ -82,6 +94,9 @@ class BetLoad(FlapFsiSlave):
             Q, self.F_N = modal_forces(self._elements, loads)
         self.Q[:] = Q
 
+    def _sample(self, t: float) -> None:
+        self.history.add(t, np.concatenate([self.Omega, self.dOmega, self.V_inf, self.q, self.dq, self.ddq]))
+
     def refresh(self) -> None:
         # Q and F_N follow the inputs at once (direct feedthrough): a master that sets Omega and
         # then reads Q gets the load of that Omega, without a step.
@@ -99,6 +114,27 @@ class BetLoad(FlapFsiSlave):
         require(self.n_strips >= 1, f"n_strips = {self.n_strips!r}: needs at least one strip")
         self._elements = blade_elements(self.wing, self.n_strips)
         self._evaluate()
+        self.history.clear()
+        self._sample(self.start_time)
+        self.Q_mean[:] = self.Q
 
     def advance(self, t: float, h: float) -> None:
         self._evaluate()
+        self._sample(t + h if self.inputs_at_step_end else t)
+        with np.errstate(all="ignore"):
+            Q_mean, _ = step_mean_forces(self._elements, self._coef, lambda f: self.history.at(t, h, f),
+                                         self.two_way)
+        self.Q_mean[:] = Q_mean
+
+    def state_part(self, name: str):
+        if name.startswith("history."):
+            return np.array(getattr(self.history, name.split(".", 1)[1]), dtype=float)
+        return super().state_part(name)
+
+    def restore_part(self, values: dict) -> None:
+        super().restore_part(values)
+        times, rows = values["history.times"], values["history.rows"]
+        if times.ndim != 1 or rows.shape != (times.size, self.history.rows.shape[1]) or times.size > 3:
+            raise ValueError("fields 'history.times', 'history.rows': inconsistent shapes")
+        self.history.times = [float(x) for x in times]
+        self.history.rows = np.array(rows, dtype=float)

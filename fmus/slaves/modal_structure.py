@@ -15,11 +15,14 @@ class ModalStructure(FlapFsiSlave):
                    "centrifugal forcing, aerodynamic modal forces, modal damping")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.08, step_size=4e-4)
     # The integrator's fields are hidden state: its time, response and last input samples.
-    STATE = FlapFsiSlave.STATE | {"input_order": "i8", "substeps": "i8", "inputs_at_step_end": "b1"} | {
+    STATE = FlapFsiSlave.STATE | {"input_order": "i8", "substeps": "i8", "inputs_at_step_end": "b1",
+                                  "Q_step_mean": "b1"} | {
         name: "f8[]" for name in ("f_n", "zeta", "q0", "dq0", "Omega", "dOmega", "Q", "q", "dq", "ddq",
                                   "Q_inertial")} | {
         "integrator.t": "f8?", "integrator.q": "f8[]?", "integrator.dq": "f8[]?", "integrator.ddq": "f8[]?",
-        "integrator.Q_inertial": "f8[]?", "integrator.sample_t": "f8[]?", "integrator.samples": "f8[,]?"}
+        "integrator.Q_inertial": "f8[]?", "integrator.sample_t": "f8[]?", "integrator.samples": "f8[,]?",
+        "integrator.Q_means.ends": "f8[]?", "integrator.Q_means.means": "f8[,]?",
+        "integrator.Q_means.start_value": "f8[]?"}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -32,6 +35,7 @@ class ModalStructure(FlapFsiSlave):
         self.input_order = 2
         self.substeps = 1
         self.inputs_at_step_end = False
+        self.Q_step_mean = False
         self.Omega = np.zeros(3)
         self.dOmega = np.zeros(3)
         self.Q = np.zeros(n)
@@ -59,6 +63,9 @@ class ModalStructure(FlapFsiSlave):
         self.boolean("inputs_at_step_end", "fixed",
                      "Inputs set before doStep(t, h) are the values at t + h (Gauss-Seidel master); "
                      "false: at t (FMI semantics)")
+        self.boolean("Q_step_mean", "fixed",
+                     "Q is the mean over the communication step that ends at its sample time (an aerodynamic "
+                     "FMU's Q_mean output, docs/coupling.md); false: its value at that instant")
         self.vector("Omega", "input", "continuous", "rad/s", "Angular velocity in the wing frame")
         self.vector("dOmega", "input", "continuous", "rad/s2", "Time derivative of Omega")
         self.vector("Q", "input", "continuous", "N/sqrt(kg)", "Aerodynamic modal force")
@@ -82,6 +89,9 @@ class ModalStructure(FlapFsiSlave):
         if self.integrator is None:
             return None
         sub = name.split(".", 1)[1]
+        if sub.startswith("Q_means."):
+            means = self.integrator.Q_means
+            return None if means is None else np.array(getattr(means, sub.split(".", 1)[1]), dtype=float)
         value = getattr(self.integrator, sub)
         return np.array(value, dtype=float) if sub == "sample_t" else value
 
@@ -98,13 +108,18 @@ class ModalStructure(FlapFsiSlave):
         samples, times = hidden["samples"], hidden["sample_t"]
         if samples is None or times is None or samples.shape[1:] != (3 * n,) or samples.shape[0] != times.size:
             raise ValueError("fields 'integrator.samples', 'integrator.sample_t': inconsistent shapes")
+        cells = [hidden[f"Q_means.{k}"] for k in ("ends", "means", "start_value")]
+        if self.Q_step_mean and (any(c is None for c in cells) or cells[1].shape[1:] != (n,)
+                                 or cells[2].shape != (n,) or cells[0].size != cells[1].shape[0] + 1):
+            raise ValueError("fields 'integrator.Q_means.*': missing or inconsistent shapes")
         self.integrator = self._make_integrator()
         self.integrator.set_state(hidden)
 
     def _make_integrator(self) -> ModalIntegrator:
         params = ModalParameters.from_wing(self.wing, f_n=self.f_n, zeta=self.zeta)
         return ModalIntegrator(params, self.q0, self.dq0, input_order=self.input_order,
-                               substeps=self.substeps, inputs_at_step_end=self.inputs_at_step_end)
+                               substeps=self.substeps, inputs_at_step_end=self.inputs_at_step_end,
+                               Q_step_mean=self.Q_step_mean)
 
     def initialize(self) -> None:
         require_finite(f_n=self.f_n, zeta=self.zeta, q0=self.q0, dq0=self.dq0)

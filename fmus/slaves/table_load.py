@@ -5,6 +5,7 @@ import numpy as np
 from pythonfmu.default_experiment import DefaultExperiment
 
 from ..aero_table import read_table
+from ..sampled import GAUSS_FRACTIONS, GAUSS_WEIGHTS
 from ..wing import WingModel
 from ._base import FlapFsiSlave, require, require_finite
 
@@ -14,7 +15,8 @@ class TableLoad(FlapFsiSlave):
                    "or a frozen BET run), projected on the wing's modes with Eq. 16")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.08, step_size=4e-4)
     STATE = FlapFsiSlave.STATE | {"table": "str", "f": "f8", "phase": "f8", "F_N": "f8",
-                                  "Omega": "f8[]", "dOmega": "f8[]", "Q": "f8[]"}
+                                  "Omega": "f8[]", "dOmega": "f8[]", "Q": "f8[]",
+                                  "Q_mean": "f8[]"}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -25,6 +27,7 @@ class TableLoad(FlapFsiSlave):
         self.Omega = np.zeros(3)
         self.dOmega = np.zeros(3)
         self.Q = np.zeros(self.wing.n_modes)
+        self.Q_mean = np.zeros(self.wing.n_modes)
         self.F_N = 0.0
         self._table = None
 
@@ -36,6 +39,8 @@ class TableLoad(FlapFsiSlave):
         self.vector("Omega", "input", "continuous", "rad/s", "Angular velocity in the wing frame (not used)")
         self.vector("dOmega", "input", "continuous", "rad/s2", "Time derivative of Omega (not used)")
         self.vector("Q", "output", "continuous", "N/sqrt(kg)", "Aerodynamic modal force (Eq. 16)")
+        self.vector("Q_mean", "output", "continuous", "N/sqrt(kg)",
+                    "Mean of Q over the last communication step (for a structure with Q_step_mean)")
         self.real("F_N", "output", "continuous", "N", "Total normal force of the table (0 if it has none)")
 
     def _evaluate(self, t: float) -> None:
@@ -61,6 +66,9 @@ class TableLoad(FlapFsiSlave):
         self._table = None
         self._load_table()
         self._evaluate(self.start_time)
+        self.Q_mean[:] = self.Q
 
     def advance(self, t: float, h: float) -> None:
         self._evaluate(t + h)
+        Q, _ = self._table.at((t + h * GAUSS_FRACTIONS) * self.f + self.phase)
+        self.Q_mean[:] = GAUSS_WEIGHTS @ Q

@@ -1,0 +1,170 @@
+"""Signals known only at communication points, as polynomials in time.
+
+FMI 2 hands an FMU its inputs once per communication step. ``SampleHistory`` keeps the last few
+samples and gives their Lagrange polynomial anywhere in a step: the structure integrates Eq. 18
+against it, and an aerodynamic FMU averages its load over the step with it (``step_mean``).
+
+A load that is the mean over each step (a cell average) is read back by ``CellMeans``: the
+polynomial through the running integral of the means at the step ends, differentiated. Its mean
+over every step is the given mean exactly, so a jump of the load inside a step (the centre of
+pressure moving from one edge to the other) costs only the first moment of the jump, O(h^2),
+where a sample taken on either side of it costs O(h).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+# Two-point Gauss-Legendre on [0, 1]: exact for cubics, and its points never fall on a step end.
+GAUSS_FRACTIONS = np.array([0.5 - math.sqrt(3.0) / 6.0, 0.5 + math.sqrt(3.0) / 6.0])
+GAUSS_WEIGHTS = np.array([0.5, 0.5])
+SAME_TIME = 1e-12       # relative: a sample at the time of the last one replaces it
+
+
+def lagrange_weights(nodes: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """``W[i, j]`` = j-th Lagrange basis polynomial on ``nodes`` evaluated at ``points[i]``."""
+    W = np.ones((points.size, nodes.size))
+    for j, tj in enumerate(nodes):
+        for m, tm in enumerate(nodes):
+            if m != j:
+                W[:, j] *= (points - tm) / (tj - tm)
+    return W
+
+
+def lagrange_derivative_weights(nodes: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """``D[i, j]`` = derivative of the j-th Lagrange basis polynomial on ``nodes`` at ``points[i]``."""
+    D = np.zeros((points.size, nodes.size))
+    for j, tj in enumerate(nodes):
+        others = [tm for m, tm in enumerate(nodes) if m != j]
+        scale = np.prod([tj - tm for tm in others])
+        for skip in range(len(others)):
+            term = np.ones(points.size)
+            for m, tm in enumerate(others):
+                if m != skip:
+                    term *= points - tm
+            D[:, j] += term
+        D[:, j] /= scale
+    return D
+
+
+def _same(a: float, b: float) -> bool:
+    return abs(a - b) <= SAME_TIME * max(1.0, abs(b))
+
+
+class SampleHistory:
+    """The last ``order + 1`` samples ``(t, row)`` of a vector signal and their polynomial."""
+
+    def __init__(self, order: int, width: int):
+        self.order = int(order)
+        self.times: list[float] = []
+        self.rows = np.zeros((0, int(width)))
+        self._weights: dict = {}
+
+    def clear(self) -> None:
+        self.times = []
+        self.rows = np.zeros((0, self.rows.shape[1]))
+
+    def add(self, t: float, row) -> None:
+        """Append a sample; one at the time of the last replaces it (a step redone, or the
+        initial value given again)."""
+        row = np.asarray(row, dtype=float)
+        times = self.times
+        if times and _same(times[-1], t):
+            self.rows[-1] = row
+            return
+        if len(times) == self.order + 1:
+            del times[0]
+            self.rows[:-1] = self.rows[1:]
+            self.rows[-1] = row
+        else:
+            self.rows = np.vstack([self.rows, row[None, :]])
+        times.append(float(t))
+
+    def weights(self, t: float, h: float, fractions: np.ndarray) -> np.ndarray:
+        """Lagrange weights of the samples at ``t + h*fractions``, shape (len, samples)."""
+        # Equal steps give the same weights every step: keep them. The weights are computed from
+        # the rounded key itself (in units of h from t), so they never depend on which step first
+        # filled the cache: a restored FMU state continues bit for bit.
+        key = (tuple(round((s - t) / h, 9) for s in self.times), fractions.tobytes())
+        W = self._weights.get(key)
+        if W is None:
+            W = lagrange_weights(np.array(key[0]), fractions)
+            if len(self._weights) < 64:
+                self._weights[key] = W
+        return W
+
+    def at(self, t: float, h: float, fractions: np.ndarray) -> np.ndarray:
+        """The polynomial through the samples at ``t + h*fractions``, shape (len, width)."""
+        return self.weights(t, h, fractions) @ self.rows
+
+
+def step_mean(load, history: SampleHistory, t: float, h: float) -> np.ndarray:
+    """Mean over ``[t, t + h]`` of ``load(row)`` (a vector), the inputs ``row`` taken from the
+    samples' polynomial at the Gauss points of the step."""
+    rows = history.at(t, h, GAUSS_FRACTIONS)
+    return sum(w * np.asarray(load(row), dtype=float) for w, row in zip(GAUSS_WEIGHTS, rows))
+
+
+class CellMeans:
+    """A signal given as its means over consecutive steps ("cells"), each tagged with the time
+    its step ends; read back as the derivative of the polynomial through its running integral.
+
+    ``order`` is the degree of the reconstructed signal (0: the means held; 2: quadratic, as the
+    structure's point inputs). The first sample, before any step, is a point value: it is held
+    until the first mean arrives.
+    """
+
+    def __init__(self, order: int, width: int):
+        self.order = int(order)
+        self.ends: list[float] = []              # step ends; ends[0] starts the first cell kept
+        self.means = np.zeros((0, int(width)))   # means[j]: over [ends[j], ends[j + 1]]
+        self.start_value = np.zeros(int(width))
+        self._weights: dict = {}
+
+    def start(self, t0: float, value) -> None:
+        self.ends = [float(t0)]
+        self.means = np.zeros((0, self.means.shape[1]))
+        self.start_value = np.array(value, dtype=float)
+
+    def add(self, t_end: float, mean) -> None:
+        """The mean over the step from the last end to ``t_end`` (the same ``t_end`` again
+        replaces it; at the start time it replaces the start value)."""
+        mean = np.asarray(mean, dtype=float)
+        if _same(self.ends[-1], t_end):
+            if self.means.shape[0]:
+                self.means[-1] = mean
+            else:
+                self.start_value = mean.copy()
+            return
+        if self.means.shape[0] == self.order + 1:
+            del self.ends[0]
+            self.means[:-1] = self.means[1:]
+            self.means[-1] = mean
+        else:
+            self.means = np.vstack([self.means, mean[None, :]])
+        self.ends.append(float(t_end))
+
+    def at(self, t: float, h: float, fractions: np.ndarray) -> np.ndarray:
+        """The signal at ``t + h*fractions``, shape (len, width)."""
+        if not self.means.shape[0]:
+            return np.repeat(self.start_value[None, :], fractions.size, axis=0)
+        key = (tuple(round((s - t) / h, 9) for s in self.ends), fractions.tobytes())
+        D = self._weights.get(key)
+        if D is None:
+            D = lagrange_derivative_weights(np.array(key[0]), fractions)
+            if len(self._weights) < 64:
+                self._weights[key] = D
+        # Running integral at the ends, in units of h (its constant is irrelevant to the derivative).
+        widths = np.diff(np.array(key[0]))
+        integral = np.vstack([np.zeros((1, self.means.shape[1])),
+                              np.cumsum(widths[:, None] * self.means, axis=0)])
+        return D @ integral
+
+    def get_state(self) -> dict:
+        return {"ends": np.array(self.ends), "means": self.means.copy(), "start_value": self.start_value.copy()}
+
+    def set_state(self, state: dict) -> None:
+        self.ends = [float(x) for x in state["ends"]]
+        self.means = np.array(state["means"], dtype=float)
+        self.start_value = np.array(state["start_value"], dtype=float)
