@@ -326,7 +326,10 @@ def cmd_run(args) -> int:
     for text in stability_warnings(scenario):
         print(f"flapfsi: warning: {args.scenario}: {text}", file=sys.stderr)
     out = Path(args.out) if args.out else Path("runs") / Path(args.scenario).stem
-    result = Master(scenario).run(out, on_warning=lambda text: print(f"flapfsi: warning: {text}", file=sys.stderr))
+    warn = lambda text: print(f"flapfsi: warning: {text}", file=sys.stderr)  # noqa: E731
+    if scenario.auto_step is not None:
+        return _run_auto_step(args, scenario, out, warn)
+    result = Master(scenario).run(out, on_warning=warn)
     summary = result.summary
     if args.estimate_error and not summary.get("harmonics"):
         print(f"flapfsi: warning: {args.scenario}: no harmonics in [output]: no error to estimate", file=sys.stderr)
@@ -343,6 +346,26 @@ def cmd_run(args) -> int:
             return exc.exit_code
         write_atomic(out / SUMMARY, summary_text(summary))
     print(format_summary(summary))
+    print(f"  results: {out / 'results.csv'}, {out / 'summary.json'}")
+    return 0
+
+
+def _run_auto_step(args, scenario, out: Path, warn) -> int:
+    from flapfsi.studies.accuracy import StepNotFound, auto_step_run
+    if args.estimate_error:
+        print("flapfsi: note: steps_per_wingbeat = \"auto\" estimates the error itself", file=sys.stderr)
+    auto = scenario.auto_step
+    print(f"flapfsi: steps_per_wingbeat = \"auto\": refining from {auto.first} until the estimated error of "
+          f"{', '.join(auto.on)} is below {auto.tolerance:g}", file=sys.stderr)
+    try:
+        summary = auto_step_run(scenario, out, on_warning=warn)
+    except StepNotFound as exc:
+        print(f"flapfsi: error: {exc}", file=sys.stderr)
+        return 1
+    a = summary["auto_step"]
+    print(format_summary(summary))
+    print(f"  step chosen: {a['steps_per_wingbeat']} steps per wingbeat (estimated error {a['estimated_error']:.2g}, "
+          f"tolerance {a['tolerance']:g}; tried {', '.join(str(t['steps_per_wingbeat']) for t in a['refinements'])})")
     print(f"  results: {out / 'results.csv'}, {out / 'summary.json'}")
     return 0
 

@@ -72,6 +72,16 @@ class Connection:
 
 
 @dataclass
+class AutoStep:
+    """``steps_per_wingbeat = "auto"``: refine (doubling from ``first``, at most ``largest``) until
+    the estimated relative error of every harmonic of ``on`` is below ``tolerance``."""
+    tolerance: float
+    on: list[str]          # "instance.variable" of [output] harmonics
+    first: int
+    largest: int
+
+
+@dataclass
 class Scenario:
     file: Path
     title: str
@@ -92,6 +102,7 @@ class Scenario:
     library_table: dict = field(default_factory=dict)
     implicit: ImplicitSettings | None = None
     warnings: list[str] = field(default_factory=list)       # said before the run, kept in the summary
+    auto_step: AutoStep | None = None                      # steps_per_wingbeat = "auto" (flapfsi run)
 
     @property
     def period(self) -> float | None:
@@ -219,7 +230,9 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
     fmu_files, fmus = _load_fmus(file, data.get("fmus", {}), library, lib_table)
     parameters = {inst: _parameters(file, inst, fmus[inst], spec.get("parameters", {}))
                   for inst, spec in data["fmus"].items()}
-    start, stop, step, n_steps, f_flap = _time(file, data.get("time", {}), fmus, parameters)
+    tt = dict(data.get("time", {}))
+    auto = _auto_step(file, tt)
+    start, stop, step, n_steps, f_flap = _time(file, tt, fmus, parameters)
     ct = data.get("coupling", {})
     scheme = ct.get("scheme", "gauss-seidel")
     if scheme not in SCHEMES:
@@ -241,8 +254,15 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
                   fmu_refs={i: spec["fmu"] for i, spec in data["fmus"].items()}, fmus=fmus, parameters=parameters,
                   start=start, stop=stop, step=step, n_steps=n_steps, flap_frequency=f_flap,
                   scheme=scheme, connections=connections, record=record, harmonics=harm, orders=orders,
-                  library_table=lib_table, implicit=implicit,
+                  library_table=lib_table, implicit=implicit, auto_step=auto,
                   warnings=_harmonic_checks(file, harm, orders, f_flap, step, stop - start))
+    if auto is not None:
+        names = {f"{i}.{v.name.split('[')[0]}" for i, v in harm}
+        for name in auto.on or sorted(names):
+            if name not in names:
+                raise ScenarioError(file, "[time] tolerance_on", f"{name!r} is not in [output] harmonics "
+                                    f"({', '.join(sorted(names)) or 'none'})")
+        auto.on = auto.on or sorted(names)
     for key, msg in (library.check_scenario(sc) if hasattr(library, "check_scenario") else []):
         raise ScenarioError(file, key, msg)
     return sc
@@ -395,6 +415,37 @@ def _flap_frequency(file, ref, fmus, parameters) -> float:
     if not (math.isfinite(f) and f > 0):
         raise ScenarioError(file, key, f"{ref} = {f!r} Hz; expected a positive frequency")
     return f
+
+
+AUTO_KEYS = ("tolerance", "tolerance_on", "first_steps_per_wingbeat", "max_steps_per_wingbeat")
+
+
+def _auto_step(file, tt: dict) -> AutoStep | None:
+    """``steps_per_wingbeat = "auto"`` and its keys, taken out of ``tt`` (which then holds the first
+    refinement's steps); None for a fixed step."""
+    per = tt.get("steps_per_wingbeat")
+    if per != "auto":
+        for k in AUTO_KEYS:
+            if k in tt:
+                raise ScenarioError(file, f"[time] {k}", 'only with steps_per_wingbeat = "auto"')
+        if isinstance(per, str):
+            raise ScenarioError(file, "[time] steps_per_wingbeat", f'expected an integer or "auto", got {per!r}')
+        return None
+    if "tolerance" not in tt:
+        raise ScenarioError(file, "[time] tolerance", 'steps_per_wingbeat = "auto" needs a tolerance: the largest '
+                            "estimated relative error of a harmonic, for example 1e-3")
+    tol = float(_number(file, "[time] tolerance", tt.pop("tolerance"), positive=True))
+    if not 1e-9 <= tol < 1.0:
+        raise ScenarioError(file, "[time] tolerance", f"{tol!r}: expected a relative error from 1e-9 to below 1")
+    first = int(_number(file, "[time] first_steps_per_wingbeat", tt.pop("first_steps_per_wingbeat", 25),
+                        positive=True, integer=True))
+    largest = int(_number(file, "[time] max_steps_per_wingbeat", tt.pop("max_steps_per_wingbeat", 3200),
+                          positive=True, integer=True))
+    if first < 4 or largest < 4 * first:
+        raise ScenarioError(file, "[time] max_steps_per_wingbeat", f"first {first}, at most {largest} steps per "
+                            "wingbeat: an estimate needs at least 4 steps and three refinements (first, 2x, 4x)")
+    tt["steps_per_wingbeat"] = first
+    return AutoStep(tolerance=tol, on=list(tt.pop("tolerance_on", [])), first=first, largest=largest)
 
 
 def _time(file, tt: dict, fmus, parameters):

@@ -111,3 +111,20 @@ def second_wing(tmp_path):
     path = tmp_path / "tapered.npz"
     np.savez(path, **a)
     return path
+
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+
+
+def scenario_copy(tmp_path, name: str, wing: str = "hawkmoth", **replace) -> Path:
+    """``scenarios/<name>.toml`` written into ``tmp_path`` with its wing path made absolute, on the
+    shipped hawkmoth wing or on ``second_wing`` ("tapered"); ``replace``: old text -> new text."""
+    text = (SCENARIOS / f"{name}.toml").read_text().replace("wings/", str(SCENARIOS / "wings") + "/")
+    if wing == "tapered":
+        text = text.replace(str(SCENARIOS / "wings" / "hawkmoth.npz"), str(second_wing(tmp_path)))
+    for old, new in replace.items():
+        assert old in text, old
+        text = text.replace(old, new)
+    path = tmp_path / f"{name}_{wing}.toml"
+    path.write_text(text)
+    return path

@@ -120,18 +120,9 @@ def test_stability_map_and_run_warning(hawkmoth_fmus, tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_cosimulation_order_in_vacuum_and_in_air(hawkmoth_fmus):
+def test_cosimulation_order_in_vacuum(hawkmoth_fmus):
     """The structure's quadratic input interpolation makes the coupling third order for smooth
-    forcing (vacuum). In hover air V_x = r*Omega_z touches zero at t = T/4 and 3T/4 without changing
-    sign, so Q is continuous there; but when a sample falls exactly on such a time (steps per
-    wingbeat divisible by 4) the stroke-reversal rule of docs/conventions.md gives that one sample
-    the mean of both sides of Eq. 26, not the limit, and the error falls to first order."""
+    forcing (vacuum); air, on two wings, is tests/test_accuracy_targets.py."""
     vac = convergence_study(hover("hover_vacuum", hawkmoth_fmus), steps=(50, 100, 200), input_orders=(2,))
     assert all(r["observed_order"] > 2.7 for r in vac[1:])
     assert vac[1]["magnitude_pct"] < 0.5 and vac[1]["phase_rad"] < 0.01
-    scenario = hover("hover", hawkmoth_fmus)
-    on_reversal = convergence_study(scenario, steps=(100, 200, 400), input_orders=(2,))
-    assert all(0.8 < r["observed_order"] < 1.3 for r in on_reversal[1:])
-    between = convergence_study(scenario, steps=(102, 202), input_orders=(2,))
-    assert between[0]["magnitude_pct"] < 0.05 and between[0]["phase_rad"] < 0.002   # 0.018 %, 6e-4 rad
-    assert between[1]["observed_order"] > 2.2

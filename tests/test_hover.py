@@ -33,10 +33,9 @@ def test_hover_matches_monolithic_solution(hover_runs, hawkmoth_wing, name, rho)
     ref = solve_one_way(hawkmoth_wing, HarmonicKinematics(), AeroCoefficients(rho=rho), t,
                         zeta=[0.05, 0.05])
     for var, key in (("q", "structure.q"), ("Q_inertial", "structure.Q_inertial"), ("Q", "aero.Q")):
-        # In air, samples at t = T/4, 3T/4 take the stroke-reversal rule (mid-chord), not the limit
-        # of Q there: q_2 at 3w is 0.85 % and 0.027 rad off at 100 steps (docs/accuracy.md; the
-        # 0.5 % target holds at 102 steps, tests/test_analysis.py). Q is sampled alike in both.
-        rel, phase = (1e-2, 0.03) if var == "q" and rho > 0 else (5e-3, 0.01)
+        # The structure integrates the BET's step means: q within 0.5 % and 0.01 rad in air too
+        # (0.017 %, 9e-5 rad measured; docs/accuracy.md). Q, F_N are the samples, as in the reference.
+        rel, phase = 5e-3, 0.01
         for k in range(2):
             h_ref = harmonics(t, ref[var][:, k], 0.04)
             h = summary["harmonics"][f"{key}[{k + 1}]"]

@@ -33,8 +33,14 @@ def table_scenario(tmp_path, table):
 
 @pytest.fixture(scope="module")
 def bet_run(hawkmoth_fmus, tmp_path_factory):
+    """Hover at 102 steps per wingbeat: a frozen table holds the run's samples, and at 100 two of
+    them fall on stroke reversal, where the sampled Q follows the at-rest rule, not the limit
+    (docs/tables.md); the run itself, integrating step means, does not see them."""
     out = tmp_path_factory.mktemp("bet")
-    run(hawkmoth_fmus["bet"].parent, SCEN / "hover.toml", out)
+    text = (SCEN / "hover.toml").read_text().replace("steps_per_wingbeat = 100", "steps_per_wingbeat = 102")
+    scenario = out.parent / f"{out.name}.toml"
+    scenario.write_text(text.replace("wings/", str(SCEN / "wings") + "/"))
+    run(hawkmoth_fmus["bet"].parent, scenario, out)
     return out
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -159,3 +160,69 @@ def estimate_errors(sc: Scenario, summary: dict, out: Path) -> dict:
         x_h, x_h2, x_h4 = as_complex(h), as_complex(finer[0][name]), as_complex(finer[1][name])
         estimate[name] = {str(n): richardson(x_h[n], x_h2[n], x_h4[n]) for n in x_h}
     return {"steps_per_wingbeat": [steps, 2 * steps, 4 * steps], "harmonics": estimate}
+
+
+AUTO_FOLDER = "auto_step"
+
+
+class StepNotFound(RuntimeError):
+    """``steps_per_wingbeat = "auto"`` reached its largest step count above the tolerance."""
+
+
+def finest_error(x_h: complex, x_h2: complex, x_h4: complex) -> float | None:
+    """Estimated relative error of ``x_h4``, the finest of three refinements: the last difference
+    over ``2**p - 1`` with the observed order ``p`` (richardson); None where there is no order."""
+    e = richardson(x_h, x_h2, x_h4)
+    d2 = abs(x_h2 - x_h4)
+    if e["order"] is None:
+        return None if e["absolute"] is None else (d2 / abs(x_h4) if abs(x_h4) else 0.0)
+    return d2 / (2.0 ** e["order"] - 1.0) / abs(x_h4) if abs(x_h4) else None
+
+
+def _worst_error(on: list[str], runs: list[dict]) -> float | None:
+    """The largest estimated relative error of the finest run over every harmonic of ``on``;
+    harmonics below 1e-9 of their variable's largest are ignored (zero up to round-off)."""
+    worst = 0.0
+    for name in runs[-1]:
+        if name.split("[")[0] not in on:
+            continue
+        xs = [as_complex(r[name]) for r in runs[-3:]]
+        top = max(abs(v) for v in xs[-1].values())
+        for n, x in xs[-1].items():
+            if abs(x) <= 1e-9 * top:
+                continue
+            e = finest_error(xs[0][n], xs[1][n], x)
+            if e is None:
+                return None
+            worst = max(worst, e)
+    return worst
+
+
+def auto_step_run(sc: Scenario, out: Path, on_warning=None) -> dict:
+    """``steps_per_wingbeat = "auto"``: the run at ``first``, 2x, 4x ... steps per wingbeat (each an
+    ordinary run in ``out/auto_step/steps_<n>``) until the finest's estimated error (Richardson,
+    observed order, over ``sc.auto_step.on``) is below the tolerance; that run's results and
+    summary become the run's, with an ``auto_step`` entry saying what was chosen and why."""
+    from flapfsi.orchestrator.outputs import write_atomic
+    from flapfsi.orchestrator.recorder import SUMMARY, summary_text
+    auto, out = sc.auto_step, Path(out)
+    n, runs, tried = auto.first, [], []
+    while True:
+        folder = out / AUTO_FOLDER / f"steps_{n}"
+        result = Master(with_steps(sc, n)).run(folder, on_warning=on_warning)
+        runs.append(result.summary.get("harmonics") or {})
+        error = _worst_error(auto.on, runs) if len(runs) >= 3 else None
+        tried.append({"steps_per_wingbeat": n, "estimated_error": error})
+        if error is not None and error <= auto.tolerance:
+            break
+        if 2 * n > auto.largest:
+            raise StepNotFound(f"{sc.file}: [time] tolerance {auto.tolerance:g} not reached by {n} steps per "
+                               f"wingbeat (estimated errors {[t['estimated_error'] for t in tried]}); the "
+                               f"runs are in {out / AUTO_FOLDER}; raise max_steps_per_wingbeat or the tolerance")
+        n *= 2
+    (folder / "results.csv").replace(out / "results.csv")
+    shutil.rmtree(folder)           # its summary is the run's now
+    summary = {**result.summary, "auto_step": {"tolerance": auto.tolerance, "on": auto.on, "steps_per_wingbeat": n,
+                                               "estimated_error": error, "refinements": tried}}
+    write_atomic(out / SUMMARY, summary_text(summary))
+    return summary

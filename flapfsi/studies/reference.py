@@ -20,6 +20,7 @@ from flapfsi.studies.monolithic import solve_model
 WIRING = {("kinematics", "Omega", "bet", "Omega"), ("kinematics", "dOmega", "bet", "dOmega"),
           ("kinematics", "Omega", "structure", "Omega"), ("kinematics", "dOmega", "structure", "dOmega"),
           ("bet", "Q", "structure", "Q")}
+MODAL_FORCE = {("bet", "Q", "structure", "Q"), ("bet", "Q_mean", "structure", "Q")}  # either, the same physics
 FEEDBACK = {("structure", v, "bet", v) for v in ("q", "dq", "ddq")}
 
 
@@ -58,6 +59,8 @@ def one_way_model(sc: Scenario) -> OneWayModel:
     role_of = {i: r for r, i in roles.items()}
     wired = {(role_of.get(c.source), c.source_vars[0].name.split("[")[0], role_of.get(c.target),
               c.target_vars[0].name.split("[")[0]) for c in sc.connections}
+    if wired & MODAL_FORCE:
+        wired = wired | {("bet", "Q", "structure", "Q")}
     if not WIRING <= wired:
         raise NotOneWayScenario(f"{sc.file}: not the one-way wiring; missing "
                                 + ", ".join(f"{roles[a]}.{b} -> {roles[c]}.{d}" for a, b, c, d in sorted(WIRING - wired)))
