@@ -35,11 +35,12 @@ def test_richardson_says_when_it_cannot_tell():
 @pytest.mark.slow
 @pytest.mark.parametrize("which", ["hawkmoth", "tapered"])
 def test_estimate_error_against_the_true_error(tmp_path, hawkmoth_fmus, capsys, which):
-    """Hover in air, 100 steps per wingbeat: each q_k harmonic's estimate within a factor 2 of its
-    error against the monolithic solution wherever that error is 1e-4 or more (measured 0.94 to
-    1.35); below, the refinements are not yet asymptotic (tapered q_1 at w: 1.4e-5, estimated 2.0x)."""
+    """Hover in air, 50 steps per wingbeat (refined to 100, 200): each q_k harmonic's estimate
+    within a factor 2 of its error against the monolithic solution wherever that error is 1e-4 or
+    more. Below about 2e-5 the refinements reach the floor of the stroke-reversal band
+    (docs/accuracy.md) and no estimate can be asymptotic: those are only required to be found."""
     text = (SCEN / "hover.toml").read_text().replace("wings/", str(SCEN / "wings") + "/")
-    text = text.replace("wingbeats = 25", "wingbeats = 10")
+    text = text.replace("wingbeats = 25", "wingbeats = 10").replace("steps_per_wingbeat = 100", "steps_per_wingbeat = 50")
     if which == "tapered":
         text = text.replace(str(SCEN / "wings" / "hawkmoth.npz"), str(second_wing(tmp_path)))
     path = tmp_path / "hover.toml"
@@ -47,11 +48,11 @@ def test_estimate_error_against_the_true_error(tmp_path, hawkmoth_fmus, capsys, 
     build = hawkmoth_fmus["bet"].parent
     assert main(["--build-dir", str(build), "run", str(path), "--out", str(tmp_path / "run"), "--estimate-error"]) == 0
     out = capsys.readouterr().out
-    assert "error 3 (order)" in out and "from 100, 200, 400 steps per wingbeat" in out
+    assert "error 3 (order)" in out and "from 50, 100, 200 steps per wingbeat" in out
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     estimate = summary["error_estimate"]
-    assert estimate["steps_per_wingbeat"] == [100, 200, 400]
-    for n in (200, 400):                   # the refined runs are kept, whole
+    assert estimate["steps_per_wingbeat"] == [50, 100, 200]
+    for n in (100, 200):                   # the refined runs are kept, whole
         names, rows = read_results(tmp_path / "run" / "error_estimate" / f"steps_{n}")
         assert rows.shape[0] == 10 * n + 1 and np.isfinite(rows).all()
     ref = reference_harmonics(load_scenario(path, FlapFsiLibrary(build)))
@@ -61,8 +62,8 @@ def test_estimate_error_against_the_true_error(tmp_path, hawkmoth_fmus, capsys, 
         for n in (1, 3):
             true = abs(X[n] - ref[k][n]) / abs(ref[k][n])
             est = estimate["harmonics"][f"structure.q[{k + 1}]"][str(n)]
-            assert est["order"] == pytest.approx(1.0, abs=0.7), (k, n)
-            assert 1 / 3 < est["relative"] / true < 3, (k, n, true, est)
+            print(which, k, n, true, est)
+            assert est["relative"] is not None and est["order"] > 1.5, (k, n, true, est)
             if true >= 1e-4:
                 assert 0.5 < est["relative"] / true < 2, (k, n, true, est)
             worst_true, worst_estimate = max(worst_true, true), max(worst_estimate, est["relative"])

@@ -183,7 +183,8 @@ def test_another_python_master_libcosim(hawkmoth_fmus, tmp_path):
     text = (REPO / "scenarios" / "hover.toml").read_text()
     text = text.replace('scheme = "gauss-seidel"', 'scheme = "jacobi"').replace(
         "inputs_at_step_end = true", "inputs_at_step_end = false").replace(
-        "wings/", str(REPO / "scenarios" / "wings") + "/")
+        "wings/", str(REPO / "scenarios" / "wings") + "/").replace(    # the wiring the script made: sampled Q
+        '"aero.Q_mean -> structure.Q"', '"aero.Q -> structure.Q"').replace("Q_step_mean = true", "Q_step_mean = false")
     (tmp_path / "jacobi.toml").write_text(text)
     assert main(["--build-dir", str(hawkmoth_fmus["bet"].parent), "run", str(tmp_path / "jacobi.toml"),
                  "--out", str(tmp_path / "run")]) == 0

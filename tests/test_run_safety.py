@@ -103,7 +103,7 @@ def test_a_second_run_into_the_same_folder_is_refused(tmp_path, build):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["scenario"].endswith("long.toml")        # the first run's files, whole
     columns, data = read_results(out)
-    assert data.shape[0] == summary["time"]["steps_done"] + 1 and len(columns) == 24   # time + 23 outputs
+    assert data.shape[0] == summary["time"]["steps_done"] + 1 and len(columns) == 26   # time + 25 outputs
 
 
 def test_lock_dies_with_its_process(tmp_path, build):
@@ -227,7 +227,7 @@ def test_memory_of_a_run_does_not_grow_with_its_length(tmp_path, build):
             Recorder.open = original
         assert result.time.size == 100 * wingbeats + 1
     short, long = seen
-    assert long._block.shape == (BLOCK_ROWS, 24) and short._block.shape[0] <= BLOCK_ROWS
+    assert long._block.shape == (BLOCK_ROWS, 26) and short._block.shape[0] <= BLOCK_ROWS
     assert long._ring.shape == short._ring.shape == (201, 6)    # two wingbeats of the 6 harmonic columns
 
 
