@@ -186,11 +186,12 @@ def modal_forces(el: BladeElements, loads: StripLoads) -> tuple[np.ndarray, floa
 
 
 # Step means (docs/coupling.md): the BET's load averaged over a communication step.
-def _root_in_step(f0, fm, f1):
+def _root_in_step(f0, fm, f1, tol0, tol1):
     """Per strip, where the quadratic through ``f(0), f(1/2), f(1)`` changes sign inside the
-    step; 1/2 where its ends share a sign (no jump to respect)."""
+    step; 1/2 where its ends share a sign, or where an end is zero to round-off (``tol``: the jump
+    is at that end, and which side round-off puts it on must not matter)."""
     a, b = 2.0 * f0 - 4.0 * fm + 2.0 * f1, -3.0 * f0 + 4.0 * fm - f1
-    crosses = f0 * f1 < 0.0
+    crosses = (f0 * f1 < 0.0) & (np.abs(f0) > tol0) & (np.abs(f1) > tol1)
     tau = np.full(f0.shape, 0.5)
     if crosses.any():
         a, b, c = a[crosses], b[crosses], f0[crosses]
@@ -205,32 +206,47 @@ def _root_in_step(f0, fm, f1):
     return tau
 
 
-def step_mean_forces(el: BladeElements, coef: AeroCoefficients, inputs, two_way: bool = False):
-    """Mean over one communication step of Eq. 16's ``Q`` and of ``F_N``.
+def step_mean_forces(el: BladeElements, coef: AeroCoefficients, inputs, two_way: bool = False, now: float | None = None):
+    """Mean over one communication step of Eq. 16's ``Q`` and of ``F_N``; with ``now`` (the
+    fraction of the step the latest inputs belong to: 1 or 0) also ``Q`` and ``F_N`` at that
+    instant, from the same vectorised evaluation: ``(Q_mean, F_N_mean[, Q, F_N])``.
 
     ``inputs(fractions)``: the FMU's inputs ``(Omega, dOmega, V_inf[, q, dq, ddq])`` as rows at
-    those fractions of the step (the polynomial through its samples). A strip whose ``V_x``
-    changes sign inside the step (its centre of pressure jumps from one edge to the other) is
-    integrated on each side of the change separately, two Gauss points each; any other strip
+    those fractions of the step (the polynomial through its samples, exact at them). A strip whose
+    ``V_x`` changes sign inside the step (its centre of pressure jumps from one edge to the other)
+    is integrated on each side of the change separately, two Gauss points each; any other strip
     over the two halves of the step. The mean is then exact to O(h^4) on smooth loads and to
     the accuracy of the located change across a jump, where a sample is O(1) wrong."""
     n = el.n_strips
-    ends = inputs(np.array([0.0, 0.5, 1.0]))
+    ends = inputs(_ENDS)
     Vx = el.r[None, :] * ends[:, 2:3] + ends[:, 6:7]               # V_x of every strip at 0, 1/2, 1
-    tau = _root_in_step(Vx[0], Vx[1], Vx[2])
-    g = GAUSS_FRACTIONS[:, None]
-    fractions = np.vstack([g * tau, tau + g * (1.0 - tau)])        # (4, n_strips)
-    weights = np.vstack([0.5 * np.broadcast_to(tau, (2, n)), 0.5 * np.broadcast_to(1.0 - tau, (2, n))])
-    rows = inputs(fractions.ravel()).reshape(4, n, -1)
-    Omega, dOmega, V_inf = (rows[..., 0:3].transpose(2, 0, 1), rows[..., 3:6].transpose(2, 0, 1),
-                            rows[..., 6:9].transpose(2, 0, 1))
+    speed = np.sqrt((ends[:, 0:3] ** 2).sum(axis=1))[:, None]
+    air = np.sqrt((ends[:, 6:9] ** 2).sum(axis=1))[:, None]
+    tol = REVERSAL * (el.r[None, :] * speed + air)
+    tau = _root_in_step(Vx[0], Vx[1], Vx[2], tol[0], tol[2])
+    half = 0.5 * tau
+    fractions = np.empty((5, n))
+    fractions[0], fractions[1] = GAUSS_FRACTIONS[0] * tau, GAUSS_FRACTIONS[1] * tau
+    fractions[2], fractions[3] = tau + GAUSS_FRACTIONS[0] * (1.0 - tau), tau + GAUSS_FRACTIONS[1] * (1.0 - tau)
+    fractions[4] = 1.0 if now is None else now
+    rows = inputs(fractions.ravel()).reshape(5, n, -1).transpose(2, 0, 1)   # (inputs, 5, n)
     elastic = None
     if two_way:
         m = el.phi_coeffs.shape[2]
-        q, dq, ddq = rows[..., 9:9 + m], rows[..., 9 + m:9 + 2 * m], rows[..., 9 + 2 * m:9 + 3 * m]
         slope, mid = el._twist_and_mid
-        elastic = (np.einsum("pik,ik->pi", q, slope), np.einsum("pik,ik->pi", dq, mid),
-                   np.einsum("pik,ik->pi", ddq, mid))
-    loads = strip_loads(el, coef, Omega, dOmega, elastic, V_inf)
-    dF = weights * (loads.dF_N + loads.dF_AM)
-    return np.einsum("pi,pik->k", dF, el.load_shapes(loads)), float(dF.sum())
+        elastic = (np.einsum("kpi,ik->pi", rows[9:9 + m], slope), np.einsum("kpi,ik->pi", rows[9 + m:9 + 2 * m], mid),
+                   np.einsum("kpi,ik->pi", rows[9 + 2 * m:9 + 3 * m], mid))
+    loads = strip_loads(el, coef, rows[0:3], rows[3:6], elastic, rows[6:9])
+    dF = loads.dF_N + loads.dF_AM
+    shapes = el.load_shapes(loads)
+    weights = np.empty((4, n))
+    weights[0], weights[1] = half, half
+    weights[2], weights[3] = 0.5 - half, 0.5 - half
+    wdF = weights * dF[:4]
+    mean = (np.einsum("pi,pik->k", wdF, shapes[:4]), float(wdF.sum()))
+    if now is None:
+        return mean
+    return (*mean, dF[4] @ shapes[4], float(dF[4].sum()))
+
+
+_ENDS = np.array([0.0, 0.5, 1.0])

@@ -150,16 +150,17 @@ class CellMeans:
         if not self.means.shape[0]:
             return np.repeat(self.start_value[None, :], fractions.size, axis=0)
         key = (tuple(round((s - t) / h, 9) for s in self.ends), fractions.tobytes())
-        D = self._weights.get(key)
-        if D is None:
-            D = lagrange_derivative_weights(np.array(key[0]), fractions)
+        M = self._weights.get(key)
+        if M is None:
+            # The running integral at the ends, in units of h, is L @ means (its constant does not
+            # matter to the derivative); the signal is D @ L @ means. Both depend on the key only.
+            nodes = np.array(key[0])
+            widths = np.diff(nodes)
+            L = np.tril(np.broadcast_to(widths, (nodes.size, widths.size)), -1)
+            M = lagrange_derivative_weights(nodes, fractions) @ L
             if len(self._weights) < 64:
-                self._weights[key] = D
-        # Running integral at the ends, in units of h (its constant is irrelevant to the derivative).
-        widths = np.diff(np.array(key[0]))
-        integral = np.vstack([np.zeros((1, self.means.shape[1])),
-                              np.cumsum(widths[:, None] * self.means, axis=0)])
-        return D @ integral
+                self._weights[key] = M
+        return M @ self.means
 
     def get_state(self) -> dict:
         return {"ends": np.array(self.ends), "means": self.means.copy(), "start_value": self.start_value.copy()}

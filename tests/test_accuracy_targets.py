@@ -33,11 +33,10 @@ def test_one_way_hover(tmp_path, hawkmoth_fmus, wing):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("wing", WINGS)
-def test_two_way_hover(tmp_path, hawkmoth_fmus, wing):
-    """Implicit two-way coupling against the monolithic two-way solution, 10 wingbeats (the 25 of
-    the scenario: 7.8e-4 hawkmoth, docs/accuracy.md)."""
-    rows = study(tmp_path, hawkmoth_fmus, "hover_bilateral", wing, (100,), **{"wingbeats = 25": "wingbeats = 10"})
+def test_two_way_hover_on_the_second_wing(tmp_path, hawkmoth_fmus):
+    """Implicit two-way coupling against the monolithic two-way solution, 10 wingbeats; the
+    hawkmoth wing's is tests/test_two_way.py (25 wingbeats: 7.8e-4, docs/accuracy.md)."""
+    rows = study(tmp_path, hawkmoth_fmus, "hover_bilateral", "tapered", (100,), **{"wingbeats = 25": "wingbeats = 10"})
     assert rows[0]["magnitude_pct"] < 0.5 and rows[0]["phase_rad"] < 0.01
     assert rows[0]["relative"] < 2e-3
 
@@ -45,8 +44,13 @@ def test_two_way_hover(tmp_path, hawkmoth_fmus, wing):
 @pytest.mark.slow
 @pytest.mark.parametrize("wing", WINGS)
 def test_forward_flight_across_the_centre_of_pressure_jump(tmp_path, hawkmoth_fmus, wing):
-    """With the air at speed V_x changes sign: x_cp jumps from one edge to the other inside a step.
-    Sampled Q (the old wiring) is first order there; step means split at the jump are third."""
-    rows = study(tmp_path, hawkmoth_fmus, "forward_flight", wing, (50, 100, 200))
+    """J = 0.25 with U_X > 0: the outer strips' V_x changes sign twice a wingbeat, and x_cp jumps
+    from one edge to the other inside a step. Sampled Q does not converge there (1.6e-3, 3.9e-3,
+    2.3e-3 at 100, 200, 400 steps, hawkmoth); step means split at the jump are above second order
+    (1.9e-4, 3.3e-5, 6.6e-6; docs/accuracy.md). (The shipped forward_flight.toml, U_X < 0, keeps
+    V_x > 0.)"""
+    rows = study(tmp_path, hawkmoth_fmus, "forward_flight", wing, (50, 100, 200),
+                 **{"U = [-1.35, 0.0, -0.5]": "U = [1.35, 0.0, 0.0]", "wingbeats = 25": "wingbeats = 6"})
     assert rows[1]["magnitude_pct"] < 0.5 and rows[1]["phase_rad"] < 0.01
+    assert rows[1]["relative"] < 1e-3          # 2.1e-4 hawkmoth, 5.9e-4 tapered (its transient, 6 wingbeats)
     assert all(r["observed_order"] > 2.0 for r in rows[1:])

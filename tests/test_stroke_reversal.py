@@ -75,27 +75,40 @@ def release(s) -> None:
 
 
 def host_loop(fmus, accumulate: bool, U=(0.0, 0.0, 0.0), steps=300, h=4e-4):
-    """The kinematics driver feeding the BET load in a host that computes time as ``t += h`` or as
-    ``t = n h``; returns the BET's Q at every step."""
+    """Kinematics driver -> BET -> structure (Gauss-Seidel, the BET's step mean into the structure)
+    in a host that computes time as ``t += h`` or as ``t = n h``; returns ``Q``, ``Q_mean`` and
+    ``q`` at every step."""
     k, kv = instance(fmus["kinematics"], "k")
     b, bv = instance(fmus["bet"], "b")
-    for s in (k, b):
+    m, mv = instance(fmus["structure"], "m")
+    for s in (k, b, m):
         s.setupExperiment(startTime=0.0)
     k.setReal([kv[f"U[{i}]"] for i in (1, 2, 3)], list(U))
-    for s in (k, b):
-        s.enterInitializationMode()
-        s.exitInitializationMode()
+    b.setBoolean([bv["inputs_at_step_end"]], [True])
+    m.setBoolean([mv["inputs_at_step_end"], mv["Q_step_mean"]], [True, True])
     names = [f"{x}[{i}]" for x in ("Omega", "dOmega", "V_inf") for i in (1, 2, 3)]
-    t, Q = 0.0, []
+    kin = [kv[x] for x in names]
+    motion = [mv[x] for x in names[:6]]
+    for s in (k, b, m):
+        s.enterInitializationMode()
+    b.setReal([bv[x] for x in names], k.getReal(kin))
+    m.setReal(motion + [mv["Q[1]"], mv["Q[2]"]], k.getReal(kin)[:6] + b.getReal([bv["Q_mean[1]"], bv["Q_mean[2]"]]))
+    for s in (k, b, m):
+        s.exitInitializationMode()
+    t, out = 0.0, []
     for n in range(steps):
         k.doStep(t, h)
-        t = t + h if accumulate else (n + 1) * h
-        b.setReal([bv[x] for x in names], k.getReal([kv[x] for x in names]))
-        b.doStep(t - h, h)
-        Q.append(b.getReal([bv["Q[1]"], bv["Q[2]"]]))
-    for s in (k, b):
+        t_next = t + h if accumulate else (n + 1) * h
+        b.setReal([bv[x] for x in names], k.getReal(kin))
+        b.doStep(t, t_next - t)
+        Q = b.getReal([bv["Q[1]"], bv["Q[2]"], bv["Q_mean[1]"], bv["Q_mean[2]"]])
+        m.setReal(motion + [mv["Q[1]"], mv["Q[2]"]], k.getReal(kin)[:6] + Q[2:])
+        m.doStep(t, t_next - t)
+        out.append(Q + m.getReal([mv["q[1]"], mv["q[2]"]]))
+        t = t_next
+    for s in (k, b, m):
         release(s)
-    return np.array(Q)
+    return np.array(out)
 
 
 @pytest.mark.parametrize("U", [(0.0, 0.0, 0.0), (-1.35, 0.0, -0.5)], ids=["hover", "forward flight"])
@@ -105,4 +118,7 @@ def test_the_result_does_not_depend_on_how_a_host_counts_time(hawkmoth_fmus, U):
     centre of pressure jumped edge to edge there, 13 % of |Q| at single samples."""
     a = host_loop(hawkmoth_fmus, True, U)
     b = host_loop(hawkmoth_fmus, False, U)
-    assert np.abs(a - b).max() <= 1e-9 * np.abs(a).max()
+    assert np.abs(a[:, 2:4]).max() > 0 and np.abs(a[:, 4:]).max() > 1e-6
+    for cols, what in ((slice(0, 2), "Q"), (slice(2, 4), "Q_mean"), (slice(4, 6), "q")):
+        x, y = a[:, cols], b[:, cols]
+        assert np.abs(x - y).max() <= 1e-9 * np.abs(x).max(), what

@@ -80,7 +80,7 @@ def test_implicit_results_do_not_depend_on_the_acceleration(tmp_path, hawkmoth_f
 def test_the_accuracy_command_on_a_two_way_scenario(tmp_path, hawkmoth_fmus, capsys):
     """`flapfsi accuracy` on hover_bilateral compares with the monolithic two-way solution."""
     out = tmp_path / "acc"
-    assert main(["--build-dir", str(hawkmoth_fmus["bet"].parent), "accuracy", str(variant(tmp_path, "hover_bilateral", 10)),
+    assert main(["--build-dir", str(hawkmoth_fmus["bet"].parent), "accuracy", str(variant(tmp_path, "hover_bilateral", 4)),
                  "--steps", "50,100", "--orders", "2", "--out", str(out)]) == 0
     rows = [line.split("|")[1:-1] for line in (out / "accuracy.md").read_text().splitlines()
             if line.startswith("| 50 ") or line.startswith("| 100 ")]

@@ -119,11 +119,19 @@ class BetLoad(FlapFsiSlave):
         self.Q_mean[:] = self.Q
 
     def advance(self, t: float, h: float) -> None:
-        self._evaluate()
+        # Q and F_N now, and their means over the step, from one vectorised evaluation.
+        if self.parameters_changed:
+            self._coef = self._coefficients()
+            self.parameters_changed = False
+        self.inputs_changed = False
+        require_finite(Omega=self.Omega, dOmega=self.dOmega, V_inf=self.V_inf)
+        if self.two_way:
+            require_finite(q=self.q, dq=self.dq, ddq=self.ddq)
         self._sample(t + h if self.inputs_at_step_end else t)
-        with np.errstate(all="ignore"):
-            Q_mean, _ = step_mean_forces(self._elements, self._coef, lambda f: self.history.at(t, h, f),
-                                         self.two_way)
+        with np.errstate(all="ignore"):     # an overflow is refused by check_outputs, with its inputs
+            Q_mean, _, Q, self.F_N = step_mean_forces(self._elements, self._coef, lambda f: self.history.at(t, h, f),
+                                                     self.two_way, now=1.0 if self.inputs_at_step_end else 0.0)
+        self.Q[:] = Q
         self.Q_mean[:] = Q_mean
 
     def state_part(self, name: str):
