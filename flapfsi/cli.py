@@ -14,6 +14,7 @@ from flapfsi.orchestrator.fmi import FmuError
 from flapfsi.orchestrator.master import Master, RunError, RunInterrupted
 from flapfsi.orchestrator.outputs import OutputError
 from flapfsi.orchestrator.scenario import ScenarioError, load_scenario
+from flapfsi.ssp import SspError
 
 
 def _library(args):
@@ -46,6 +47,28 @@ def cmd_reference(args) -> int:
 def _scenario(args):
     overrides = {"file": str(Path(args.wing).resolve())} if getattr(args, "wing", None) else None
     return load_scenario(args.scenario, _library(args), overrides)
+
+
+def cmd_ssp_export(args) -> int:
+    from flapfsi.ssp import export_ssp, schema_errors
+    sc = _scenario(args)
+    out = Path(args.out) if args.out else Path(args.scenario).with_suffix(".ssp").name
+    path = export_ssp(sc, Path(out))
+    errors = schema_errors(path)
+    if errors:
+        print(f"flapfsi: error: {path} does not validate against SSP 1.0: " + "; ".join(errors[:5]), file=sys.stderr)
+        return 1
+    print(f"{path}: SSP 1.0 ({len(sc.fmus)} FMUs, {sum(len(c.source_vars) for c in sc.connections)} connections, "
+          f"{sum(len(v) for v in sc.parameters.values())} parameter values); validated against the SSP 1.0 schemas")
+    return 0
+
+
+def cmd_ssp_import(args) -> int:
+    from flapfsi.ssp import import_ssp
+    out = import_ssp(Path(args.ssp), Path(args.out), step=args.step)
+    load_scenario(out, _library(args))          # it must load as it is written
+    print(f"{out}: scenario of {args.ssp} (FMUs in {out.with_name(out.stem + '_fmus')})")
+    return 0
 
 
 def cmd_analyze(args) -> int:
@@ -322,6 +345,16 @@ def stability_warnings(scenario) -> list[str]:
 
 
 def cmd_run(args) -> int:
+    if str(args.scenario).lower().endswith(".ssp"):
+        from flapfsi.ssp import import_ssp
+        with tempfile.TemporaryDirectory(prefix="flapfsi_ssp_") as tmp:
+            args.scenario = str(import_ssp(Path(args.scenario), Path(tmp) / (Path(args.scenario).stem + ".toml")))
+            args.out = args.out or str(Path("runs") / Path(args.scenario).stem)
+            return _run_scenario(args)
+    return _run_scenario(args)
+
+
+def _run_scenario(args) -> int:
     scenario = _scenario(args)
     for text in stability_warnings(scenario):
         print(f"flapfsi: warning: {args.scenario}: {text}", file=sys.stderr)
@@ -389,8 +422,8 @@ def _add_build_commands(sub) -> None:
     p.add_argument("--out", default="build/crosscheck", help="output folder (default build/crosscheck)")
     p.set_defaults(func=cmd_crosscheck)
 
-    p = sub.add_parser("run", help="run a scenario file and print its summary")
-    p.add_argument("scenario", help="scenario .toml file")
+    p = sub.add_parser("run", help="run a scenario file (or an SSP archive) and print its summary")
+    p.add_argument("scenario", help="scenario .toml file, or an .ssp archive (docs/ssp.md)")
     p.add_argument("--out", help="run folder for results.csv and summary.json (default runs/<scenario>)")
     p.add_argument("--estimate-error", action="store_true",
                    help="repeat the run at 1/2 and 1/4 of the step and report each harmonic's estimated "
@@ -434,6 +467,22 @@ def _add_study_commands(sub) -> None:
     p.add_argument("--out", help="folder for accuracy.md and accuracy.png (default runs/<scenario>_accuracy)")
     add_wing_option(p)
     p.set_defaults(func=cmd_accuracy)
+
+
+def _add_ssp_commands(sub) -> None:
+    """``flapfsi ssp export, import``."""
+    ssp = sub.add_parser("ssp", help="the whole system as one SSP 1.0 file, for other FMI tools")
+    ssub = ssp.add_subparsers(dest="ssp_command", required=True)
+    p = ssub.add_parser("export", help="write a scenario as an SSP 1.0 archive (FMUs, connections, parameters)")
+    p.add_argument("scenario", help="scenario .toml file")
+    p.add_argument("--out", help="the .ssp file (default <scenario>.ssp in this folder)")
+    add_wing_option(p)
+    p.set_defaults(func=cmd_ssp_export)
+    p = ssub.add_parser("import", help="write the scenario of an SSP archive (its FMUs extracted beside it)")
+    p.add_argument("ssp", help=".ssp archive")
+    p.add_argument("--out", required=True, help="scenario .toml to write")
+    p.add_argument("--step", type=float, help="communication step in s, where the SSP gives none")
+    p.set_defaults(func=cmd_ssp_import)
 
 
 def _add_table_commands(sub) -> None:
@@ -558,7 +607,7 @@ def main(argv=None) -> int:
                         help="where built-in FMUs are built and looked up (default build/fmus)")
     sub = parser.add_subparsers(dest="command", required=True)
     for add in (_add_kinematics_commands, _add_build_commands, _add_study_commands, _add_table_commands,
-                _add_sweep_commands, _add_wing_commands):
+                _add_sweep_commands, _add_wing_commands, _add_ssp_commands):
         add(sub)
 
     args = parser.parse_args(argv)
@@ -598,6 +647,9 @@ def _dispatch(args) -> int:
     except (RunError, FmuError, OutputError) as exc:
         print(f"flapfsi: {exc}", file=sys.stderr)
         return 1
+    except SspError as exc:
+        print(f"flapfsi: SSP error: {exc}", file=sys.stderr)
+        return 2
     except interrupts.Interrupted as exc:
         print(f"flapfsi: interrupted by {exc}", file=sys.stderr)
         return exc.exit_code

@@ -1,0 +1,364 @@
+"""The whole system as one standard file: SSP 1.0 (System Structure and Parameterization).
+
+``export_ssp`` writes a scenario as an ``.ssp`` archive: ``SystemStructure.ssd`` (components,
+their connectors with FMI types and units, one connection per array element, the default
+experiment, OpenModelica's fixed-step master annotation and this project's own), the FMUs under
+``resources/``, and ``resources/parameters.ssv`` with the scenario's parameter values. It is
+validated against the SSP 1.0 schemas that FMPy ships.
+
+``import_ssp`` reads such an archive back into a scenario (TOML data plus the FMUs extracted
+beside it): this project's exports exactly, and third-party SSPs that give their step size in the
+OpenModelica or flapfsi annotation (or on the command line). What it cannot use it refuses,
+naming the element.
+"""
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import tomllib
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+import tomli_w
+
+from flapfsi.orchestrator.scenario import Scenario, read_toml
+
+SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
+SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
+SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+OMS = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
+FLAPFSI = "https://flapfsi.example/ssp/scenario"        # our annotation's namespace (a name, not fetched)
+ANNOTATION = "org.flapfsi.scenario"
+NS = {"ssd": SSD, "ssc": SSC, "ssv": SSV, "oms": OMS, "flapfsi": FLAPFSI}
+for _prefix, _uri in NS.items():
+    ET.register_namespace(_prefix, _uri)
+
+PARAMETERS = "resources/parameters.ssv"
+KIND = {"input": "input", "output": "output", "parameter": "parameter", "calculatedParameter": "calculatedParameter"}
+# SI base-unit exponents of the units our FMUs use that SSP can express (integer exponents only;
+# the modal units m.sqrt(kg), N/sqrt(kg) cannot be, and are left without a unit element).
+BASE_UNITS = {"rad": {"rad": 1}, "rad/s": {"rad": 1, "s": -1}, "rad/s2": {"rad": 1, "s": -2},
+              "Hz": {"s": -1}, "m/s": {"m": 1, "s": -1}, "kg/m3": {"kg": 1, "m": -3}, "N": {"kg": 1, "m": 1, "s": -2},
+              "s": {"s": 1}, "m": {"m": 1}, "1": {}}
+
+
+class SspError(ValueError):
+    """An SSP that cannot be read or used: names the file and the element."""
+
+    def __init__(self, file, where: str, message: str):
+        self.file, self.where = str(file), where
+        super().__init__(f"{file}: {where}: {message}")
+
+
+def _q(ns: str, tag: str) -> str:
+    return f"{{{NS[ns]}}}{tag}"
+
+
+def _number(value) -> str:
+    return repr(float(value)) if isinstance(value, float) else str(value)
+
+
+# --- export --------------------------------------------------------------------------------
+def export_ssp(sc: Scenario, out: Path) -> Path:
+    """Write ``sc`` as an SSP 1.0 archive at ``out`` (atomically) and return its path."""
+    data = read_toml(sc.file)
+    out = Path(out)
+    names = _resource_names(sc)
+    ssd = _system_structure(sc, data, names)
+    ssv = _parameter_set(sc)
+    part = out.with_name(out.name + ".part")
+    with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("SystemStructure.ssd", ssd)
+        z.writestr(PARAMETERS, ssv)
+        for inst, path in sc.fmu_files.items():
+            z.write(path, f"resources/{names[inst]}")
+    part.replace(out)
+    return out
+
+
+def _resource_names(sc: Scenario) -> dict[str, str]:
+    """instance -> FMU file name under resources/ (one file per distinct FMU)."""
+    by_path, names = {}, {}
+    for inst, path in sc.fmu_files.items():
+        key = Path(path).resolve()
+        if key not in by_path:
+            name = Path(path).name
+            taken = set(by_path.values())
+            stem, n = Path(name).stem, 2
+            while name in taken:
+                name, n = f"{stem}_{n}.fmu", n + 1
+            by_path[key] = name
+        names[inst] = by_path[key]
+    return names
+
+
+def _used_variables(sc: Scenario) -> dict[str, dict[str, object]]:
+    """instance -> {variable name: Variable} of every connector the SSD declares: connected and
+    recorded variables, and parameters the scenario sets."""
+    used = {inst: {} for inst in sc.fmus}
+    for c in sc.connections:
+        for v in c.source_vars:
+            used[c.source][v.name] = v
+        for v in c.target_vars:
+            used[c.target][v.name] = v
+    for inst, var in sc.record:
+        used[inst][var.name] = var
+    for inst, params in sc.parameters.items():
+        for var, _ in params:
+            used[inst][var.name] = var
+    return used
+
+
+def _system_structure(sc: Scenario, data: dict, names: dict[str, str]) -> bytes:
+    name = sc.file.stem
+    root = ET.Element(_q("ssd", "SystemStructureDescription"), {"version": "1.0", "name": name})
+    system = ET.SubElement(root, _q("ssd", "System"), {"name": name, "description": sc.title})
+    bindings = ET.SubElement(system, _q("ssd", "ParameterBindings"))
+    ET.SubElement(bindings, _q("ssd", "ParameterBinding"), {"source": PARAMETERS})
+    elements = ET.SubElement(system, _q("ssd", "Elements"))
+    units = set()
+    for inst, variables in _used_variables(sc).items():
+        comp = ET.SubElement(elements, _q("ssd", "Component"), {
+            "name": inst, "type": "application/x-fmu-sharedlibrary", "source": f"resources/{names[inst]}"})
+        connectors = ET.SubElement(comp, _q("ssd", "Connectors"))
+        for var in sorted(variables.values(), key=lambda v: v.vr):
+            conn = ET.SubElement(connectors, _q("ssd", "Connector"), {"name": var.name, "kind": KIND[var.causality]})
+            attrs = {}
+            if var.type == "Real" and var.unit in BASE_UNITS:
+                attrs["unit"] = var.unit
+                units.add(var.unit)
+            ET.SubElement(conn, _q("ssc", var.type), attrs)
+    connections = ET.SubElement(system, _q("ssd", "Connections"))
+    for c in sc.connections:
+        for sv, tv in zip(c.source_vars, c.target_vars):
+            ET.SubElement(connections, _q("ssd", "Connection"), {
+                "startElement": c.source, "startConnector": sv.name, "endElement": c.target, "endConnector": tv.name})
+    notes = ET.SubElement(system, _q("ssd", "Annotations"))
+    oms = ET.SubElement(notes, _q("ssc", "Annotation"), {"type": "org.openmodelica"})
+    info = ET.SubElement(ET.SubElement(oms, _q("oms", "Annotations")), _q("oms", "SimulationInformation"))
+    ET.SubElement(info, _q("oms", "FixedStepMaster"), {"description": "oms-ma", "stepSize": repr(sc.step),
+                                                        "absoluteTolerance": "1e-4", "relativeTolerance": "1e-4"})
+    ours = ET.SubElement(notes, _q("ssc", "Annotation"), {"type": ANNOTATION})
+    scenario = {k: data[k] for k in ("title", "time", "coupling", "output") if k in data}
+    scenario["coupling"] = {k: v for k, v in scenario.get("coupling", {}).items() if k != "connections"}
+    scenario["time"] = {**scenario.get("time", {}), "step": sc.step}
+    for k in ("wingbeats", "steps_per_wingbeat", "stop", "tolerance", "tolerance_on", "first_steps_per_wingbeat",
+              "max_steps_per_wingbeat"):
+        scenario["time"].pop(k, None)
+    scenario["time"]["stop"] = sc.stop
+    ET.SubElement(ours, _q("flapfsi", "Scenario"), {"scheme": sc.scheme, "stepSize": repr(sc.step)}).text = \
+        tomli_w.dumps(scenario)
+    if units:
+        unit_list = ET.SubElement(root, _q("ssd", "Units"))
+        for u in sorted(units):
+            unit = ET.SubElement(unit_list, _q("ssc", "Unit"), {"name": u})
+            ET.SubElement(unit, _q("ssc", "BaseUnit"), {k: str(v) for k, v in BASE_UNITS[u].items()})
+    ET.SubElement(root, _q("ssd", "DefaultExperiment"), {"startTime": repr(sc.start), "stopTime": repr(sc.stop)})
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def _parameter_set(sc: Scenario) -> bytes:
+    root = ET.Element(_q("ssv", "ParameterSet"), {"version": "1.0", "name": sc.file.stem})
+    params = ET.SubElement(root, _q("ssv", "Parameters"))
+    units = set()
+    for inst, values in sc.parameters.items():
+        for var, value in values:
+            p = ET.SubElement(params, _q("ssv", "Parameter"), {"name": f"{inst}.{var.name}"})
+            attrs = {"value": _text_value(var.type, value)}
+            if var.type == "Real" and var.unit in BASE_UNITS:
+                attrs["unit"] = var.unit
+                units.add(var.unit)
+            ET.SubElement(p, _q("ssv", var.type), attrs)
+    if units:
+        unit_list = ET.SubElement(root, _q("ssv", "Units"))
+        for u in sorted(units):
+            unit = ET.SubElement(unit_list, _q("ssc", "Unit"), {"name": u})
+            ET.SubElement(unit, _q("ssc", "BaseUnit"), {k: str(v) for k, v in BASE_UNITS[u].items()})
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def _text_value(kind: str, value) -> str:
+    if kind == "Boolean":
+        return "true" if value in (True, 1, "true") else "false"
+    if kind == "Real":
+        return repr(float(value))
+    return str(value)
+
+
+def schema_errors(ssp: Path) -> list[str]:
+    """The SSP 1.0 schema violations of the archive's SystemStructure.ssd and .ssv files
+    (schemas from FMPy's package); empty when valid."""
+    import fmpy
+    from lxml import etree
+    schema_dir = Path(fmpy.__file__).parent / "ssp" / "schema"
+    ssd_schema = etree.XMLSchema(etree.parse(str(schema_dir / "SystemStructureDescription.xsd")))
+    ssv_schema = etree.XMLSchema(etree.parse(str(schema_dir / "SystemStructureParameterValues.xsd")))
+    errors = []
+    with zipfile.ZipFile(ssp) as z:
+        for name in z.namelist():
+            schema = ssd_schema if name.endswith(".ssd") else ssv_schema if name.endswith(".ssv") else None
+            if schema is None:
+                continue
+            doc = etree.fromstring(z.read(name))
+            if not schema.validate(doc):
+                errors += [f"{name}, line {e.line}: {e.message}" for e in schema.error_log]
+    return errors
+
+
+# --- import --------------------------------------------------------------------------------
+def import_ssp(ssp: Path, scenario_out: Path, step: float | None = None) -> Path:
+    """Write the scenario of an SSP archive to ``scenario_out`` (TOML), its FMUs extracted into
+    ``<scenario_out stem>_fmus/`` beside it; returns the scenario's path."""
+    ssp, scenario_out = Path(ssp), Path(scenario_out)
+    try:
+        z = zipfile.ZipFile(ssp)
+    except (OSError, zipfile.BadZipFile) as exc:
+        raise SspError(ssp, "(file)", f"not an SSP archive ({exc})") from None
+    with z:
+        if "SystemStructure.ssd" not in z.namelist():
+            raise SspError(ssp, "SystemStructure.ssd", "missing: an SSP archive has it at its top level")
+        try:
+            root = ET.fromstring(z.read("SystemStructure.ssd"))
+        except ET.ParseError as exc:
+            raise SspError(ssp, "SystemStructure.ssd", f"not well-formed XML ({exc})") from None
+        system = root.find("ssd:System", NS)
+        if system is None:
+            raise SspError(ssp, "SystemStructureDescription", "has no System")
+        folder = scenario_out.with_name(scenario_out.stem + "_fmus")
+        folder.mkdir(parents=True, exist_ok=True)
+        fmus, connectors = {}, {}
+        for comp in system.findall("ssd:Elements/ssd:Component", NS):
+            name, source = comp.get("name"), comp.get("source") or ""
+            where = f"Component {name!r}"
+            if comp.get("type", "application/x-fmu-sharedlibrary") != "application/x-fmu-sharedlibrary":
+                raise SspError(ssp, where, f"type {comp.get('type')!r}: only FMUs can be run")
+            if source not in z.namelist():
+                raise SspError(ssp, where, f"source {source!r} is not in the archive")
+            target = folder / Path(source).name
+            with z.open(source) as src, open(target, "wb") as dst:
+                shutil.copyfileobj(src, dst)
+            fmus[name] = target
+            connectors[name] = {c.get("name") for c in comp.findall("ssd:Connectors/ssd:Connector", NS)}
+        if not fmus:
+            raise SspError(ssp, "System", "has no FMU components")
+        connections = []
+        for i, c in enumerate(system.findall("ssd:Connections/ssd:Connection", NS), 1):
+            ends = [(c.get("startElement"), c.get("startConnector")), (c.get("endElement"), c.get("endConnector"))]
+            for element, connector in ends:
+                if element not in fmus:
+                    raise SspError(ssp, f"Connection {i} ({element}.{connector})",
+                                   f"element {element!r} is not a component of the system (components: "
+                                   f"{', '.join(fmus)})")
+                if connector not in connectors[element]:
+                    raise SspError(ssp, f"Connection {i} ({element}.{connector})",
+                                   f"component {element!r} declares no connector {connector!r}")
+            connections.append(f"{ends[0][0]}.{ends[0][1]} -> {ends[1][0]}.{ends[1][1]}")
+        parameters = _read_parameters(ssp, z, system, fmus)
+        wing = _wing(z, fmus, folder)
+    data = _scenario_data(ssp, root, system, step)
+    here = scenario_out.parent.resolve()
+    data["fmus"] = {name: {"fmu": os.path.relpath(path.resolve(), here),
+                           **({"parameters": parameters[name]} if parameters.get(name) else {})}
+                    for name, path in fmus.items()}
+    data.setdefault("coupling", {})["connections"] = _grouped(connections)
+    if wing is not None:
+        data["wing"] = {"file": os.path.relpath(wing.resolve(), here)}
+    scenario_out.write_text(tomli_w.dumps(data))
+    return scenario_out
+
+
+def _read_parameters(ssp, z, system, fmus) -> dict[str, dict]:
+    out = {name: {} for name in fmus}
+    for binding in system.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+        source = binding.get("source")
+        where = f"ParameterBinding {source!r}"
+        if source is None:
+            raise SspError(ssp, "ParameterBinding", "inline parameter values are not supported; use an .ssv file")
+        if source not in z.namelist():
+            raise SspError(ssp, where, "is not in the archive")
+        try:
+            ssv = ET.fromstring(z.read(source))
+        except ET.ParseError as exc:
+            raise SspError(ssp, where, f"not well-formed XML ({exc})") from None
+        for p in ssv.findall("ssv:Parameters/ssv:Parameter", NS):
+            name = p.get("name") or ""
+            inst, _, var = name.partition(".")
+            if inst not in fmus or not var:
+                raise SspError(ssp, f"{source}: Parameter {name!r}", f"names no component's variable "
+                               f"(expected <component>.<variable>, components: {', '.join(fmus)})")
+            value = next(iter(p), None)
+            if value is None or value.get("value") is None:
+                raise SspError(ssp, f"{source}: Parameter {name!r}", "has no value")
+            kind, text = value.tag.split("}")[1], value.get("value")
+            try:
+                out[inst][var] = {"Real": float, "Integer": int, "Boolean": lambda s: s.strip().lower() in ("true", "1"),
+                                  "String": str}[kind](text)
+            except (KeyError, ValueError):
+                raise SspError(ssp, f"{source}: Parameter {name!r}", f"{kind} value {text!r} cannot be read") from None
+    return out
+
+
+def _wing(z, fmus: dict, folder: Path) -> Path | None:
+    """The wing the FMUs were built for (resources/wing.npz of the first FMU that carries one)."""
+    for path in fmus.values():
+        with zipfile.ZipFile(path) as f:
+            if "resources/wing.npz" in f.namelist():
+                target = folder / "wing.npz"
+                target.write_bytes(f.read("resources/wing.npz"))
+                return target
+    return None
+
+
+def _scenario_data(ssp, root, system, step) -> dict:
+    ours = system.find(f"ssd:Annotations/ssc:Annotation[@type='{ANNOTATION}']/flapfsi:Scenario", NS)
+    if ours is not None and ours.text:
+        try:
+            data = tomllib.loads(ours.text)
+        except tomllib.TOMLDecodeError as exc:
+            raise SspError(ssp, f"Annotation {ANNOTATION!r}", f"not valid TOML ({exc})") from None
+        data.setdefault("coupling", {})["scheme"] = ours.get("scheme", data.get("coupling", {}).get("scheme", "jacobi"))
+        if step is not None:
+            data["time"]["step"] = step
+        return data
+    experiment = root.find("ssd:DefaultExperiment", NS)
+    oms = system.find("ssd:Annotations/ssc:Annotation[@type='org.openmodelica']//oms:FixedStepMaster", NS)
+    if step is None and oms is not None and oms.get("stepSize"):
+        step = float(oms.get("stepSize"))
+    if step is None:
+        raise SspError(ssp, "System", "no communication step: give it with --step, or in OpenModelica's "
+                       "FixedStepMaster annotation")
+    start = float(experiment.get("startTime", 0.0)) if experiment is not None else 0.0
+    if experiment is None or experiment.get("stopTime") is None:
+        raise SspError(ssp, "DefaultExperiment", "no stopTime: the run needs an end")
+    return {"title": system.get("description") or system.get("name") or ssp.stem,
+            "time": {"start": start, "stop": float(experiment.get("stopTime")), "step": step},
+            "coupling": {"scheme": "jacobi"}}
+
+
+def _grouped(connections: list[str]) -> list[str]:
+    """Element connections ``a.x[1] -> b.y[1]``, ``a.x[2] -> b.y[2]`` ... as ``a.x -> b.y`` where a
+    whole run of consecutive elements, from 1, connects in order; the others as they are."""
+    pattern = re.compile(r"^(\w+)\.(\w+)\[(\d+)\] -> (\w+)\.(\w+)\[(\d+)\]$")
+    out, i = [], 0
+    while i < len(connections):
+        m = pattern.match(connections[i])
+        if not m or m.group(3) != "1" or m.group(6) != "1":
+            out.append(connections[i])
+            i += 1
+            continue
+        a, x, b, y = m.group(1), m.group(2), m.group(4), m.group(5)
+        j = i + 1
+        while j < len(connections):
+            mj = pattern.match(connections[j])
+            k = j - i + 1
+            if not mj or (mj.group(1), mj.group(2), mj.group(4), mj.group(5)) != (a, x, b, y) or \
+                    (mj.group(3), mj.group(6)) != (str(k), str(k)):
+                break
+            j += 1
+        out.append(f"{a}.{x} -> {b}.{y}")
+        i = j
+    return out
