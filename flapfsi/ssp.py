@@ -29,9 +29,10 @@ SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 OMS = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
+OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 FLAPFSI = "https://flapfsi.example/ssp/scenario"        # our annotation's namespace (a name, not fetched)
 ANNOTATION = "org.flapfsi.scenario"
-NS = {"ssd": SSD, "ssc": SSC, "ssv": SSV, "oms": OMS, "flapfsi": FLAPFSI}
+NS = {"ssd": SSD, "ssc": SSC, "ssv": SSV, "oms": OMS, "osp": OSP, "flapfsi": FLAPFSI}
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
 
@@ -130,6 +131,13 @@ def _system_structure(sc: Scenario, data: dict, names: dict[str, str]) -> bytes:
                 attrs["unit"] = var.unit
                 units.add(var.unit)
             ET.SubElement(conn, _q("ssc", var.type), attrs)
+        if sc.parameters.get(inst):
+            # The same values again, inline per component (libcosim and Ecos read only these; Ecos
+            # applies the set named like the .ssv's, the scenario's stem, when asked for it).
+            values = ET.SubElement(ET.SubElement(ET.SubElement(comp, _q("ssd", "ParameterBindings")),
+                                                 _q("ssd", "ParameterBinding")), _q("ssd", "ParameterValues"))
+            _parameters(ET.SubElement(values, _q("ssv", "ParameterSet"), {"version": "1.0", "name": sc.file.stem}),
+                        [(var.name, var, value) for var, value in sc.parameters[inst]])
     connections = ET.SubElement(system, _q("ssd", "Connections"))
     for c in sc.connections:
         for sv, tv in zip(c.source_vars, c.target_vars):
@@ -155,23 +163,34 @@ def _system_structure(sc: Scenario, data: dict, names: dict[str, str]) -> bytes:
         for u in sorted(units):
             unit = ET.SubElement(unit_list, _q("ssc", "Unit"), {"name": u})
             ET.SubElement(unit, _q("ssc", "BaseUnit"), {k: str(v) for k, v in BASE_UNITS[u].items()})
-    ET.SubElement(root, _q("ssd", "DefaultExperiment"), {"startTime": repr(sc.start), "stopTime": repr(sc.stop)})
+    experiment = ET.SubElement(root, _q("ssd", "DefaultExperiment"), {"startTime": repr(sc.start), "stopTime": repr(sc.stop)})
+    # libcosim takes its master algorithm from here (its parser reads the "osp:" prefix literally)
+    osp = ET.SubElement(ET.SubElement(experiment, _q("ssd", "Annotations")), _q("ssc", "Annotation"),
+                        {"type": "com.opensimulationplatform"})
+    ET.SubElement(ET.SubElement(osp, _q("osp", "Algorithm")), _q("osp", "FixedStepAlgorithm"),
+                  {"baseStepSize": repr(sc.step)})
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
 
+def _parameters(parameter_set, items) -> set:
+    """``ssv:Parameters`` of ``(name, variable, value)`` under ``parameter_set``; the units used."""
+    params = ET.SubElement(parameter_set, _q("ssv", "Parameters"))
+    units = set()
+    for name, var, value in items:
+        p = ET.SubElement(params, _q("ssv", "Parameter"), {"name": name})
+        attrs = {"value": _text_value(var.type, value)}
+        if var.type == "Real" and var.unit in BASE_UNITS:
+            attrs["unit"] = var.unit
+            units.add(var.unit)
+        ET.SubElement(p, _q("ssv", var.type), attrs)
+    return units
+
+
 def _parameter_set(sc: Scenario) -> bytes:
     root = ET.Element(_q("ssv", "ParameterSet"), {"version": "1.0", "name": sc.file.stem})
-    params = ET.SubElement(root, _q("ssv", "Parameters"))
-    units = set()
-    for inst, values in sc.parameters.items():
-        for var, value in values:
-            p = ET.SubElement(params, _q("ssv", "Parameter"), {"name": f"{inst}.{var.name}"})
-            attrs = {"value": _text_value(var.type, value)}
-            if var.type == "Real" and var.unit in BASE_UNITS:
-                attrs["unit"] = var.unit
-                units.add(var.unit)
-            ET.SubElement(p, _q("ssv", var.type), attrs)
+    units = _parameters(root, [(f"{inst}.{var.name}", var, value)
+                               for inst, values in sc.parameters.items() for var, value in values])
     if units:
         unit_list = ET.SubElement(root, _q("ssv", "Units"))
         for u in sorted(units):

@@ -1,0 +1,199 @@
+"""The whole system as one SSP 1.0 file: export validated against the schemas, the round trip
+scenario -> SSP -> scenario, runs of the SSP equal to the scenario's, bad SSPs refused by name."""
+import zipfile
+from xml.etree import ElementTree as ET
+
+import numpy as np
+import pytest
+
+from flapfsi.cli import main
+from flapfsi.library import FlapFsiLibrary
+from flapfsi.orchestrator.recorder import read_results
+from flapfsi.orchestrator.scenario import load_scenario
+from flapfsi.ssp import NS, export_ssp, import_ssp, schema_errors
+from tests.support import scenario_copy
+
+
+def build(hawkmoth_fmus):
+    return str(hawkmoth_fmus["bet"].parent)
+
+
+def exported(tmp_path, hawkmoth_fmus, name="hover", **replace):
+    path = scenario_copy(tmp_path, name, **replace)
+    sc = load_scenario(path, FlapFsiLibrary(build(hawkmoth_fmus)))
+    return sc, export_ssp(sc, tmp_path / f"{name}.ssp")
+
+
+def rewrite(ssp, out, edit):
+    """A copy of ``ssp`` with its SystemStructure.ssd changed by ``edit(root)``."""
+    with zipfile.ZipFile(ssp) as src, zipfile.ZipFile(out, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "SystemStructure.ssd":
+                root = ET.fromstring(data)
+                edit(root)
+                data = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+            if item.filename != "SystemStructure.ssd" or data is not None:
+                dst.writestr(item, data)
+    return out
+
+
+def test_the_export_validates_and_holds_the_system(tmp_path, hawkmoth_fmus):
+    sc, ssp = exported(tmp_path, hawkmoth_fmus)
+    assert schema_errors(ssp) == []
+    with zipfile.ZipFile(ssp) as z:
+        names = set(z.namelist())
+        root = ET.fromstring(z.read("SystemStructure.ssd"))
+        ssv = ET.fromstring(z.read("resources/parameters.ssv"))
+    assert {"resources/KinematicsDriver.fmu", "resources/BetLoad.fmu", "resources/ModalStructure.fmu"} <= names
+    connections = root.findall("ssd:System/ssd:Connections/ssd:Connection", NS)
+    assert len(connections) == sum(len(c.source_vars) for c in sc.connections) == 3 * 4 + 2   # one per element
+    omega = next(c for c in root.iter(f"{{{NS['ssd']}}}Connector") if c.get("name") == "Omega[1]")
+    assert omega.find("ssc:Real", NS).get("unit") == "rad/s"
+    master = root.find(".//oms:FixedStepMaster", NS)
+    assert float(master.get("stepSize")) == pytest.approx(4e-4, rel=1e-15)
+    experiment = root.find("ssd:DefaultExperiment", NS)
+    assert (float(experiment.get("startTime")), float(experiment.get("stopTime"))) == (0.0, 1.0)
+    values = {p.get("name"): next(iter(p)).get("value") for p in ssv.iter(f"{{{NS['ssv']}}}Parameter")}
+    assert float(values["kinematics.alpha0"]) == pytest.approx(np.radians(60), rel=1e-15)
+    assert values["structure.Q_step_mean"] == "true" and values["aero.n_strips"] == "20"
+
+
+def test_a_broken_structure_fails_the_schema(tmp_path, hawkmoth_fmus):
+    _, ssp = exported(tmp_path, hawkmoth_fmus)
+    bad = rewrite(ssp, tmp_path / "bad.ssp",
+                  lambda root: root.find("ssd:System/ssd:Connections/ssd:Connection", NS).attrib.pop("endConnector"))
+    errors = schema_errors(bad)
+    assert errors and "endConnector" in errors[0]
+
+
+@pytest.mark.parametrize("name", ["hover", "hover_bilateral", "forward_flight"])
+def test_round_trip_scenario_ssp_scenario(tmp_path, hawkmoth_fmus, name):
+    sc, ssp = exported(tmp_path, hawkmoth_fmus, name)
+    back = load_scenario(import_ssp(ssp, tmp_path / "back" / f"{name}.toml"), FlapFsiLibrary(build(hawkmoth_fmus)))
+    for key in ("start", "stop", "step", "n_steps", "flap_frequency", "scheme", "orders", "title"):
+        assert getattr(back, key) == getattr(sc, key), key
+    assert back.implicit == sc.implicit
+    pairs = lambda s: [(c.source, c.target, [v.name for v in c.source_vars], [v.name for v in c.target_vars])  # noqa: E731
+                       for c in s.connections]
+    assert pairs(back) == pairs(sc)
+    params = lambda s: {i: {v.name: x for v, x in ps} for i, ps in s.parameters.items()}   # noqa: E731
+    assert params(back) == params(sc)
+    assert [(i, v.name) for i, v in back.record] == [(i, v.name) for i, v in sc.record]
+    assert [(i, v.name) for i, v in back.harmonics] == [(i, v.name) for i, v in sc.harmonics]
+
+
+def test_running_the_ssp_is_running_the_scenario(tmp_path, hawkmoth_fmus, capsys):
+    path = scenario_copy(tmp_path, "hover", **{"wingbeats = 25": "wingbeats = 2"})
+    assert main(["--build-dir", build(hawkmoth_fmus), "ssp", "export", str(path), "--out", str(tmp_path / "h.ssp")]) == 0
+    assert "validated against the SSP 1.0 schemas" in capsys.readouterr().out
+    assert main(["--build-dir", build(hawkmoth_fmus), "run", str(path), "--out", str(tmp_path / "a")]) == 0
+    assert main(["--build-dir", build(hawkmoth_fmus), "run", str(tmp_path / "h.ssp"), "--out", str(tmp_path / "b")]) == 0
+    names_a, a = read_results(tmp_path / "a")
+    names_b, b = read_results(tmp_path / "b")
+    assert names_a == names_b
+    np.testing.assert_array_equal(a, b)
+
+
+def test_a_third_party_ssp_with_only_the_openmodelica_step(tmp_path, hawkmoth_fmus):
+    """Without flapfsi's annotation: the step from OpenModelica's FixedStepMaster, the end from the
+    default experiment, Jacobi (what fixed-step masters do), everything recorded."""
+    _, ssp = exported(tmp_path, hawkmoth_fmus, "hover", **{"wingbeats = 25": "wingbeats = 2"})
+
+    def strip(root):
+        notes = root.find("ssd:System/ssd:Annotations", NS)
+        for a in notes.findall("ssc:Annotation", NS):
+            if a.get("type") != "org.openmodelica":
+                notes.remove(a)
+    foreign = rewrite(ssp, tmp_path / "foreign.ssp", strip)
+    sc = load_scenario(import_ssp(foreign, tmp_path / "f" / "foreign.toml"), FlapFsiLibrary(build(hawkmoth_fmus)))
+    assert sc.scheme == "jacobi" and sc.step == pytest.approx(4e-4, rel=1e-15) and sc.stop == pytest.approx(0.08)
+    assert {i for i, _ in sc.record} == {"kinematics", "aero", "structure"}
+
+
+@pytest.mark.parametrize("edit, words", [
+    (lambda root: root.find("ssd:System/ssd:Connections/ssd:Connection", NS).set("endElement", "aerodynamics"),
+     "Connection 1 (aerodynamics.Omega[1]): element 'aerodynamics' is not a component"),
+    (lambda root: root.find("ssd:System/ssd:Connections/ssd:Connection", NS).set("startConnector", "Omega[7]"),
+     "Connection 1 (kinematics.Omega[7]): component 'kinematics' declares no connector 'Omega[7]'"),
+    (lambda root: root.find("ssd:System/ssd:Elements/ssd:Component", NS).set("source", "resources/Missing.fmu"),
+     "Component 'kinematics': source 'resources/Missing.fmu' is not in the archive"),
+])
+def test_a_bad_ssp_is_refused_by_name(tmp_path, hawkmoth_fmus, capsys, edit, words):
+    _, ssp = exported(tmp_path, hawkmoth_fmus)
+    bad = rewrite(ssp, tmp_path / "bad.ssp", edit)
+    assert main(["--build-dir", build(hawkmoth_fmus), "run", str(bad), "--out", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err
+    assert "SSP error" in err and str(bad) in err and words in err, err
+    assert not (tmp_path / "run").exists()
+
+
+# --- the exported SSP in other masters (each in its own process: a crash there is not ours) ---
+LIBCOSIM = r"""
+import json, sys
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimObserver import CosimObserver
+ex = CosimExecution.from_ssp_file(sys.argv[1])
+idx = {i.name.decode(): i.index for i in ex.slave_infos()}
+vr = {x.name.decode(): x.reference for x in ex.slave_variables(idx["structure"])}
+obs = CosimObserver.create_last_value()
+ex.add_observer(obs)
+assert ex.step(int(sys.argv[2]))
+print("RESULT " + json.dumps(obs.last_real_values(idx["structure"], [vr["q[1]"], vr["q[2]"]])))
+"""
+
+ECOS = r"""
+import ctypes, json, sys
+from pathlib import Path
+ctypes.CDLL(str(Path(sys.prefix) / "lib" / "libtbb.so.12"), mode=ctypes.RTLD_GLOBAL)   # from the tbb package
+from ecospy import EcosSimulation
+with EcosSimulation(ssp_path=sys.argv[1], step_size=float(sys.argv[3])) as sim:
+    sim.init(parameter_set=sys.argv[4])
+    sim.step(int(sys.argv[2]))
+    print("RESULT " + json.dumps([sim.get_real("structure::q[1]"), sim.get_real("structure::q[2]")]))
+"""
+
+JACOBI = {'scheme = "gauss-seidel"': 'scheme = "jacobi"', "wingbeats = 25": "wingbeats = 2"}
+
+
+def foreign_run(script, *args):
+    import json
+    import subprocess
+    import sys
+    done = subprocess.run([sys.executable, "-c", script, *map(str, args)], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, f"the master failed (exit {done.returncode}): {done.stderr[-1500:]}"
+    line = next((x for x in done.stdout.splitlines() if x.startswith("RESULT ")), None)
+    assert line is not None, f"the master printed no result: {done.stdout[-800:]} {done.stderr[-800:]}"
+    return json.loads(line[7:])
+
+
+def ours(tmp_path, hawkmoth_fmus, path):
+    assert main(["--build-dir", build(hawkmoth_fmus), "run", str(path), "--out", str(tmp_path / "ours")]) == 0
+    names, rows = read_results(tmp_path / "ours")
+    return rows[-1, [names.index("structure.q[1]"), names.index("structure.q[2]")]]
+
+
+@pytest.mark.integration
+def test_the_exported_ssp_runs_in_libcosim(tmp_path, hawkmoth_fmus):
+    """OSP libcosim (libcosimpy) loads the archive as it is: its fixed-step algorithm from the OSP
+    annotation, parameters from the components' inline sets, Jacobi stepping. Step means and all."""
+    path = scenario_copy(tmp_path, "hover", **JACOBI, **{"inputs_at_step_end = true": "inputs_at_step_end = false"})
+    sc = load_scenario(path, FlapFsiLibrary(build(hawkmoth_fmus)))
+    ssp = export_ssp(sc, tmp_path / "hover.ssp")
+    theirs = foreign_run(LIBCOSIM, ssp, sc.n_steps)
+    np.testing.assert_allclose(theirs, ours(tmp_path, hawkmoth_fmus, path), rtol=1e-9)
+
+
+@pytest.mark.integration
+def test_the_exported_ssp_runs_in_ecos(tmp_path, hawkmoth_fmus):
+    """Ecos (ecospy 0.7, with libtbb.so.12 from the tbb package) loads the archive and applies the
+    parameter set it is told to. Its SSP reader sets Real and String parameters, but Integers and
+    Booleans it reads as 0 and false (it looks for their value one element too deep), so this
+    system keeps every Integer and Boolean at its FMU default: the sampled coupling, Q -> Q."""
+    path = scenario_copy(tmp_path, "hover", **JACOBI, **{
+        ", inputs_at_step_end = true, Q_step_mean = true": "", ", inputs_at_step_end = true": "",
+        '"aero.Q_mean -> structure.Q"': '"aero.Q -> structure.Q"'})
+    sc = load_scenario(path, FlapFsiLibrary(build(hawkmoth_fmus)))
+    ssp = export_ssp(sc, tmp_path / "hover.ssp")
+    theirs = foreign_run(ECOS, ssp, sc.n_steps, sc.step, path.stem)
+    np.testing.assert_allclose(theirs, ours(tmp_path, hawkmoth_fmus, path), rtol=1e-9)
