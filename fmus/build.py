@@ -137,10 +137,15 @@ def compile_shim(out: Path) -> Path | None:
 
 
 def install_shim(fmu: Path, model: str, shim: Path | None) -> None:
-    """Rename pythonfmu's linux64 binary to <model>.pythonfmu.so and put the launcher in its place."""
+    """Rename pythonfmu's linux64 binary to <model>.pythonfmu.so and put the launcher in its place;
+    leave out the binaries of other platforms (pythonfmu ships them, never built or tested here,
+    without the launcher and runtime record: a host would load them and fail)."""
     tmp = fmu.with_suffix(".tmp")
     with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
         for item in src.infolist():
+            if item.filename.startswith("binaries/") and not item.filename.startswith(("binaries/linux64/",)) \
+                    and item.filename != "binaries/":
+                continue
             data = src.read(item.filename)
             if shim is not None and item.filename == f"binaries/linux64/{model}.so":
                 dst.writestr(f"binaries/linux64/{model}.pythonfmu.so", data)

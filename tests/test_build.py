@@ -82,3 +82,13 @@ print("ok", res["alpha"][-1])
 """
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0 and done.stdout.startswith("ok"), done.stderr[-3000:]
+
+
+def test_only_the_platform_built_and_tested_is_shipped(hawkmoth_fmus):
+    """pythonfmu also packs a win64 DLL, never built or tested here and without the launcher:
+    the build leaves it out, so hosts see linux64 only (`fmpy info`: Platforms linux64)."""
+    import zipfile
+    for fmu in hawkmoth_fmus.values():
+        with zipfile.ZipFile(fmu) as z:
+            binaries = sorted(n for n in z.namelist() if n.startswith("binaries/") and not n.endswith("/"))
+        assert binaries and all(n.startswith("binaries/linux64/") for n in binaries), (fmu.name, binaries)
