@@ -1,5 +1,6 @@
 """Built FMUs: valid model descriptions, unique module names, reuse in one process."""
 import zipfile
+from pathlib import Path
 
 import fmpy
 import numpy as np
@@ -87,8 +88,19 @@ print("ok", res["alpha"][-1])
 def test_only_the_platform_built_and_tested_is_shipped(hawkmoth_fmus):
     """pythonfmu also packs a win64 DLL, never built or tested here and without the launcher:
     the build leaves it out, so hosts see linux64 only (`fmpy info`: Platforms linux64)."""
-    import zipfile
     for fmu in hawkmoth_fmus.values():
         with zipfile.ZipFile(fmu) as z:
             binaries = sorted(n for n in z.namelist() if n.startswith("binaries/") and not n.endswith("/"))
         assert binaries and all(n.startswith("binaries/linux64/") for n in binaries), (fmu.name, binaries)
+
+
+def test_an_instance_says_which_python_and_numpy_it_runs_on(hawkmoth_fmus):
+    import re
+    import sys
+    msgs = []
+    fmpy.simulate_fmu(str(hawkmoth_fmus["structure"]), stop_time=4e-4, step_size=4e-4, debug_logging=True,
+                      logger=lambda comp, name, status, cat, msg: msgs.append(msg.decode()))
+    line = next(m for m in msgs if "numpy" in m)
+    m = re.search(r"Python (\S+) \((.+)\), numpy (\S+) \((.+)\)", line)
+    assert m and m.group(1) == sys.version.split()[0] and m.group(3) == np.__version__, line
+    assert Path(m.group(4), "__init__.py").exists(), line

@@ -197,3 +197,30 @@ def test_the_exported_ssp_runs_in_ecos(tmp_path, hawkmoth_fmus):
     ssp = export_ssp(sc, tmp_path / "hover.ssp")
     theirs = foreign_run(ECOS, ssp, sc.n_steps, sc.step, path.stem)
     np.testing.assert_allclose(theirs, ours(tmp_path, hawkmoth_fmus, path), rtol=1e-9)
+
+
+FMPY = r"""
+import json, sys
+from fmpy.ssp.simulation import simulate_ssp
+from fmpy.ssp.ssd import read_ssv
+ssp, stop, step = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
+res = simulate_ssp(ssp, stop_time=stop - step / 2, step_size=step,
+                   parameter_set=read_ssv(ssp, resource="resources/parameters.ssv"))
+print("RESULT " + json.dumps([float(res["structure.q[1]"][-1]), float(res["structure.q[2]"][-1])]))
+"""
+
+
+@pytest.mark.integration
+def test_the_exported_ssp_runs_in_fmpy(tmp_path, hawkmoth_fmus):
+    """FMPy 0.3's simulate_ssp: Jacobi, but every input starts at 0 (not at the initial outputs),
+    each row is labelled with its step's start time, and a Boolean parameter is set true whatever
+    the .ssv says (`value != 0.0` on the text). So: a scenario whose Booleans are true or left at
+    their defaults, 25 wingbeats for the start-up difference to die out (e^-18), stop half a step
+    early to take 2500 steps: q within 1e-7 (2e-9 measured)."""
+    path = scenario_copy(tmp_path, "hover", **{
+        'scheme = "gauss-seidel"': 'scheme = "jacobi"', ", inputs_at_step_end = true, Q_step_mean = true":
+        ", Q_step_mean = true", ", inputs_at_step_end = true": ""})
+    sc = load_scenario(path, FlapFsiLibrary(build(hawkmoth_fmus)))
+    ssp = export_ssp(sc, tmp_path / "hover.ssp")
+    theirs = foreign_run(FMPY, ssp, sc.stop, sc.step)
+    np.testing.assert_allclose(theirs, ours(tmp_path, hawkmoth_fmus, path), rtol=1e-7)

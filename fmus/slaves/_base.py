@@ -9,6 +9,7 @@ happens and fails every later step, since pythonfmu gives initialisation no stat
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 from xml.etree.ElementTree import Element
 
@@ -98,6 +99,9 @@ class FlapFsiSlave(Fmi2Slave):
         self._real_set: dict = {}
         self._outputs: list = []          # (name, getter) of every Real output
         self._ranges: list = []           # (name, getter, min, max, unit, why) of ranged parameters
+        # Which Python and numpy the host got us (a C host's FMU starts the runtime it was built with).
+        self.log(f"{self.instance_name}: Python {sys.version.split()[0]} ({sys.prefix}), numpy {np.__version__} "
+                 f"({Path(np.__file__).parent})", Fmi2Status.ok)
 
     # --- declarations --------------------------------------------------------------------
     def _declare(self, var, unit=None, why=None):
