@@ -143,11 +143,22 @@ print("RESULT " + json.dumps(obs.last_real_values(idx["structure"], [vr["q[1]"],
 """
 
 ECOS = r"""
-import ctypes, json, sys
+import ctypes, json, sys, zipfile
 from pathlib import Path
+from xml.etree import ElementTree as ET
 ctypes.CDLL(str(Path(sys.prefix) / "lib" / "libtbb.so.12"), mode=ctypes.RTLD_GLOBAL)   # from the tbb package
 from ecospy import EcosSimulation
+SSV = "{http://ssp-standard.org/SSP1/SystemStructureParameterValues}"
 with EcosSimulation(ssp_path=sys.argv[1], step_size=float(sys.argv[3])) as sim:
+    # Ecos 0.7 reads Integer and Boolean values from the SSP as 0 and false: set them itself
+    with zipfile.ZipFile(sys.argv[1]) as z:
+        for p in ET.fromstring(z.read("resources/parameters.ssv")).iter(SSV + "Parameter"):
+            inst, _, var = p.get("name").partition(".")
+            for kind, put in (("Integer", lambda k, v: sim.set_integer(k, int(v))),
+                              ("Boolean", lambda k, v: sim.set_bool(k, v in ("true", "1")))):
+                e = p.find(SSV + kind)
+                if e is not None:
+                    put(f"{inst}::{var}", e.get("value"))
     sim.init(parameter_set=sys.argv[4])
     sim.step(int(sys.argv[2]))
     print("RESULT " + json.dumps([sim.get_real("structure::q[1]"), sim.get_real("structure::q[2]")]))
@@ -187,12 +198,10 @@ def test_the_exported_ssp_runs_in_libcosim(tmp_path, hawkmoth_fmus):
 @pytest.mark.integration
 def test_the_exported_ssp_runs_in_ecos(tmp_path, hawkmoth_fmus):
     """Ecos (ecospy 0.7, with libtbb.so.12 from the tbb package) loads the archive and applies the
-    parameter set it is told to. Its SSP reader sets Real and String parameters, but Integers and
-    Booleans it reads as 0 and false (it looks for their value one element too deep), so this
-    system keeps every Integer and Boolean at its FMU default: the sampled coupling, Q -> Q."""
-    path = scenario_copy(tmp_path, "hover", **JACOBI, **{
-        ", inputs_at_step_end = true, Q_step_mean = true": "", ", inputs_at_step_end = true": "",
-        '"aero.Q_mean -> structure.Q"': '"aero.Q -> structure.Q"'})
+    parameter set it is told to. Its SSP reader sets Real and String values, but reads Integers and
+    Booleans as 0 and false (it looks for their value one element too deep): the script sets those
+    itself from the .ssv, as a user of Ecos 0.7 must. Then the same Jacobi export as libcosim's."""
+    path = scenario_copy(tmp_path, "hover", **JACOBI, **{"inputs_at_step_end = true": "inputs_at_step_end = false"})
     sc = load_scenario(path, FlapFsiLibrary(build(hawkmoth_fmus)))
     ssp = export_ssp(sc, tmp_path / "hover.ssp")
     theirs = foreign_run(ECOS, ssp, sc.n_steps, sc.step, path.stem)
