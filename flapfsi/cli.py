@@ -49,6 +49,20 @@ def _scenario(args):
     return load_scenario(args.scenario, _library(args), overrides)
 
 
+def cmd_plot(args) -> int:
+    from flapfsi.figures import FigureError, plot_runs
+    out = Path(args.out) if args.out else Path(args.runs[0]) / "figures"
+    formats = ("png", "svg") if args.svg else ("png",)
+    try:
+        written = plot_runs(args.runs, out, formats)
+    except FigureError as exc:
+        print(f"flapfsi: error: {exc}", file=sys.stderr)
+        return 2
+    for path in written:
+        print(f"  {path}")
+    return 0
+
+
 def cmd_ssp_export(args) -> int:
     from flapfsi.ssp import export_ssp, schema_errors
     sc = _scenario(args)
@@ -469,6 +483,17 @@ def _add_study_commands(sub) -> None:
     p.set_defaults(func=cmd_accuracy)
 
 
+def _add_plot_commands(sub) -> None:
+    """``flapfsi plot``."""
+    p = sub.add_parser("plot", help="figures of one or more runs over the last wingbeat (the paper's Figs. 6, 7, "
+                                    "10, 11 and the harmonics), each with a CSV of the plotted data")
+    p.add_argument("runs", nargs="+", help="run folders (results.csv, summary.json); overlaid, the first is the "
+                                           "reference that responses are normalised by")
+    p.add_argument("--out", help="folder for the figures (default <first run>/figures)")
+    p.add_argument("--svg", action="store_true", help="SVG as well as PNG")
+    p.set_defaults(func=cmd_plot)
+
+
 def _add_ssp_commands(sub) -> None:
     """``flapfsi ssp export, import``."""
     ssp = sub.add_parser("ssp", help="the whole system as one SSP 1.0 file, for other FMI tools")
@@ -607,7 +632,7 @@ def main(argv=None) -> int:
                         help="where built-in FMUs are built and looked up (default build/fmus)")
     sub = parser.add_subparsers(dest="command", required=True)
     for add in (_add_kinematics_commands, _add_build_commands, _add_study_commands, _add_table_commands,
-                _add_sweep_commands, _add_wing_commands, _add_ssp_commands):
+                _add_sweep_commands, _add_wing_commands, _add_ssp_commands, _add_plot_commands):
         add(sub)
 
     args = parser.parse_args(argv)

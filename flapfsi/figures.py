@@ -1,0 +1,254 @@
+"""Figures of runs, as in the paper's Sec. 3: over the last wingbeat, runs overlaid.
+
+  normal_force     F_N against t/T (Fig. 6)
+  modal_forces     aerodynamic Q_1, Q_2 ... (Fig. 7)
+  force_balance    aerodynamic against inertial-elastic modal force, per mode (Fig. 10)
+  responses        q_k normalised by the first run's largest |q_k| (Fig. 11)
+  harmonics        |X_n| and phase of q_k at each order of the summary
+
+Each figure is written as PNG (and SVG on request) with a sidecar CSV beside it holding exactly
+the plotted arrays, one column per curve (``<run label>: <variable>``), so a figure's numbers can
+be read back and checked.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from flapfsi.orchestrator.recorder import read_results
+from flapfsi.plotting import pyplot
+
+
+class FigureError(ValueError):
+    """A run folder that cannot be drawn: names the folder and what is missing."""
+
+
+@dataclass
+class Run:
+    folder: Path
+    label: str
+    names: list[str]
+    data: np.ndarray
+    period: float
+    summary: dict
+
+    def column(self, name: str) -> np.ndarray:
+        return self.data[:, self.names.index(name)]
+
+    def matching(self, pattern: str) -> list[str]:
+        """Columns ``<instance>.<pattern>``, in order (``pattern`` a regular expression)."""
+        rx = re.compile(rf"^[^.]+\.{pattern}$")
+        return [n for n in self.names if rx.match(n)]
+
+    def last_wingbeat(self) -> tuple[np.ndarray, slice]:
+        """Wingbeat fraction ``t/T`` (0 .. 1) of the last whole wingbeat, and its rows."""
+        t = self.column("time")
+        start = t[-1] - self.period
+        first = int(np.searchsorted(t, start - 1e-9 * self.period))
+        rows = slice(first, t.size)
+        return np.round((t[rows] - start) / self.period, 12), rows     # 0 and 1 exactly, not 1e-16 off
+
+
+def load_run(folder) -> Run:
+    folder = Path(folder)
+    summary_path, results = folder / "summary.json", folder / "results.csv"
+    for path in (summary_path, results):
+        if not path.is_file():
+            raise FigureError(f"{folder}: no {path.name}: not a run folder (flapfsi run writes one)")
+    summary = json.loads(summary_path.read_text())
+    period = summary.get("period")
+    if not period:
+        raise FigureError(f"{folder}: summary.json has no period: the figures are over a wingbeat")
+    names, data = read_results(folder)
+    if data.shape[0] < 2 or data[-1, 0] - data[0, 0] < period * (1 - 1e-9):
+        raise FigureError(f"{folder}: less than one wingbeat recorded")
+    label = summary.get("title") or folder.name
+    return Run(folder, label, names, data, float(period), summary)
+
+
+def _labels(runs: list[Run]) -> list[str]:
+    """Run labels, made unique (the folder name added where two titles agree)."""
+    labels = [r.label for r in runs]
+    return [f"{r.label} ({r.folder.name})" if labels.count(r.label) > 1 else r.label for r in runs]
+
+
+def _modes(runs: list[Run], pattern: str) -> list[int]:
+    ks = set()
+    for r in runs:
+        ks |= {int(re.search(r"\[(\d+)\]$", n).group(1)) for n in r.matching(pattern)}
+    return sorted(ks)
+
+
+def _column_of(run: Run, pattern: str) -> str | None:
+    found = run.matching(pattern)
+    return found[0] if found else None
+
+
+def plot_runs(folders, out: Path, formats=("png",)) -> list[Path]:
+    """Every figure that the runs' recorded variables allow, into ``out``; the paths written."""
+    runs = [load_run(f) for f in folders]
+    labels = _labels(runs)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, draw in FIGURES.items():
+        made = draw(runs, labels)
+        if made is None:
+            continue
+        fig, table = made
+        for fmt in formats:
+            path = out / f"{name}.{fmt}"
+            fig.savefig(path, dpi=120)
+            written.append(path)
+        written.append(_write_table(out / f"{name}.csv", table))
+        pyplot().close(fig)
+    return written
+
+
+def _write_table(path: Path, table: dict[str, np.ndarray]) -> Path:
+    """Columns of possibly different lengths (runs of different steps), blank where one ends."""
+    names = list(table)
+    length = max(len(v) for v in table.values())
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(names)
+        for i in range(length):
+            w.writerow([repr(float(table[n][i])) if i < len(table[n]) else "" for n in names])
+    return path
+
+
+def read_table(path: Path) -> dict[str, np.ndarray]:
+    """A sidecar CSV back as arrays (blank cells dropped)."""
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    out = {}
+    for j, name in enumerate(rows[0]):
+        out[name] = np.array([float(r[j]) for r in rows[1:] if r[j] != ""])
+    return out
+
+
+def _time_figure(runs, labels, panels, ylabel, title, scale=None):
+    """Panels of (column pattern, panel title); each run's curve over its last wingbeat."""
+    plt = pyplot()
+    shown = [(p, t) for p, t in panels if any(_column_of(r, p) for r in runs)]
+    if not shown:
+        return None
+    fig, axes = plt.subplots(len(shown), 1, figsize=(6.4, 2.6 * len(shown) + 0.6), sharex=True, squeeze=False)
+    table = {}
+    for ax, (pattern, panel) in zip(axes[:, 0], shown):
+        for k, (r, label) in enumerate(zip(runs, labels)):
+            col = _column_of(r, pattern)
+            if col is None:
+                continue
+            s, rows = r.last_wingbeat()
+            y = r.data[rows, r.names.index(col)] / (scale(pattern, col) if scale else 1.0)
+            ax.plot(s, y, label=label, color=f"C{k}")
+            table[f"{label}: t/T [{col}]"] = s
+            table[f"{label}: {col}"] = y
+        ax.set_ylabel(ylabel)
+        ax.set_title(panel, fontsize=10)
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    axes[-1, 0].set_xlabel("wingbeat fraction t/T")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig, table
+
+
+def normal_force(runs, labels):
+    return _time_figure(runs, labels, [(r"F_N", "total aerodynamic normal force")], "F_N [N]",
+                        "Normal force over the last wingbeat (paper Fig. 6)")
+
+
+def modal_forces(runs, labels):
+    panels = [(rf"Q\[{k}\]", f"Q_{k}") for k in _modes(runs, r"Q\[\d+\]")]
+    return _time_figure(runs, labels, panels, "Q [N/sqrt(kg)]", "Aerodynamic modal forces (paper Fig. 7)")
+
+
+def force_balance(runs, labels):
+    """Per mode: each run's aerodynamic Q_k (solid) and inertial-elastic Q_inertial_k (dashed)."""
+    plt = pyplot()
+    ks = [k for k in _modes(runs, r"Q\[\d+\]") if any(_column_of(r, rf"Q_inertial\[{k}\]") for r in runs)]
+    if not ks:
+        return None
+    fig, axes = plt.subplots(len(ks), 1, figsize=(6.4, 2.6 * len(ks) + 0.6), sharex=True, squeeze=False)
+    table = {}
+    for ax, k in zip(axes[:, 0], ks):
+        for j, (r, label) in enumerate(zip(runs, labels)):
+            s, rows = r.last_wingbeat()
+            for pattern, style, what in ((rf"Q\[{k}\]", "-", "aerodynamic"), (rf"Q_inertial\[{k}\]", "--", "inertial-elastic")):
+                col = _column_of(r, pattern)
+                if col is None:
+                    continue
+                y = r.data[rows, r.names.index(col)]
+                ax.plot(s, y, style, color=f"C{j}", label=f"{label}, {what}")
+                table[f"{label}: t/T [{col}]"] = s
+                table[f"{label}: {col}"] = y
+        ax.set_ylabel(f"mode {k} [N/sqrt(kg)]")
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].legend(fontsize=7)
+    axes[-1, 0].set_xlabel("wingbeat fraction t/T")
+    fig.suptitle("Aerodynamic and inertial-elastic modal forces (paper Fig. 10)")
+    fig.tight_layout()
+    return fig, table
+
+
+def responses(runs, labels):
+    ks = _modes(runs, r"q\[\d+\]")
+    first = runs[0]
+
+    def scale(pattern, col):
+        ref = _column_of(first, pattern)
+        if ref is None:
+            return 1.0
+        _, rows = first.last_wingbeat()
+        top = float(np.abs(first.data[rows, first.names.index(ref)]).max())
+        return top if top > 0 else 1.0
+    return _time_figure(runs, labels, [(rf"q\[{k}\]", f"q_{k} / max |q_{k}| of {labels[0]}") for k in ks],
+                        "normalised", "Modal responses (paper Fig. 11)", scale)
+
+
+def harmonics(runs, labels):
+    """|X_n| and phase of each q_k at each order in the runs' summaries, bars grouped by run."""
+    plt = pyplot()
+    entries = []
+    for r, label in zip(runs, labels):
+        for name, h in sorted((r.summary.get("harmonics") or {}).items()):
+            if re.match(r"^[^.]+\.q\[\d+\]$", name):
+                for n, v in sorted(h["orders"].items(), key=lambda x: int(x[0])):
+                    entries.append((label, name, int(n), v["magnitude"], v["phase"]))
+    if not entries:
+        return None
+    keys = sorted({(name, n) for _, name, n, _, _ in entries})
+    fig, (ax_m, ax_p) = plt.subplots(2, 1, figsize=(6.4, 5.6), sharex=True)
+    width = 0.8 / len(labels)
+    table = {}
+    for j, label in enumerate(labels):
+        got = {(name, n): (m, p) for lab, name, n, m, p in entries if lab == label}
+        x = np.arange(len(keys)) + (j - (len(labels) - 1) / 2) * width
+        mags = np.array([got.get(k, (np.nan, np.nan))[0] for k in keys])
+        phases = np.array([got.get(k, (np.nan, np.nan))[1] for k in keys])
+        ax_m.bar(x, mags, width, label=label, color=f"C{j}")
+        ax_p.bar(x, phases, width, color=f"C{j}")
+        table[f"{label}: |X_n|"] = mags
+        table[f"{label}: phase"] = phases
+    ticks = [f"{name.split('.')[-1]} {n}w" for name, n in keys]
+    ax_p.set_xticks(np.arange(len(keys)), ticks, fontsize=8)
+    ax_m.set_yscale("log")
+    ax_m.set_ylabel("|X_n| [m sqrt(kg)]")
+    ax_p.set_ylabel("phase [rad]")
+    ax_m.legend(fontsize=8)
+    for ax in (ax_m, ax_p):
+        ax.grid(True, alpha=0.3, axis="y")
+    fig.suptitle("Harmonics of the modal responses over the last wingbeat")
+    fig.tight_layout()
+    return fig, table
+
+
+FIGURES = {"normal_force": normal_force, "modal_forces": modal_forces, "force_balance": force_balance,
+           "responses": responses, "harmonics": harmonics}
