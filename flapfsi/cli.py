@@ -14,6 +14,7 @@ from flapfsi.orchestrator.fmi import FmuError
 from flapfsi.orchestrator.master import Master, RunError, RunInterrupted
 from flapfsi.orchestrator.outputs import OutputError
 from flapfsi.orchestrator.scenario import ScenarioError, load_scenario
+from flapfsi.progress import progress
 from flapfsi.ssp import SspError
 
 
@@ -38,7 +39,8 @@ def cmd_reference(args) -> int:
     from flapfsi.studies.reference import reference_run
     scenario = _scenario(args)
     out = Path(args.out) if args.out else Path("runs") / (Path(args.scenario).stem + "_reference")
-    result = reference_run(scenario, out)
+    with progress(f"reference {Path(args.scenario).name}") as update:
+        result = reference_run(scenario, out, on_progress=update)
     print(format_summary(result.summary))
     print(f"  results: {out / 'results.csv'}, {out / 'summary.json'}")
     return 0
@@ -376,7 +378,8 @@ def _run_scenario(args) -> int:
     warn = lambda text: print(f"flapfsi: warning: {text}", file=sys.stderr)  # noqa: E731
     if scenario.auto_step is not None:
         return _run_auto_step(args, scenario, out, warn)
-    result = Master(scenario).run(out, on_warning=warn)
+    with progress(f"run {Path(args.scenario).name}") as update:
+        result = Master(scenario).run(out, on_warning=warn, on_progress=update)
     summary = result.summary
     if args.estimate_error and not summary.get("harmonics"):
         print(f"flapfsi: warning: {args.scenario}: no harmonics in [output]: no error to estimate", file=sys.stderr)

@@ -93,13 +93,13 @@ class Master:
         self.scheme: Scheme | None = None
         self.stepping_s: float | None = None
 
-    def run(self, out_dir: Path, on_warning=None) -> RunResult:
+    def run(self, out_dir: Path, on_warning=None, on_progress=None) -> RunResult:
         """Run the scenario into ``out_dir``. The folder is checked and locked before any FMU is
         loaded; rows stream to disk; SIGINT/SIGTERM stop the run between steps (RunInterrupted),
         an FMU failure or a write failure stops it with RunError, a run that still grows at its
         end with RunDiverged; in every case what was computed is in results.csv and summary.json.
         ``on_warning(text)`` hears the warnings as they are known (before the first step, and
-        at the end)."""
+        at the end); ``on_progress(steps_done, steps)`` about 200 times a run, between steps."""
         sc, t0 = self.sc, clock.perf_counter()
         columns = recorded_columns(sc)
         with interrupts.handled():
@@ -111,7 +111,7 @@ class Master:
         done, error, unexpected = -1, None, None
         with interrupts.handled(), interrupts.deferred():
             try:
-                done = self._step_all(rec)
+                done = self._step_all(rec, on_progress)
             except (FmuError, CouplingDiverged, OutputError) as exc:
                 error, done = exc, rec.rows_added - 1
             except Exception as exc:  # a bug: still leave whole files behind, then let it surface
@@ -126,7 +126,7 @@ class Master:
         ending.raise_if_stopped()
         return RunResult(Path(out_dir), columns, ending.summary)
 
-    def _step_all(self, rec: Recorder) -> int:
+    def _step_all(self, rec: Recorder, on_progress=None) -> int:
         """Initialise and step every FMU, recording each row; returns the steps done (fewer
         than the scenario's when a signal stopped it)."""
         sc = self.sc
@@ -148,11 +148,14 @@ class Master:
         sample = Sampler(sc, ports, rec, scheme)
         sample(0)
         t_step0, k = clock.perf_counter(), 0
+        every = max(1, sc.n_steps // 200) if on_progress is not None else sc.n_steps + 1
         for k in range(sc.n_steps):
             if interrupts.pending():
                 break
             scheme.step(sc.start + k * sc.step, sc.step)
             sample(k + 1)
+            if (k + 1) % every == 0:
+                on_progress(k + 1, sc.n_steps)
         else:
             k = sc.n_steps
         self.stepping_s = clock.perf_counter() - t_step0

@@ -103,7 +103,7 @@ def _columns(sc: Scenario, m: OneWayModel) -> list[tuple[str, str, int | None]]:
     return out
 
 
-def reference_run(sc: Scenario, out_dir: Path) -> RunResult:
+def reference_run(sc: Scenario, out_dir: Path, on_progress=None) -> RunResult:
     """The scenario's recorded variables from the monolithic solution, as a run would write them:
     solved a wingbeat at a time (each continuing from the last state), rows streamed to disk;
     SIGINT/SIGTERM stop it between wingbeats with what was solved written (RunInterrupted)."""
@@ -125,6 +125,8 @@ def reference_run(sc: Scenario, out_dir: Path) -> RunResult:
             for i in range(0 if k == 0 else 1, n + 1):
                 rec.add(times[i], block[i])
             q, dq, k = sol["q"][-1], sol["dq"][-1], k + n
+            if on_progress is not None:
+                on_progress(k, sc.n_steps)
             signum = interrupts.pending() if k < sc.n_steps else None
         interrupts.clear()
         status = "completed" if signum is None else "interrupted"
