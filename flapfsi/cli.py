@@ -52,11 +52,15 @@ def _scenario(args):
 
 
 def cmd_plot(args) -> int:
-    from flapfsi.figures import FigureError, plot_runs
+    from flapfsi.figures import FigureError, plot_runs, plot_spanwise
     out = Path(args.out) if args.out else Path(args.runs[0]) / "figures"
     formats = ("png", "svg") if args.svg else ("png",)
     try:
-        written = plot_runs(args.runs, out, formats)
+        if args.spanwise:
+            written = [p for run in args.runs for p in plot_spanwise(run, out if len(args.runs) == 1
+                                                                     else out / Path(run).name, formats)]
+        else:
+            written = plot_runs(args.runs, out, formats)
     except FigureError as exc:
         print(f"flapfsi: error: {exc}", file=sys.stderr)
         return 2
@@ -494,6 +498,8 @@ def _add_plot_commands(sub) -> None:
                                            "reference that responses are normalised by")
     p.add_argument("--out", help="folder for the figures (default <first run>/figures)")
     p.add_argument("--svg", action="store_true", help="SVG as well as PNG")
+    p.add_argument("--spanwise", action="store_true", help="the spanwise load instead (paper Fig. 8): dF_N(r) "
+                   "over a half wingbeat and the time-averaged force centre r_F (runs of scenarios/hover_spanwise.toml)")
     p.set_defaults(func=cmd_plot)
 
 

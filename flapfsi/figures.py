@@ -252,3 +252,51 @@ def harmonics(runs, labels):
 
 FIGURES = {"normal_force": normal_force, "modal_forces": modal_forces, "force_balance": force_balance,
            "responses": responses, "harmonics": harmonics}
+
+
+def spanwise_force_centre(r: np.ndarray, dF: np.ndarray) -> float:
+    """Time-averaged spanwise force centre: ``sum_t sum_i r_i |dF_i(t)| / sum_t sum_i |dF_i(t)|``
+    (samples evenly spaced in time: the force-weighted mean span position over them)."""
+    w = np.abs(np.asarray(dF, dtype=float))
+    return float((w @ np.asarray(r, dtype=float)).sum() / w.sum())
+
+
+def plot_spanwise(folder, out: Path, formats=("png",), lines: int = 11) -> list[Path]:
+    """Fig. 8: ``dF_N(r)`` over the first half of the last wingbeat, dark (its start) to light (its
+    end), and the time-averaged spanwise force centre over the whole last wingbeat."""
+    run = load_run(folder)
+    dF_cols, r_cols = run.matching(r"dF_N\[\d+\]"), run.matching(r"r\[\d+\]")
+    if not dF_cols or len(dF_cols) != len(r_cols):
+        raise FigureError(f"{run.folder}: no spanwise load recorded (aero.dF_N[k], aero.r[k]): run a scenario whose "
+                          f"BET is the spanwise one, fmu = \"bet_spanwise\" (scenarios/hover_spanwise.toml)")
+    s, rows = run.last_wingbeat()
+    dF = run.data[rows][:, [run.names.index(c) for c in dF_cols]]
+    r = run.data[rows][-1, [run.names.index(c) for c in r_cols]]
+    r_F = spanwise_force_centre(r, dF)
+    half = np.flatnonzero(s <= 0.5 + 1e-12)
+    picks = half[np.unique(np.round(np.linspace(0, half.size - 1, lines)).astype(int))]
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    cmap = plt.get_cmap("Blues_r")
+    table = {"r [m]": r}
+    for j, i in enumerate(picks):
+        ax.plot(100 * r, dF[i], color=cmap(0.85 * j / max(len(picks) - 1, 1)), label=f"t/T = {s[i]:.2f}")
+        table[f"dF_N [N] at t/T = {s[i]:.4f}"] = dF[i]
+    ax.axvline(100 * r_F, color="k", ls="--", lw=1, label=f"r_F = {100 * r_F:.2f} cm (mean)")
+    table["r_F [m] (time-averaged)"] = np.array([r_F])
+    ax.set_xlabel("spanwise position r [cm]")
+    ax.set_ylabel("dF_N [N]")
+    ax.set_title(f"{run.label}\nelemental normal force over a half wingbeat (paper Fig. 8)", fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for fmt in formats:
+        path = out / f"spanwise.{fmt}"
+        fig.savefig(path, dpi=120)
+        written.append(path)
+    plt.close(fig)
+    written.append(_write_table(out / "spanwise.csv", table))
+    return written

@@ -72,6 +72,7 @@ class FmuRole:
 ROLES = {
     "kinematics": FmuRole("kinematics_driver", "KinematicsDriver", needs_wing=False),
     "bet": FmuRole("bet_load", "BetLoad", needs_wing=True),
+    "bet_spanwise": FmuRole("bet_spanwise", "BetLoadSpanwise", needs_wing=True),
     "structure": FmuRole("modal_structure", "ModalStructure", needs_wing=True),
     "table": FmuRole("table_load", "TableLoad", needs_wing=True),
 }

@@ -48,6 +48,7 @@ def _vector(values: dict, name: str, n: int) -> np.ndarray:
 def one_way_model(sc: Scenario) -> OneWayModel:
     roles = {}
     for inst, ref in sc.fmu_refs.items():
+        ref = "bet" if ref == "bet_spanwise" else ref       # the same BET, more outputs
         if ref in ("kinematics", "bet", "structure"):
             if ref in roles:
                 raise NotOneWayScenario(f"{sc.file}: two {ref} FMUs ({roles[ref]}, {inst})")

@@ -99,9 +99,6 @@ class FlapFsiSlave(Fmi2Slave):
         self._real_set: dict = {}
         self._outputs: list = []          # (name, getter) of every Real output
         self._ranges: list = []           # (name, getter, min, max, unit, why) of ranged parameters
-        # Which Python and numpy the host got us (a C host's FMU starts the runtime it was built with).
-        self.log(f"{self.instance_name}: Python {sys.version.split()[0]} ({sys.prefix}), numpy {np.__version__} "
-                 f"({Path(np.__file__).parent})", Fmi2Status.ok)
 
     # --- declarations --------------------------------------------------------------------
     def _declare(self, var, unit=None, why=None):
@@ -334,6 +331,10 @@ class FlapFsiSlave(Fmi2Slave):
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self.start_time = float(start_time)
+        # Which Python and numpy the host got us (a C host's FMU starts the runtime it was built
+        # with). Said here, the first call after fmi2Instantiate: pythonfmu cannot log from there.
+        self.log(f"{self.instance_name}: Python {sys.version.split()[0]} ({sys.prefix}), numpy {np.__version__} "
+                 f"({Path(np.__file__).parent})", Fmi2Status.ok)
 
     def exit_initialization_mode(self):
         self.failure = None

@@ -1,0 +1,59 @@
+"""The BET load FMU with its spanwise load as outputs (paper Fig. 8): per strip the normal force
+``dF_N`` (Eq. 24, the circulatory part; added mass excluded, as in the paper's figure), the centre
+of pressure ``x_cp`` (Eq. 26) and the strip's span position ``r``, and the spanwise force centre
+``r_F = sum r_i |dF_N,i| / sum |dF_N,i|``. FMI 2 fixes the number of outputs when the FMU is built,
+so this variant has ``STRIPS`` strips exactly; the plain BET FMU stays lean."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..bet import strip_loads
+from ._base import require
+from .bet_load import BetLoad
+
+STRIPS = 20
+
+
+class BetLoadSpanwise(BetLoad):
+    description = BetLoad.description + f"; with the spanwise load of its {STRIPS} strips (dF_N, x_cp, r, r_F)"
+    STATE = BetLoad.STATE | {"dF_N": "f8[]", "x_cp": "f8[]", "r": "f8[]", "r_F": "f8"}
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.dF_N = np.zeros(STRIPS)
+        self.x_cp = np.zeros(STRIPS)
+        self.r = np.zeros(STRIPS)
+        self.r_F = 0.0
+        self.vector("dF_N", "output", "continuous", "N", "Normal force of the strip, Eq. 24 (no added mass)")
+        self.vector("x_cp", "output", "continuous", "m", "Centre of pressure of the strip, Eq. 26")
+        self.vector("r", "output", "continuous", "m", "Span position of the strip's centre")
+        self.real("r_F", "output", "continuous", "m", "Spanwise force centre: sum r |dF_N| / sum |dF_N| "
+                  "(held where no strip carries a normal force)")
+
+    def _spanwise(self) -> None:
+        el = self._elements
+        elastic = el.elastic_motion(self.q, self.dq, self.ddq) if self.two_way else None
+        with np.errstate(all="ignore"):
+            loads = strip_loads(el, self._coef, self.Omega, self.dOmega, elastic, self.V_inf)
+        self.dF_N[:], self.x_cp[:], self.r[:] = loads.dF_N, loads.x_cp, el.r
+        weight = np.abs(loads.dF_N)
+        total = float(weight.sum())
+        if total > 0.0:
+            self.r_F = float(weight @ el.r) / total
+        elif self.r_F == 0.0:
+            self.r_F = float(el.r.mean())      # at rest from the start: mid-span until a force acts
+
+    def initialize(self) -> None:
+        require(self.n_strips == STRIPS, f"n_strips = {self.n_strips!r}: this FMU outputs the spanwise load of "
+                f"exactly {STRIPS} strips (FMI fixes the outputs when it is built); use the plain BET FMU for another count")
+        super().initialize()
+        self._spanwise()
+
+    def _evaluate(self) -> None:
+        super()._evaluate()
+        if getattr(self, "dF_N", None) is not None and self.initialized:
+            self._spanwise()
+
+    def advance(self, t: float, h: float) -> None:
+        super().advance(t, h)
+        self._spanwise()
