@@ -95,11 +95,20 @@ def test_only_the_platform_built_and_tested_is_shipped(hawkmoth_fmus):
 
 
 def test_an_instance_says_which_python_and_numpy_it_runs_on(hawkmoth_fmus):
+    """In a subprocess: fmpy keeps one global logger proxy, and a custom logger passed to
+    simulate_fmu leaves it dangling once the call returns (a later FMU log in the process crashes)."""
+    import json
     import re
+    import subprocess
     import sys
-    msgs = []
-    fmpy.simulate_fmu(str(hawkmoth_fmus["structure"]), stop_time=4e-4, step_size=4e-4, debug_logging=True,
-                      logger=lambda comp, name, status, cat, msg: msgs.append(msg.decode()))
+    script = ("import fmpy, json, sys\nmsgs = []\n"
+              "fmpy.simulate_fmu(sys.argv[1], stop_time=4e-4, step_size=4e-4, debug_logging=True,\n"
+              "                  logger=lambda c, n, s, cat, m: msgs.append(m.decode()))\n"
+              "print('RESULT ' + json.dumps(msgs))")
+    done = subprocess.run([sys.executable, "-c", script, str(hawkmoth_fmus["structure"])],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-1500:]
+    msgs = json.loads(next(x for x in done.stdout.splitlines() if x.startswith("RESULT "))[7:])
     line = next(m for m in msgs if "numpy" in m)
     m = re.search(r"Python (\S+) \((.+)\), numpy (\S+) \((.+)\)", line)
     assert m and m.group(1) == sys.version.split()[0] and m.group(3) == np.__version__, line

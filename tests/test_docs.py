@@ -24,11 +24,13 @@ def documented_ranges():
 
 def test_parameter_table_matches_the_model_descriptions(hawkmoth_fmus):
     documented = documented_ranges()
-    declared = {}
+    declared, spanwise = {}, {}
     for role, path in hawkmoth_fmus.items():
         for v in fmpy.read_model_description(str(path)).modelVariables:
             if v.causality == "parameter" and not re.match(r".*\[[2-9]\]$", v.name):
-                declared[(role, v.name)] = v
+                (spanwise if role == "bet_spanwise" else declared)[(role, v.name)] = v
+    # the spanwise BET has exactly the BET's parameters (docs/scenarios.md says so, once)
+    assert {("bet", name) for _, name in spanwise} == {k for k in declared if k[0] == "bet"}
     assert set(documented) == set(declared)
     for key, (kind, variability, line) in documented.items():
         v = declared[key]
