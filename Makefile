@@ -9,6 +9,8 @@ STAMP  := $(VENV)/.flapfsi-installed
 
 run: fmus
 	$(BIN)/flapfsi run scenarios/hover.toml
+	@$(BIN)/flapfsi plot runs/hover > /dev/null && echo "  figures: runs/hover/figures/*.png (and .csv of their data); compare runs with" \
+	  "$(BIN)/flapfsi plot runs/hover runs/OTHER, spanwise loads with $(BIN)/flapfsi plot --spanwise RUN (docs/figures.md)"
 
 test: fmus
 	$(BIN)/ruff check .
