@@ -69,6 +69,14 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def cmd_report(args) -> int:
+    from flapfsi.paper_report import build_report
+    with progress("report: runs and studies") as update:
+        path = build_report(Path(args.out), _library(args), reuse=not args.rerun, on_progress=update)
+    print(f"  {path} (open it in any browser; its table is in {path.with_name('report.json')})")
+    return 0
+
+
 def cmd_ssp_export(args) -> int:
     from flapfsi.ssp import export_ssp, schema_errors
     sc = _scenario(args)
@@ -503,6 +511,14 @@ def _add_plot_commands(sub) -> None:
     p.set_defaults(func=cmd_plot)
 
 
+def _add_report_commands(sub) -> None:
+    """``flapfsi report``."""
+    p = sub.add_parser("report", help="one self-contained HTML page of the paper's Sec. 3 comparisons beside ours")
+    p.add_argument("--out", default="runs/report", help="folder for report.html, its runs and figures (default runs/report)")
+    p.add_argument("--rerun", action="store_true", help="run the scenarios again even where completed runs are there")
+    p.set_defaults(func=cmd_report)
+
+
 def _add_ssp_commands(sub) -> None:
     """``flapfsi ssp export, import``."""
     ssp = sub.add_parser("ssp", help="the whole system as one SSP 1.0 file, for other FMI tools")
@@ -641,7 +657,8 @@ def main(argv=None) -> int:
                         help="where built-in FMUs are built and looked up (default build/fmus)")
     sub = parser.add_subparsers(dest="command", required=True)
     for add in (_add_kinematics_commands, _add_build_commands, _add_study_commands, _add_table_commands,
-                _add_sweep_commands, _add_wing_commands, _add_ssp_commands, _add_plot_commands):
+                _add_sweep_commands, _add_wing_commands, _add_ssp_commands, _add_plot_commands,
+                _add_report_commands):
         add(sub)
 
     args = parser.parse_args(argv)

@@ -1,0 +1,164 @@
+"""``flapfsi report``: one self-contained HTML page setting the paper's Sec. 3 comparisons beside ours.
+
+It runs (or reuses, when a completed run of the same scenario is in the folder) the shipped
+hover scenarios — BET in air, vacuum, the paper's CFD table, BET with the spanwise load — and
+tabulates, each with the paper's value and the difference: Table 1 (span, area, mass), the
+inertial force centres a_1, a_2, Table 4 (BET and CFD), the spanwise force centre, inertial
+against aerodynamic modal force per mode at w, the air/vacuum response ratios of Sec. 3.4, and the
+harmonic balance against the time domain (Fig. 12). Figures are embedded as data URIs; the page
+references nothing outside itself. ``report.json`` beside it holds the table.
+"""
+from __future__ import annotations
+
+import base64
+import html
+import json
+from pathlib import Path
+
+import numpy as np
+
+from flapfsi.figures import plot_runs, plot_spanwise
+from flapfsi.fmus.wing import WingModel
+from flapfsi.orchestrator.harmonics import as_complex
+from flapfsi.orchestrator.master import Master
+from flapfsi.orchestrator.scenario import load_scenario
+
+REPO = Path(__file__).resolve().parents[1]
+SCENARIOS = {"air": "hover", "vacuum": "hover_vacuum", "cfd": "hover_cfd_table", "spanwise": "hover_spanwise"}
+
+# The paper's numbers (Table 1, Sec. 3.1, Table 4, Sec. 3.3 and 3.4)
+PAPER = {
+    "span_mm": 54.0, "area_mm2": 867.0, "mass_mg": 47.0,
+    "a_1": (-0.57e-4, -2.0e-4), "a_2": (-0.42e-4, -0.06e-4),
+    "table4": {"BET": {1: (4.52, 0.67, 0.08, 1.34), 2: (1.92, 0.34, 3.25, 4.21)},    # |w|, |3w|, angle w, angle 3w
+               "CFD": {1: (2.84, 0.69, -0.04, 1.6), 2: (1.91, 0.35, 3.03, 4.23)}},
+    "r_F_cm": {"BET": 3.94, "CFD": 3.52},
+    "air_over_vacuum": {"|q_1| at w": 1.4, "|q_1| at 3w": 3.0},
+}
+
+
+def _run(name: str, out: Path, library, reuse: bool, on_progress=None) -> tuple[Path, dict]:
+    folder = out / "runs" / name
+    summary_path = folder / "summary.json"
+    if reuse and summary_path.is_file():
+        summary = json.loads(summary_path.read_text())
+        if summary.get("status") == "completed":
+            return folder, summary
+    sc = load_scenario(REPO / "scenarios" / f"{name}.toml", library)
+    result = Master(sc).run(folder)
+    return folder, result.summary
+
+
+def _harm(summary: dict, name: str) -> dict[int, complex]:
+    return as_complex(summary["harmonics"][name])
+
+
+def _row(quantity, ours, paper=None, note="", fmt="{:.4g}", angle=False):
+    """One table row: our value, the paper's, and their difference (relative where both are
+    numbers; for an angle the difference wrapped to (-pi, pi], in rad)."""
+    diff = None
+    if angle and paper is not None:
+        diff = f"{float(np.angle(np.exp(1j * (ours - paper)))):+.3f} rad"
+    elif isinstance(ours, (int, float)) and isinstance(paper, (int, float)) and paper != 0:
+        diff = f"{100 * (ours - paper) / abs(paper):+.1f} %"
+    show = (lambda v: fmt.format(v) if isinstance(v, (int, float)) else ("" if v is None else str(v)))
+    return {"quantity": quantity, "ours": ours, "paper": paper, "ours_text": show(ours), "paper_text": show(paper),
+            "difference": diff or "", "note": note}
+
+
+def comparisons(summaries: dict, wing: WingModel, analysis: dict | None) -> list[dict]:
+    rows = [_row("span [mm]", 1e3 * wing.span, PAPER["span_mm"]),
+            _row("area [mm²]", 1e6 * wing.area, PAPER["area_mm2"]),
+            _row("mass [mg]", 1e6 * wing.mass, PAPER["mass_mg"])]
+    for k in (1, 2):
+        for j, axis in enumerate("xy"):
+            rows.append(_row(f"a_{k},{axis} [kg/m²] (|value|: the mode's sign is a choice)", abs(float(wing.a[k - 1, j])),
+                             abs(PAPER[f"a_{k}"][j]), fmt="{:.3g}"))
+    labels = ("|Q_{k}| at w", "|Q_{k}| at 3w", "angle Q_{k} at w [rad]", "angle Q_{k} at 3w [rad]")
+    for model, key in (("BET", "air"), ("CFD", "cfd")):
+        for k in (1, 2):
+            X = _harm(summaries[key], f"aero.Q[{k}]")
+            ours = (abs(X[1]), abs(X[3]), float(np.angle(X[1])), float(np.angle(X[3])))
+            for j, (label, o, p) in enumerate(zip(labels, ours, PAPER["table4"][model][k])):
+                note = "the table FMU replays the paper's CFD harmonics" if model == "CFD" else (
+                    "our wing's modes, not the paper's: BET forces differ as the wings do" if j == 0 else "")
+                rows.append(_row(f"Table 4, {model}: " + label.format(k=k), o, p, note, angle=j >= 2))
+    for k in (1, 2):
+        bet, cfd = _harm(summaries["air"], f"aero.Q[{k}]"), _harm(summaries["cfd"], f"aero.Q[{k}]")
+        rows.append(_row(f"Table 4: BET over CFD, |Q_{k}| at w, % diff.", 100 * (abs(bet[1]) / abs(cfd[1]) - 1),
+                         100 * (PAPER["table4"]["BET"][k][0] / PAPER["table4"]["CFD"][k][0] - 1), fmt="{:.3g}"))
+    r_F = summaries["spanwise_r_F_cm"]
+    rows.append(_row("spanwise force centre r_F [cm], BET", r_F, PAPER["r_F_cm"]["BET"],
+                     "our planform is the FE model's outline; the paper's CFD gives 3.52 cm"))
+    for k in (1, 2):
+        inertial, aero = _harm(summaries["air"], f"structure.Q_inertial[{k}]"), _harm(summaries["air"], f"aero.Q[{k}]")
+        rows.append(_row(f"inertial over aerodynamic modal force, mode {k}, at w (BET)", abs(inertial[1]) / abs(aero[1]),
+                         None, "paper Fig. 10: the inertial-elastic force dominates mode 1"))
+    air = {k: _harm(summaries["air"], f"structure.q[{k}]") for k in (1, 2)}
+    vac = {k: _harm(summaries["vacuum"], f"structure.q[{k}]") for k in (1, 2)}
+    rows.append(_row("|q_1| air over vacuum at w", abs(air[1][1]) / abs(vac[1][1]), PAPER["air_over_vacuum"]["|q_1| at w"]))
+    rows.append(_row("|q_1| air over vacuum at 3w", abs(air[1][3]) / abs(vac[1][3]), PAPER["air_over_vacuum"]["|q_1| at 3w"]))
+    rows.append(_row("q_2 in air: |3w| over |w| (paper: 3w dominates)", abs(air[2][3]) / abs(air[2][1]), None))
+    rows.append(_row("q_2 in vacuum: |w| over |3w| (paper: w dominates)", abs(vac[2][1]) / abs(vac[2][3]), None))
+    for n, name in ((1, "w"), (3, "3w")):
+        dphi = abs(float(np.angle(air[2][n] / vac[2][n])))
+        rows.append(_row(f"q_2 phase difference air/vacuum at {name} [rad] (paper: near pi)", dphi, float(np.pi),
+                         angle=True))
+    if analysis is not None:
+        for k, mode in analysis["modes"].items():
+            rows.append(_row(f"harmonic balance ({analysis['harmonics']} harmonics) against the time domain, "
+                             f"mode {k}: largest relative difference", max(mode["relative_difference"].values()),
+                             None, "paper Fig. 12", fmt="{:.2g}"))
+    return rows
+
+
+def _img(path: Path, alt: str) -> str:
+    data = base64.b64encode(Path(path).read_bytes()).decode("ascii")
+    alt = html.escape(alt)
+    return f'<figure><img alt="{alt}" src="data:image/png;base64,{data}"><figcaption>{alt}</figcaption></figure>'
+
+
+def build_report(out: Path, library, reuse: bool = True, on_progress=None) -> Path:
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    folders, summaries = {}, {}
+    for i, (key, name) in enumerate(SCENARIOS.items()):
+        folders[key], summaries[key] = _run(name, out, library, reuse)
+        if on_progress is not None:
+            on_progress(i + 1, len(SCENARIOS) + 1)
+    figures = out / "figures"
+    bet_cfd = plot_runs([folders["air"], folders["cfd"]], figures / "bet_cfd")
+    air_vac = plot_runs([folders["air"], folders["vacuum"]], figures / "air_vacuum")
+    spanwise = plot_spanwise(folders["spanwise"], figures / "spanwise")
+    from flapfsi.figures import read_table
+    summaries["spanwise_r_F_cm"] = 100 * float(read_table(figures / "spanwise" / "spanwise.csv")["r_F [m] (time-averaged)"][0])
+    from flapfsi.studies.report import analyze
+    analysis = analyze(load_scenario(REPO / "scenarios" / "hover.toml", library))
+    if on_progress is not None:
+        on_progress(len(SCENARIOS) + 1, len(SCENARIOS) + 1)
+    wing = WingModel.load(REPO / "scenarios" / "wings" / "hawkmoth.npz")
+    rows = comparisons(summaries, wing, analysis)
+    (out / "report.json").write_text(json.dumps({"rows": rows, "runs": {k: str(v) for k, v in folders.items()}},
+                                                indent=2) + "\n")
+    body = ["<h1>flapfsi against the paper (Sec. 3)</h1>",
+            "<p>Hover of the hawkmoth wing (Tables 1 and 3): BET in air and in vacuum, the paper's CFD "
+            "modal forces replayed by the table FMU, and the BET's spanwise load. Our wing is a flat-plate "
+            "finite-element model of the forewing with its own outline and modes, so geometry, force "
+            "centres and BET modal forces differ from the paper's by what the wings differ; the CFD rows "
+            "replay the paper's own harmonics and must agree.</p>",
+            "<table><tr><th>quantity</th><th>ours</th><th>paper</th><th>difference</th><th>note</th></tr>"]
+    for r in rows:
+        body.append("<tr>" + "".join(f"<td>{html.escape(str(r[c]))}</td>" for c in
+                                     ("quantity", "ours_text", "paper_text", "difference", "note")) + "</tr>")
+    body.append("</table>")
+    for title, paths in (("BET against the paper's CFD", bet_cfd), ("Air against vacuum", air_vac),
+                         ("Spanwise load", spanwise)):
+        body.append(f"<h2>{html.escape(title)}</h2>")
+        body += [_img(p, f"{title}: {p.stem}") for p in paths if p.suffix == ".png"]
+    page = ("<!DOCTYPE html><html><head><meta charset='utf-8'><title>flapfsi report</title><style>"
+            "body{font-family:sans-serif;max-width:60em;margin:auto}table{border-collapse:collapse}"
+            "td,th{border:1px solid #ccc;padding:2px 6px;font-size:90%}img{max-width:100%}</style></head><body>"
+            + "\n".join(body) + "</body></html>\n")
+    path = out / "report.html"
+    path.write_text(page)
+    return path

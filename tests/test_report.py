@@ -1,0 +1,64 @@
+"""flapfsi report: the page parses, embeds every figure, references nothing outside itself, and its
+table holds the numbers of the runs it made."""
+import json
+from html.parser import HTMLParser
+
+import numpy as np
+import pytest
+
+from flapfsi.cli import main
+from flapfsi.figures import read_table
+from flapfsi.fmus.wing import WingModel
+from flapfsi.orchestrator.harmonics import as_complex
+from tests.support import REPO
+
+
+class Page(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.images, self.external, self.cells = [], [], []
+
+    def handle_starttag(self, tag, attrs):
+        attrs = dict(attrs)
+        if tag == "img":
+            self.images.append(attrs.get("src", ""))
+        for key in ("src", "href"):
+            if key in attrs and not attrs[key].startswith("data:"):
+                self.external.append((tag, attrs[key]))
+        if tag in ("script", "link", "iframe"):
+            self.external.append((tag, attrs))
+
+    def handle_data(self, data):
+        if "http://" in data or "https://" in data:
+            self.external.append(("text", data))
+
+
+@pytest.mark.slow
+def test_the_report(tmp_path, hawkmoth_fmus, capsys):
+    build = str(hawkmoth_fmus["bet"].parent)
+    assert main(["--build-dir", build, "report", "--out", str(tmp_path / "rep")]) == 0
+    page = Page()
+    page.feed((tmp_path / "rep" / "report.html").read_text())
+    assert len(page.images) >= 11 and all(src.startswith("data:image/png;base64,") and len(src) > 1000
+                                          for src in page.images)
+    assert page.external == []
+    rows = {r["quantity"]: r for r in json.loads((tmp_path / "rep" / "report.json").read_text())["rows"]}
+    runs = tmp_path / "rep" / "runs"
+    summary = {n: json.loads((runs / n / "summary.json").read_text())["harmonics"]
+               for n in ("hover", "hover_vacuum", "hover_cfd_table")}
+    X = lambda run, var: as_complex(summary[run][var])                                       # noqa: E731
+    assert rows["Table 4, BET: |Q_1| at w"]["ours"] == abs(X("hover", "aero.Q[1]")[1])
+    assert rows["Table 4, BET: angle Q_2 at 3w [rad]"]["ours"] == float(np.angle(X("hover", "aero.Q[2]")[3]))
+    for label in ("|Q_1| at w", "|Q_2| at 3w", "angle Q_1 at 3w [rad]"):       # the table replays the paper's CFD
+        r = rows[f"Table 4, CFD: {label}"]
+        assert r["ours"] == pytest.approx(r["paper"], abs=2e-3), label
+    assert rows["|q_1| air over vacuum at w"]["ours"] == pytest.approx(
+        abs(X("hover", "structure.q[1]")[1]) / abs(X("hover_vacuum", "structure.q[1]")[1]), rel=1e-12)
+    wing = WingModel.load(REPO / "scenarios" / "wings" / "hawkmoth.npz")
+    assert rows["mass [mg]"]["ours"] == pytest.approx(1e6 * wing.mass, rel=1e-12)
+    spanwise = read_table(tmp_path / "rep" / "figures" / "spanwise" / "spanwise.csv")
+    assert rows["spanwise force centre r_F [cm], BET"]["ours"] == pytest.approx(
+        100 * spanwise["r_F [m] (time-averaged)"][0], rel=1e-12)
+    before = (runs / "hover" / "results.csv").stat().st_mtime_ns      # a second report reuses completed runs
+    assert main(["--build-dir", build, "report", "--out", str(tmp_path / "rep")]) == 0
+    assert (runs / "hover" / "results.csv").stat().st_mtime_ns == before
