@@ -72,7 +72,8 @@ def cmd_plot(args) -> int:
 def cmd_report(args) -> int:
     from flapfsi.paper_report import build_report
     with progress("report: runs and studies") as update:
-        path = build_report(Path(args.out), _library(args), reuse=not args.rerun, on_progress=update)
+        path = build_report(Path(args.out), _library(args), reuse=not args.rerun, on_progress=update,
+                            sweep=Path(args.sweep) if args.sweep else None)
     print(f"  {path} (open it in any browser; its table is in {path.with_name('report.json')})")
     return 0
 
@@ -516,6 +517,8 @@ def _add_report_commands(sub) -> None:
     p = sub.add_parser("report", help="one self-contained HTML page of the paper's Sec. 3 comparisons beside ours")
     p.add_argument("--out", default="runs/report", help="folder for report.html, its runs and figures (default runs/report)")
     p.add_argument("--rerun", action="store_true", help="run the scenarios again even where completed runs are there")
+    p.add_argument("--sweep", help="a finished sweep folder with a compared model (scenarios/sensitivity.toml): "
+                                   "its Fig. 9 joins the page")
     p.set_defaults(func=cmd_report)
 
 

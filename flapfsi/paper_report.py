@@ -118,7 +118,7 @@ def _img(path: Path, alt: str) -> str:
     return f'<figure><img alt="{alt}" src="data:image/png;base64,{data}"><figcaption>{alt}</figcaption></figure>'
 
 
-def build_report(out: Path, library, reuse: bool = True, on_progress=None) -> Path:
+def build_report(out: Path, library, reuse: bool = True, on_progress=None, sweep: Path | None = None) -> Path:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     folders, summaries = {}, {}
@@ -151,8 +151,11 @@ def build_report(out: Path, library, reuse: bool = True, on_progress=None) -> Pa
         body.append("<tr>" + "".join(f"<td>{html.escape(str(r[c]))}</td>" for c in
                                      ("quantity", "ours_text", "paper_text", "difference", "note")) + "</tr>")
     body.append("</table>")
-    for title, paths in (("BET against the paper's CFD", bet_cfd), ("Air against vacuum", air_vac),
-                         ("Spanwise load", spanwise)):
+    sections = [("BET against the paper's CFD", bet_cfd), ("Air against vacuum", air_vac), ("Spanwise load", spanwise)]
+    if sweep is not None:
+        from flapfsi.sweeps import sweep_plot
+        sections.append((f"Sensitivity to the kinematics (paper Fig. 9), sweep {Path(sweep).name}", [sweep_plot(Path(sweep))]))
+    for title, paths in sections:
         body.append(f"<h2>{html.escape(title)}</h2>")
         body += [_img(p, f"{title}: {p.stem}") for p in paths if p.suffix == ".png"]
     page = ("<!DOCTYPE html><html><head><meta charset='utf-8'><title>flapfsi report</title><style>"

@@ -62,3 +62,22 @@ def test_the_report(tmp_path, hawkmoth_fmus, capsys):
     before = (runs / "hover" / "results.csv").stat().st_mtime_ns      # a second report reuses completed runs
     assert main(["--build-dir", build, "report", "--out", str(tmp_path / "rep")]) == 0
     assert (runs / "hover" / "results.csv").stat().st_mtime_ns == before
+
+
+@pytest.mark.slow
+def test_the_report_with_a_sweep_shows_fig_9(tmp_path, hawkmoth_fmus):
+    from tests.support import scenario_copy
+    build = str(hawkmoth_fmus["bet"].parent)
+    for name in ("hover", "hover_bilateral_explicit"):
+        scenario_copy(tmp_path, name, **{"wingbeats = 25": "wingbeats = 2"}).rename(tmp_path / f"{name}.toml")
+    (tmp_path / "s.toml").write_text('base = "hover.toml"\ncompare = "hover_bilateral_explicit.toml"\n'
+                                     '[sweep]\nmode = "one-at-a-time"\n[sweep.parameters]\n'
+                                     '"kinematics.alpha0" = ["48.75 deg", "60 deg"]\n')
+    assert main(["--build-dir", build, "sweep", str(tmp_path / "s.toml"), "--out", str(tmp_path / "sw"),
+                 "--workers", "1"]) == 0
+    assert main(["--build-dir", build, "report", "--out", str(tmp_path / "rep"), "--sweep", str(tmp_path / "sw")]) == 0
+    text = (tmp_path / "rep" / "report.html").read_text()
+    assert "paper Fig. 9" in text
+    page = Page()
+    page.feed(text)
+    assert len(page.images) >= 12 and page.external == []
