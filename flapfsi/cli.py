@@ -125,7 +125,8 @@ def cmd_accuracy(args) -> int:
     out = Path(args.out) if args.out else Path("runs") / (Path(args.scenario).stem + "_accuracy")
     title = f"{Path(args.scenario).name}: co-simulation against the monolithic solution"
     try:
-        rows = convergence_study(sc, steps=args.steps, input_orders=args.orders)
+        with progress(f"accuracy {Path(args.scenario).name}") as update:
+            rows = convergence_study(sc, steps=args.steps, input_orders=args.orders, on_progress=update)
     except RunInterrupted as exc:
         rows = getattr(exc, "rows", [])
         if rows:

@@ -34,3 +34,15 @@ def test_the_master_reports_progress_between_steps(tmp_path, hawkmoth_fmus):
     seen = []
     Master(sc).run(tmp_path / "run", on_progress=lambda done, total: seen.append((done, total)))
     assert seen[-1] == (200, 200) and len(seen) == 200 and all(b[0] > a[0] for a, b in zip(seen, seen[1:]))
+
+
+def test_the_accuracy_study_reports_each_refinement(tmp_path, hawkmoth_fmus):
+    from flapfsi.library import FlapFsiLibrary
+    from flapfsi.orchestrator.scenario import load_scenario
+    from flapfsi.studies.accuracy import convergence_study
+    from tests.support import scenario_copy
+    sc = load_scenario(scenario_copy(tmp_path, "hover_vacuum", **{"wingbeats = 25": "wingbeats = 2"}),
+                       FlapFsiLibrary(hawkmoth_fmus["bet"].parent))
+    seen = []
+    rows = convergence_study(sc, steps=(25, 50), on_progress=lambda done, total: seen.append((done, total)))
+    assert len(rows) == 2 and seen == [(1, 3), (2, 3), (3, 3)]

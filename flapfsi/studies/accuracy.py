@@ -61,9 +61,13 @@ def errors(cosim: dict, ref: dict) -> dict:
     return {"relative": float(rel), "magnitude_pct": float(100 * mag), "phase_rad": float(phase)}
 
 
-def convergence_study(sc: Scenario, steps=STEPS, input_orders=(2,)) -> list[dict]:
-    """Error against the monolithic solution for each steps-per-wingbeat and input order."""
+def convergence_study(sc: Scenario, steps=STEPS, input_orders=(2,), on_progress=None) -> list[dict]:
+    """Error against the monolithic solution for each steps-per-wingbeat and input order;
+    ``on_progress(done, total)`` after the reference and after each co-simulation."""
     ref = reference_harmonics(sc)
+    total = 1 + len(steps) * len(input_orders)
+    if on_progress is not None:
+        on_progress(1, total)
     struct = one_way_model(sc).instances["structure"]
     rows = []
     for order in input_orders:
@@ -75,6 +79,8 @@ def convergence_study(sc: Scenario, steps=STEPS, input_orders=(2,)) -> list[dict
             sc_n.parameters[struct].append((var, order))
             try:
                 rows.append({"steps_per_wingbeat": n, "input_order": order, **errors(cosim_harmonics(sc_n), ref)})
+                if on_progress is not None:
+                    on_progress(1 + len(rows), total)
             except RunInterrupted as exc:      # keep the rows finished so far for the caller to write
                 _orders(rows, input_orders)
                 exc.rows = rows
