@@ -79,16 +79,19 @@ class BetLoad(FlapFsiSlave):
                 "(Eq. 21) cannot be less than at zero angle of attack")
         return AeroCoefficients(**values)
 
-    def _evaluate(self) -> None:
+    def _prepare(self) -> None:
+        """Coefficients up to date with the parameters; the inputs finite (else refused by name)."""
         if self.parameters_changed:
             self._coef = self._coefficients()
             self.parameters_changed = False
         self.inputs_changed = False
         require_finite(Omega=self.Omega, dOmega=self.dOmega, V_inf=self.V_inf)
-        elastic = None
         if self.two_way:
             require_finite(q=self.q, dq=self.dq, ddq=self.ddq)
-            elastic = self._elements.elastic_motion(self.q, self.dq, self.ddq)
+
+    def _evaluate(self) -> None:
+        self._prepare()
+        elastic = self._elements.elastic_motion(self.q, self.dq, self.ddq) if self.two_way else None
         with np.errstate(all="ignore"):       # an overflow is refused by check_outputs, with its inputs
             loads = strip_loads(self._elements, self._coef, self.Omega, self.dOmega, elastic, self.V_inf)
             Q, self.F_N = modal_forces(self._elements, loads)
@@ -120,13 +123,7 @@ class BetLoad(FlapFsiSlave):
 
     def advance(self, t: float, h: float) -> None:
         # Q and F_N now, and their means over the step, from one vectorised evaluation.
-        if self.parameters_changed:
-            self._coef = self._coefficients()
-            self.parameters_changed = False
-        self.inputs_changed = False
-        require_finite(Omega=self.Omega, dOmega=self.dOmega, V_inf=self.V_inf)
-        if self.two_way:
-            require_finite(q=self.q, dq=self.dq, ddq=self.ddq)
+        self._prepare()
         self._sample(t + h if self.inputs_at_step_end else t)
         with np.errstate(all="ignore"):     # an overflow is refused by check_outputs, with its inputs
             Q_mean, _, Q, self.F_N = step_mean_forces(self._elements, self._coef, lambda f: self.history.at(t, h, f),
