@@ -22,6 +22,7 @@ fmus: $(STAMP)
 
 bench: fmus
 	$(BIN)/python benchmarks/hover_speed.py
+	$(BIN)/python benchmarks/limit.py
 
 $(STAMP): pyproject.toml
 	@test -n "$(PYTHON)" || { echo "flapfsi needs Python 3.11 or newer: run make PYTHON=/path/to/python3.11"; exit 1; }
