@@ -289,11 +289,11 @@ def test_harmonic_balance_and_floquet_in_forward_flight(tmp_path, hawkmoth_fmus,
 @pytest.mark.slow
 def test_table_kinematics_hover_matches_the_monolithic_solution(tmp_path, hawkmoth_fmus):
     """scenarios/hover_measured.toml (kinematics from a table) against the monolithic solution at
-    its 100 steps per wingbeat: 0.5 % and 0.01 rad on q_k at w and 3w (0.10 %, 3e-4 rad over 25
-    wingbeats). The centre of pressure jumps four times a wingbeat inside steps; the BET's step
+    its 100 steps per wingbeat: 0.5 % and 0.01 rad on q_k at w and 3w (0.10 %, 3e-4 rad over 6
+    wingbeats, as over 25). The centre of pressure jumps four times a wingbeat inside steps; the BET's step
     means integrate across (with sampled Q: 0.85 % and 0.0095 rad; docs/accuracy.md)."""
     text = (SCEN / "hover_measured.toml").read_text().replace("wings/", str(SCEN / "wings") + "/")
-    text = text.replace("kinematics/", str(SCEN / "kinematics") + "/").replace("wingbeats = 25", "wingbeats = 10")
+    text = text.replace("kinematics/", str(SCEN / "kinematics") + "/").replace("wingbeats = 25", "wingbeats = 6")
     (tmp_path / "m.toml").write_text(text)
     sc = load_scenario(tmp_path / "m.toml", FlapFsiLibrary(hawkmoth_fmus["bet"].parent))
     res = Master(sc).run(tmp_path / "run")

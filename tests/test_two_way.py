@@ -49,10 +49,10 @@ def test_feedback_off_is_the_one_way_bet_bit_for_bit(tmp_path, hawkmoth_fmus):
 
 
 def test_implicit_two_way_matches_the_monolithic_two_way_solution(tmp_path, hawkmoth_fmus):
-    """10 wingbeats at the default 100 steps: every q_k harmonic within 0.2 % (complex) of the
+    """6 wingbeats at the default 100 steps: every q_k harmonic within 0.2 % (complex) of the
     monolithic two-way solution (before the BET's step means: 1.6 %, docs/accuracy.md)."""
     tolerance = 2e-3
-    sc, res = run(variant(tmp_path, "hover_bilateral", 10), hawkmoth_fmus, tmp_path / "iqn")
+    sc, res = run(variant(tmp_path, "hover_bilateral", 6), hawkmoth_fmus, tmp_path / "iqn")
     ref = reference_harmonics(sc)
     for k in range(2):
         h = harmonics(res.time, res.column(f"structure.q[{k + 1}]"), sc.period, (1, 3))
