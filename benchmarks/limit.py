@@ -64,10 +64,11 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as out:
         result = Master(sc).run(Path(out))
         inst = m.instances["structure"]
-        worst = max(abs(as_complex(harmonics(result.time, result.column(f"{inst}.q[{k + 1}]"), sc.period, (1, 3)))[o]
-                        - as_complex(harmonics(sol["time"], sol["q"][:, k], sc.period, (1, 3)))[o])
-                    / abs(as_complex(harmonics(sol["time"], sol["q"][:, k], sc.period, (1, 3)))[o])
-                    for k in range(m.wing.n_modes) for o in (1, 3))
+        worst = 0.0
+        for k in range(m.wing.n_modes):
+            ours = as_complex(harmonics(result.time, result.column(f"{inst}.q[{k + 1}]"), sc.period, (1, 3)))
+            theirs = as_complex(harmonics(sol["time"], sol["q"][:, k], sc.period, (1, 3)))
+            worst = max([worst] + [abs(ours[o] - theirs[o]) / abs(theirs[o]) for o in (1, 3)])
     print(f"co-simulation against direct, worst q_k harmonic: {worst:.2e} (both against the monolithic "
           f"solution: tests/test_direct.py, tests/test_accuracy_targets.py)")
     return 0

@@ -37,7 +37,7 @@ PAPER = {
 }
 
 
-def _run(name: str, out: Path, library, reuse: bool, on_progress=None) -> tuple[Path, dict]:
+def _run(name: str, out: Path, library, reuse: bool) -> tuple[Path, dict]:
     folder = out / "runs" / name
     summary_path = folder / "summary.json"
     if reuse and summary_path.is_file():

@@ -57,10 +57,6 @@ def _q(ns: str, tag: str) -> str:
     return f"{{{NS[ns]}}}{tag}"
 
 
-def _number(value) -> str:
-    return repr(float(value)) if isinstance(value, float) else str(value)
-
-
 # --- export --------------------------------------------------------------------------------
 def export_ssp(sc: Scenario, out: Path) -> Path:
     """Write ``sc`` as an SSP 1.0 archive at ``out`` (atomically) and return its path."""
@@ -277,7 +273,7 @@ def import_ssp(ssp: Path, scenario_out: Path, step: float | None = None) -> Path
                                    f"component {element!r} declares no connector {connector!r}")
             connections.append(f"{ends[0][0]}.{ends[0][1]} -> {ends[1][0]}.{ends[1][1]}")
         parameters = _read_parameters(ssp, z, system, fmus)
-        wing = _wing(z, fmus, folder)
+        wing = _wing(fmus, folder)
     data = _scenario_data(ssp, root, system, step)
     here = scenario_out.parent.resolve()
     data["fmus"] = {name: {"fmu": os.path.relpath(path.resolve(), here),
@@ -321,7 +317,7 @@ def _read_parameters(ssp, z, system, fmus) -> dict[str, dict]:
     return out
 
 
-def _wing(z, fmus: dict, folder: Path) -> Path | None:
+def _wing(fmus: dict, folder: Path) -> Path | None:
     """The wing the FMUs were built for (resources/wing.npz of the first FMU that carries one)."""
     for path in fmus.values():
         with zipfile.ZipFile(path) as f:

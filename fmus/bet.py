@@ -131,6 +131,16 @@ class StripLoads:
     at_rest: np.ndarray     # |V| zero to round-off: only added mass acts, at mid-chord
 
 
+def speed_scale(r, Omega, V_inf=None):
+    """A strip's speed scale ``V_ref = r |Omega| + |V_inf|`` (docs/conventions.md, stroke reversal);
+    the components may be arrays that broadcast with ``r``."""
+    Ox, Oy, Oz = Omega
+    V_ref = r * np.sqrt(Ox * Ox + Oy * Oy + Oz * Oz)
+    if V_inf is not None:
+        V_ref = V_ref + np.sqrt(V_inf[0] ** 2 + V_inf[1] ** 2 + V_inf[2] ** 2)
+    return V_ref
+
+
 def strip_loads(el: BladeElements, coef: AeroCoefficients, Omega, dOmega, elastic=None, V_inf=None) -> StripLoads:
     """Eqs. 19-26 for every strip with angular velocity ``Omega``, ``dOmega``: of the rigid wing
     (one-way), or with ``elastic = (theta, Wd, Wdd)`` per strip from ``el.elastic_motion``
@@ -167,10 +177,7 @@ def strip_loads(el: BladeElements, coef: AeroCoefficients, Omega, dOmega, elasti
     # Stroke reversal: where V_x is zero to round-off (against the strip's speed scale) the side
     # of Eq. 26 would be picked by the sign of round-off in t; take both halves, or mid-chord if
     # the strip is at rest relative to the air (docs/conventions.md).
-    V_ref = r * np.sqrt(Ox * Ox + Oy * Oy + Oz * Oz)
-    if V_inf is not None:
-        V_ref = V_ref + np.sqrt(V_inf[0] ** 2 + V_inf[1] ** 2 + V_inf[2] ** 2)
-    tol = REVERSAL * V_ref
+    tol = REVERSAL * speed_scale(r, Omega, V_inf)
     reversal = np.abs(Vx) <= tol
     at_rest = V2 <= tol * tol
     if reversal.any():
@@ -220,9 +227,8 @@ def step_mean_forces(el: BladeElements, coef: AeroCoefficients, inputs, two_way:
     n = el.n_strips
     ends = inputs(_ENDS)
     Vx = el.r[None, :] * ends[:, 2:3] + ends[:, 6:7]               # V_x of every strip at 0, 1/2, 1
-    speed = np.sqrt((ends[:, 0:3] ** 2).sum(axis=1))[:, None]
-    air = np.sqrt((ends[:, 6:9] ** 2).sum(axis=1))[:, None]
-    tol = REVERSAL * (el.r[None, :] * speed + air)
+    column = [ends[:, [j]] for j in range(9)]
+    tol = REVERSAL * speed_scale(el.r[None, :], column[0:3], column[6:9])
     tau = _root_in_step(Vx[0], Vx[1], Vx[2], tol[0], tol[2])
     half = 0.5 * tau
     fractions = np.empty((5, n))

@@ -2,7 +2,8 @@
 
 FMI 2 hands an FMU its inputs once per communication step. ``SampleHistory`` keeps the last few
 samples and gives their Lagrange polynomial anywhere in a step: the structure integrates Eq. 18
-against it, and an aerodynamic FMU averages its load over the step with it (``step_mean``).
+against it, and an aerodynamic FMU averages its load over the step with it (fmus.bet
+``step_mean_forces``).
 
 A load that is the mean over each step (a cell average) is read back by ``CellMeans``: the
 polynomial through the running integral of the means at the step ends, differentiated. Its mean
@@ -52,6 +53,21 @@ def _same(a: float, b: float) -> bool:
     return abs(a - b) <= SAME_TIME * max(1.0, abs(b))
 
 
+def _cached_weights(cache: dict, times, t: float, h: float, fractions: np.ndarray, make) -> np.ndarray:
+    """``make(nodes, fractions)`` for the sample ``times`` in units of ``h`` from ``t``, kept.
+
+    Equal steps give the same weights every step. They are computed from the rounded key itself,
+    so they never depend on which step first filled the cache: a restored FMU state continues bit
+    for bit."""
+    key = (tuple(round((s - t) / h, 9) for s in times), fractions.tobytes())
+    W = cache.get(key)
+    if W is None:
+        W = make(np.array(key[0]), fractions)
+        if len(cache) < 64:
+            cache[key] = W
+    return W
+
+
 class SampleHistory:
     """The last ``order + 1`` samples ``(t, row)`` of a vector signal and their polynomial."""
 
@@ -83,27 +99,11 @@ class SampleHistory:
 
     def weights(self, t: float, h: float, fractions: np.ndarray) -> np.ndarray:
         """Lagrange weights of the samples at ``t + h*fractions``, shape (len, samples)."""
-        # Equal steps give the same weights every step: keep them. The weights are computed from
-        # the rounded key itself (in units of h from t), so they never depend on which step first
-        # filled the cache: a restored FMU state continues bit for bit.
-        key = (tuple(round((s - t) / h, 9) for s in self.times), fractions.tobytes())
-        W = self._weights.get(key)
-        if W is None:
-            W = lagrange_weights(np.array(key[0]), fractions)
-            if len(self._weights) < 64:
-                self._weights[key] = W
-        return W
+        return _cached_weights(self._weights, self.times, t, h, fractions, lagrange_weights)
 
     def at(self, t: float, h: float, fractions: np.ndarray) -> np.ndarray:
         """The polynomial through the samples at ``t + h*fractions``, shape (len, width)."""
         return self.weights(t, h, fractions) @ self.rows
-
-
-def step_mean(load, history: SampleHistory, t: float, h: float) -> np.ndarray:
-    """Mean over ``[t, t + h]`` of ``load(row)`` (a vector), the inputs ``row`` taken from the
-    samples' polynomial at the Gauss points of the step."""
-    rows = history.at(t, h, GAUSS_FRACTIONS)
-    return sum(w * np.asarray(load(row), dtype=float) for w, row in zip(GAUSS_WEIGHTS, rows))
 
 
 class CellMeans:
@@ -149,18 +149,7 @@ class CellMeans:
         """The signal at ``t + h*fractions``, shape (len, width)."""
         if not self.means.shape[0]:
             return np.repeat(self.start_value[None, :], fractions.size, axis=0)
-        key = (tuple(round((s - t) / h, 9) for s in self.ends), fractions.tobytes())
-        M = self._weights.get(key)
-        if M is None:
-            # The running integral at the ends, in units of h, is L @ means (its constant does not
-            # matter to the derivative); the signal is D @ L @ means. Both depend on the key only.
-            nodes = np.array(key[0])
-            widths = np.diff(nodes)
-            L = np.tril(np.broadcast_to(widths, (nodes.size, widths.size)), -1)
-            M = lagrange_derivative_weights(nodes, fractions) @ L
-            if len(self._weights) < 64:
-                self._weights[key] = M
-        return M @ self.means
+        return _cached_weights(self._weights, self.ends, t, h, fractions, _derivative_of_integral) @ self.means
 
     def get_state(self) -> dict:
         return {"ends": np.array(self.ends), "means": self.means.copy(), "start_value": self.start_value.copy()}
@@ -169,3 +158,11 @@ class CellMeans:
         self.ends = [float(x) for x in state["ends"]]
         self.means = np.array(state["means"], dtype=float)
         self.start_value = np.array(state["start_value"], dtype=float)
+
+
+def _derivative_of_integral(nodes: np.ndarray, fractions: np.ndarray) -> np.ndarray:
+    """``M`` with signal ``= M @ means``: the running integral at the ends, in units of h, is
+    ``L @ means`` (its constant does not matter to the derivative), and the signal is ``D @ L``."""
+    widths = np.diff(nodes)
+    L = np.tril(np.broadcast_to(widths, (nodes.size, widths.size)), -1)
+    return lagrange_derivative_weights(nodes, fractions) @ L
