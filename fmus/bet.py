@@ -59,6 +59,34 @@ class BladeElements:
         te = self.modes_at(np.ones(self.n_strips))
         return (te - le) / self.c[:, None], self.modes_at(np.full(self.n_strips, 0.5))
 
+    @cached_property
+    def _shape_basis(self) -> np.ndarray:
+        """``phi_coeffs`` as (n_strips, CHORD_DEGREE + 1, n_modes), lowest power first:
+        ``phi = powers(s) @ basis`` strip by strip."""
+        return np.ascontiguousarray(self.phi_coeffs[::-1].transpose(1, 0, 2))
+
+    @cached_property
+    def _basis_by_power(self) -> np.ndarray:
+        """``phi_coeffs`` lowest power first, flattened to (powers x strips, n_modes)."""
+        return np.ascontiguousarray(self.phi_coeffs[::-1]).reshape(-1, self.phi_coeffs.shape[2])
+
+    @cached_property
+    def _constants(self) -> dict:
+        return {}
+
+    def constants(self, coef: AeroCoefficients) -> StripConstants:
+        """The per-strip factors of Eqs. 19-25 for ``coef``, worked out once per coefficient set."""
+        k = self._constants.get(coef)
+        if k is None:
+            half_q = 0.5 * coef.rho * self.dr * self.c
+            am = (QUARTER_PI * coef.rho * self.dr) * (self.c * self.c)
+            k = StripConstants(half_q=half_q, sin1=half_q * (coef.CD0 + 2.0 * coef.CLmax),
+                               sin3=half_q * (coef.CDmax - coef.CD0 - 2.0 * coef.CLmax),
+                               am=am, am_x=am * self.x_mc, am_r=am * self.r)
+            if len(self._constants) < 16:
+                self._constants[coef] = k
+        return k
+
     def elastic_motion(self, q, dq, ddq):
         """Two-way BET (docs/conventions.md): elastic twist ``theta`` (chordwise slope of W), normal
         velocity ``Wd`` and acceleration ``Wdd`` at mid-chord, per strip."""
@@ -70,27 +98,64 @@ class BladeElements:
         """``M_a[k, j]``: modal force k of the elastic added mass per unit ``ddq_j``, i.e. the
         two-way ``Q = Q(ddq = 0) - M_a @ ddq`` (with the loads' points of application)."""
         mid = self._twist_and_mid[1]
-        w = QUARTER_PI * coef.rho * self.c * self.c * self.dr
-        return self.load_shapes(loads).T @ (w[:, None] * mid)
+        return self.load_shapes(loads).T @ (self.constants(coef).am[:, None] * mid)
 
     def load_shapes(self, loads: StripLoads) -> np.ndarray:
-        """``phi_k`` where each strip's load acts, (n_strips, n_modes): at its centre of pressure;
-        at stroke reversal (docs/conventions.md) the mean of both sides of Eq. 26; at rest, mid-chord."""
-        phi = self.modes_at(loads.s_cp)
-        both = loads.reversal & ~loads.at_rest
-        if both.any():
-            front, back = self.modes_at(loads.s_front), self.modes_at(1.0 - loads.s_front)
-            phi[both] = 0.5 * (front[both] + back[both])
-        return phi
+        """``phi_k`` where each strip's load acts, (..., n_strips, n_modes): at its centre of
+        pressure; at stroke reversal (docs/conventions.md) the mean of both sides of Eq. 26; at
+        rest, mid-chord."""
+        return self.shapes_of(load_powers(loads.s_cp, loads.s_front, loads.reversal, loads.at_rest))
+
+    def shapes_of(self, S: np.ndarray) -> np.ndarray:
+        """``phi_k`` from the chordwise powers ``S`` (..., n_strips, CHORD_DEGREE + 1) of ``powers``."""
+        return (S[..., None, :] @ self._shape_basis)[..., 0, :]
 
     def modes_at(self, s: np.ndarray) -> np.ndarray:
         """``phi_k(x_le + s*c, r)`` for each strip, ``s`` of shape (..., n_strips) -> (..., n_strips, n_modes)."""
-        s = s[..., None]
-        out = self.phi_coeffs[0] * np.ones_like(s) if s.ndim > 2 else self.phi_coeffs[0].copy()
-        for coeff in self.phi_coeffs[1:]:
-            out *= s
-            out += coeff
-        return out
+        return self.shapes_of(powers(np.asarray(s, dtype=float)))
+
+
+@dataclass(frozen=True)
+class StripConstants:
+    """Per strip: ``half_q = rho dr c / 2`` (Eq. 19 per unit |V|^2); ``dF_N = |V|^2 (sin1 sin A +
+    sin3 sin^3 A)`` (Eqs. 20, 21 and 24 combined); the added-mass factor ``am = pi/4 rho c^2 dr``
+    of Eq. 25, and ``am x_mc``, ``am r``."""
+
+    half_q: np.ndarray
+    sin1: np.ndarray
+    sin3: np.ndarray
+    am: np.ndarray
+    am_x: np.ndarray
+    am_r: np.ndarray
+
+
+def powers(s: np.ndarray) -> np.ndarray:
+    """``s**j`` for j = 0..CHORD_DEGREE, in a new last axis (the chordwise polynomials' basis)."""
+    return _powers_first(s).transpose(*range(1, s.ndim + 1), 0)
+
+
+def _powers_first(s: np.ndarray) -> np.ndarray:
+    """``powers`` with the power as the first axis (each power one contiguous product)."""
+    S = np.empty((CHORD_DEGREE + 1,) + s.shape)
+    S[0] = 1.0
+    S[1] = s
+    for j in range(2, CHORD_DEGREE + 1):
+        np.multiply(S[j - 1], s, out=S[j])
+    return S
+
+
+def load_powers(s_cp, s_front, reversal, at_rest) -> np.ndarray:
+    """``powers`` of the chord fraction where each strip's load acts (``load_shapes``); a mean
+    of shapes is the shape of the mean of powers, the polynomials being linear in them."""
+    return _load_powers_first(s_cp, s_front, reversal, at_rest).transpose(*range(1, s_cp.ndim + 1), 0)
+
+
+def _load_powers_first(s_cp, s_front, reversal, at_rest) -> np.ndarray:
+    S = _powers_first(s_cp)
+    both = reversal & ~at_rest
+    if both.any():
+        S[:, both] = 0.5 * (_powers_first(s_front[both]) + _powers_first(1.0 - s_front[both]))
+    return S
 
 
 def blade_elements(wing: WingModel, n_strips: int = 20) -> BladeElements:
@@ -147,43 +212,70 @@ def strip_loads(el: BladeElements, coef: AeroCoefficients, Omega, dOmega, elasti
     (two-way BET of docs/conventions.md: twist, normal velocity and elastic added mass). In
     forward flight ``V_inf`` is the air's velocity relative to the hinge in the wing frame; its
     spanwise part is ignored (strip theory)."""
-    Ox, Oy, Oz = Omega
-    dOx, dOy, _ = dOmega
-    r, c, dr = el.r, el.c, el.dr
-    Vx, Vz = r * Oz, r * -Ox                       # air relative to the strip, hover
-    if V_inf is not None and (np.any(V_inf[0]) or np.any(V_inf[2])):
-        Vx, Vz = Vx + V_inf[0], Vz + V_inf[2]
-    if elastic is not None:
-        theta, Wd, Wdd = elastic
-        Vz = Vz - Wd
-    A = np.arctan2(Vz, Vx)                          # Eq. 22, atan2 keeps the sign for V_x < 0
-    if elastic is not None:
-        A = np.remainder(A - theta + math.pi, 2.0 * math.pi) - math.pi
-    V2 = Vx * Vx + Vz * Vz
-    sin_A, cos_A = np.sin(A), np.cos(A)
+    k = el.constants(coef)
+    Vx, Vz = _air_velocity(el, Omega, V_inf, elastic)
+    A, V2, sin_A, dF_N = _normal_force(k, Vx, Vz, elastic)
+    cos_A = np.cos(A)
     C_L = coef.CLmax * (2.0 * sin_A * cos_A)                                    # Eq. 20
     C_D = coef.CD0 + (coef.CDmax - coef.CD0) * (sin_A * sin_A)                  # Eq. 21
-    q = (0.5 * coef.rho * dr) * (V2 * c)                                        # Eq. 19
+    q = k.half_q * V2                                                           # Eq. 19
     dL, dD = C_L * q, C_D * q
-    dF_N = dD * sin_A + dL * cos_A                                              # Eq. 24
     dF_A = dD * cos_A - dL * sin_A                                              # Eq. 23
-    dF_AM = (QUARTER_PI * coef.rho * dr) * (c * c) * (el.x_mc * dOy - r * (dOx + Oy * Oz))  # Eq. 25
-    if elastic is not None:
-        dF_AM = dF_AM - (QUARTER_PI * coef.rho * dr) * (c * c) * Wdd
-    A_hat = np.abs(A)
-    A_hat = np.minimum(A_hat, math.pi - A_hat)
-    s_front = 0.25 * A_hat
-    s_cp = np.where(Vx >= 0.0, s_front, 1.0 - s_front)                        # Eq. 26
-    # Stroke reversal: where V_x is zero to round-off (against the strip's speed scale) the side
-    # of Eq. 26 would be picked by the sign of round-off in t; take both halves, or mid-chord if
-    # the strip is at rest relative to the air (docs/conventions.md).
-    tol = REVERSAL * speed_scale(r, Omega, V_inf)
-    reversal = np.abs(Vx) <= tol
-    at_rest = V2 <= tol * tol
+    dF_AM = _added_mass(k, Omega, dOmega, elastic)
+    s_front, s_cp = _centre(A, Vx)
+    reversal, at_rest = _reversal(el.r, Vx, V2, Omega, V_inf)
     if reversal.any():
         s_cp = np.where(reversal, 0.5, s_cp)
     return StripLoads(A=A, V2=V2, dL=dL, dD=dD, dF_N=dF_N, dF_A=dF_A, dF_AM=dF_AM,
-                      s_cp=s_cp, x_cp=el.x_le + s_cp * c, s_front=s_front, reversal=reversal, at_rest=at_rest)
+                      s_cp=s_cp, x_cp=el.x_le + s_cp * el.c, s_front=s_front, reversal=reversal, at_rest=at_rest)
+
+
+# The pieces of Eqs. 19-26 that strip_loads and the step mean share; the components of Omega,
+# dOmega and V_inf may be arrays of instants that broadcast against the strips.
+def _air_velocity(el, Omega, V_inf, elastic):
+    """``V_x``, ``V_z`` of the air relative to each strip (hover: ``r Omega_z``, ``-r Omega_x``)."""
+    r = el.r
+    Vx, Vz = r * Omega[2], r * -Omega[0]
+    if V_inf is not None and (np.any(V_inf[0]) or np.any(V_inf[2])):
+        Vx, Vz = Vx + V_inf[0], Vz + V_inf[2]
+    if elastic is not None:
+        Vz = Vz - elastic[1]
+    return Vx, Vz
+
+
+def _normal_force(k: StripConstants, Vx, Vz, elastic):
+    """Angle of attack (Eq. 22, atan2 keeps the sign for V_x < 0; less the elastic twist), |V|^2,
+    sin A and the normal force of Eqs. 19-21 and 24."""
+    A = np.arctan2(Vz, Vx)
+    if elastic is not None:
+        A = np.remainder(A - elastic[0] + math.pi, 2.0 * math.pi) - math.pi
+    V2 = Vx * Vx + Vz * Vz
+    sin_A = np.sin(A)
+    return A, V2, sin_A, V2 * sin_A * (k.sin1 + k.sin3 * (sin_A * sin_A))
+
+
+def _added_mass(k: StripConstants, Omega, dOmega, elastic):
+    """Eq. 25 at mid-chord (with the elastic normal acceleration, two-way)."""
+    dF_AM = k.am_x * dOmega[1] - k.am_r * (dOmega[0] + Omega[1] * Omega[2])
+    if elastic is not None:
+        dF_AM = dF_AM - k.am * elastic[2]
+    return dF_AM
+
+
+def _centre(A, Vx):
+    """Eq. 26: ``Ahat/4`` from the edge the air meets first, and that as a fraction from the
+    leading edge."""
+    A_hat = np.abs(A)
+    s_front = 0.25 * np.minimum(A_hat, math.pi - A_hat)
+    return s_front, np.where(Vx >= 0.0, s_front, 1.0 - s_front)
+
+
+def _reversal(r, Vx, V2, Omega, V_inf):
+    """Stroke reversal: where V_x is zero to round-off (against the strip's speed scale) the side
+    of Eq. 26 would be picked by the sign of round-off in t; both halves count, or mid-chord where
+    the strip is at rest relative to the air (docs/conventions.md)."""
+    tol = REVERSAL * speed_scale(r, Omega, V_inf)
+    return np.abs(Vx) <= tol, V2 <= tol * tol
 
 
 def modal_forces(el: BladeElements, loads: StripLoads) -> tuple[np.ndarray, float]:
@@ -224,35 +316,75 @@ def step_mean_forces(el: BladeElements, coef: AeroCoefficients, inputs, two_way:
     is integrated on each side of the change separately, two Gauss points each; any other strip
     over the two halves of the step. The mean is then exact to O(h^4) on smooth loads and to
     the accuracy of the located change across a jump, where a sample is O(1) wrong."""
-    n = el.n_strips
-    ends = inputs(_ENDS)
-    Vx = el.r[None, :] * ends[:, 2:3] + ends[:, 6:7]               # V_x of every strip at 0, 1/2, 1
-    column = [ends[:, [j]] for j in range(9)]
-    tol = REVERSAL * speed_scale(el.r[None, :], column[0:3], column[6:9])
-    tau = _root_in_step(Vx[0], Vx[1], Vx[2], tol[0], tol[2])
-    half = 0.5 * tau
-    fractions = np.empty((5, n))
-    fractions[0], fractions[1] = GAUSS_FRACTIONS[0] * tau, GAUSS_FRACTIONS[1] * tau
-    fractions[2], fractions[3] = tau + GAUSS_FRACTIONS[0] * (1.0 - tau), tau + GAUSS_FRACTIONS[1] * (1.0 - tau)
-    fractions[4] = 1.0 if now is None else now
-    rows = inputs(fractions.ravel()).reshape(5, n, -1).transpose(2, 0, 1)   # (inputs, 5, n)
+    n, r = el.n_strips, el.r
+    last = 1.0 if now is None else now
+    # The step's ends and middle, and the five instants every strip uses when none changes
+    # sides: one evaluation of the input polynomial.
+    rows = inputs(_EIGHT[last] if last in _EIGHT else np.r_[_ENDS, _HALVES, last])
+    ends, rows = rows[:3], rows[3:]
+    Vx_ends = ends[:, 2:3] * r + ends[:, 6:7]                    # V_x of every strip at 0, 1/2, 1
+    width = 9 + 3 * el.phi_coeffs.shape[2] if two_way else 9
+    if (Vx_ends[0] * Vx_ends[2]).min() < 0.0:
+        # Some strip may change sides: split its step at the change (instants per strip).
+        column = [ends[:, [j]] for j in range(9)]
+        tol = REVERSAL * speed_scale(r[None, :], column[0:3], column[6:9])
+        tau = _root_in_step(Vx_ends[0], Vx_ends[1], Vx_ends[2], tol[0], tol[2])
+        fractions = np.empty((5, n))
+        fractions[0], fractions[1] = GAUSS_FRACTIONS[0] * tau, GAUSS_FRACTIONS[1] * tau
+        fractions[2] = tau + GAUSS_FRACTIONS[0] * (1.0 - tau)
+        fractions[3] = tau + GAUSS_FRACTIONS[1] * (1.0 - tau)
+        fractions[4] = last
+        rows = inputs(fractions.ravel()).reshape(5, n, -1)
+        weights = np.zeros((2, 5, n))                              # the mean's, the last instant's
+        weights[0, 0] = weights[0, 1] = 0.5 * tau
+        weights[0, 2] = weights[0, 3] = 0.5 - 0.5 * tau
+        weights[1, 4] = 1.0
+        u = [rows[:, :, j] for j in range(width)]
+    else:
+        weights = _QUARTERS_AND_LAST
+        u = [rows[:, j:j + 1] for j in range(width)]
     elastic = None
     if two_way:
         m = el.phi_coeffs.shape[2]
         slope, mid = el._twist_and_mid
-        elastic = (np.einsum("kpi,ik->pi", rows[9:9 + m], slope), np.einsum("kpi,ik->pi", rows[9 + m:9 + 2 * m], mid),
-                   np.einsum("kpi,ik->pi", rows[9 + 2 * m:9 + 3 * m], mid))
-    loads = strip_loads(el, coef, rows[0:3], rows[3:6], elastic, rows[6:9])
-    dF = loads.dF_N + loads.dF_AM
-    shapes = el.load_shapes(loads)
-    weights = np.empty((4, n))
-    weights[0], weights[1] = half, half
-    weights[2], weights[3] = 0.5 - half, 0.5 - half
-    wdF = weights * dF[:4]
-    mean = (np.einsum("pi,pik->k", wdF, shapes[:4]), float(wdF.sum()))
+        q, dq, ddq = (np.stack(u[9 + i * m:9 + (i + 1) * m], axis=-1) for i in range(3))
+        elastic = (_per_strip(q, slope), _per_strip(dq, mid), _per_strip(ddq, mid))
+    k = el.constants(coef)
+    V_inf = u[6:9] if ends[:, 6:9].any() else None
+    Vx, Vz = _air_velocity(el, u[0:3], V_inf, elastic)
+    A, V2, _, dF_N = _normal_force(k, Vx, Vz, elastic)
+    dF = dF_N + _added_mass(k, u[0:3], u[3:6], elastic)
+    s_front, s_cp = _centre(A, Vx)
+    # A strip at stroke reversal needs |V_x| within REVERSAL of its speed scale, below
+    # REVERSAL (r_max |Omega|_1 + |V_inf|_1) at most: only then are the masks worked out.
+    bound = np.abs(rows[..., 0:9]).max() * (3.0 * r[-1] + 3.0)
+    if np.abs(Vx).min() <= REVERSAL * bound:
+        reversal, at_rest = _reversal(r, Vx, V2, u[0:3], V_inf)
+        s_cp = np.where(reversal, 0.5, s_cp)
+        S = _load_powers_first(s_cp, s_front, reversal, at_rest)
+    else:
+        S = _powers_first(s_cp)                                     # (degree + 1, 5, n)
+    # Q_k = sum over instants p and strips i of weight * dF * sum_j s^j basis[i, j, k]: the
+    # weighted powers summed over the instants first (the mean, and the last instant alone),
+    # then one product with the basis.
+    wdF = weights * dF                                              # (2, 5, n)
+    per_strip = (wdF[:, None] * S).sum(axis=2)                     # (2, degree + 1, n)
+    Q = per_strip.reshape(2, -1) @ el._basis_by_power
+    F_N_mean, F_N = wdF.sum(axis=(1, 2)).tolist()
     if now is None:
-        return mean
-    return (*mean, dF[4] @ shapes[4], float(dF[4].sum()))
+        return Q[0], F_N_mean
+    return Q[0], F_N_mean, Q[1], F_N
+
+
+def _per_strip(modal, shapes):
+    """``sum_k modal[..., k] shapes[i, k]`` per strip i: (instants, 1 or n, modes) -> (instants, n)."""
+    if modal.shape[1] == 1:
+        return modal[:, 0, :] @ shapes.T
+    return np.einsum("pik,ik->pi", modal, shapes)
 
 
 _ENDS = np.array([0.0, 0.5, 1.0])
+_HALVES = np.array([0.5 * GAUSS_FRACTIONS[0], 0.5 * GAUSS_FRACTIONS[1],
+                    0.5 + 0.5 * GAUSS_FRACTIONS[0], 0.5 + 0.5 * GAUSS_FRACTIONS[1]])
+_EIGHT = {last: np.r_[_ENDS, _HALVES, last] for last in (0.0, 1.0)}
+_QUARTERS_AND_LAST = np.array([[0.25, 0.25, 0.25, 0.25, 0.0], [0.0, 0.0, 0.0, 0.0, 1.0]])[:, :, None]

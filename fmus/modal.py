@@ -89,6 +89,8 @@ class ModalIntegrator:
         self.Q_inertial = np.zeros(n)
         self._omega2 = params.omega ** 2
         self._damping = (2.0 * params.zeta * params.omega).tolist()
+        self._max_damping = max(self._damping, default=0.0)
+        self._fractions: dict = {}
 
     @property
     def sample_t(self) -> list[float]:
@@ -144,7 +146,7 @@ class ModalIntegrator:
         ``h_sub * (sqrt(|stiffness|) + damping)`` stays below RK4_STEP_LIMIT (RK4 is stable up to
         2.83 for an undamped oscillator; 1 keeps its phase error per substep below 1 %)."""
         n = self.params.n_modes
-        rate = float(np.sqrt(np.abs(self.samples[:, :n]).max()) + max(self._damping, default=0.0))
+        rate = math.sqrt(max(map(abs, self.samples[:, :n].ravel().tolist()))) + self._max_damping
         needed = math.ceil(h * rate / RK4_STEP_LIMIT)
         if needed > MAX_SUBSTEPS:
             k = int(np.argmax(np.abs(self.samples[:, :n]).max(axis=0)))
@@ -172,10 +174,12 @@ class ModalIntegrator:
         """Advance from ``t`` to ``t + h`` with the inputs ``u`` of this step (classical RK4)."""
         self._add_sample(t + h if self.inputs_at_step_end else t, u)
         m, n = self.substeps_for(h), self.params.n_modes
-        rows = self._interpolate(t, h, np.arange(2 * m + 1) / (2.0 * m))
-        cols = rows.T.tolist()          # per column: values at substep starts, middles, ends
+        fractions = self._fractions.get(m)
+        if fractions is None:
+            fractions = self._fractions[m] = np.arange(2 * m + 1) / (2.0 * m)
+        cols = self._interpolate(t, h, fractions).T.tolist()   # per column: substep starts, middles, ends
         hs = h / m
-        q_new, dq_new = [], []
+        q_new, dq_new, ddq_new = [], [], []
         # Scalar loops: for a handful of modes plain floats beat numpy's per-call overhead.
         for k, (q, v, c) in enumerate(zip(self.q.tolist(), self.dq.tolist(), self._damping)):
             gk, fk = cols[k], cols[2 * n + k]
@@ -193,5 +197,7 @@ class ModalIntegrator:
                         v + hs / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4))
             q_new.append(q)
             dq_new.append(v)
+            ddq_new.append(fk[-1] - (c * v) - gk[-1] * q)
         self.q, self.dq, self.t = np.array(q_new), np.array(dq_new), t + h
-        self._set_outputs(rows[-1])
+        self.ddq = np.array(ddq_new)
+        self.Q_inertial = np.array([col[-1] for col in cols[n:2 * n]])

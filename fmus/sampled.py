@@ -58,14 +58,30 @@ def _cached_weights(cache: dict, times, t: float, h: float, fractions: np.ndarra
 
     Equal steps give the same weights every step. They are computed from the rounded key itself,
     so they never depend on which step first filled the cache: a restored FMU state continues bit
-    for bit."""
-    key = (tuple(round((s - t) / h, 9) for s in times), fractions.tobytes())
-    W = cache.get(key)
+    for bit. The last key used with each set of fractions is tried first, without rounding."""
+    offsets = [(s - t) / h for s in times]
+    fkey = fractions.tobytes()
+    last = cache.get(fkey)
+    if last is not None:
+        key, W = last
+        if len(key) == len(offsets):
+            for a, b in zip(offsets, key):
+                if abs(a - b) > _ROUNDING:
+                    break
+            else:
+                return W
+    key = tuple(round(x, 9) for x in offsets)
+    W = cache.get((key, fkey))
     if W is None:
-        W = make(np.array(key[0]), fractions)
+        W = make(np.array(key), fractions)
         if len(cache) < 64:
-            cache[key] = W
+            cache[(key, fkey)] = W
+    if last is not None or len(cache) < 64:
+        cache[fkey] = (key, W)
     return W
+
+
+_ROUNDING = 4e-10       # within this of a 9-decimal key, an offset rounds to it
 
 
 class SampleHistory:

@@ -411,7 +411,8 @@ def test_fmus_refuse_overflowing_inputs_and_late_fixed_parameters(hawkmoth_fmus,
     bet.enterInitializationMode()
     bet.exitInitializationMode()
     bet.setReal([vr["Omega[1]"]], [1e200])                   # finite, but its square overflows
-    refused(lambda: bet.doStep(0.0, 1e-3), log, "output Q[1] = inf is not finite")
+    refused(lambda: bet.doStep(0.0, 1e-3), log, "output Q[1] = ")       # inf, or nan (inf * 0 weight)
+    assert "is not finite" in log[-1][1], log
     refused(lambda: bet.setInteger([vr["n_strips"]], [40]), log, "n_strips is a fixed parameter")
     bet.setReal([vr["rho"]], [1e30])                         # tunable, but out of its range
     refused(lambda: bet.doStep(0.0, 1e-3), log, "rho = 1e+30 kg/m3: outside 0 .. 2000 kg/m3")

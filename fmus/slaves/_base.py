@@ -98,6 +98,10 @@ class FlapFsiSlave(Fmi2Slave):
         self._real_get: dict = {}
         self._real_set: dict = {}
         self._outputs: list = []          # (name, getter) of every Real output
+        self._output_attrs: dict = {}     # attribute -> is an array, of every Real output
+        self._where: dict = {}            # Real value reference -> (attribute, index or None, is an input)
+        self._get_plans: dict = {}        # tuple of value references -> segments (see _plan)
+        self._set_plans: dict = {}
         self._ranges: list = []           # (name, getter, min, max, unit, why) of ranged parameters
 
     # --- declarations --------------------------------------------------------------------
@@ -143,9 +147,11 @@ class FlapFsiSlave(Fmi2Slave):
         initial = Fmi2Initial.exact if causality in ("output", "parameter") else None
         if causality == "output":
             setter = None
+            self._output_attrs[attr] = index is not None
         self._declare(UnitReal(name, unit=unit, min=min, max=max, causality=CAUSALITY[causality],
                                variability=VARIABILITY[variability], initial=initial,
                                description=description, getter=getter, setter=setter), unit, why)
+        self._where[len(self.vars) - 1] = (attr, index, causality == "input")   # the reference just given
 
     def vector(self, name, causality, variability, unit, description, min=None, max=None, why=None):
         """Declare ``name[1..len]`` as FMI array elements bound to the numpy array ``self.<name>``."""
@@ -178,7 +184,15 @@ class FlapFsiSlave(Fmi2Slave):
                 raise ValueError(problem)
 
     def check_outputs(self) -> None:
-        """Raise naming the first output that is not finite (an overflow from absurd inputs)."""
+        """Raise naming the first output that is not finite (an overflow from absurd inputs).
+        One sum per output array first: it is finite when every value is (an overflow of the sum
+        alone falls through to the value-by-value check, which then finds nothing)."""
+        total = 0.0
+        for attr, is_array in self._output_attrs.items():
+            value = getattr(self, attr)
+            total += sum(value.tolist()) if is_array else value
+        if math.isfinite(total):
+            return
         for name, getter in self._outputs:
             value = getter()
             if not math.isfinite(value):
@@ -204,18 +218,67 @@ class FlapFsiSlave(Fmi2Slave):
     def refresh(self) -> None:
         """Bring outputs that depend directly on the inputs up to date (before fmi2GetReal)."""
 
+    def _plan(self, vrs, inputs_only: bool):
+        """The value references ``vrs`` as runs of one attribute: ``(attribute, start, stop,
+        first, last)`` says ``values[first:last]`` are ``self.<attribute>[start:stop]`` (``start``
+        None: a scalar). None if a reference is not a Real (or, with ``inputs_only``, not an input)."""
+        segments = []
+        for j, vr in enumerate(vrs):
+            where = self._where.get(vr)
+            if where is None or (inputs_only and not where[2]):
+                return None
+            attr, index, _ = where
+            last = segments[-1] if segments else None
+            if (index is not None and last is not None and last[0] == attr and last[1] is not None
+                    and last[2] == index):
+                segments[-1] = (attr, last[1], index + 1, last[3], j + 1)
+            else:
+                segments.append((attr, index, None if index is None else index + 1, j, j + 1))
+        return segments
+
     def get_real(self, vrs):
-        get = self._real_get
+        # Runs of array elements are read with one tolist() each (a master reads the same
+        # references every step, so the plan is made once).
         try:
             if self.inputs_changed:
                 self.refresh()
                 self.inputs_changed = False
-            return [get[vr]() for vr in vrs]
+            key = tuple(vrs)
+            plan = self._get_plans.get(key)
+            if plan is None:
+                plan = self._plan(key, inputs_only=False)
+                if plan is None:            # an unknown reference: the message names it
+                    get = self._real_get
+                    return [get[vr]() for vr in vrs]
+                self._get_plans[key] = plan
+            out = []
+            for attr, start, stop, _, _ in plan:
+                value = getattr(self, attr)
+                if start is None:
+                    out.append(float(value))
+                else:
+                    out += value[start:stop].tolist()
+            return out
         except Exception as exc:  # noqa: BLE001 - see the module docstring
             self.log(f"{self.instance_name}: fmi2GetReal: {self._describe(exc, vrs)}", Fmi2Status.error)
             return [math.nan] * len(vrs)
 
     def set_real(self, vrs, values):
+        key = tuple(vrs)
+        plan = self._set_plans.get(key)
+        if plan is None and key not in self._set_plans:
+            plan = self._set_plans[key] = self._plan(key, inputs_only=True)
+        if plan is not None:                # inputs only: one slice assignment per run
+            try:
+                for attr, start, stop, first, last in plan:
+                    if start is None:
+                        setattr(self, attr, float(values[first]))
+                    else:
+                        getattr(self, attr)[start:stop] = values[first:last]
+                self.inputs_changed = True
+                return
+            except Exception:  # noqa: BLE001 - the per-variable path below names the culprit
+                pass
         put = self._real_set
         for vr, value in zip(vrs, values):
             try:
@@ -350,27 +413,27 @@ class FlapFsiSlave(Fmi2Slave):
             self.log(f"{self.instance_name}: initialization: {exc}", Fmi2Status.error)
 
     def do_step(self, current_time, step_size):
-        where = f"step at t={current_time:.9g} s"
         if not self.stepping:
             self.log(f"{self.instance_name}: fmi2DoStep before the FMU was initialised "
                      f"(call fmi2EnterInitializationMode and fmi2ExitInitializationMode first)", Fmi2Status.error)
             return False
         if self.failure is not None:
-            self.log(f"{self.instance_name}: {where} refused, initialization "
+            self.log(f"{self.instance_name}: step at t={current_time:.9g} s refused, initialization "
                      f"failed: {self.failure}", Fmi2Status.error)
             return False
         if not (math.isfinite(step_size) and step_size > 0 and math.isfinite(current_time)):
             self.log(f"{self.instance_name}: fmi2DoStep(t = {current_time!r} s, h = {step_size!r} s) refused: "
                      f"the time must be finite and the step a positive finite number", Fmi2Status.error)
             return False
-        if self._ranges_dirty:
-            if not self._guard(where, self.check_ranges):
-                return False
-        return self._guard(where, self._advance_checked, current_time, step_size)
-
-    def _advance_checked(self, t: float, h: float) -> None:
-        self.advance(t, h)
-        self.check_outputs()
+        try:
+            if self._ranges_dirty:
+                self.check_ranges()
+            self.advance(current_time, step_size)
+            self.check_outputs()
+            return True
+        except Exception as exc:  # noqa: BLE001 - the host must get a message, not a crash
+            self.log(f"{self.instance_name}: step at t={current_time:.9g} s: {exc}", Fmi2Status.error)
+            return False
 
     def terminate(self):
         self._guard("fmi2Terminate", lambda: None)
@@ -391,6 +454,12 @@ def require_finite(**values) -> None:
                 raise ValueError(f"{name}[{i + 1}] = {float(value[i])!r} is not finite")
         elif not math.isfinite(value):
             raise ValueError(f"{name} = {value!r} is not finite")
+
+
+def all_finite(x: np.ndarray) -> bool:
+    """Whether every value of ``x`` is finite, from one sum in Python floats (no numpy warning;
+    an overflow of the sum alone is settled value by value)."""
+    return math.isfinite(sum(x.tolist())) or bool(np.isfinite(x).all())
 
 
 def require(condition: bool, message: str) -> None:

@@ -7,7 +7,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 from ..bet import AeroCoefficients, blade_elements, modal_forces, step_mean_forces, strip_loads
 from ..sampled import SampleHistory
 from ..wing import WingModel
-from ._base import FlapFsiSlave, require, require_finite
+from ._base import FlapFsiSlave, all_finite, require, require_finite
 
 DEFAULTS = AeroCoefficients()
 MAX_STRIPS = 2000
@@ -28,14 +28,13 @@ class BetLoad(FlapFsiSlave):
         self.n_strips = 20
         self.rho, self.CLmax, self.CDmax, self.CD0 = (DEFAULTS.rho, DEFAULTS.CLmax,
                                                       DEFAULTS.CDmax, DEFAULTS.CD0)
-        self.Omega = np.zeros(3)
-        self.dOmega = np.zeros(3)
-        self.V_inf = np.zeros(3)
         n = self.wing.n_modes
+        # The inputs are views of one row, the sample the step mean keeps: Omega, dOmega, V_inf,
+        # q, dq, ddq (restoring a state writes into them, never rebinds them).
+        self._inputs = np.zeros(9 + 3 * n)
+        self.Omega, self.dOmega, self.V_inf = self._inputs[0:3], self._inputs[3:6], self._inputs[6:9]
+        self.q, self.dq, self.ddq = (self._inputs[9 + i * n:9 + (i + 1) * n] for i in range(3))
         self.two_way = False
-        self.q = np.zeros(n)
-        self.dq = np.zeros(n)
-        self.ddq = np.zeros(n)
         self.Q = np.zeros(n)
         self.Q_mean = np.zeros(n)
         self.F_N = 0.0
@@ -85,9 +84,10 @@ class BetLoad(FlapFsiSlave):
             self._coef = self._coefficients()
             self.parameters_changed = False
         self.inputs_changed = False
-        require_finite(Omega=self.Omega, dOmega=self.dOmega, V_inf=self.V_inf)
-        if self.two_way:
-            require_finite(q=self.q, dq=self.dq, ddq=self.ddq)
+        if not all_finite(self._inputs if self.two_way else self._inputs[:9]):
+            require_finite(Omega=self.Omega, dOmega=self.dOmega, V_inf=self.V_inf)
+            if self.two_way:
+                require_finite(q=self.q, dq=self.dq, ddq=self.ddq)
 
     def _evaluate(self) -> None:
         self._prepare()
@@ -98,7 +98,7 @@ class BetLoad(FlapFsiSlave):
         self.Q[:] = Q
 
     def _sample(self, t: float) -> None:
-        self.history.add(t, np.concatenate([self.Omega, self.dOmega, self.V_inf, self.q, self.dq, self.ddq]))
+        self.history.add(t, self._inputs)
 
     def refresh(self) -> None:
         # Q and F_N follow the inputs at once (direct feedthrough): a master that sets Omega and
@@ -125,8 +125,9 @@ class BetLoad(FlapFsiSlave):
         # Q and F_N now, and their means over the step, from one vectorised evaluation.
         self._prepare()
         self._sample(t + h if self.inputs_at_step_end else t)
+        history = self.history
         with np.errstate(all="ignore"):     # an overflow is refused by check_outputs, with its inputs
-            Q_mean, _, Q, self.F_N = step_mean_forces(self._elements, self._coef, lambda f: self.history.at(t, h, f),
+            Q_mean, _, Q, self.F_N = step_mean_forces(self._elements, self._coef, lambda f: history.at(t, h, f),
                                                      self.two_way, now=1.0 if self.inputs_at_step_end else 0.0)
         self.Q[:] = Q
         self.Q_mean[:] = Q_mean

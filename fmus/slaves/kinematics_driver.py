@@ -29,9 +29,10 @@ class KinematicsDriver(FlapFsiSlave):
         self.table = ""
         self.U = np.zeros(3)
         self.alpha = self.beta = self.gamma = 0.0
-        self.Omega = np.zeros(3)
-        self.dOmega = np.zeros(3)
-        self.V_inf = np.zeros(3)
+        # The vector outputs are views of one row, written at once each step.
+        self._vectors = np.zeros(9)
+        self.Omega, self.dOmega, self.V_inf = self._vectors[0:3], self._vectors[3:6], self._vectors[6:9]
+        self._hover = True            # U = 0: no air speed to turn into the wing frame
 
         self.real("f", "parameter", "tunable", "Hz", "Flap frequency", min=F_MIN, max=F_MAX,
                   why="a flap frequency; insects flap at about 5 to 1000 Hz")
@@ -76,12 +77,11 @@ class KinematicsDriver(FlapFsiSlave):
     def _evaluate(self, t: float) -> None:
         if self.parameters_changed:
             self._motion = self._kinematics()
+            self._hover = not self.U.any()
             self.parameters_changed = False
         angles, Omega, dOmega = self._motion.state(t)
         self.alpha, self.beta, self.gamma = angles
-        self.Omega[:] = Omega
-        self.dOmega[:] = dOmega
-        self.V_inf[:] = air_velocity(angles, self.U)
+        self._vectors[:] = Omega + dOmega + ((0.0, 0.0, 0.0) if self._hover else air_velocity(angles, self.U))
 
     def restored(self) -> None:
         super().restored()

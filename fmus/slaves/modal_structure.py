@@ -7,7 +7,7 @@ from pythonfmu.enums import Fmi2Status
 
 from ..modal import MAX_SUBSTEPS, SAMPLES_PER_PERIOD, ModalIntegrator, ModalParameters
 from ..wing import WingModel
-from ._base import FlapFsiSlave, require, require_finite
+from ._base import FlapFsiSlave, all_finite, require, require_finite
 
 
 class ModalStructure(FlapFsiSlave):
@@ -36,9 +36,10 @@ class ModalStructure(FlapFsiSlave):
         self.substeps = 1
         self.inputs_at_step_end = False
         self.Q_step_mean = False
-        self.Omega = np.zeros(3)
-        self.dOmega = np.zeros(3)
-        self.Q = np.zeros(n)
+        # The inputs are views of one row, the integrator's sample (restoring a state writes
+        # into them, never rebinds them).
+        self._u = np.zeros(6 + n)
+        self.Omega, self.dOmega, self.Q = self._u[0:3], self._u[3:6], self._u[6:]
         self.q = np.zeros(n)
         self.dq = np.zeros(n)
         self.ddq = np.zeros(n)
@@ -76,8 +77,9 @@ class ModalStructure(FlapFsiSlave):
                     "Inertial-elastic modal force: dOmega.b_k - Omega_z*(Omega.a_k)")
 
     def _inputs(self) -> np.ndarray:
-        require_finite(Omega=self.Omega, dOmega=self.dOmega, Q=self.Q)
-        return np.concatenate([self.Omega, self.dOmega, self.Q])
+        if not all_finite(self._u):
+            require_finite(Omega=self.Omega, dOmega=self.dOmega, Q=self.Q)
+        return self._u
 
     def _publish(self) -> None:
         it = self.integrator
