@@ -43,6 +43,14 @@ def main() -> int:
     sc = load_scenario(args.scenario, library)
     m = one_way_model(sc)
     cosim = [stepping_time(Path(args.scenario), library)[0] for _ in range(args.repeat)]
+    # The same run recording only what the direct solution returns (q and dq of the structure):
+    # formatting each results row costs about 0.5 us per value.
+    text = Path(args.scenario).read_text().replace('"wings/', f'"{Path(args.scenario).parent / "wings"}/')
+    head, _, _ = text.partition("[output]")
+    with tempfile.TemporaryDirectory() as tmp:
+        lean = Path(tmp) / "lean.toml"
+        lean.write_text(head + '[output]\nrecord = ["structure.q", "structure.dq"]\nharmonics = ["structure.q"]\n')
+        cosim_lean = [stepping_time(lean, library)[0] for _ in range(args.repeat)]
     direct, loads = [], []
     for _ in range(args.repeat):
         t0 = time.perf_counter()
@@ -52,15 +60,21 @@ def main() -> int:
         modal_loads(m, sc.start + sc.step * np.arange(2 * sc.n_steps))
         loads.append(time.perf_counter() - t0)
     c, d, lo = statistics.median(cosim), statistics.median(direct), statistics.median(loads)
+    c_lean = statistics.median(cosim_lean)
+    columns = len(sc.record)
     n = sc.n_steps
     print(f"{Path(args.scenario).name}: {n} steps; {platform.processor() or platform.machine()}, "
           f"Python {platform.python_version()}, numpy {np.__version__}; medians of {args.repeat}\n")
     print("| | s | us per step |\n|---|---:|---:|")
-    print(f"| co-simulation stepping (3 FMUs, fmpy) | {c:.4f} | {1e6 * c / n:.1f} |")
+    print(f"| co-simulation stepping (3 FMUs, fmpy), recording {columns} variables as the scenario does | "
+          f"{c:.4f} | {1e6 * c / n:.1f} |")
+    print(f"| co-simulation stepping, recording structure.q and dq only (what the direct solution returns) | "
+          f"{c_lean:.4f} | {1e6 * c_lean / n:.1f} |")
     print(f"| direct: BET loads at every stage instant, vectorised | {lo:.4f} | {1e6 * lo / n:.1f} |")
     print(f"| direct: Eq. 18 stepped (Gauss-Legendre RK, order 4) | {d - lo:.4f} | {1e6 * (d - lo) / n:.1f} |")
     print(f"| direct, total | {d:.4f} | {1e6 * d / n:.1f} |")
-    print(f"\n**ratio co-simulation / direct: {c / d:.1f}** (target of issue 18: 3)")
+    print(f"\n**ratio co-simulation / direct: {c_lean / d:.1f}** with the same outputs, {c / d:.1f} recording "
+          f"all {columns} variables (target of issue 18: 3)")
     with tempfile.TemporaryDirectory() as out:
         result = Master(sc).run(Path(out))
         inst = m.instances["structure"]

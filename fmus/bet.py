@@ -66,9 +66,13 @@ class BladeElements:
         return np.ascontiguousarray(self.phi_coeffs[::-1].transpose(1, 0, 2))
 
     @cached_property
-    def _basis_by_power(self) -> np.ndarray:
-        """``phi_coeffs`` lowest power first, flattened to (powers x strips, n_modes)."""
-        return np.ascontiguousarray(self.phi_coeffs[::-1]).reshape(-1, self.phi_coeffs.shape[2])
+    def _basis_and_total(self) -> np.ndarray:
+        """``phi_coeffs`` lowest power first, flattened to (powers x strips, n_modes), and a last
+        column that sums the strips' zeroth powers (the total force)."""
+        basis = np.ascontiguousarray(self.phi_coeffs[::-1]).reshape(-1, self.phi_coeffs.shape[2])
+        total = np.zeros((basis.shape[0], 1))
+        total[:self.n_strips] = 1.0
+        return np.hstack([basis, total])
 
     @cached_property
     def _constants(self) -> dict:
@@ -80,9 +84,14 @@ class BladeElements:
         if k is None:
             half_q = 0.5 * coef.rho * self.dr * self.c
             am = (QUARTER_PI * coef.rho * self.dr) * (self.c * self.c)
+            n, r = self.n_strips, self.r
+            rigid = np.zeros((9, 3, n))             # input row -> V_x, V_z, linear part of Eq. 25
+            rigid[2, 0], rigid[6, 0] = r, 1.0                      # V_x = r Omega_z + V_inf_x
+            rigid[0, 1], rigid[8, 1] = -r, 1.0                     # V_z = -r Omega_x + V_inf_z
+            rigid[4, 2], rigid[3, 2] = am * self.x_mc, -am * r     # am (x_mc dOmega_y - r dOmega_x)
             k = StripConstants(half_q=half_q, sin1=half_q * (coef.CD0 + 2.0 * coef.CLmax),
                                sin3=half_q * (coef.CDmax - coef.CD0 - 2.0 * coef.CLmax),
-                               am=am, am_x=am * self.x_mc, am_r=am * self.r)
+                               am=am, am_r=am * r, rigid=rigid, rigid_flat=rigid.reshape(9, 3 * n))
             if len(self._constants) < 16:
                 self._constants[coef] = k
         return k
@@ -119,14 +128,16 @@ class BladeElements:
 class StripConstants:
     """Per strip: ``half_q = rho dr c / 2`` (Eq. 19 per unit |V|^2); ``dF_N = |V|^2 (sin1 sin A +
     sin3 sin^3 A)`` (Eqs. 20, 21 and 24 combined); the added-mass factor ``am = pi/4 rho c^2 dr``
-    of Eq. 25, and ``am x_mc``, ``am r``."""
+    of Eq. 25 and ``am r``; ``rigid[j, b, i]``: what input ``j`` of a row (Omega, dOmega, V_inf)
+    adds to strip i's ``V_x`` (b = 0), ``V_z`` (1) and the linear part of Eq. 25 (2)."""
 
     half_q: np.ndarray
     sin1: np.ndarray
     sin3: np.ndarray
     am: np.ndarray
-    am_x: np.ndarray
     am_r: np.ndarray
+    rigid: np.ndarray
+    rigid_flat: np.ndarray
 
 
 def powers(s: np.ndarray) -> np.ndarray:
@@ -213,7 +224,12 @@ def strip_loads(el: BladeElements, coef: AeroCoefficients, Omega, dOmega, elasti
     forward flight ``V_inf`` is the air's velocity relative to the hinge in the wing frame; its
     spanwise part is ignored (strip theory)."""
     k = el.constants(coef)
-    Vx, Vz = _air_velocity(el, Omega, V_inf, elastic)
+    rows = np.stack(np.broadcast_arrays(*Omega, *dOmega, *(V_inf if V_inf is not None else (0.0, 0.0, 0.0))),
+                    axis=-1).astype(float)
+    per_strip = rows.ndim > 1 and rows.shape[-2] == el.n_strips and el.n_strips > 1
+    if rows.ndim > 1 and not per_strip and rows.shape[-2] == 1:
+        rows = rows[..., 0, :]                  # instants as a column against the strips
+    Vx, Vz, dF_AM = _strip_motion(el, k, rows, elastic, per_strip)
     A, V2, sin_A, dF_N = _normal_force(k, Vx, Vz, elastic)
     cos_A = np.cos(A)
     C_L = coef.CLmax * (2.0 * sin_A * cos_A)                                    # Eq. 20
@@ -221,7 +237,6 @@ def strip_loads(el: BladeElements, coef: AeroCoefficients, Omega, dOmega, elasti
     q = k.half_q * V2                                                           # Eq. 19
     dL, dD = C_L * q, C_D * q
     dF_A = dD * cos_A - dL * sin_A                                              # Eq. 23
-    dF_AM = _added_mass(k, Omega, dOmega, elastic)
     s_front, s_cp = _centre(A, Vx)
     reversal, at_rest = _reversal(el.r, Vx, V2, Omega, V_inf)
     if reversal.any():
@@ -232,15 +247,25 @@ def strip_loads(el: BladeElements, coef: AeroCoefficients, Omega, dOmega, elasti
 
 # The pieces of Eqs. 19-26 that strip_loads and the step mean share; the components of Omega,
 # dOmega and V_inf may be arrays of instants that broadcast against the strips.
-def _air_velocity(el, Omega, V_inf, elastic):
-    """``V_x``, ``V_z`` of the air relative to each strip (hover: ``r Omega_z``, ``-r Omega_x``)."""
-    r = el.r
-    Vx, Vz = r * Omega[2], r * -Omega[0]
-    if V_inf is not None and (np.any(V_inf[0]) or np.any(V_inf[2])):
-        Vx, Vz = Vx + V_inf[0], Vz + V_inf[2]
+def _strip_motion(el, k: StripConstants, rows, elastic, per_strip: bool = False):
+    """``V_x``, ``V_z`` of the air relative to each strip (hover: ``r Omega_z``, ``-r Omega_x``;
+    forward flight adds ``V_inf``'s x and z, strip theory ignoring its spanwise part; two-way
+    subtracts the elastic normal velocity) and the added mass of Eq. 25 at mid-chord, from input
+    rows ``(Omega, dOmega, V_inf)`` (..., 9), or (..., n_strips, 9) with ``per_strip``."""
+    n = el.n_strips
+    if per_strip:
+        lin = np.einsum("...iw,wbi->...bi", rows, k.rigid)
+        Vx, Vz, dF_AM = lin[..., 0, :], lin[..., 1, :], lin[..., 2, :]
+        OyOz = rows[..., 1] * rows[..., 2]
+    else:
+        lin = rows @ k.rigid_flat
+        Vx, Vz, dF_AM = lin[..., :n], lin[..., n:2 * n], lin[..., 2 * n:]
+        OyOz = rows[..., 1:2] * rows[..., 2:3]
+    dF_AM = dF_AM - k.am_r * OyOz                   # Eq. 25: -r (dOmega_x + Omega_y Omega_z)
     if elastic is not None:
         Vz = Vz - elastic[1]
-    return Vx, Vz
+        dF_AM = dF_AM - k.am * elastic[2]
+    return Vx, Vz, dF_AM
 
 
 def _normal_force(k: StripConstants, Vx, Vz, elastic):
@@ -252,14 +277,6 @@ def _normal_force(k: StripConstants, Vx, Vz, elastic):
     V2 = Vx * Vx + Vz * Vz
     sin_A = np.sin(A)
     return A, V2, sin_A, V2 * sin_A * (k.sin1 + k.sin3 * (sin_A * sin_A))
-
-
-def _added_mass(k: StripConstants, Omega, dOmega, elastic):
-    """Eq. 25 at mid-chord (with the elastic normal acceleration, two-way)."""
-    dF_AM = k.am_x * dOmega[1] - k.am_r * (dOmega[0] + Omega[1] * Omega[2])
-    if elastic is not None:
-        dF_AM = dF_AM - k.am * elastic[2]
-    return dF_AM
 
 
 def _centre(A, Vx):
@@ -317,18 +334,18 @@ def step_mean_forces(el: BladeElements, coef: AeroCoefficients, inputs, two_way:
     over the two halves of the step. The mean is then exact to O(h^4) on smooth loads and to
     the accuracy of the located change across a jump, where a sample is O(1) wrong."""
     n, r = el.n_strips, el.r
+    k = el.constants(coef)
     last = 1.0 if now is None else now
     # The step's ends and middle, and the five instants every strip uses when none changes
-    # sides: one evaluation of the input polynomial.
+    # sides: one evaluation of the input polynomial, one product for the strips' motion.
     rows = inputs(_EIGHT[last] if last in _EIGHT else np.r_[_ENDS, _HALVES, last])
-    ends, rows = rows[:3], rows[3:]
-    Vx_ends = ends[:, 2:3] * r + ends[:, 6:7]                    # V_x of every strip at 0, 1/2, 1
-    width = 9 + 3 * el.phi_coeffs.shape[2] if two_way else 9
-    if (Vx_ends[0] * Vx_ends[2]).min() < 0.0:
+    Vx, Vz, dF_AM = _strip_motion(el, k, rows[:, :9], None)
+    if _least(Vx[0] * Vx[2]) < 0.0:
         # Some strip may change sides: split its step at the change (instants per strip).
+        ends = rows[:3]
         column = [ends[:, [j]] for j in range(9)]
         tol = REVERSAL * speed_scale(r[None, :], column[0:3], column[6:9])
-        tau = _root_in_step(Vx_ends[0], Vx_ends[1], Vx_ends[2], tol[0], tol[2])
+        tau = _root_in_step(Vx[0], Vx[1], Vx[2], tol[0], tol[2])
         fractions = np.empty((5, n))
         fractions[0], fractions[1] = GAUSS_FRACTIONS[0] * tau, GAUSS_FRACTIONS[1] * tau
         fractions[2] = tau + GAUSS_FRACTIONS[0] * (1.0 - tau)
@@ -339,48 +356,59 @@ def step_mean_forces(el: BladeElements, coef: AeroCoefficients, inputs, two_way:
         weights[0, 0] = weights[0, 1] = 0.5 * tau
         weights[0, 2] = weights[0, 3] = 0.5 - 0.5 * tau
         weights[1, 4] = 1.0
-        u = [rows[:, :, j] for j in range(width)]
+        Vx, Vz, dF_AM = _strip_motion(el, k, rows[..., :9], None, per_strip=True)
     else:
         weights = _QUARTERS_AND_LAST
-        u = [rows[:, j:j + 1] for j in range(width)]
+        rows, Vx, Vz, dF_AM = rows[3:], Vx[3:], Vz[3:], dF_AM[3:]
     elastic = None
     if two_way:
         m = el.phi_coeffs.shape[2]
         slope, mid = el._twist_and_mid
-        q, dq, ddq = (np.stack(u[9 + i * m:9 + (i + 1) * m], axis=-1) for i in range(3))
+        q, dq, ddq = (rows[..., 9 + i * m:9 + (i + 1) * m] for i in range(3))
         elastic = (_per_strip(q, slope), _per_strip(dq, mid), _per_strip(ddq, mid))
-    k = el.constants(coef)
-    V_inf = u[6:9] if ends[:, 6:9].any() else None
-    Vx, Vz = _air_velocity(el, u[0:3], V_inf, elastic)
+        Vz = Vz - elastic[1]
+        dF_AM = dF_AM - k.am * elastic[2]
     A, V2, _, dF_N = _normal_force(k, Vx, Vz, elastic)
-    dF = dF_N + _added_mass(k, u[0:3], u[3:6], elastic)
+    dF = dF_N + dF_AM
     s_front, s_cp = _centre(A, Vx)
     # A strip at stroke reversal needs |V_x| within REVERSAL of its speed scale, below
-    # REVERSAL (r_max |Omega|_1 + |V_inf|_1) at most: only then are the masks worked out.
-    bound = np.abs(rows[..., 0:9]).max() * (3.0 * r[-1] + 3.0)
-    if np.abs(Vx).min() <= REVERSAL * bound:
-        reversal, at_rest = _reversal(r, Vx, V2, u[0:3], V_inf)
+    # REVERSAL (3 r_max + 3) max|input| at most: only then are the masks worked out.
+    bound = _greatest(np.abs(rows[..., 0:9])) * (3.0 * r[-1] + 3.0)
+    if _least(np.abs(Vx)) <= REVERSAL * bound:
+        if rows.ndim == 3:
+            Omega, V_inf = [rows[..., j] for j in range(3)], [rows[..., j] for j in range(6, 9)]
+        else:
+            Omega, V_inf = [rows[:, j:j + 1] for j in range(3)], [rows[:, j:j + 1] for j in range(6, 9)]
+        reversal, at_rest = _reversal(r, Vx, V2, Omega, V_inf)
         s_cp = np.where(reversal, 0.5, s_cp)
         S = _load_powers_first(s_cp, s_front, reversal, at_rest)
     else:
         S = _powers_first(s_cp)                                     # (degree + 1, 5, n)
     # Q_k = sum over instants p and strips i of weight * dF * sum_j s^j basis[i, j, k]: the
     # weighted powers summed over the instants first (the mean, and the last instant alone),
-    # then one product with the basis.
-    wdF = weights * dF                                              # (2, 5, n)
-    per_strip = (wdF[:, None] * S).sum(axis=2)                     # (2, degree + 1, n)
-    Q = per_strip.reshape(2, -1) @ el._basis_by_power
-    F_N_mean, F_N = wdF.sum(axis=(1, 2)).tolist()
+    # then one product with the basis (its last column: 1 for s^0, which gives F_N).
+    per_strip = np.add.reduce((weights * dF)[:, None] * S, axis=2)   # (2, degree + 1, n)
+    out = per_strip.reshape(2, -1) @ el._basis_and_total
+    Q_mean, Q = out[0, :-1], out[1, :-1]
+    F_N_mean, F_N = out[:, -1].tolist()
     if now is None:
-        return Q[0], F_N_mean
-    return Q[0], F_N_mean, Q[1], F_N
+        return Q_mean, F_N_mean
+    return Q_mean, F_N_mean, Q, F_N
 
 
 def _per_strip(modal, shapes):
-    """``sum_k modal[..., k] shapes[i, k]`` per strip i: (instants, 1 or n, modes) -> (instants, n)."""
-    if modal.shape[1] == 1:
-        return modal[:, 0, :] @ shapes.T
+    """``sum_k modal[..., k] shapes[i, k]`` per strip i: (instants[, n], modes) -> (instants, n)."""
+    if modal.ndim == 2:
+        return modal @ shapes.T
     return np.einsum("pik,ik->pi", modal, shapes)
+
+
+def _least(x) -> float:
+    return float(np.minimum.reduce(x, axis=None))      # ndarray.min() adds a Python-level wrapper
+
+
+def _greatest(x) -> float:
+    return float(np.maximum.reduce(x, axis=None))
 
 
 _ENDS = np.array([0.0, 0.5, 1.0])

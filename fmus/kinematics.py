@@ -80,8 +80,9 @@ class FourierKinematics:
         p.update(self.parameters)
         object.__setattr__(self, "parameters", p)
         object.__setattr__(self, "_terms", tuple(
-            (p[f"{eta}_mean"], tuple(p[_amp(eta, n)] for n in range(1, HARMONICS + 1)),
-             tuple(p[_phase(eta, n)] for n in range(1, HARMONICS + 1))) for eta in ANGLES))
+            (p[f"{eta}_mean"], *_trimmed(tuple(p[_amp(eta, n)] for n in range(1, HARMONICS + 1)),
+                                         tuple(p[_phase(eta, n)] for n in range(1, HARMONICS + 1))))
+            for eta in ANGLES))
 
     @property
     def f(self) -> float:
@@ -96,6 +97,13 @@ class FourierKinematics:
         return (a, b, g), (da, db, dg), (dda, ddb, ddg)
 
     state = HarmonicKinematics.state
+
+
+def _trimmed(amplitudes: tuple, phases: tuple) -> tuple[tuple, tuple]:
+    """The harmonics up to the last with a non-zero amplitude (at least the first): the zero
+    ones after it add nothing, and skipping them saves the FMU a loop per angle and step."""
+    n = max([1] + [i + 1 for i, a in enumerate(amplitudes) if a])
+    return amplitudes[:n], phases[:n]
 
 
 def _amp(eta: str, n: int) -> str:

@@ -7,6 +7,7 @@ per-call cost.
 """
 from __future__ import annotations
 
+import ctypes
 import re
 import shutil
 import zipfile
@@ -230,24 +231,30 @@ class RealPort:
     """A fixed set of Real variables of one instance, with a buffer built once.
 
     ``read`` fills ``values`` (a numpy view of the buffer) from the FMU; ``write`` sends it.
+    ``share = (array, offset)`` places the buffer inside a larger ctypes array of fmi2Real (the
+    master keeps every output it reads in one array, so a results row is one gather).
     """
 
-    def __init__(self, instance: FmuInstance, vrs: list[int]):
+    def __init__(self, instance: FmuInstance, vrs: list[int], share=None):
         n = len(vrs)
         self.instance, self.n = instance, n
         self.vr = (fmi2ValueReference * n)(*vrs)
-        self.buffer = (fmi2Real * n)()
+        if share is None:
+            self.buffer = (fmi2Real * n)()
+        else:
+            whole, offset = share
+            self.buffer = (fmi2Real * n).from_buffer(whole, offset * ctypes.sizeof(fmi2Real))
         self.values = np.frombuffer(self.buffer, dtype=np.float64)   # a view, no copy
         self.index = {vr: i for i, vr in enumerate(vrs)}
+        self._args = (instance.component, self.vr, ctypes.c_size_t(n), self.buffer)
+        self._get, self._set = instance._getReal, instance._setReal
 
     def read(self) -> None:
-        s = self.instance
-        status = s._getReal(s.component, self.vr, self.n, self.buffer)
+        status = self._get(*self._args)
         if status:
-            s.check("fmi2GetReal", status)
+            self.instance.check("fmi2GetReal", status)
 
     def write(self) -> None:
-        s = self.instance
-        status = s._setReal(s.component, self.vr, self.n, self.buffer)
+        status = self._set(*self._args)
         if status:
-            s.check("fmi2SetReal", status)
+            self.instance.check("fmi2SetReal", status)

@@ -4,6 +4,7 @@ recorder), and say how the run ended.
 """
 from __future__ import annotations
 
+import math
 import time as clock
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -192,30 +193,27 @@ class Master:
 
 
 class Sampler:
-    """Gathers one results row from the readers' buffers after each step, checks it, records it."""
+    """Gathers one results row from the outputs read after each step, checks it, records it."""
 
     def __init__(self, sc: Scenario, ports: Ports, rec: Recorder, scheme: Scheme):
         self.sc, self.rec, self.scheme = sc, rec, scheme
-        self.row = np.zeros(len(rec.columns))
         self.n_vars = len(rec.columns) - len(scheme.columns)
-        picks = [(ports.readers[inst], ports.readers[inst].index[var.vr]) for inst, var in sc.record
-                 if var.type == "Real"]
-        self.groups = []                       # per reader: its buffer, the entries, the columns
-        for r in ports.readers.values():
-            cols = [j for j, (rr, _) in enumerate(picks) if rr is r]
-            if cols:
-                self.groups.append((r.values, np.array([picks[j][1] for j in cols]), np.array(cols)))
+        self.outputs = ports.outputs
+        self.picks = np.array([ports.offsets[inst] + ports.readers[inst].index[var.vr] for inst, var in sc.record
+                               if var.type == "Real"], dtype=np.intp)
+        self.extra = bool(scheme.columns)
 
     def __call__(self, k: int) -> None:
-        row, n = self.row, self.n_vars
-        for buf, src, dst in self.groups:
-            row[dst] = buf[src]
         t = self.sc.start + k * self.sc.step
-        if not np.isfinite(row[:n]).all():
-            bad = self.rec.columns[int(np.argmax(~np.isfinite(row[:n])))]
-            raise FmuError(bad.split(".")[0], f"output {bad}", 3, t, [f"{bad} = {row[self.rec.columns.index(bad)]} is not finite"])
-        row[n:] = self.scheme.record()
-        self.rec.add(t, row)
+        row = self.rec.next_row()
+        np.take(self.outputs, self.picks, out=row[:self.n_vars])
+        if not math.isfinite(sum(row[:self.n_vars].tolist())):   # one sum; inf or nan make it so
+            bad_at = int(np.argmax(~np.isfinite(row[:self.n_vars])))
+            bad = self.rec.columns[bad_at]
+            raise FmuError(bad.split(".")[0], f"output {bad}", 3, t, [f"{bad} = {row[bad_at]} is not finite"])
+        if self.extra:
+            row[self.n_vars:] = self.scheme.record()
+        self.rec.commit(t)
 
 
 @dataclass

@@ -98,9 +98,17 @@ class Recorder:
     # --- during the run ------------------------------------------------------------------
     def add(self, t: float, row) -> None:
         """One row of values (in ``columns`` order) at time ``t``."""
+        self.next_row()[:] = row
+        self.commit(t)
+
+    def next_row(self) -> np.ndarray:
+        """Where the next row's values (``columns`` order) go: fill it, then ``commit``."""
+        return self._block[self._in_block, 1:]
+
+    def commit(self, t: float) -> None:
+        """The row filled in ``next_row`` is the one at time ``t``."""
         b = self._block[self._in_block]
         b[0] = t
-        b[1:] = row
         self._in_block += 1
         self.rows_added += 1
         self.last_time = t

@@ -15,6 +15,7 @@ and step, through ctypes buffers built once.
 from __future__ import annotations
 
 import numpy as np
+from fmpy.fmi2 import fmi2Real
 
 from .coupling import ConvergenceMeasure, make_acceleration
 from .fmi import FmuInstance, RealPort
@@ -36,7 +37,15 @@ class Ports:
         for inst, var in sc.record:
             if var.type == "Real":
                 wanted[inst].append(var.vr)
-        self.readers = {n: RealPort(instances[n], sorted(set(vrs))) for n, vrs in wanted.items() if vrs}
+        wanted = {n: sorted(set(vrs)) for n, vrs in wanted.items() if vrs}
+        # Every output read lives in one array: ``outputs`` (a results row is one gather from it).
+        self._whole = (fmi2Real * max(1, sum(map(len, wanted.values()))))()
+        self.outputs = np.frombuffer(self._whole, dtype=np.float64)
+        self.readers, self.offsets, offset = {}, {}, 0
+        for n, vrs in wanted.items():
+            self.readers[n] = RealPort(instances[n], vrs, share=(self._whole, offset))
+            self.offsets[n] = offset
+            offset += len(vrs)
         self.inputs = {}
         for n in order:
             conns = [c for c in sc.connections if c.target == n]

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from flapfsi.fmus.bet import blade_elements, strip_loads
-from flapfsi.fmus.modal import ModalParameters
+from flapfsi.fmus.modal import ModalParameters, inertial_forces
 from flapfsi.studies.model import OneWayModel
 
 
@@ -30,7 +30,7 @@ def modal_loads(m: OneWayModel, times: np.ndarray) -> tuple[np.ndarray, np.ndarr
     Om, dOm = np.array(Omega), np.array(dOmega)                        # (3, len)
     loads = strip_loads(el, m.coef, [o[:, None] for o in Om], [d[:, None] for d in dOm])
     Q = np.einsum("ti,tik->tk", loads.dF_N + loads.dF_AM, el.load_shapes(loads))
-    inertial = dOm.T @ p.b.T - Om[2][:, None] * (Om.T @ p.a.T)
+    inertial = inertial_forces(p, Om, dOm).T
     stiffness = p.omega[None, :] ** 2 - (Om[0] ** 2 + Om[1] ** 2)[:, None]
     return stiffness, inertial + Q
 
