@@ -53,17 +53,19 @@ def _same(a: float, b: float) -> bool:
     return abs(a - b) <= SAME_TIME * max(1.0, abs(b))
 
 
-def _cached_weights(cache: dict, times, t: float, h: float, fractions: np.ndarray, make) -> np.ndarray:
+def _cached_weights(last: dict, times, t: float, h: float, fractions: np.ndarray, make) -> np.ndarray:
     """``make(nodes, fractions)`` for the sample ``times`` in units of ``h`` from ``t``, kept.
 
     Equal steps give the same weights every step. They are computed from the rounded key itself,
-    so they never depend on which step first filled the cache: a restored FMU state continues bit
-    for bit. The last key used with each set of fractions is tried first, without rounding."""
+    so they never depend on which step (or which instance: the weights are shared process-wide,
+    and an FMU state restored into a new object finds them) first computed them: a restored FMU
+    state continues bit for bit. ``last`` holds, per set of fractions, the key last used with it,
+    tried first without rounding."""
     offsets = [(s - t) / h for s in times]
     fkey = fractions.tobytes()
-    last = cache.get(fkey)
-    if last is not None:
-        key, W = last
+    hit = last.get(fkey)
+    if hit is not None:
+        key, W = hit
         if len(key) == len(offsets):
             for a, b in zip(offsets, key):
                 if abs(a - b) > _ROUNDING:
@@ -71,16 +73,17 @@ def _cached_weights(cache: dict, times, t: float, h: float, fractions: np.ndarra
             else:
                 return W
     key = tuple(round(x, 9) for x in offsets)
-    W = cache.get((key, fkey))
+    W = _WEIGHTS.get((make, key, fkey))
     if W is None:
         W = make(np.array(key), fractions)
-        if len(cache) < 64:
-            cache[(key, fkey)] = W
-    if last is not None or len(cache) < 64:
-        cache[fkey] = (key, W)
+        if fractions.size <= 32 and len(_WEIGHTS) < 1024:     # not a step's per-strip instants
+            _WEIGHTS[(make, key, fkey)] = W
+    if hit is not None or len(last) < 16:
+        last[fkey] = (key, W)
     return W
 
 
+_WEIGHTS: dict = {}     # (make, rounded offsets, fractions) -> weights; never modified once made
 _ROUNDING = 4e-10       # within this of a 9-decimal key, an offset rounds to it
 
 

@@ -12,6 +12,7 @@ of very different magnitude weigh alike.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,7 +30,8 @@ class ConvergenceMeasure:
         """(converged, worst relative residual over the groups)."""
         ok, worst = True, 0.0
         for g in groups:
-            nr, nh = float(np.linalg.norm(r[g])), float(np.linalg.norm(h[g]))
+            rg, hg = r[g], h[g]
+            nr, nh = math.sqrt(rg @ rg), math.sqrt(hg @ hg)
             rel = nr / nh if nh > 0 else (0.0 if nr == 0 else np.inf)
             worst = max(worst, rel)
             ok &= (nr <= self.absolute) or (rel <= self.relative)
@@ -114,12 +116,13 @@ class IQNILS(Acceleration):
             self.V.insert(0, r - r_prev)
             self.W.insert(0, h - h_prev)
         self.prev = (r, h)
-        cols_V = self.V + [v for V, _ in reversed(self.history) for v in V.T]
-        cols_W = self.W + [w for _, W in reversed(self.history) for w in W.T]
-        if not cols_V:
+        if not self.V and not self.history:
             return x + self.relaxation * r
-        V = np.column_stack(cols_V) * self.scale[:, None]
-        W = np.column_stack(cols_W)
+        # this step's columns (newest first), then the kept steps', newest step first
+        V = np.concatenate(([np.column_stack(self.V)] if self.V else []) + [V for V, _ in reversed(self.history)],
+                           axis=1) * self.scale[:, None]
+        W = np.concatenate(([np.column_stack(self.W)] if self.W else []) + [W for _, W in reversed(self.history)],
+                           axis=1)
         keep = self._filtered(V)
         V, W = V[:, keep], W[:, keep]
         if V.shape[1] == 0:
@@ -136,13 +139,14 @@ class IQNILS(Acceleration):
         norms = np.linalg.norm(V, axis=0)
         keep = []
         for j in range(V.shape[1]):
-            rest = np.linalg.norm(R[:, j])
+            column = R[:, j]
+            rest = math.sqrt(column @ column)          # np.linalg.norm of a vector, without its wrapper
             if norms[j] > 0 and rest >= self.filter * norms[j]:
                 keep.append(j)
                 if len(keep) == V.shape[0]:
                     break
                 b = R[:, j] / rest
-                R[:, j + 1:] -= np.outer(b, b @ R[:, j + 1:])
+                R[:, j + 1:] -= b[:, None] * (b @ R[:, j + 1:])
         return keep
 
 

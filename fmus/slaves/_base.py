@@ -312,9 +312,10 @@ class FlapFsiSlave(Fmi2Slave):
     def _state_values(self) -> dict:
         """The fields of ``STATE`` (dotted names reach into ``state_part``), arrays copied."""
         out = {}
+        ndarray = np.ndarray
         for name in self.STATE:
-            value = self.state_part(name)
-            out[name] = value.copy() if isinstance(value, np.ndarray) else value
+            value = self.state_part(name) if "." in name else getattr(self, name)
+            out[name] = value.copy() if type(value) is ndarray else value
         return out
 
     def state_part(self, name: str):

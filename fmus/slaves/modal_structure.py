@@ -114,10 +114,16 @@ class ModalStructure(FlapFsiSlave):
         if self.Q_step_mean and (any(c is None for c in cells) or cells[1].shape[1:] != (n,)
                                  or cells[2].shape != (n,) or cells[0].size != cells[1].shape[0] + 1):
             raise ValueError("fields 'integrator.Q_means.*': missing or inconsistent shapes")
-        self.integrator = self._make_integrator()
+        if self.integrator is None or self._integrator_config != self._config():
+            self.integrator = self._make_integrator()       # else reused: an implicit master restores every iteration
         self.integrator.set_state(hidden)
 
+    def _config(self) -> tuple:
+        return (self.f_n.tobytes(), self.zeta.tobytes(), self.input_order, self.substeps,
+                self.inputs_at_step_end, self.Q_step_mean)
+
     def _make_integrator(self) -> ModalIntegrator:
+        self._integrator_config = self._config()
         params = ModalParameters.from_wing(self.wing, f_n=self.f_n, zeta=self.zeta)
         return ModalIntegrator(params, self.q0, self.dq0, input_order=self.input_order,
                                substeps=self.substeps, inputs_at_step_end=self.inputs_at_step_end,
