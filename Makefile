@@ -20,9 +20,12 @@ test: fmus
 fmus: $(STAMP)
 	$(BIN)/flapfsi build
 
+# Timings for docs/benchmarks.md (several minutes; the 1,000-case sweep takes most of them).
 bench: fmus
 	$(BIN)/python benchmarks/hover_speed.py
 	$(BIN)/python benchmarks/limit.py
+	$(BIN)/python benchmarks/scaling.py
+	$(BIN)/python benchmarks/studies.py
 
 $(STAMP): pyproject.toml
 	@test -n "$(PYTHON)" || { echo "flapfsi needs Python 3.11 or newer: run make PYTHON=/path/to/python3.11"; exit 1; }

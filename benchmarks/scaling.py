@@ -42,16 +42,20 @@ def scenario_text(name: str = "hover.toml", **replace: str) -> str:
     return text
 
 
-def stepping(text: str, folder: Path, library, repeat: int) -> tuple[float, dict]:
-    """Median stepping time of ``repeat`` runs of the scenario ``text``, and the last summary."""
-    path = folder / "case.toml"
-    path.write_text(text)
-    times, summary = [], {}
+def stepping(texts: list[str], folder: Path, library, repeat: int) -> list[tuple[float, dict]]:
+    """Median stepping time of ``repeat`` runs of each scenario text, and its last summary. The
+    runs go round-robin (every text once, then again), so a machine whose speed drifts during
+    the benchmark (seen here: 1.6x within an hour) slows every size alike."""
+    paths = []
+    for j, text in enumerate(texts):
+        paths.append(folder / f"case{j}.toml")
+        paths[-1].write_text(text)
+    times, summaries = [[] for _ in texts], [{} for _ in texts]
     for i in range(repeat):
-        sc = load_scenario(path, library)
-        summary = Master(sc).run(folder / f"run{i}").summary
-        times.append(summary["wall_time"]["stepping_s"])
-    return statistics.median(times), summary
+        for j, path in enumerate(paths):
+            summaries[j] = Master(load_scenario(path, library)).run(folder / f"run{j}_{i}").summary
+            times[j].append(summaries[j]["wall_time"]["stepping_s"])
+    return [(statistics.median(t), s) for t, s in zip(times, summaries)]
 
 
 def fits(sizes, seconds) -> tuple[float, float, float]:
@@ -87,36 +91,35 @@ def main() -> int:
         steps = 2500
 
         strips = [10, 20, 40] if args.quick else [10, 20, 40, 80, 160]
-        seconds = [stepping(scenario_text(**{"n_strips = 20": f"n_strips = {n}"}), tmp, library, args.repeat)[0]
-                   for n in strips]
-        table("Strips (hover, 2 modes, 25 wingbeats x 100 steps)", "strips", strips, seconds, steps)
+        runs = stepping([scenario_text(**{"n_strips = 20": f"n_strips = {n}"}) for n in strips], tmp, library, args.repeat)
+        table("Strips (hover, 2 modes, 25 wingbeats x 100 steps)", "strips", strips, [s for s, _ in runs], steps)
 
         modes = [2, 4] if args.quick else [2, 4, 6, 8]
-        seconds, notes = [], []
+        texts, f_max = [], []
         for n in modes:
             wing = tmp / f"hawkmoth_{n}.npz"
             build_hawkmoth_wing(n_modes=n).save(wing)
-            text = scenario_text(**{f'"{SCENARIOS / "wings"}/hawkmoth.npz"': f'"{wing}"'})
-            s, summary = stepping(text, tmp, library, args.repeat)
-            seconds.append(s)
-            f_n = np.load(wing)["f_n"]
-            notes.append(f"f_n up to {f_n.max():.0f} Hz" + ("; coarse-sampling warning" if summary["warnings"] else ""))
-        table("Modes (hover, 20 strips, 25 wingbeats x 100 steps)", "modes", modes, seconds, steps, notes)
+            texts.append(scenario_text(**{f'"{SCENARIOS / "wings"}/hawkmoth.npz"': f'"{wing}"'}))
+            f_max.append(float(np.load(wing)["f_n"].max()))
+        runs = stepping(texts, tmp, library, args.repeat)
+        notes = [f"f_n up to {f:.0f} Hz" + ("; coarse-sampling warning" if summary["warnings"] else "")
+                 for f, (_, summary) in zip(f_max, runs)]
+        table("Modes (hover, 20 strips, 25 wingbeats x 100 steps)", "modes", modes, [s for s, _ in runs], steps, notes)
 
         beats = [25, 50, 100] if args.quick else [25, 50, 100, 200, 400]
-        seconds = [stepping(scenario_text(**{"wingbeats = 25": f"wingbeats = {n}"}), tmp, library, args.repeat)[0]
-                   for n in beats]
-        table("Wingbeats (hover, 20 strips, 2 modes, 100 steps per wingbeat)", "wingbeats", beats, seconds,
-              [100 * n for n in beats])
+        runs = stepping([scenario_text(**{"wingbeats = 25": f"wingbeats = {n}"}) for n in beats], tmp, library,
+                        args.repeat)
+        table("Wingbeats (hover, 20 strips, 2 modes, 100 steps per wingbeat)", "wingbeats", beats,
+              [s for s, _ in runs], [100 * n for n in beats])
 
-        one_way, _ = stepping(scenario_text(), tmp, library, args.repeat)
+        names = [("hover.toml", "one-way, Gauss-Seidel"), ("hover_bilateral_explicit.toml", "two-way, explicit Gauss-Seidel"),
+                 ("hover_bilateral.toml", "two-way, implicit (IQN-ILS)")]
+        runs = stepping([scenario_text(name) for name, _ in names], tmp, library, args.repeat)
+        one_way = runs[0][0]
         print("### Two-way against one-way (hover, 25 wingbeats x 100 steps)\n")
         print("| coupling | stepping [s] | us per step | FMU steps per communication step | against one-way |")
         print("|---|---:|---:|---:|---:|")
-        print(f"| one-way, Gauss-Seidel (hover.toml) | {one_way:.3f} | {1e6 * one_way / steps:.1f} | 1 | 1.00 |")
-        for name, label in (("hover_bilateral_explicit.toml", "two-way, explicit Gauss-Seidel"),
-                            ("hover_bilateral.toml", "two-way, implicit (IQN-ILS)")):
-            s, summary = stepping(scenario_text(name), tmp, library, args.repeat)
+        for (name, label), (s, summary) in zip(names, runs):
             it = summary.get("implicit", {}).get("iterations", {}).get("mean", 1.0)
             print(f"| {label} ({name}) | {s:.3f} | {1e6 * s / steps:.1f} | {it:.2f} | {s / one_way:.2f} |")
         print()
