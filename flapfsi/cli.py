@@ -58,7 +58,8 @@ def cmd_plot(args) -> int:
     try:
         if args.spanwise:
             written = [p for run in args.runs for p in plot_spanwise(run, out if len(args.runs) == 1
-                                                                     else out / Path(run).name, formats)]
+                                                                     else out / Path(run).name, formats,
+                                                                     uvlm=args.uvlm)]
         else:
             written = plot_runs(args.runs, out, formats)
     except FigureError as exc:
@@ -141,11 +142,44 @@ def cmd_accuracy(args) -> int:
     return 0
 
 
+def cmd_table_from_uvlm(args) -> int:
+    try:
+        import pterasoftware  # noqa: F401
+
+        from flapfsi.uvlm import UvlmSettings, case_from_scenario, make_table
+    except ImportError:
+        print("flapfsi: error: table from-uvlm needs Ptera Software: pip install 'flapfsi[uvlm]' "
+              "(pterasoftware>=5.1,<6)", file=sys.stderr)
+        return 2
+    sc = _scenario(args)
+    nc, ns = args.panels
+    settings = UvlmSettings(chordwise=nc, spanwise=ns, wingbeats=args.wingbeats, steps_per_wingbeat=args.steps,
+                            advance_ratio=args.advance_ratio, wake_wingbeats=args.wake_wingbeats,
+                            free_wake=not args.prescribed_wake, tolerance=args.tolerance).check()
+    case = case_from_scenario(sc)
+    cache = None if args.no_cache else Path(args.build_dir).parent / "uvlm-cache"
+    made = make_table(case, settings, Path(args.out), cache)
+    print(f"{made.path}: distributed table, {ns * nc} panels x {settings.steps_per_wingbeat} instants "
+          f"({'from the cache' if made.cached else f'solved in {made.seconds:.1f} s'})")
+    print(f"  {made.note}")
+    print(f"  spanwise force centre r_F = {100 * made.r_F:.3g} cm; last wingbeat against the one before: "
+          f"{100 * made.change:.3g} % (tolerance {100 * settings.tolerance:g} %)")
+    if not made.periodic:
+        print(f"flapfsi: the UVLM loads are not periodic after {settings.wingbeats} wingbeats "
+              f"({100 * made.change:.3g} % > {100 * settings.tolerance:g} %): run more --wingbeats"
+              + ("" if args.keep_unperiodic else " (the table is written; --keep-unperiodic to accept it)"),
+              file=sys.stderr)
+        return 0 if args.keep_unperiodic else 1
+    return 0
+
+
 def cmd_table(args) -> int:
     from flapfsi import tables as table_tools
     from flapfsi.fmus.aero_table import read_table
     from flapfsi.fmus.wing import WingModel
     from flapfsi.library import DEFAULT_WING
+    if args.table_command == "from-uvlm":
+        return cmd_table_from_uvlm(args)
     wing = WingModel.load(Path(args.wing) if getattr(args, "wing", None) else DEFAULT_WING)
     if args.table_command == "from-run":
         out = Path(args.out) if args.out else Path(args.run_dir) / f"table_{args.form}.csv"
@@ -165,7 +199,7 @@ def cmd_table(args) -> int:
 
 def cmd_compare(args) -> int:
     from flapfsi.tables import compare
-    print(compare(args.run_a, args.run_b))
+    print(compare(args.run_a, args.run_b, *args.more))
     return 0
 
 
@@ -299,6 +333,14 @@ def _counts(lo: int, hi: int):
             raise argparse.ArgumentTypeError(f"expected whole numbers separated by commas, got {text!r}")
         return values
     return parse
+
+
+def _panels(text: str) -> tuple[int, int]:
+    """``--panels NC,NS``: chordwise and spanwise panel counts."""
+    parts = [t.strip() for t in text.split(",")]
+    if len(parts) != 2:
+        raise argparse.ArgumentTypeError(f"expected CHORDWISE,SPANWISE panels, e.g. 6,16, got {text!r}")
+    return _count(1, 40)(parts[0]), _count(2, 200)(parts[1])
 
 
 def _positive(text: str) -> float:
@@ -510,6 +552,8 @@ def _add_plot_commands(sub) -> None:
     p.add_argument("--svg", action="store_true", help="SVG as well as PNG")
     p.add_argument("--spanwise", action="store_true", help="the spanwise load instead (paper Fig. 8): dF_N(r) "
                    "over a half wingbeat and the time-averaged force centre r_F (runs of scenarios/hover_spanwise.toml)")
+    p.add_argument("--uvlm", help="with --spanwise: a UVLM table (flapfsi table from-uvlm) whose spanwise load is "
+                   "drawn beside the BET's")
     p.set_defaults(func=cmd_plot)
 
 
@@ -554,6 +598,22 @@ def _add_table_commands(sub) -> None:
     p.add_argument("--strips", type=_count(1, 2000), default=20, help="spanwise strips (default 20, as BET)")
     p.add_argument("--chordwise", type=_count(1, 100), default=1, help="chordwise segments per strip (default 1)")
     p.add_argument("--period", type=_positive, help="wingbeat period [s] of a 'time' column")
+    p = tsub.add_parser("from-uvlm", help="distributed loads of a scenario's wing and kinematics from Ptera "
+                        "Software's unsteady vortex-lattice method (docs/uvlm.md)")
+    p.add_argument("scenario", help="a one-way BET scenario (its wing, kinematics, air; e.g. scenarios/hover.toml)")
+    p.add_argument("--out", required=True, help="table CSV to write")
+    p.add_argument("--panels", type=_panels, default=(6, 16), help="chordwise,spanwise panels (default 6,16)")
+    p.add_argument("--wingbeats", type=_count(2, 60), default=5, help="wingbeats solved; the last is the table (default 5)")
+    p.add_argument("--steps", type=_count(12, 400), default=40, help="time steps per wingbeat (default 40)")
+    p.add_argument("--advance-ratio", type=_positive, default=0.05,
+                   help="hover only: the small axial free stream Ptera needs, as V / (2 Phi f R) (default 0.05)")
+    p.add_argument("--wake-wingbeats", type=_count(0, 60), default=2, help="wake kept, in wingbeats (0: all; default 2)")
+    p.add_argument("--prescribed-wake", action="store_true", help="wake convected by the free stream only (faster)")
+    p.add_argument("--tolerance", type=_positive, default=0.03,
+                   help="periodicity: last wingbeat's harmonics against the one before (default 0.03)")
+    p.add_argument("--keep-unperiodic", action="store_true", help="exit 0 even if the loads are not yet periodic")
+    p.add_argument("--no-cache", action="store_true", help="solve again even if this case was solved before")
+    add_wing_option(p)
     p = tsub.add_parser("paper", help="write the modal table rebuilt from the paper's Table 4 (CFD)")
     p.add_argument("--out", default="scenarios/tables/paper_table4_cfd.csv")
     p = tsub.add_parser("check", help="read a table against a wing and say what is wrong")
@@ -561,9 +621,10 @@ def _add_table_commands(sub) -> None:
     p.add_argument("--wing", help="wing model .npz (default: the shipped hawkmoth wing)")
     table.set_defaults(func=cmd_table)
 
-    p = sub.add_parser("compare", help="Table 4 for two runs: Q_1, Q_2 at w and 3w, differences")
+    p = sub.add_parser("compare", help="Table 4 for two or more runs: Q_1, Q_2 at w and 3w, each against the last")
     p.add_argument("run_a", help="run folder (e.g. BET)")
-    p.add_argument("run_b", help="run folder it is compared against (e.g. CFD table)")
+    p.add_argument("run_b", help="run folder (e.g. UVLM table; with two runs, the reference)")
+    p.add_argument("more", nargs="*", help="more run folders; the last is the reference (e.g. CFD table)")
     p.set_defaults(func=cmd_compare)
 
 

@@ -153,20 +153,28 @@ def run_harmonics(run_dir) -> dict[int, dict]:
     return out
 
 
-def compare(run_a, run_b, names=("A", "B")) -> str:
-    """Table 4 for two runs: |X| and phase at w and 3w of Q_1, Q_2; % difference of A against B
-    in magnitude; phase of B minus phase of A."""
-    a, b = run_harmonics(run_a), run_harmonics(run_b)
-    modes = sorted(set(a) & set(b))[:2]
+def compare(*runs, names=None) -> str:
+    """Table 4 for two or more runs: |X| and phase at w and 3w of Q_1, Q_2 per run, then each run
+    but the last against the last (the reference; the paper's A = BET, B = CFD): % difference in
+    magnitude, and phase of the last minus phase of the run."""
+    if len(runs) < 2:
+        raise ValueError("compare needs at least two runs")
+    names = list(names or [chr(ord("A") + i) for i in range(len(runs))])
+    hs = [run_harmonics(r) for r in runs]
+    modes = sorted(set.intersection(*(set(h) for h in hs)))[:2]
     heads = [f"{nm} Q_{k}" for k in modes for nm in names]
-    lines = [f"A = {run_a}", f"B = {run_b}", f"{'':<18}" + "".join(f"{h:>12}" for h in heads)]
+    lines = [f"{nm} = {r}" for nm, r in zip(names, runs)]
+    lines.append(f"{'':<18}" + "".join(f"{h:>12}" for h in heads))
     for label, fn in (("|w|", lambda z: abs(z[1])), ("|3w|", lambda z: abs(z[3])),
                       ("angle w (rad)", lambda z: np.angle(z[1])), ("angle 3w (rad)", lambda z: np.angle(z[3]))):
-        lines.append(f"{label:<18}" + "".join(f"{fn(r[k]):>12.4g}" for k in modes for r in (a, b)))
-    for n in (1, 3):
-        lines.append(f"{'|' + ('w' if n == 1 else '3w') + '| % diff':<18}" + "".join(
-            f"{100 * (abs(a[k][n]) - abs(b[k][n])) / abs(b[k][n]):>12.3g}{'':>12}" for k in modes))
-    for n in (1, 3):
-        lines.append(f"{'d angle ' + ('w' if n == 1 else '3w') + ' (rad)':<18}" + "".join(
-            f"{np.angle(b[k][n] / a[k][n]):>12.3g}{'':>12}" for k in modes))
+        lines.append(f"{label:<18}" + "".join(f"{fn(r[k]):>12.4g}" for k in modes for r in hs))
+    ref, blank = hs[-1], f"{'':>12}" * (len(runs) - 1)
+    for i, a in enumerate(hs[:-1]):
+        who = "" if len(runs) == 2 else f"{names[i]} "
+        for n in (1, 3):
+            lines.append(f"{who + '|' + ('w' if n == 1 else '3w') + '| % diff':<18}" + "".join(
+                f"{100 * (abs(a[k][n]) - abs(ref[k][n])) / abs(ref[k][n]):>12.3g}{blank}" for k in modes))
+        for n in (1, 3):
+            lines.append(f"{who + 'd angle ' + ('w' if n == 1 else '3w') + ' (rad)':<18}" + "".join(
+                f"{np.angle(ref[k][n] / a[k][n]):>12.3g}{blank}" for k in modes))
     return "\n".join(lines)

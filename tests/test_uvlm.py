@@ -1,0 +1,220 @@
+"""UVLM tables (flapfsi.uvlm, Ptera Software): the projection of panel loads on the modes, the
+solver set-up against classical results, the loads' signs against BET, a small hover table
+replayed through the table FMU with the structure FMU unchanged, and bad settings refused."""
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pterasoftware as ps
+import pytest
+
+from flapfsi.fmus.aero_table import read_table
+from flapfsi.fmus.bet import AeroCoefficients, blade_elements, strip_loads
+from flapfsi.fmus.kinematics import HarmonicKinematics
+from flapfsi.fmus.wing import WingModel
+from flapfsi.uvlm import UvlmCase, UvlmError, UvlmLoads, UvlmSettings, _airplane, case_from_scenario, force_centre, modal_forces, solve
+
+from .support import SCENARIOS, plate_wing
+
+HAWKMOTH = WingModel.load(SCENARIOS / "wings" / "hawkmoth.npz")
+
+
+def tapered_plate():
+    """A tapered plate (chord 12 mm at the root, 6 mm at the tip, span 46 mm) with bending and
+    torsion-like assumed modes."""
+    return plate_wing(0.001, 0.047, [-0.004, -0.001], [0.008, 0.005],
+                      [lambda x, y: (y - 0.001) ** 2, lambda x, y: (x - 0.002) * (y - 0.001)],
+                      n_span=15, n_chord=7)
+
+
+def panels_of(wing, nc, ns):
+    """Centroids, areas and corners of the Ptera panels flapfsi builds for ``wing`` (wing frame = geometry axes
+    at rest)."""
+    plane = _airplane(ps, wing, UvlmSettings(chordwise=nc, spanwise=ns))
+    panels = plane.wings[0].panels.ravel()
+    corners = np.array([[p.Frpp_G_Cg, p.Flpp_G_Cg, p.Blpp_G_Cg, p.Brpp_G_Cg] for p in panels])
+    return corners.mean(axis=1), np.array([p.area for p in panels]), corners
+
+
+def gauss_planform(wing, f, n=40):
+    """sum over a Gauss-Legendre grid of the planform (chordwise fraction s, span y) of f(x, y) dA."""
+    g, w = np.polynomial.legendre.leggauss(n)
+    y = wing.y_root + 0.5 * (g + 1) * wing.span
+    s = 0.5 * (g + 1)
+    Y, S = np.meshgrid(y, s, indexing="ij")
+    XL, XT = wing.x_le(Y.ravel()).reshape(Y.shape), wing.x_te(Y.ravel()).reshape(Y.shape)
+    X = XL + S * (XT - XL)
+    W = np.outer(w, w) * 0.25 * wing.span * (XT - XL)
+    return np.tensordot(W, f(X, Y, S), axes=([0, 1], [0, 1]))
+
+
+@pytest.mark.parametrize("field", ["uniform", "linear in chord"])
+def test_panel_loads_project_like_the_pressure_integral(field):
+    """Eq. 16 with a distributed load: panel normal forces (pressure x area at the centroid) summed
+    against the modes converge to the integral of pressure x mode shape over the planform, by
+    Gauss quadrature, at second order in the panel size (midpoint rule)."""
+    wing = tapered_plate()
+    p0 = 3.0                                                                     # Pa
+    dp = (lambda s: p0 + 0 * s) if field == "uniform" else (lambda s: p0 * (2.0 - 1.5 * s))
+    exact = gauss_planform(wing, lambda X, Y, S: dp(S)[..., None] * wing.modes_at(X.ravel(), Y.ravel()).reshape(
+        X.shape + (wing.n_modes,)))
+    errors = []
+    for nc, ns in ((4, 8), (8, 16), (16, 32)):
+        c, area, _ = panels_of(wing, nc, ns)
+        s = (c[:, 0] - wing.x_le(c[:, 1])) / (wing.x_te(c[:, 1]) - wing.x_le(c[:, 1]))
+        loads = UvlmLoads(fractions=np.zeros(1), x=c[:, 0], y=c[:, 1], F_N=(dp(s) * area)[None, :], spanwise=ns)
+        Q = modal_forces(loads, wing)[0]
+        errors.append(np.abs(Q - exact).max() / np.abs(exact).max())
+    assert errors[-1] < 2e-3, errors
+    assert errors[0] / errors[-1] > 10, errors                 # 4x finer: ~16x smaller
+    # the panels tile the planform exactly: their areas sum to its area
+    c, area, _ = panels_of(wing, 6, 12)
+    assert area.sum() == pytest.approx(gauss_planform(wing, lambda X, Y, S: np.ones_like(X)), rel=1e-9)
+
+
+def test_panel_geometry_and_motion_follow_the_conventions():
+    """The panels lie in the wing's planform at rest, and in the flapping solution the wing frame
+    of docs/conventions.md (R = R_X(alpha) R_y(beta) R_z(gamma) about the hinge) carries them."""
+    c, _, corners = panels_of(HAWKMOTH, 4, 8)
+    y = corners[..., 1]
+    assert np.all(corners[..., 2] == 0.0)
+    assert np.all(corners[..., 0] >= HAWKMOTH.x_le(y.ravel()).reshape(y.shape) - 1e-12)
+    assert np.all(corners[..., 0] <= HAWKMOTH.x_te(y.ravel()).reshape(y.shape) + 1e-12)
+    loads = solve(_case(), UvlmSettings(chordwise=4, spanwise=8, wingbeats=2, steps_per_wingbeat=16))
+    np.testing.assert_allclose(loads.x, c[:, 0], atol=1e-12)
+    np.testing.assert_allclose(loads.y, c[:, 1], atol=1e-12)
+
+
+def _case(wing=HAWKMOTH, rho=1.2):
+    k = HarmonicKinematics()
+    angles = ((0.0, k.alpha0, k.phi_alpha), (0.0, k.beta0, k.phi_beta), (0.0, k.gamma0, k.phi_gamma))
+    return UvlmCase(wing=wing, wing_digest="test", f=k.f, rho=rho, angles=angles, source="test")
+
+
+def test_steady_lift_slope_of_a_rectangular_plate():
+    """The wing as flapfsi builds it, steady at 4 deg (Ptera's steady ring VLM, same geometry code):
+    a rectangular flat plate of aspect ratio 6 has a lift slope within 7 % of Helmbold's
+    2 pi A / (2 + sqrt(A^2 + 4)) = 4.53 per rad, below it (a lifting surface of rectangular planform
+    lies under the elliptic-loading formula: Katz and Plotkin's vortex lattice gives about 4.3)."""
+    chord, A = 0.01, 6.0
+    wing = plate_wing(0.0, A * chord, [0.0, 0.0], [chord, chord], [lambda x, y: y ** 2, lambda x, y: x * y])
+    slopes = []
+    for alpha in (2.0, 4.0):
+        plane = _airplane(ps, wing, UvlmSettings(chordwise=8, spanwise=24))      # a problem takes its own airplane
+        op = ps.operating_point.OperatingPoint(rho=1.2, vCg__E=10.0, alpha=alpha, beta=0.0)
+        solver = ps.steady_ring_vortex_lattice_method.SteadyRingVortexLatticeMethodSolver(
+            steady_problem=ps.problems.SteadyProblem(airplanes=[plane], operating_point=op))
+        solver.run()
+        CL = -solver.airplanes[0].forceCoefficients_W[2]
+        slopes.append(CL / math.radians(alpha))
+    helmbold = 2 * math.pi * A / (2 + math.sqrt(A * A + 4))
+    assert slopes[0] == pytest.approx(slopes[1], rel=0.01)              # linear in alpha
+    assert 0.93 * helmbold < slopes[1] < helmbold, (slopes, helmbold)
+
+
+def test_hover_loads_have_the_bet_signs_and_size():
+    """Same motion, same wing: the UVLM's total normal force has BET's sign at mid-stroke (t = 0,
+    T/2: roll rate largest) and the same order of magnitude; its spanwise force centre lies inboard
+    of BET's (tip loss), as the paper's CFD does (3.52 cm against BET 3.94)."""
+    S = 24
+    loads = solve(_case(), UvlmSettings(chordwise=4, spanwise=8, wingbeats=3, steps_per_wingbeat=S))
+    el = blade_elements(HAWKMOTH, 20)
+    k = HarmonicKinematics()
+    for j in (0, S // 2):
+        _, Om, dOm = k.state(j / (S * k.f))
+        bet = strip_loads(el, AeroCoefficients(), Om, dOm)
+        F_bet = float((bet.dF_N + bet.dF_AM).sum())
+        F_uvlm = float(loads.F_N[S + j].sum())
+        assert np.sign(F_uvlm) == np.sign(F_bet), (j, F_uvlm, F_bet)
+        assert 0.2 < F_uvlm / F_bet < 2.0, (j, F_uvlm, F_bet)
+    r_bet = float(np.mean([np.sum(el.r * np.abs(b)) / np.sum(np.abs(b)) for b in
+                           [strip_loads(el, AeroCoefficients(), *k.state(t)[1:]).dF_N
+                            for t in np.arange(S) / (S * k.f) + 0.01]]))
+    r_uvlm = force_centre(loads)
+    assert 0.5 * HAWKMOTH.y_tip < r_uvlm < r_bet, (r_uvlm, r_bet)
+
+
+@pytest.mark.slow
+def test_small_hover_table_replays_through_the_table_fmu(tmp_path, hawkmoth_fmus):
+    """flapfsi table from-uvlm on hover (coarse: 4 x 8 panels, 3 wingbeats of 24 steps), then
+    scenarios/hover_uvlm.toml with that table: the structure FMU, unchanged, runs on it; the table
+    FMU's Q_k at the samples equal the table's own projection; a second call takes the cache."""
+    build = hawkmoth_fmus["bet"].parent
+    table = tmp_path / "uvlm.csv"
+    cmd = [sys.executable, "-m", "flapfsi.cli", "--build-dir", str(build), "table", "from-uvlm",
+           str(SCENARIOS / "hover.toml"), "--panels", "4,8", "--wingbeats", "3", "--steps", "24",
+           "--keep-unperiodic", "--out", str(table)]
+    first = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert first.returncode == 0, first.stderr
+    assert "solved in" in first.stdout and "r_F" in first.stdout
+    second = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert second.returncode == 0 and "from the cache" in second.stdout, second.stdout + second.stderr
+    text = table.read_text()
+    assert "# source: Ptera Software" in text and "# free stream: hover approximated" in text
+    assert "# panels: 4 chordwise x 8 spanwise" in text
+    scenario = (SCENARIOS / "hover_uvlm.toml").read_text().replace('"wings/', f'"{SCENARIOS / "wings"}/')
+    scenario = scenario.replace('"tables/hover_uvlm.csv"', f'"{table}"')
+    assert f'"{table}"' in scenario
+    path = tmp_path / "hover_uvlm.toml"
+    path.write_text(scenario)
+    out = tmp_path / "run"
+    run = subprocess.run([sys.executable, "-m", "flapfsi.cli", "--build-dir", str(build), "run", str(path),
+                          "--out", str(out)], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "completed"
+    header = (out / "results.csv").read_text().splitlines()[0].split(",")
+    data = np.loadtxt(out / "results.csv", delimiter=",", skiprows=1)
+    t = read_table(table, HAWKMOTH)
+    frac = (data[:, 0] * 25.0) % 1.0
+    Q_table, _ = t.at(frac)
+    for k in (1, 2):
+        np.testing.assert_allclose(data[:, header.index(f"aero.Q[{k}]")], Q_table[:, k - 1], rtol=1e-9,
+                                   atol=1e-9 * np.abs(Q_table).max())
+        q = summary["harmonics"][f"structure.q[{k}]"]["orders"]["1"]["magnitude"]
+        assert np.isfinite(q) and q > 0
+    # the same wing and kinematics through the BET: the same order of modal response
+    bet_out = tmp_path / "bet"
+    bet = subprocess.run([sys.executable, "-m", "flapfsi.cli", "--build-dir", str(build), "run",
+                          str(SCENARIOS / "hover.toml"), "--out", str(bet_out)], capture_output=True, text=True, timeout=300)
+    assert bet.returncode == 0, bet.stderr
+    bet_h = json.loads((bet_out / "summary.json").read_text())["harmonics"]
+    for k in (1, 2):
+        ratio = (summary["harmonics"][f"structure.q[{k}]"]["orders"]["1"]["magnitude"]
+                 / bet_h[f"structure.q[{k}]"]["orders"]["1"]["magnitude"])
+        assert 0.2 < ratio < 3.0, (k, ratio)
+
+
+def test_bad_settings_and_cases_are_refused(tmp_path):
+    for kwargs, words in (({"chordwise": 0}, "chordwise = 0"), ({"spanwise": 1}, "spanwise = 1"),
+                          ({"steps_per_wingbeat": 6}, "steps_per_wingbeat = 6"),
+                          ({"advance_ratio": 0.0}, "advance_ratio = 0.0"), ({"wingbeats": 1}, "wingbeats = 1"),
+                          ({"advance_ratio": float("nan")}, "advance_ratio = nan"),
+                          ({"chordwise": 2.5}, "chordwise = 2.5")):
+        with pytest.raises(UvlmError, match=words.replace("(", r"\(")):
+            UvlmSettings(**kwargs).check()
+    with pytest.raises(UvlmError, match="vacuum"):
+        solve(_case(rho=0.0), UvlmSettings(chordwise=2, spanwise=4, wingbeats=2, steps_per_wingbeat=12))
+    k = SCENARIOS / "hover.toml"
+    text = k.read_text().replace('"wings/', f'"{SCENARIOS / "wings"}/').replace("gamma0 = 0.0,", "gamma0 = 0.0, alpha_2 = 0.1,")
+    two = tmp_path / "two_harmonics.toml"
+    two.write_text(text)
+    from flapfsi.library import FlapFsiLibrary
+    from flapfsi.orchestrator.scenario import load_scenario
+    lib = FlapFsiLibrary(tmp_path / "fmus")
+    with pytest.raises(UvlmError, match="alpha_2 = 0.1: Ptera Software moves a wing by one sine per angle"):
+        case_from_scenario(load_scenario(two, lib))
+    cfd = SCENARIOS / "hover_cfd_table.toml"
+    bad = tmp_path / "cfd.toml"
+    bad.write_text(cfd.read_text().replace('"wings/', f'"{SCENARIOS / "wings"}/').replace(
+        '"tables/', f'"{SCENARIOS / "tables"}/'))
+    with pytest.raises(UvlmError, match="needs the built-in bet FMU"):
+        case_from_scenario(load_scenario(bad, lib))
+    run = subprocess.run([sys.executable, "-m", "flapfsi.cli", "table", "from-uvlm", str(k), "--steps", "5",
+                          "--out", str(tmp_path / "x.csv")], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2 and "--steps: expected a whole number from 12 to 400, got 5" in run.stderr
+    assert not (tmp_path / "x.csv").exists()
