@@ -138,6 +138,30 @@ def test_hover_loads_have_the_bet_signs_and_size():
     assert 0.5 * HAWKMOTH.y_tip < r_uvlm < r_bet, (r_uvlm, r_bet)
 
 
+def test_forward_flight_runs_in_the_free_stream_minus_U(tmp_path):
+    """Forward flight (scenarios/forward_flight.toml, U = (-1.35, 0, -0.5) m/s): the UVLM's free
+    stream is -U, no hover approximation; the loads keep BET's sign at mid-stroke."""
+    from flapfsi.library import FlapFsiLibrary
+    from flapfsi.orchestrator.scenario import load_scenario
+    from flapfsi.uvlm import free_stream
+    text = (SCENARIOS / "forward_flight.toml").read_text().replace('"wings/', f'"{SCENARIOS / "wings"}/')
+    path = tmp_path / "ff.toml"
+    path.write_text(text)
+    case = case_from_scenario(load_scenario(path, FlapFsiLibrary(tmp_path / "fmus")))
+    settings = UvlmSettings(chordwise=4, spanwise=8, wingbeats=3, steps_per_wingbeat=24)
+    air, note = free_stream(case, settings)
+    np.testing.assert_allclose(air, [1.35, 0.0, 0.5])
+    assert "forward flight" in note
+    loads = solve(case, settings)
+    from flapfsi.fmus.kinematics import air_velocity
+    el = blade_elements(HAWKMOTH, 20)
+    k = HarmonicKinematics()
+    for j in (0, 12):
+        angles, Om, dOm = k.state(j / (24 * k.f))
+        bet = strip_loads(el, AeroCoefficients(), Om, dOm, None, air_velocity(angles, case.U))
+        assert np.sign(loads.F_N[24 + j].sum()) == np.sign((bet.dF_N + bet.dF_AM).sum())
+
+
 @pytest.mark.slow
 def test_small_hover_table_replays_through_the_table_fmu(tmp_path, hawkmoth_fmus):
     """flapfsi table from-uvlm on hover (coarse: 4 x 8 panels, 3 wingbeats of 24 steps), then
@@ -187,6 +211,28 @@ def test_small_hover_table_replays_through_the_table_fmu(tmp_path, hawkmoth_fmus
         ratio = (summary["harmonics"][f"structure.q[{k}]"]["orders"]["1"]["magnitude"]
                  / bet_h[f"structure.q[{k}]"]["orders"]["1"]["magnitude"])
         assert 0.2 < ratio < 3.0, (k, ratio)
+    # Table 4 of BET, UVLM and a third run (here the UVLM again): each against the last
+    from flapfsi.tables import compare
+    text = compare(bet_out, out, out).splitlines()
+    assert text[0] == f"A = {bet_out}" and text[2] == f"C = {out}"
+    qa = bet_h["aero.Q[1]"]["orders"]["1"]["magnitude"]
+    qc = summary["harmonics"]["aero.Q[1]"]["orders"]["1"]["magnitude"]
+    assert text[8].startswith("A |w| % diff") and f"{100 * (qa - qc) / qc:.3g}" in text[8]
+    assert text[12].startswith("B |w| % diff") and text[12].split()[4] == "0"
+    # Fig. 8 with the UVLM's spanwise load beside BET's: its force centre is the table's
+    span = tmp_path / "span"
+    assert subprocess.run([sys.executable, "-m", "flapfsi.cli", "--build-dir", str(build), "run",
+                           str(SCENARIOS / "hover_spanwise.toml"), "--out", str(span)],
+                          capture_output=True, text=True, timeout=300).returncode == 0
+    fig = subprocess.run([sys.executable, "-m", "flapfsi.cli", "plot", "--spanwise", str(span), "--uvlm", str(table),
+                          "--out", str(tmp_path / "fig")], capture_output=True, text=True, timeout=300)
+    assert fig.returncode == 0, fig.stderr
+    from flapfsi.figures import spanwise_force_centre
+    from flapfsi.uvlm import table_spanwise_load
+    _, r, dF = table_spanwise_load(table)
+    csv_text = (tmp_path / "fig" / "spanwise.csv").read_text().splitlines()
+    column = csv_text[0].split(",").index("UVLM r_F [m] (time-averaged)")
+    assert float(csv_text[1].split(",")[column]) == pytest.approx(spanwise_force_centre(r, dF), rel=1e-12)
 
 
 def test_bad_settings_and_cases_are_refused(tmp_path):
