@@ -153,6 +153,8 @@ def _degrees_of(mean: float, amp: float, phase: float) -> tuple[float, float, fl
 
 def free_stream(case: UvlmCase, settings: UvlmSettings) -> tuple[np.ndarray, str]:
     """The air's velocity relative to the hinge (XYZ) the UVLM runs in, and what it stands for."""
+    if case.rho <= 0:
+        raise UvlmError(f"rho = {case.rho!r} kg/m3: a vacuum has no air loads to compute")
     if not case.hover:
         return -np.asarray(case.U, dtype=float), "forward flight: the free stream is -U"
     stroke = 2.0 * abs(case.angles[0][1])
@@ -160,8 +162,6 @@ def free_stream(case: UvlmCase, settings: UvlmSettings) -> tuple[np.ndarray, str
     if tip_speed <= 0:
         raise UvlmError("hover without roll amplitude (alpha0 = 0): no stroke to scale the free stream by")
     V = settings.advance_ratio * tip_speed
-    if case.rho <= 0:
-        raise UvlmError(f"rho = {case.rho!r} kg/m3: a vacuum has no air loads to compute")
     direction = -math.copysign(1.0, _mean_force_X(case))
     return np.array([direction * V, 0.0, 0.0]), (
         f"hover approximated: Ptera Software needs a free stream; {V:.4g} m/s (advance ratio "
@@ -172,9 +172,7 @@ def free_stream(case: UvlmCase, settings: UvlmSettings) -> tuple[np.ndarray, str
 def _mean_force_X(case: UvlmCase) -> float:
     """The wingbeat-mean aerodynamic force along X by the BET (its sign says where hover's wake goes)."""
     from flapfsi.fmus.bet import AeroCoefficients
-    k = FourierKinematics({"f": case.f, **{f"{e}_mean": a[0] for e, a in zip(ANGLES, case.angles)},
-                           **{f"{e}0": a[1] for e, a in zip(ANGLES, case.angles)},
-                           **{f"phi_{e}": a[2] for e, a in zip(ANGLES, case.angles)}})
+    k = _kinematics(case)
     el = blade_elements(case.wing, 20)
     total = 0.0
     for t in np.arange(100) / (100 * case.f):
@@ -186,9 +184,9 @@ def _mean_force_X(case: UvlmCase) -> float:
 
 @dataclass
 class UvlmLoads:
-    """The panels of the last wingbeat: centroids ``x``, ``y`` in the wing frame (panels,), normal
-    forces ``F_N`` (instants, panels) at wingbeat ``fractions``; ``modal`` (instants, modes) the
-    same projected on the modes; ``info`` what the run was."""
+    """The panels of the last two wingbeats: centroids ``x``, ``y`` in the wing frame (panels,;
+    chordwise rows of ``spanwise`` panels), normal forces ``F_N`` (instants, panels) at
+    ``fractions`` of a wingbeat (0 .. 2); ``info`` what the run was."""
 
     fractions: np.ndarray
     x: np.ndarray
