@@ -348,11 +348,18 @@ def write_uvlm_table(loads: UvlmLoads, case: UvlmCase, path: Path, change: float
     data = np.column_stack([frac, np.tile(loads.x, S), np.tile(loads.y, S), loads.F_N[S:].ravel()])
     # positions to 0.1 nm and forces to 12 digits: far below the solver's own accuracy
     lines += [f"{f:.17g},{x:.10g},{y:.10g},{F:.12g}" for f, x, y, F in data.tolist()]
-    path = Path(path)
+    return _write_atomic(Path(path), "\n".join(lines) + "\n")
+
+
+def _write_atomic(path: Path, text: str) -> Path:
+    """Write beside and rename: an interrupted or failed write never leaves half a table."""
     path.parent.mkdir(parents=True, exist_ok=True)
     part = path.with_name(path.name + ".part")
-    part.write_text("\n".join(lines) + "\n")
-    os.replace(part, path)
+    try:
+        part.write_text(text)
+        os.replace(part, path)
+    finally:
+        part.unlink(missing_ok=True)
     return path
 
 
@@ -377,21 +384,16 @@ def make_table(case: UvlmCase, settings: UvlmSettings, out: Path, cache_dir: Pat
     cached = cache_dir is not None and (Path(cache_dir) / f"{key}.csv").is_file()
     t0 = time.perf_counter()
     if cached:
-        text = (Path(cache_dir) / f"{key}.csv").read_text()
-        Path(out).parent.mkdir(parents=True, exist_ok=True)
-        Path(out).write_text(text)
+        _write_atomic(Path(out), (Path(cache_dir) / f"{key}.csv").read_text())
         meta = json.loads((Path(cache_dir) / f"{key}.json").read_text())
         change, r_F, note = meta["change"], meta["r_F"], meta["note"]
     else:
         loads = solve(case, settings)
         change, r_F, note = periodicity(loads, case.wing), force_centre(loads), loads.info["free_stream"]
         write_uvlm_table(loads, case, out, change, settings)
-        if cache_dir is not None:
-            Path(cache_dir).mkdir(parents=True, exist_ok=True)
-            part = Path(cache_dir) / f"{key}.csv.part"
-            part.write_text(Path(out).read_text())
-            (Path(cache_dir) / f"{key}.json").write_text(json.dumps({"change": change, "r_F": r_F, "note": note}))
-            os.replace(part, Path(cache_dir) / f"{key}.csv")
+        if cache_dir is not None:      # the summary first: a table in the cache always has one
+            _write_atomic(Path(cache_dir) / f"{key}.json", json.dumps({"change": change, "r_F": r_F, "note": note}))
+            _write_atomic(Path(cache_dir) / f"{key}.csv", Path(out).read_text())
     read_table(out, case.wing)                       # the table FMU can replay it
     return UvlmTable(Path(out), change, change <= settings.tolerance, r_F, time.perf_counter() - t0, cached, note)
 
