@@ -11,8 +11,10 @@ drives the same structure FMU.
 Frames (docs/conventions.md): Ptera's geometry axes (x aft, y along the right wing, z up) are
 XYZ, and its wing axes, set by intrinsic x-y'-z'' angles about a rotation point put on the
 hinge, are the wing frame xyz: ``R = R_X(alpha) R_y(beta) R_z(gamma)`` exactly (tested on
-panel corners). Ptera's wing movement is one sine per angle, ``base + amp sin(2 pi t / T +
-phase)``: the scenario's kinematics must be of that form (the first harmonic and a mean).
+panel centroids). Each angle moves as ``base + amp f(2 pi t / T)`` with Ptera's custom spacing
+function ``f``: ``base`` the angle at t = 0, ``amp`` half its range over the wingbeat and ``f`` the
+scenario's own angle history, so any periodic kinematics (Fourier series with means and
+harmonics, or a measured table) is followed exactly.
 
 Hover: Ptera needs a free stream. It gets the smallest one the settings name, as an advance ratio
 ``J = V / (2 Phi f R)`` (``Phi = 2 alpha0``, ``R`` the tip radius, as forward flight), blowing
@@ -39,11 +41,11 @@ import numpy as np
 
 from flapfsi.fmus.aero_table import read_table
 from flapfsi.fmus.bet import blade_elements, strip_loads
-from flapfsi.fmus.kinematics import ANGLES, HARMONICS, FourierKinematics, rotation
+from flapfsi.fmus.kinematics import rotation
 from flapfsi.fmus.wing import WingModel
 from flapfsi.orchestrator.harmonics import as_complex, harmonics
 
-CACHE_FORMAT = 1            # bump when the table a case gives changes
+CACHE_FORMAT = 2            # bump when the table a case gives changes
 
 
 class UvlmError(ValueError):
@@ -87,14 +89,14 @@ _WHY = {"steps_per_wingbeat": " (fewer steps cannot follow a stroke; Ptera's wak
 
 @dataclass(frozen=True)
 class UvlmCase:
-    """What the UVLM takes from a scenario: the wing, the flap frequency, the air density, each
-    angle's ``(mean, amplitude, phase)`` in radians and the hinge velocity ``U`` (XYZ)."""
+    """What the UVLM takes from a scenario: the wing, the flap frequency, the air density, the
+    kinematics (flapfsi.fmus.kinematics: Fourier or table) and the hinge velocity ``U`` (XYZ)."""
 
     wing: WingModel
     wing_digest: str
     f: float
     rho: float
-    angles: tuple
+    kinematics: object
     U: tuple = (0.0, 0.0, 0.0)
     source: str = ""
 
@@ -106,9 +108,14 @@ class UvlmCase:
     def hover(self) -> bool:
         return not any(self.U)
 
+    def angle_history(self, samples: int = 512) -> np.ndarray:
+        """(samples, 3): roll, pitch and yaw over one wingbeat from t = 0."""
+        return np.array([self.kinematics.angles(i * self.period / samples)[0] for i in range(samples)])
+
     def identity(self, settings: UvlmSettings, version: str) -> str:
         """Everything the table depends on, as a digest (the cache key)."""
-        text = json.dumps({"wing": self.wing_digest, "f": self.f, "rho": self.rho, "angles": self.angles,
+        motion = hashlib.sha256(np.round(self.angle_history(256), 12).tobytes()).hexdigest()
+        text = json.dumps({"wing": self.wing_digest, "f": self.f, "rho": self.rho, "motion": motion,
                            "U": self.U, "settings": asdict(settings), "pterasoftware": version,
                            "format": CACHE_FORMAT}, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:20]
@@ -123,32 +130,13 @@ def case_from_scenario(sc) -> UvlmCase:
     except NotOneWayScenario as exc:
         raise UvlmError(f"{exc}: the UVLM takes its wing, kinematics and air from a scenario with the "
                         f"built-in kinematics, bet and structure FMUs (like scenarios/hover.toml)") from None
-    k = m.kinematics
-    if not isinstance(k, FourierKinematics):
-        raise UvlmError(f"{sc.file}: kinematics from a table: Ptera Software moves a wing by one sine per "
-                        f"angle; give the kinematics as a mean and a first harmonic")
-    p = k.parameters
-    for eta in ANGLES:
-        for n in range(2, HARMONICS + 1):
-            if p[f"{eta}_{n}"]:
-                raise UvlmError(f"{sc.file}: kinematics.{eta}_{n} = {p[f'{eta}_{n}']!r}: Ptera Software moves a "
-                                f"wing by one sine per angle (a mean and a first harmonic only)")
-    angles = tuple((p[f"{eta}_mean"], p[f"{eta}0"], p[f"phi_{eta}"]) for eta in ANGLES)
+    if float(m.kinematics.f) <= 0:
+        raise UvlmError(f"{sc.file}: kinematics.f = {m.kinematics.f!r} Hz: the flap frequency must be positive")
     path = FlapFsiLibrary.wing_path(sc.library_table, sc.file.parent)
     digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
     U = tuple(float(u) for u in (m.U if m.U is not None else (0.0, 0.0, 0.0)))
-    return UvlmCase(wing=m.wing, wing_digest=digest, f=float(k.f), rho=float(m.coef.rho), angles=angles, U=U,
-                    source=str(sc.file))
-
-
-def _degrees_of(mean: float, amp: float, phase: float) -> tuple[float, float, float]:
-    """Ptera's ``(base, amp >= 0, phase in (-180, 180])`` in degrees for ``mean + amp sin(wt + phase)``."""
-    if amp < 0:
-        amp, phase = -amp, phase + math.pi
-    deg = math.degrees(math.remainder(phase, 2.0 * math.pi))
-    if deg <= -180.0:
-        deg += 360.0
-    return math.degrees(mean), math.degrees(amp), (deg if amp else 0.0)
+    return UvlmCase(wing=m.wing, wing_digest=digest, f=float(m.kinematics.f), rho=float(m.coef.rho),
+                    kinematics=m.kinematics, U=U, source=str(sc.file))
 
 
 def free_stream(case: UvlmCase, settings: UvlmSettings) -> tuple[np.ndarray, str]:
@@ -157,10 +145,11 @@ def free_stream(case: UvlmCase, settings: UvlmSettings) -> tuple[np.ndarray, str
         raise UvlmError(f"rho = {case.rho!r} kg/m3: a vacuum has no air loads to compute")
     if not case.hover:
         return -np.asarray(case.U, dtype=float), "forward flight: the free stream is -U"
-    stroke = 2.0 * abs(case.angles[0][1])
+    roll = case.angle_history()[:, 0]
+    stroke = float(roll.max() - roll.min())             # Phi, peak to peak (2 alpha0 for one sine)
     tip_speed = 2.0 * stroke * case.f * case.wing.y_tip
     if tip_speed <= 0:
-        raise UvlmError("hover without roll amplitude (alpha0 = 0): no stroke to scale the free stream by")
+        raise UvlmError("hover without a roll stroke: no stroke to scale the free stream by")
     V = settings.advance_ratio * tip_speed
     direction = -math.copysign(1.0, _mean_force_X(case))
     return np.array([direction * V, 0.0, 0.0]), (
@@ -172,7 +161,7 @@ def free_stream(case: UvlmCase, settings: UvlmSettings) -> tuple[np.ndarray, str
 def _mean_force_X(case: UvlmCase) -> float:
     """The wingbeat-mean aerodynamic force along X by the BET (its sign says where hover's wake goes)."""
     from flapfsi.fmus.bet import AeroCoefficients
-    k = _kinematics(case)
+    k = case.kinematics
     el = blade_elements(case.wing, 20)
     total = 0.0
     for t in np.arange(100) / (100 * case.f):
@@ -207,7 +196,7 @@ def solve(case: UvlmCase, settings: UvlmSettings) -> UvlmLoads:
     V = float(np.linalg.norm(air))
     alpha = math.degrees(math.atan2(air[2], air[0]))
     beta = -math.degrees(math.asin(max(-1.0, min(1.0, air[1] / V))))
-    plane = _airplane(ps, case.wing, settings)
+    plane = _airplane(ps, case.wing, settings, np.degrees(_base_and_amplitude(case)[0]))
     movement = _movement(ps, plane, case, settings, V, alpha, beta)
     problem = ps.problems.UnsteadyProblem(movement=movement, only_final_results=False)
     solver = ps.unsteady_ring_vortex_lattice_method.UnsteadyRingVortexLatticeMethodSolver(unsteady_problem=problem)
@@ -217,7 +206,7 @@ def solve(case: UvlmCase, settings: UvlmSettings) -> UvlmLoads:
     steps = solver.steady_problems
     first = (W - 2) * S
     x, y, F = None, None, []
-    k = _kinematics(case)
+    k = case.kinematics
     for i in range(first, W * S):
         R = rotation(k.angles(i * case.period / S)[0])
         panels = steps[i].airplanes[0].wings[0].panels.ravel()
@@ -235,15 +224,10 @@ def solve(case: UvlmCase, settings: UvlmSettings) -> UvlmLoads:
     return UvlmLoads(fractions=np.arange(2 * S) / S, x=x, y=y, F_N=np.array(F), spanwise=settings.spanwise, info=info)
 
 
-def _kinematics(case: UvlmCase) -> FourierKinematics:
-    return FourierKinematics({"f": case.f, **{f"{e}_mean": a[0] for e, a in zip(ANGLES, case.angles)},
-                              **{f"{e}0": a[1] for e, a in zip(ANGLES, case.angles)},
-                              **{f"phi_{e}": a[2] for e, a in zip(ANGLES, case.angles)}})
-
-
-def _airplane(ps, wing: WingModel, settings: UvlmSettings):
+def _airplane(ps, wing: WingModel, settings: UvlmSettings, angles_deg=(0.0, 0.0, 0.0)):
     """The planform as a flat Ptera wing: one cross section per strip edge, its leading edge at
-    ``(x_LE, y)`` of the wing frame (the hinge at the origin)."""
+    ``(x_LE, y)`` of the wing frame (the hinge at the origin), turned by ``angles_deg`` (the
+    movement's base angles)."""
     y = np.linspace(wing.y_root, wing.y_tip, settings.spanwise + 1)
     x_le, chord = wing.x_le(y), wing.x_te(y) - wing.x_le(y)
     if np.any(chord <= 0):
@@ -259,25 +243,27 @@ def _airplane(ps, wing: WingModel, settings: UvlmSettings):
             Lp_Wcsp_Lpp=(0.0, 0.0, 0.0) if j == 0 else (float(x_le[j] - x_le[j - 1]), float(y[j] - y[j - 1]), 0.0),
             spanwise_spacing=None if last else "uniform"))
     plane_wing = ps.geometry.wing.Wing(wing_cross_sections=sections, name=wing.name or "wing",
-                                       Ler_Gs_Cgs=(float(x_le[0]), float(y[0]), 0.0), symmetric=False,
+                                       Ler_Gs_Cgs=(float(x_le[0]), float(y[0]), 0.0),
+                                       angles_Gs_to_Wn_ixyz=tuple(float(a) for a in angles_deg), symmetric=False,
                                        num_chordwise_panels=settings.chordwise, chordwise_spacing="uniform")
     return ps.geometry.airplane.Airplane(wings=[plane_wing], name="flapfsi")
 
 
 def _movement(ps, plane, case: UvlmCase, settings: UvlmSettings, V: float, alpha: float, beta: float):
     base = plane.wings[0]
-    deg = [_degrees_of(*a) for a in case.angles]
-    if any(d[0] for d in deg):          # the mean angles are the base wing's orientation
-        raise UvlmError("mean angles (alpha_mean, beta_mean, gamma_mean) are not supported by this table "
-                        "maker yet: give the kinematics about zero means")
     T = case.period
+    amps, spacings = [], []
+    for j, (eta0, amp) in enumerate(zip(*_base_and_amplitude(case))):
+        amps.append(math.degrees(amp))
+        spacings.append(_spacing(case, j, eta0, amp) if amp else "sine")
     wing_movement = ps.movements.wing_movement.WingMovement(
         base_wing=base,
         wing_cross_section_movements=[ps.movements.wing_cross_section_movement.WingCrossSectionMovement(
             base_wing_cross_section=s) for s in base.wing_cross_sections],
-        ampAngles_Gs_to_Wn_ixyz=tuple(d[1] for d in deg),
-        periodAngles_Gs_to_Wn_ixyz=tuple(T if d[1] else 0.0 for d in deg),
-        phaseAngles_Gs_to_Wn_ixyz=tuple(d[2] for d in deg),
+        ampAngles_Gs_to_Wn_ixyz=tuple(amps),
+        periodAngles_Gs_to_Wn_ixyz=tuple(T if a else 0.0 for a in amps),
+        spacingAngles_Gs_to_Wn_ixyz=tuple(spacings),
+        phaseAngles_Gs_to_Wn_ixyz=(0.0, 0.0, 0.0),
         rotationPointOffset_Gs_Ler=(-float(case.wing.x_le(np.array([case.wing.y_root]))[0]),
                                     -float(case.wing.y_root), 0.0))
     airplane_movement = ps.movements.airplane_movement.AirplaneMovement(base_airplane=plane,
@@ -291,6 +277,24 @@ def _movement(ps, plane, case: UvlmCase, settings: UvlmSettings, V: float, alpha
         operating_point_movement=ps.movements.operating_point_movement.OperatingPointMovement(base_operating_point=op),
         delta_time=T / settings.steps_per_wingbeat, num_steps=settings.wingbeats * settings.steps_per_wingbeat,
         **kwargs)
+
+
+def _base_and_amplitude(case: UvlmCase) -> tuple[np.ndarray, np.ndarray]:
+    """Per angle, its value at t = 0 and half its range over the wingbeat (radians); a range
+    below 1e-12 rad is a fixed angle."""
+    history = case.angle_history()
+    amp = 0.5 * (history.max(axis=0) - history.min(axis=0))
+    return history[0], np.where(amp > 1e-12, amp, 0.0)
+
+
+def _spacing(case: UvlmCase, j: int, eta0: float, amp: float):
+    """Ptera's custom spacing for angle ``j``: ``(eta(t) - eta(0)) / amp`` at ``x = 2 pi t / T``
+    (0 at the start and after a period, half-range 1, as Ptera requires)."""
+    k, T = case.kinematics, case.period
+
+    def spacing(x: float) -> float:
+        return float((k.angles(x / (2.0 * math.pi) * T)[0][j] - eta0) / amp)
+    return spacing
 
 
 def modal_forces(loads: UvlmLoads, wing: WingModel) -> np.ndarray:
@@ -339,7 +343,9 @@ def write_uvlm_table(loads: UvlmLoads, case: UvlmCase, path: Path, change: float
              f"# panels: {info['panels']}; {settings.steps_per_wingbeat} steps per wingbeat; "
              f"{'free' if settings.free_wake else 'prescribed'} wake, {settings.wake_wingbeats or 'all'} wingbeats kept",
              f"# free stream: {info['free_stream']}",
-             f"# flight: f = {case.f:g} Hz, rho = {case.rho:g} kg/m3, U = {list(case.U)} m/s",
+             f"# flight: f = {case.f:g} Hz, rho = {case.rho:g} kg/m3, U = {list(case.U)} m/s; kinematics: "
+             + (f"table {case.kinematics.source}" if hasattr(case.kinematics, "spline") else "Fourier series "
+                + json.dumps({k: v for k, v in sorted(case.kinematics.parameters.items()) if v})),
              f"# periodicity: harmonics at w and 3w of the last wingbeat within {100 * change:.2g} % of the one before "
              f"(tolerance {100 * settings.tolerance:g} %)" + ("" if change <= settings.tolerance else " -- NOT PERIODIC"),
              f"# settings: {json.dumps(info['settings'], sort_keys=True)}",

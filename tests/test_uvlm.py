@@ -16,7 +16,18 @@ from flapfsi.fmus.aero_table import read_table
 from flapfsi.fmus.bet import AeroCoefficients, blade_elements, strip_loads
 from flapfsi.fmus.kinematics import HarmonicKinematics
 from flapfsi.fmus.wing import WingModel
-from flapfsi.uvlm import UvlmCase, UvlmError, UvlmLoads, UvlmSettings, _airplane, case_from_scenario, force_centre, modal_forces, solve
+from flapfsi.uvlm import (
+    UvlmCase,
+    UvlmError,
+    UvlmLoads,
+    UvlmSettings,
+    _airplane,
+    case_from_scenario,
+    force_centre,
+    make_table,
+    modal_forces,
+    solve,
+)
 
 from .support import SCENARIOS, plate_wing
 
@@ -89,10 +100,37 @@ def test_panel_geometry_and_motion_follow_the_conventions():
     np.testing.assert_allclose(loads.y, c[:, 1], atol=1e-12)
 
 
-def _case(wing=HAWKMOTH, rho=1.2):
-    k = HarmonicKinematics()
-    angles = ((0.0, k.alpha0, k.phi_alpha), (0.0, k.beta0, k.phi_beta), (0.0, k.gamma0, k.phi_gamma))
-    return UvlmCase(wing=wing, wing_digest="test", f=k.f, rho=rho, angles=angles, source="test")
+def _case(wing=HAWKMOTH, rho=1.2, kinematics=None):
+    k = kinematics or HarmonicKinematics()
+    return UvlmCase(wing=wing, wing_digest="test", f=k.f, rho=rho, kinematics=k, source="test")
+
+
+def test_general_kinematics_about_the_hinge():
+    """Means and higher harmonics on every angle, on a wing whose root lies off the hinge (the
+    tapered plate: root at y = 1 mm, leading edge 4 mm ahead of the hinge line): Ptera's wing,
+    moved by flapfsi's custom spacing, is the wing frame of docs/conventions.md at every step (the
+    panel centroids, taken back through R(t)^T, stay where they are at rest)."""
+    from flapfsi.fmus.kinematics import FourierKinematics
+    wing = tapered_plate()
+    k = FourierKinematics({"f": 30.0, "alpha_mean": 0.1, "alpha0": 0.9, "alpha_3": 0.12, "phi_alpha_3": 0.4,
+                           "beta_mean": -0.2, "beta0": 0.6, "phi_beta": 1.4, "beta_2": 0.15,
+                           "gamma_mean": 0.05, "gamma0": 0.1, "phi_gamma": -0.7})
+    case = _case(wing, kinematics=k)
+    c, _, _ = panels_of(wing, 3, 6)
+    from flapfsi.uvlm import _airplane, _base_and_amplitude, _movement
+    eta0, _ = _base_and_amplitude(case)
+    plane = _airplane(ps, wing, UvlmSettings(chordwise=3, spanwise=6), np.degrees(eta0))
+    settings = UvlmSettings(chordwise=3, spanwise=6, wingbeats=2, steps_per_wingbeat=16)
+    movement = _movement(ps, plane, case, settings, 0.3, 0.0, 0.0)
+    from flapfsi.fmus.kinematics import rotation
+    worst = 0.0
+    for i, airplane in enumerate(movement.airplanes[0]):
+        R = rotation(k.angles(i / (16 * k.f))[0])
+        panels = airplane.wings[0].panels.ravel()
+        centroids = np.array([(p.Frpp_G_Cg + p.Flpp_G_Cg + p.Blpp_G_Cg + p.Brpp_G_Cg) / 4 for p in panels]) @ R
+        worst = max(worst, np.abs(centroids[:, :2] - c[:, :2]).max(), np.abs(centroids[:, 2]).max())
+    assert worst < 1e-12, worst
+    assert len(movement.airplanes[0]) == 32
 
 
 def test_steady_lift_slope_of_a_rectangular_plate():
@@ -136,6 +174,23 @@ def test_hover_loads_have_the_bet_signs_and_size():
                             for t in np.arange(S) / (S * k.f) + 0.01]]))
     r_uvlm = force_centre(loads)
     assert 0.5 * HAWKMOTH.y_tip < r_uvlm < r_bet, (r_uvlm, r_bet)
+
+
+def test_measured_kinematics_table(tmp_path):
+    """scenarios/hover_measured.toml (kinematics from a table): its case solves, and the table's
+    header names the kinematics table."""
+    from flapfsi.library import FlapFsiLibrary
+    from flapfsi.orchestrator.scenario import load_scenario
+    text = (SCENARIOS / "hover_measured.toml").read_text().replace('"wings/', f'"{SCENARIOS / "wings"}/').replace(
+        '"kinematics/', f'"{SCENARIOS / "kinematics"}/')
+    path = tmp_path / "measured.toml"
+    path.write_text(text)
+    case = case_from_scenario(load_scenario(path, FlapFsiLibrary(tmp_path / "fmus")))
+    made = make_table(case, UvlmSettings(chordwise=3, spanwise=6, wingbeats=2, steps_per_wingbeat=16),
+                      tmp_path / "t.csv")
+    assert "kinematics: table" in made.path.read_text()
+    t = read_table(made.path, HAWKMOTH)
+    assert np.isfinite(t.at(np.linspace(0, 1, 9))[0]).all()
 
 
 def test_forward_flight_runs_in_the_free_stream_minus_U(tmp_path):
@@ -246,14 +301,9 @@ def test_bad_settings_and_cases_are_refused(tmp_path):
     with pytest.raises(UvlmError, match="vacuum"):
         solve(_case(rho=0.0), UvlmSettings(chordwise=2, spanwise=4, wingbeats=2, steps_per_wingbeat=12))
     k = SCENARIOS / "hover.toml"
-    text = k.read_text().replace('"wings/', f'"{SCENARIOS / "wings"}/').replace("gamma0 = 0.0,", "gamma0 = 0.0, alpha_2 = 0.1,")
-    two = tmp_path / "two_harmonics.toml"
-    two.write_text(text)
     from flapfsi.library import FlapFsiLibrary
     from flapfsi.orchestrator.scenario import load_scenario
     lib = FlapFsiLibrary(tmp_path / "fmus")
-    with pytest.raises(UvlmError, match="alpha_2 = 0.1: Ptera Software moves a wing by one sine per angle"):
-        case_from_scenario(load_scenario(two, lib))
     cfd = SCENARIOS / "hover_cfd_table.toml"
     bad = tmp_path / "cfd.toml"
     bad.write_text(cfd.read_text().replace('"wings/', f'"{SCENARIOS / "wings"}/').replace(
