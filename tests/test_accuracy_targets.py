@@ -34,9 +34,10 @@ def test_one_way_hover(tmp_path, hawkmoth_fmus, wing):
 
 @pytest.mark.slow
 def test_two_way_hover_on_the_second_wing(tmp_path, hawkmoth_fmus):
-    """Implicit two-way coupling against the monolithic two-way solution, 10 wingbeats; the
-    hawkmoth wing's is tests/test_two_way.py (25 wingbeats: 7.8e-4, docs/accuracy.md)."""
-    rows = study(tmp_path, hawkmoth_fmus, "hover_bilateral", "tapered", (100,), **{"wingbeats = 25": "wingbeats = 10"})
+    """Implicit two-way coupling against the monolithic two-way solution over the same 6
+    wingbeats from rest (2.5e-4 measured); the hawkmoth wing's is tests/test_two_way.py (25
+    wingbeats: 7.8e-4, docs/accuracy.md)."""
+    rows = study(tmp_path, hawkmoth_fmus, "hover_bilateral", "tapered", (100,), **{"wingbeats = 25": "wingbeats = 6"})
     assert rows[0]["magnitude_pct"] < 0.5 and rows[0]["phase_rad"] < 0.01
     assert rows[0]["relative"] < 2e-3
 

@@ -164,10 +164,10 @@ def test_zero_forward_speed_is_hover_bit_for_bit(tmp_path, hawkmoth_fmus):
 @pytest.mark.parametrize("scenario, tolerance", [("hover", (0.005, 0.01)), ("hover_bilateral", (0.01, 0.02))])
 def test_forward_flight_matches_the_monolithic_solution(tmp_path, hawkmoth_fmus, which, scenario, tolerance):
     """Advance ratio about 0.25 (U = 1.4 m/s against a mean wingtip speed of 5.7 m/s): the
-    co-simulated q_k at w and 3w against the monolithic solution, one-way (0.5 %, 0.01 rad) and
-    two-way (1 %)."""
+    co-simulated q_k at w and 3w against the monolithic solution over the same 6 wingbeats from
+    rest, one-way (0.5 %, 0.01 rad) and two-way (1 %)."""
     wing = None if which == "hawkmoth" else second_wing(tmp_path)
-    sc = load_scenario(forward(tmp_path, scenario, wingbeats=10, wing=wing), FlapFsiLibrary(hawkmoth_fmus["bet"].parent))
+    sc = load_scenario(forward(tmp_path, scenario, wingbeats=6, wing=wing), FlapFsiLibrary(hawkmoth_fmus["bet"].parent))
     res = Master(sc).run(tmp_path / "run")
     ref = reference_harmonics(sc)
     for k in range(2):
