@@ -156,10 +156,12 @@ class ModalIntegrator:
                              f"{MAX_SUBSTEPS * RK4_STEP_LIMIT / rate:.3g} s")
         return max(self.substeps, needed)
 
-    def _set_outputs(self, row: np.ndarray) -> None:
+    def _set_outputs(self, last: list) -> None:
+        """``Q_inertial`` and ``ddq`` (Eq. 18) from the coefficients at the step's end, a list."""
         n = self.params.n_modes
-        self.Q_inertial = row[n:2 * n].copy()
-        self.ddq = row[2 * n:] - np.array(self._damping) * self.dq - row[:n] * self.q
+        self.Q_inertial = np.array(last[n:2 * n])
+        self.ddq = np.array([last[2 * n + k] - c * v - last[k] * q
+                             for k, (q, v, c) in enumerate(zip(self.q.tolist(), self.dq.tolist(), self._damping))])
 
     def start(self, t0: float, u0) -> None:
         """Initial inputs at ``t0``; outputs become valid."""
@@ -168,7 +170,7 @@ class ModalIntegrator:
         self.inputs.add(self.t, self.coefficients(u0))
         if self.Q_means is not None:
             self.Q_means.start(self.t, np.asarray(u0, dtype=float)[6:])
-        self._set_outputs(self._interpolate(self.t, 1.0, np.zeros(1))[0])
+        self._set_outputs(self._interpolate(self.t, 1.0, np.zeros(1))[0].tolist())
 
     def step(self, t: float, h: float, u) -> None:
         """Advance from ``t`` to ``t + h`` with the inputs ``u`` of this step (classical RK4)."""
@@ -179,7 +181,7 @@ class ModalIntegrator:
             fractions = self._fractions[m] = np.arange(2 * m + 1) / (2.0 * m)
         cols = self._interpolate(t, h, fractions).T.tolist()   # per column: substep starts, middles, ends
         hs = h / m
-        q_new, dq_new, ddq_new = [], [], []
+        q_new, dq_new = [], []
         # Scalar loops: for a handful of modes plain floats beat numpy's per-call overhead.
         for k, (q, v, c) in enumerate(zip(self.q.tolist(), self.dq.tolist(), self._damping)):
             gk, fk = cols[k], cols[2 * n + k]
@@ -197,7 +199,5 @@ class ModalIntegrator:
                         v + hs / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4))
             q_new.append(q)
             dq_new.append(v)
-            ddq_new.append(fk[-1] - (c * v) - gk[-1] * q)
         self.q, self.dq, self.t = np.array(q_new), np.array(dq_new), t + h
-        self.ddq = np.array(ddq_new)
-        self.Q_inertial = np.array([col[-1] for col in cols[n:2 * n]])
+        self._set_outputs([col[-1] for col in cols])
