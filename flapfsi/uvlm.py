@@ -32,7 +32,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -44,6 +43,7 @@ from flapfsi.fmus.bet import blade_elements, strip_loads
 from flapfsi.fmus.kinematics import rotation
 from flapfsi.fmus.wing import WingModel
 from flapfsi.orchestrator.harmonics import as_complex, harmonics
+from flapfsi.orchestrator.outputs import write_atomic
 
 CACHE_FORMAT = 2            # bump when the table a case gives changes
 
@@ -358,14 +358,10 @@ def write_uvlm_table(loads: UvlmLoads, case: UvlmCase, path: Path, change: float
 
 
 def _write_atomic(path: Path, text: str) -> Path:
-    """Write beside and rename: an interrupted or failed write never leaves half a table."""
+    """orchestrator.outputs.write_atomic into a folder made if missing: an interrupted or failed
+    write never leaves half a table (a failure is an OutputError naming the file)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    part = path.with_name(path.name + ".part")
-    try:
-        part.write_text(text)
-        os.replace(part, path)
-    finally:
-        part.unlink(missing_ok=True)
+    write_atomic(path, text)
     return path
 
 
