@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from flapfsi.fmus.aero_table import read_table
-from flapfsi.fmus.bet import blade_elements, strip_loads
+from flapfsi.fmus.bet import blade_elements, spanwise_force_centre, strip_loads
 from flapfsi.fmus.kinematics import rotation
 from flapfsi.fmus.wing import WingModel
 from flapfsi.orchestrator.harmonics import as_complex, harmonics
@@ -297,15 +297,10 @@ def _spacing(case: UvlmCase, j: int, eta0: float, amp: float):
     return spacing
 
 
-def modal_forces(loads: UvlmLoads, wing: WingModel) -> np.ndarray:
-    """Eq. 16 with the distributed load: ``Q_k(t) = sum over panels F_N phi_k(x, y)``, (instants, modes)."""
-    return loads.F_N @ wing.modes_at(loads.x, loads.y)
-
-
 def periodicity(loads: UvlmLoads, wing: WingModel) -> float:
     """Largest change of a mode's harmonics at w and 3w from the wingbeat before the last to the
     last, relative to that mode's largest harmonic (each wingbeat's samples closed periodically)."""
-    Q = modal_forces(loads, wing)
+    Q = wing.modal_forces_at(loads.x, loads.y, loads.F_N)       # Eq. 16, (instants, modes)
     S = loads.F_N.shape[0] // 2
     t = np.arange(S + 1) / S
     worst = 0.0
@@ -318,8 +313,7 @@ def periodicity(loads: UvlmLoads, wing: WingModel) -> float:
 
 def force_centre(loads: UvlmLoads) -> float:
     """The spanwise force centre ``r_F`` of the last wingbeat's spanwise load (panels summed
-    along the chord), by the BET's definition (flapfsi.figures.spanwise_force_centre)."""
-    from flapfsi.figures import spanwise_force_centre
+    along the chord), by the BET's definition (flapfsi.fmus.bet.spanwise_force_centre)."""
     return spanwise_force_centre(*spanwise_load(loads))
 
 
@@ -398,25 +392,3 @@ def make_table(case: UvlmCase, settings: UvlmSettings, out: Path, cache_dir: Pat
             _write_atomic(Path(cache_dir) / f"{key}.csv", Path(out).read_text())
     read_table(out, case.wing)                       # the table FMU can replay it
     return UvlmTable(Path(out), change, change <= settings.tolerance, r_F, time.perf_counter() - t0, cached, note)
-
-
-def table_spanwise_load(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(fractions, r, dF_N)`` of a distributed table: its loads summed over each spanwise
-    position (a UVLM table's panels of one spanwise column share their centroid's y)."""
-    data = _distributed_rows(path)
-    frac, y, F = data[:, 0], data[:, 2], data[:, 3]
-    fractions, fi = np.unique(frac, return_inverse=True)
-    r, ri = np.unique(np.round(y, 12), return_inverse=True)
-    dF = np.zeros((fractions.size, r.size))
-    np.add.at(dF, (fi, ri), F)
-    return fractions, r, dF
-
-
-def _distributed_rows(path) -> np.ndarray:
-    from flapfsi.fmus.aero_table import TableError, read_csv_table
-    header, columns, rows = read_csv_table(path)
-    need = ["wingbeat_fraction", "x", "y", "F_N"]
-    if header.get("form") != "distributed" or any(c not in columns for c in need):
-        raise TableError(path, "not a distributed table with columns wingbeat_fraction, x, y, F_N")
-    idx = [columns.index(c) for c in need]
-    return np.array([[values[i] for i in idx] for _, values in rows])

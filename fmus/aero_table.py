@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from .spline import PeriodicCubicSpline
-from .wing import WingModel
+from .wing import WingModel, modal_force
 
 HEADER_KEYS = ("form", "period", "description", "source")
 
@@ -173,15 +173,17 @@ def _distributed_instants(path, wing, columns, col, data, lines, frac, tname):
         bad = "y" if (y[i] < wing.y_root - tol or y[i] > wing.y_tip + tol) else "x"
         raise TableError(path, f"load at ({x[i]:.6g}, {y[i]:.6g}) m lies outside the wing's planform "
                          f"(span {wing.y_root:.6g} .. {wing.y_tip:.6g} m)", row=int(lines[i]), column=bad)
-    phi = wing.modes_at(x, y)
-    t_u, starts = np.unique(frac, return_index=True)
-    order = np.argsort(starts)
-    if not np.array_equal(order, np.arange(order.size)):
-        j = int(np.argmax(np.diff(frac) < 0)) + 1
+    back = np.diff(frac) < 0
+    if back.any():
+        j = int(np.argmax(back)) + 1
         raise TableError(path, "time is not increasing", row=int(lines[j]), column=tname)
-    Q = np.array([(F_all[frac == tu][:, None] * phi[frac == tu]).sum(axis=0) for tu in t_u])
-    F = np.array([F_all[frac == tu].sum() for tu in t_u])
-    return t_u, Q, F, lines[np.sort(starts)]
+    # the rows of one instant are consecutive: Eq. 16 over each run of rows
+    t_u, starts = np.unique(frac, return_index=True)
+    phi = wing.modes_at(x, y)
+    ends = np.r_[starts, frac.size]
+    Q = np.array([modal_force(F_all[a:b], phi[a:b]) for a, b in zip(ends[:-1], ends[1:])])
+    F = np.add.reduceat(F_all, starts)
+    return t_u, Q, F, lines[starts]
 
 
 def _one_period(path, t_u, Q, F, t_rows, tname):

@@ -13,7 +13,7 @@ from functools import cached_property
 import numpy as np
 
 from .sampled import GAUSS_FRACTIONS
-from .wing import WingModel
+from .wing import WingModel, modal_force
 
 QUARTER_PI = math.pi / 4
 CHORD_SAMPLES = 33     # points per strip at which phi is sampled along the chord
@@ -36,7 +36,9 @@ class BladeElements:
     """``n`` strips of equal width ``dr`` over the span, with the mode shapes along each chord.
 
     ``phi_coeffs[j, i, k]`` are the coefficients (highest power first) of a polynomial in the
-    chordwise fraction ``s = (x - x_le)/c`` that gives ``phi_k`` along the chord of strip ``i``.
+    chordwise fraction ``s = (x - x_le)/c`` that gives ``phi_k`` along the chord of strip ``i``:
+    the least-squares fit ``chord_fit`` (lowest power first) of the wing's own ``phi_k`` at the
+    chord fractions ``chord_samples``.
     """
 
     r: np.ndarray
@@ -46,6 +48,8 @@ class BladeElements:
     x_te: np.ndarray
     x_mc: np.ndarray
     phi_coeffs: np.ndarray
+    chord_samples: np.ndarray       # (CHORD_SAMPLES,)
+    chord_fit: np.ndarray           # (CHORD_DEGREE + 1, CHORD_SAMPLES): samples -> coefficients
 
     @property
     def n_strips(self) -> int:
@@ -107,7 +111,7 @@ class BladeElements:
         """``M_a[k, j]``: modal force k of the elastic added mass per unit ``ddq_j``, i.e. the
         two-way ``Q = Q(ddq = 0) - M_a @ ddq`` (with the loads' points of application)."""
         mid = self._twist_and_mid[1]
-        return self.load_shapes(loads).T @ (self.constants(coef).am[:, None] * mid)
+        return modal_force((self.constants(coef).am[:, None] * mid).T, self.load_shapes(loads)).T
 
     def load_shapes(self, loads: StripLoads) -> np.ndarray:
         """``phi_k`` where each strip's load acts, (..., n_strips, n_modes): at its centre of
@@ -122,6 +126,19 @@ class BladeElements:
     def modes_at(self, s: np.ndarray) -> np.ndarray:
         """``phi_k(x_le + s*c, r)`` for each strip, ``s`` of shape (..., n_strips) -> (..., n_strips, n_modes)."""
         return self.shapes_of(powers(np.asarray(s, dtype=float)))
+
+    def chordwise_point_loads(self, loads: StripLoads):
+        """The strips' loads as the BET applies them to the modes, as point loads on the wing's
+        own mode shapes: ``(x, y, F)``, x and y (n_strips, CHORD_SAMPLES), F (..., n_strips,
+        CHORD_SAMPLES). ``phi_k`` where a strip's load acts is its chordwise polynomial, a
+        weighted sum of ``phi_k`` at the chord samples, so the load ``dF`` at that point is the
+        loads ``dF w_j`` at the samples: Eq. 16 of them with the wing's interpolation
+        (``WingModel.modal_forces_at``) is the BET's ``Q``. The weights sum to 1 and their first
+        moment is the load point's chord fraction: the same resultant and centre of pressure."""
+        S = load_powers(loads.s_cp, loads.s_front, loads.reversal, loads.at_rest)
+        dF = loads.dF_N + loads.dF_AM
+        x = self.x_le[:, None] + self.chord_samples[None, :] * self.c[:, None]
+        return x, np.broadcast_to(self.r[:, None], x.shape), dF[..., None] * (S @ self.chord_fit)
 
 
 @dataclass(frozen=True)
@@ -182,11 +199,10 @@ def blade_elements(wing: WingModel, n_strips: int = 20) -> BladeElements:
     s = 0.5 - 0.5 * np.cos(np.linspace(0.0, math.pi, CHORD_SAMPLES))
     xs = x_le[:, None] + s[None, :] * c[:, None]
     phi = wing.modes_at(xs.ravel(), np.repeat(r, s.size)).reshape(n_strips, s.size, wing.n_modes)
-    vander = np.vander(s, CHORD_DEGREE + 1)
-    coeffs, *_ = np.linalg.lstsq(vander, phi.transpose(1, 0, 2).reshape(s.size, -1), rcond=None)
-    coeffs = coeffs.reshape(CHORD_DEGREE + 1, n_strips, wing.n_modes)
+    fit = np.linalg.pinv(np.vander(s, CHORD_DEGREE + 1))      # least squares, highest power first
+    coeffs = (fit @ phi.transpose(1, 0, 2).reshape(s.size, -1)).reshape(CHORD_DEGREE + 1, n_strips, wing.n_modes)
     return BladeElements(r=r, dr=dr, c=c, x_le=x_le, x_te=x_te, x_mc=0.5 * (x_le + x_te),
-                         phi_coeffs=coeffs)
+                         phi_coeffs=coeffs, chord_samples=s, chord_fit=np.ascontiguousarray(fit[::-1]))
 
 
 @dataclass(frozen=True)
@@ -295,10 +311,21 @@ def _reversal(r, Vx, V2, Omega, V_inf):
     return np.abs(Vx) <= tol, V2 <= tol * tol
 
 
-def modal_forces(el: BladeElements, loads: StripLoads) -> tuple[np.ndarray, float]:
-    """Eq. 16 with point loads: ``Q_k = sum_i (dF_N + dF_AM)_i phi_k(x_cp_i, r_i)``; and total ``F_N``."""
+def modal_forces(el: BladeElements, loads: StripLoads) -> tuple[np.ndarray, float | np.ndarray]:
+    """Eq. 16 with point loads: ``Q_k = sum_i (dF_N + dF_AM)_i phi_k(x_cp_i, r_i)``; and total ``F_N``
+    (loads of one instant: a float; of several, (instants, n_modes) and (instants,))."""
     dF = loads.dF_N + loads.dF_AM
-    return dF @ el.load_shapes(loads), float(dF.sum())
+    Q = modal_force(dF, el.load_shapes(loads))
+    return (Q, float(dF.sum())) if dF.ndim == 1 else (Q, dF.sum(axis=-1))
+
+
+def spanwise_force_centre(r, dF_N) -> float | None:
+    """The spanwise force centre (paper Fig. 8): ``r_F = sum r_i |dF_N,i| / sum |dF_N,i|`` over the
+    strips at ``r`` (n,) and, for loads of several instants (instants, n), over the instants too
+    (samples evenly spaced in time: the time-averaged centre). None where no strip carries a force."""
+    w = np.abs(np.asarray(dF_N, dtype=float))
+    total = float(w.sum())
+    return float((w @ np.asarray(r, dtype=float)).sum()) / total if total > 0.0 else None
 
 
 # Step means (docs/coupling.md): the BET's load averaged over a communication step.
@@ -386,9 +413,10 @@ def step_mean_forces(el: BladeElements, coef: AeroCoefficients, inputs, two_way:
         S = _powers_first(s_cp)                                     # (degree + 1, 5, n)
     # Q_k = sum over instants p and strips i of weight * dF * sum_j s^j basis[i, j, k]: the
     # weighted powers summed over the instants first (the mean, and the last instant alone),
-    # then one product with the basis (its last column: 1 for s^0, which gives F_N).
+    # then Eq. 16 with each (power, strip) as a load point whose "mode shape" is the basis
+    # (its last column: 1 for s^0, which gives F_N).
     per_strip = np.add.reduce((weights * dF)[:, None] * S, axis=2)   # (2, degree + 1, n)
-    out = per_strip.reshape(2, -1) @ el._basis_and_total
+    out = modal_force(per_strip.reshape(2, -1), el._basis_and_total)
     Q_mean, Q = out[0, :-1], out[1, :-1]
     F_N_mean, F_N = out[:, -1].tolist()
     if now is None:

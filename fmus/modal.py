@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -45,18 +46,32 @@ class ModalParameters:
     def n_modes(self) -> int:
         return self.omega.size
 
+    @cached_property
+    def omega2(self) -> np.ndarray:
+        return self.omega ** 2
+
+
+def modal_stiffness(p: ModalParameters, Omega) -> np.ndarray:
+    """Eq. 18's stiffness ``w_k^2 - Omega_x^2 - Omega_y^2`` (the elastic stiffness less the
+    centrifugal softening): (n_modes,), or (instants, n_modes) when Omega's components are arrays."""
+    Ox, Oy = Omega[0], Omega[1]
+    softening = Ox * Ox + Oy * Oy
+    if np.ndim(softening):
+        softening = np.asarray(softening)[..., None]
+    return p.omega2 - softening
+
 
 def inertial_forces(p: ModalParameters, Omega, dOmega) -> np.ndarray:
-    """Inertial-elastic modal forces of Eq. 18: Euler ``dOmega.b_k`` and centrifugal ``-Omega_z Omega.a_k``."""
+    """Inertial-elastic modal forces of Eq. 18: Euler ``dOmega.b_k`` and centrifugal ``-Omega_z Omega.a_k``;
+    (n_modes,), or (n_modes, instants) when the components are arrays (rows of ``Omega``)."""
     Omega = np.asarray(Omega, dtype=float)
     return p.b @ np.asarray(dOmega, dtype=float) - Omega[2] * (p.a @ Omega)
 
 
 def modal_acceleration(p: ModalParameters, q, dq, Omega, dOmega, Q) -> np.ndarray:
     """``q''`` from Eq. 18 with modal damping."""
-    stiffness = p.omega ** 2 - (Omega[0] ** 2 + Omega[1] ** 2)
     return (inertial_forces(p, Omega, dOmega) + np.asarray(Q, dtype=float)
-            - 2.0 * p.zeta * p.omega * np.asarray(dq) - stiffness * np.asarray(q))
+            - 2.0 * p.zeta * p.omega * np.asarray(dq) - modal_stiffness(p, Omega) * np.asarray(q))
 
 
 class ModalIntegrator:
@@ -87,7 +102,6 @@ class ModalIntegrator:
         self.Q_means = CellMeans(self.input_order, n) if self.Q_step_mean else None
         self.ddq = np.zeros(n)
         self.Q_inertial = np.zeros(n)
-        self._omega2 = params.omega ** 2
         self._damping = (2.0 * params.zeta * params.omega).tolist()
         self._max_damping = max(self._damping, default=0.0)
         self._fractions: dict = {}
@@ -126,7 +140,7 @@ class ModalIntegrator:
         Om, dOm = u[0:3], u[3:6]
         inertial = inertial_forces(self.params, Om, dOm)
         total = inertial if self.Q_step_mean else inertial + u[6:]
-        return np.concatenate([self._omega2 - (Om[0] ** 2 + Om[1] ** 2), inertial, total])
+        return np.concatenate([modal_stiffness(self.params, Om), inertial, total])
 
     def _add_sample(self, t: float, u) -> None:
         self.inputs.add(t, self.coefficients(u))

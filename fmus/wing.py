@@ -26,6 +26,7 @@ TEXT_KEYS = ("name", "source")
 ORTHONORMALITY_TOLERANCE = 1e-6
 COVERAGE = 0.06        # outline points must lie within this fraction of the span of a node
 AREAL_DENSITY = (1e-3, 10.0)   # kg/m^2: wing mass over planform area, insect wings ~0.01 to 0.5
+KERNEL_ELEMENTS = 2 ** 21      # points x nodes of the interpolation kernel held at once (16 MiB)
 
 
 class WingFileError(ValueError):
@@ -317,6 +318,22 @@ class WingModel:
             self._interpolator = ThinPlateSpline(self.x, self.y, self.phi, scale=self.span)
         return self._interpolator(np.ravel(x), np.ravel(y))
 
+    def modal_forces_at(self, x, y, F_N) -> np.ndarray:
+        """Eq. 16 for normal point loads ``F_N`` (..., n_points) at the points ``(x, y)`` (n_points,),
+        with this wing's interpolation of the modes: ``Q`` (..., n_modes)."""
+        return modal_force(F_N, self.modes_at(x, y))
+
+
+def modal_force(F_N, phi) -> np.ndarray:
+    """Eq. 16: ``Q_k = sum_i F_N,i phi_k(p_i)``, the modal force of normal point loads ``F_N``
+    (..., n_points) at points where the mode shapes are ``phi`` (n_points, n_modes), or one set of
+    points per instant (..., n_points, n_modes). Every load-to-mode projection in flapfsi is this
+    one (strips, panels, table points, and the BET's chordwise polynomials)."""
+    F_N = np.asarray(F_N, dtype=float)
+    if phi.ndim == 2:
+        return F_N @ phi
+    return (F_N[..., None, :] @ phi)[..., 0, :]
+
 
 class ThinPlateSpline:
     """``f(p) = sum_j w_j U(|p - p_j|) + c_0 + c_1 x + c_2 y`` with ``U(r) = r^2 log r``.
@@ -345,4 +362,8 @@ class ThinPlateSpline:
 
     def __call__(self, x, y) -> np.ndarray:
         x, y = np.asarray(x, dtype=float) / self.scale, np.asarray(y, dtype=float) / self.scale
-        return self._kernel(x, y) @ self.w + self.c[0] + np.outer(x, self.c[1]) + np.outer(y, self.c[2])
+        out = np.outer(x, self.c[1]) + np.outer(y, self.c[2]) + self.c[0]
+        chunk = max(1, KERNEL_ELEMENTS // max(self.px.size, 1))    # the kernel a block of points at a time
+        for a in range(0, x.size, chunk):
+            out[a:a + chunk] += self._kernel(x[a:a + chunk], y[a:a + chunk]) @ self.w
+        return out

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from flapfsi.cli import main
-from flapfsi.figures import read_table, spanwise_force_centre
-from flapfsi.fmus.bet import blade_elements
+from flapfsi.figures import read_table
+from flapfsi.fmus.bet import blade_elements, spanwise_force_centre
 from flapfsi.fmus.wing import WingModel
 from flapfsi.orchestrator.recorder import read_results
 from tests.support import REPO, hand_strip, scenario_copy
@@ -16,6 +16,7 @@ ONE = {"wingbeats = 25": "wingbeats = 1"}
 def test_the_force_centre_of_two_strips_by_hand():
     # |dF| weights: (0.01*1 + 0.03*3 + 0.01*2 + 0.03*2) / (1 + 3 + 2 + 2)
     assert spanwise_force_centre([0.01, 0.03], [[1.0, 3.0], [-2.0, -2.0]]) == pytest.approx(0.0225, rel=1e-15)
+    assert spanwise_force_centre([0.01, 0.03], [0.0, 0.0]) is None         # no force: no centre
 
 
 @pytest.fixture(scope="module")

@@ -25,7 +25,6 @@ from flapfsi.uvlm import (
     case_from_scenario,
     force_centre,
     make_table,
-    modal_forces,
     solve,
 )
 
@@ -78,7 +77,7 @@ def test_panel_loads_project_like_the_pressure_integral(field):
         c, area, _ = panels_of(wing, nc, ns)
         s = (c[:, 0] - wing.x_le(c[:, 1])) / (wing.x_te(c[:, 1]) - wing.x_le(c[:, 1]))
         loads = UvlmLoads(fractions=np.zeros(1), x=c[:, 0], y=c[:, 1], F_N=(dp(s) * area)[None, :], spanwise=ns)
-        Q = modal_forces(loads, wing)[0]
+        Q = wing.modal_forces_at(loads.x, loads.y, loads.F_N)[0]
         errors.append(np.abs(Q - exact).max() / np.abs(exact).max())
     assert errors[-1] < 2e-3, errors
     assert errors[0] / errors[-1] > 10, errors                 # 4x finer: ~16x smaller
@@ -282,8 +281,8 @@ def test_small_hover_table_replays_through_the_table_fmu(tmp_path, hawkmoth_fmus
     fig = subprocess.run([sys.executable, "-m", "flapfsi.cli", "plot", "--spanwise", str(span), "--uvlm", str(table),
                           "--out", str(tmp_path / "fig")], capture_output=True, text=True, timeout=300)
     assert fig.returncode == 0, fig.stderr
-    from flapfsi.figures import spanwise_force_centre
-    from flapfsi.uvlm import table_spanwise_load
+    from flapfsi.fmus.bet import spanwise_force_centre
+    from flapfsi.tables import table_spanwise_load
     _, r, dF = table_spanwise_load(table)
     csv_text = (tmp_path / "fig" / "spanwise.csv").read_text().splitlines()
     column = csv_text[0].split(",").index("UVLM r_F [m] (time-averaged)")

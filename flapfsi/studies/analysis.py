@@ -26,7 +26,7 @@ import numpy as np
 
 from flapfsi.fmus.bet import blade_elements, modal_forces, strip_loads
 from flapfsi.fmus.kinematics import FourierKinematics, HarmonicKinematics, air_velocity
-from flapfsi.fmus.modal import ModalParameters, inertial_forces
+from flapfsi.fmus.modal import ModalParameters, inertial_forces, modal_stiffness
 from flapfsi.studies.model import OneWayModel
 
 STEPS_PER_PERIOD = 2000     # RK4 steps for the monodromy matrix
@@ -38,10 +38,10 @@ def _params(m: OneWayModel) -> ModalParameters:
     return ModalParameters.from_wing(m.wing, f_n=m.f_n, zeta=m.zeta)
 
 
-def stiffness(kin: HarmonicKinematics, omega: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """g_k(t) = w_k^2 - Omega_x^2 - Omega_y^2, shape (len(t), n_modes)."""
+def stiffness(kin: HarmonicKinematics, p: ModalParameters, t: np.ndarray) -> np.ndarray:
+    """g_k(t), Eq. 18's stiffness (fmus.modal.modal_stiffness), shape (len(t), n_modes)."""
     _, Om, _ = kin.state(t, np)
-    return omega[None, :] ** 2 - (Om[0] ** 2 + Om[1] ** 2)[:, None]
+    return modal_stiffness(p, Om)
 
 
 def forcing(m: OneWayModel, t: np.ndarray) -> np.ndarray:
@@ -81,7 +81,7 @@ def periodic_solution(m: OneWayModel, N: int = 5, samples: int = SAMPLES) -> dic
     w = 2 * math.pi * m.kinematics.f
     t = T * np.arange(samples) / samples
     p = _params(m)
-    g = stiffness(m.kinematics, p.omega, t)
+    g = stiffness(m.kinematics, p, t)
     f = forcing(m, t)
     Gall, Fall = fourier(g, 2 * N), fourier(f, N)
     return {k: harmonic_balance(Gall[:, k], Fall[:, k], 2 * p.zeta[k] * p.omega[k], w, N)
@@ -142,15 +142,15 @@ def verdict(mu: np.ndarray, mean_stiffness: float) -> str:
     return "parametric resonance: the response grows"
 
 
-def stiffness_samples(kin: HarmonicKinematics, omega: np.ndarray, steps: int = STEPS_PER_PERIOD) -> np.ndarray:
+def stiffness_samples(kin: HarmonicKinematics, p: ModalParameters, steps: int = STEPS_PER_PERIOD) -> np.ndarray:
     T = 1.0 / kin.f
     t = T * np.arange(2 * steps + 1) / (2 * steps)
-    return stiffness(kin, omega, t).T                    # (n_modes, 2 steps + 1)
+    return stiffness(kin, p, t).T                        # (n_modes, 2 steps + 1)
 
 
 def floquet(m: OneWayModel, steps: int = STEPS_PER_PERIOD) -> list[dict]:
     p = _params(m)
-    g = stiffness_samples(m.kinematics, p.omega, steps)
+    g = stiffness_samples(m.kinematics, p, steps)
     Mono = monodromy(g, 2 * p.zeta * p.omega, 1.0 / m.kinematics.f)
     mu = multipliers(Mono)
     out = []
@@ -203,7 +203,7 @@ def stability_map(m: OneWayModel, x: tuple[str, np.ndarray], y: tuple[str, np.nd
     g, c, T = [], [], []
     for mm in models:
         p = _params(mm)
-        g.append(stiffness_samples(mm.kinematics, p.omega, steps))
+        g.append(stiffness_samples(mm.kinematics, p, steps))
         c.append(2 * p.zeta * p.omega)
         T.append(1.0 / mm.kinematics.f)
     g, c, T = np.concatenate(g), np.concatenate(c), np.repeat(T, n)

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from flapfsi.fmus.bet import blade_elements, strip_loads
-from flapfsi.fmus.modal import ModalParameters, inertial_forces
+from flapfsi.fmus.bet import blade_elements, modal_forces, strip_loads
+from flapfsi.fmus.modal import ModalParameters, inertial_forces, modal_stiffness
 from flapfsi.studies.model import OneWayModel
 
 
@@ -28,11 +28,8 @@ def modal_loads(m: OneWayModel, times: np.ndarray) -> tuple[np.ndarray, np.ndarr
     el = blade_elements(m.wing, m.n_strips)
     _, Omega, dOmega = m.kinematics.state(times, xp=np)
     Om, dOm = np.array(Omega), np.array(dOmega)                        # (3, len)
-    loads = strip_loads(el, m.coef, [o[:, None] for o in Om], [d[:, None] for d in dOm])
-    Q = np.einsum("ti,tik->tk", loads.dF_N + loads.dF_AM, el.load_shapes(loads))
-    inertial = inertial_forces(p, Om, dOm).T
-    stiffness = p.omega[None, :] ** 2 - (Om[0] ** 2 + Om[1] ** 2)[:, None]
-    return stiffness, inertial + Q
+    Q, _ = modal_forces(el, strip_loads(el, m.coef, [o[:, None] for o in Om], [d[:, None] for d in dOm]))
+    return modal_stiffness(p, Om), inertial_forces(p, Om, dOm).T + Q
 
 
 GAUSS_C = np.array([0.5 - np.sqrt(3.0) / 6.0, 0.5 + np.sqrt(3.0) / 6.0])

@@ -1,6 +1,13 @@
 """The one-way FSI equations solved directly: kinematics, BET and Eq. 18 in one adaptive ODE solve.
 
 No FMI and no communication step: the reference that co-simulated responses are checked against.
+What it keeps independent on purpose is everything co-simulation adds to the physics: no FMUs,
+no sampled inputs or step means, no coupling scheme, and its own integrator (DOP853 at tight
+tolerances instead of the structure's RK4 on interpolated samples); the two-way added mass is
+solved for exactly instead of iterated. The physics itself — the BET's strips and Eq. 16
+(fmus.bet), Eq. 18's stiffness and inertial forcing (fmus.modal), the kinematics and V_inf
+(fmus.kinematics) — is the FMUs' own code, each formula written once; those functions are
+checked on their own against closed forms and strips by hand (tests/test_bet.py and others).
 """
 from __future__ import annotations
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..bet import strip_loads
+from ..bet import spanwise_force_centre, strip_loads
 from ._base import require
 from .bet_load import BetLoad
 
@@ -36,10 +36,9 @@ class BetLoadSpanwise(BetLoad):
         with np.errstate(all="ignore"):
             loads = strip_loads(el, self._coef, self.Omega, self.dOmega, elastic, self.V_inf)
         self.dF_N[:], self.x_cp[:], self.r[:] = loads.dF_N, loads.x_cp, el.r
-        weight = np.abs(loads.dF_N)
-        total = float(weight.sum())
-        if total > 0.0:
-            self.r_F = float(weight @ el.r) / total
+        r_F = spanwise_force_centre(el.r, loads.dF_N)
+        if r_F is not None:
+            self.r_F = r_F
         elif self.r_F == 0.0:
             self.r_F = float(el.r.mean())      # at rest from the start: mid-span until a force acts
 
