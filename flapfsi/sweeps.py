@@ -11,22 +11,28 @@ from pathlib import Path
 
 import numpy as np
 
+from flapfsi.fmus.kinematics import rotation
+from flapfsi.orchestrator.harmonics import harmonics, last_period_window
 from flapfsi.orchestrator.scenario import angle
 from flapfsi.plotting import pyplot
 
 
 def wing_metrics(result, sc) -> dict:
-    """The case's mean lift: the mean over the last wingbeat of ``F_N cos(alpha) cos(beta)``, the
-    vertical part of the normal force with Z vertical (the paper does not define it). Runs on
-    the Dask workers (``run_sweep(..., case_metrics=wing_metrics)``)."""
+    """The case's mean lift: the mean over the last wingbeat of the normal force's vertical part,
+    ``(R (0, 0, F_N)) . Z`` with Z vertical (the paper does not define it). Runs on the Dask
+    workers (``run_sweep(..., case_metrics=wing_metrics)``)."""
     fn = [c for c in result.columns if c.endswith(".F_N")]
-    al = [c for c in result.columns if c.endswith(".alpha")]
-    be = [c for c in result.columns if c.endswith(".beta")]
-    if not (fn and al and be and sc.period):
+    angles = [[c for c in result.columns if c.endswith(f".{a}")] for a in ("alpha", "beta", "gamma")]
+    if not (fn and all(angles) and sc.period):
         return {}
-    last = result.time >= result.time[-1] - sc.period + 0.5 * sc.step
-    lift = result.column(fn[0]) * np.cos(result.column(al[0])) * np.cos(result.column(be[0]))
-    return {"mean_lift": float(lift[last][:-1].mean())}
+    t = result.time
+    window = last_period_window(t, sc.period)
+    if window is None:
+        return {}
+    rows = np.arange(t.size)[window]
+    abc = zip(*(result.column(c[0])[rows] for c in angles))
+    lift = np.array([rotation(angles_t)[2, 2] for angles_t in abc]) * result.column(fn[0])[rows]
+    return {"mean_lift": harmonics(t[rows], lift, sc.period, ())["mean"]}
 
 
 def _display(v):

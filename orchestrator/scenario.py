@@ -25,6 +25,7 @@ the key and what was expected. Paths are relative to the scenario file.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 import tomllib
@@ -81,6 +82,72 @@ class AutoStep:
     largest: int
 
 
+@dataclass(frozen=True)
+class TimeGrid:
+    """A run's communication grid: ``n_steps`` steps of ``step`` seconds from ``start`` to
+    ``stop``, and the flap frequency that gives the wingbeat (None without one). Made by the
+    rules of the [time] table (``time_grid``), also when changed (``with_steps``, ``truncated``)."""
+
+    start: float
+    stop: float
+    step: float
+    n_steps: int
+    flap_frequency: float | None
+
+    @property
+    def period(self) -> float | None:
+        return 1.0 / self.flap_frequency if self.flap_frequency else None
+
+    def with_steps(self, steps_per_wingbeat, file=None) -> TimeGrid:
+        """The same start and stop at ``steps_per_wingbeat`` steps per wingbeat, checked as the
+        scenario file's ``[time] steps_per_wingbeat`` is."""
+        key = "[time] steps_per_wingbeat"
+        if self.period is None:
+            raise ScenarioError(file, key, "needs flap_frequency = \"instance.parameter\"")
+        per = _steps_per_wingbeat(file, key, steps_per_wingbeat)
+        return time_grid(file, self.start, self.stop, self.period / per, self.flap_frequency, key, "[time] stop", per)
+
+    def truncated(self, n_steps: int, file=None) -> TimeGrid:
+        """The first ``n_steps`` steps of this grid."""
+        n = int(_number(file, "[time] stop", n_steps, positive=True, integer=True))
+        return time_grid(file, self.start, self.start + n * self.step, self.step, self.flap_frequency,
+                         "[time] step", "[time] stop")
+
+
+def time_grid(file, start: float, stop: float, step: float, f_flap: float | None, step_key: str, stop_key: str,
+              per: int | None = None) -> TimeGrid:
+    """The grid of [time]'s rules: a step that divides the wingbeat (given as ``per`` steps per
+    wingbeat, checked by _steps_per_wingbeat, or in seconds), resolvable at the run's times, a whole number of at most MAX_STEPS
+    steps from start to a later stop. ``step_key``, ``stop_key``: what an error names."""
+    period = 1.0 / f_flap if f_flap else None
+    if per is None and period is not None:
+        ratio = period / step
+        if abs(ratio - round(ratio)) > 1e-9 * ratio:
+            raise ScenarioError(file, step_key, f"{step!r} s does not divide the wingbeat "
+                                f"period {period!r} s ({ratio:.6g} steps); use steps_per_wingbeat")
+    if stop <= start:
+        raise ScenarioError(file, stop_key, f"{stop!r} s is not after start {start!r} s")
+    latest = max(abs(start), abs(stop))
+    if step < RESOLUTION * latest:
+        raise ScenarioError(file, "[time] start", f"steps of {step:.3g} s cannot be resolved at t = {latest:.3g} s "
+                            f"(a double resolves {latest * 2.2e-16:.2g} s there); start nearer 0")
+    steps = (stop - start) / step
+    if steps > MAX_STEPS:
+        raise ScenarioError(file, stop_key, f"{steps:.3g} steps of {step:.3g} s: at most {MAX_STEPS:.0e} "
+                            f"(hours of stepping, gigabytes of results); use a longer step or a shorter run")
+    n_steps = int(round(steps))
+    if abs(steps - n_steps) > 1e-9 * steps:
+        raise ScenarioError(file, "[time] stop", f"{stop - start!r} s is not a whole number of steps of {step!r} s")
+    return TimeGrid(float(start), float(stop), float(step), n_steps, f_flap)
+
+
+def _steps_per_wingbeat(file, key: str, value) -> int:
+    per = _number(file, key, value, positive=True, integer=True)
+    if per > MAX_STEPS:
+        raise ScenarioError(file, key, f"{per} steps per wingbeat: at most {MAX_STEPS}")
+    return per
+
+
 @dataclass
 class Scenario:
     file: Path
@@ -89,11 +156,7 @@ class Scenario:
     fmu_refs: dict[str, str]                   # instance -> what the scenario wrote (built-in name or path)
     fmus: dict[str, LoadedFmu]
     parameters: dict[str, list[tuple[Variable, object]]]
-    start: float
-    stop: float
-    step: float
-    n_steps: int
-    flap_frequency: float | None
+    time: TimeGrid
     scheme: str
     connections: list[Connection]
     record: list[tuple[str, Variable]]
@@ -104,9 +167,26 @@ class Scenario:
     warnings: list[str] = field(default_factory=list)       # said before the run, kept in the summary
     auto_step: AutoStep | None = None                      # steps_per_wingbeat = "auto" (flapfsi run)
 
-    @property
-    def period(self) -> float | None:
-        return 1.0 / self.flap_frequency if self.flap_frequency else None
+    # the grid's values, read-only: a new grid comes only through with_steps / with_time
+    start = property(lambda self: self.time.start)
+    stop = property(lambda self: self.time.stop)
+    step = property(lambda self: self.time.step)
+    n_steps = property(lambda self: self.time.n_steps)
+    flap_frequency = property(lambda self: self.time.flap_frequency)
+    period = property(lambda self: self.time.period)
+
+    def with_time(self, grid: TimeGrid) -> Scenario:
+        """A copy on another grid of the same wingbeat, its harmonic checks made again."""
+        warnings = [w for w in self.warnings if w not in _harmonic_checks(
+            self.file, self.harmonics, self.orders, self.flap_frequency, self.step, self.stop - self.start)]
+        warnings += _harmonic_checks(self.file, self.harmonics, self.orders, grid.flap_frequency, grid.step,
+                                     grid.stop - grid.start)
+        return dataclasses.replace(self, time=grid, warnings=warnings)
+
+    def with_steps(self, steps_per_wingbeat: int) -> Scenario:
+        """A copy at ``steps_per_wingbeat`` steps per wingbeat (same start and stop), checked by
+        the scenario file's rules."""
+        return self.with_time(self.time.with_steps(steps_per_wingbeat, self.file))
 
 
 def _number(file, key, value, positive=False, integer=False):
@@ -232,7 +312,8 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
                   for inst, spec in data["fmus"].items()}
     tt = dict(data.get("time", {}))
     auto = _auto_step(file, tt)
-    start, stop, step, n_steps, f_flap = _time(file, tt, fmus, parameters)
+    grid = _time(file, tt, fmus, parameters)
+    f_flap, step = grid.flap_frequency, grid.step
     ct = data.get("coupling", {})
     scheme = ct.get("scheme", "gauss-seidel")
     if scheme not in SCHEMES:
@@ -252,10 +333,9 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
         raise ScenarioError(file, "[output] orders", f"expected a list of positive integers, got {orders!r}")
     sc = Scenario(file=file, title=data.get("title", file.stem), fmu_files=fmu_files,
                   fmu_refs={i: spec["fmu"] for i, spec in data["fmus"].items()}, fmus=fmus, parameters=parameters,
-                  start=start, stop=stop, step=step, n_steps=n_steps, flap_frequency=f_flap,
-                  scheme=scheme, connections=connections, record=record, harmonics=harm, orders=orders,
+                  time=grid, scheme=scheme, connections=connections, record=record, harmonics=harm, orders=orders,
                   library_table=lib_table, implicit=implicit, auto_step=auto,
-                  warnings=_harmonic_checks(file, harm, orders, f_flap, step, stop - start))
+                  warnings=_harmonic_checks(file, harm, orders, f_flap, step, grid.stop - grid.start))
     if auto is not None:
         names = {f"{i}.{v.name.split('[')[0]}" for i, v in harm}
         for name in auto.on or sorted(names):
@@ -448,8 +528,8 @@ def _auto_step(file, tt: dict) -> AutoStep | None:
     return AutoStep(tolerance=tol, on=list(tt.pop("tolerance_on", [])), first=first, largest=largest)
 
 
-def _time(file, tt: dict, fmus, parameters):
-    """``(start, stop, step, n_steps, flap frequency or None)`` of the [time] table."""
+def _time(file, tt: dict, fmus, parameters) -> TimeGrid:
+    """The ``TimeGrid`` of the [time] table."""
     start = float(_number(file, "[time] start", tt.get("start", 0.0)))
     f_flap = _flap_frequency(file, tt["flap_frequency"], fmus, parameters) if "flap_frequency" in tt else None
     for a, b in (("stop", "wingbeats"), ("step", "steps_per_wingbeat")):
@@ -460,42 +540,22 @@ def _time(file, tt: dict, fmus, parameters):
             raise ScenarioError(file, f"[time] {k}", "needs flap_frequency = \"instance.parameter\"")
     period = 1.0 / f_flap if f_flap else None
     if "step" in tt:
-        step = float(_number(file, "[time] step", tt["step"], positive=True))
-        if period is not None:
-            ratio = period / step
-            if abs(ratio - round(ratio)) > 1e-9 * ratio:
-                raise ScenarioError(file, "[time] step", f"{step!r} s does not divide the wingbeat "
-                                    f"period {period!r} s ({ratio:.6g} steps); use steps_per_wingbeat")
+        step, per, step_key = float(_number(file, "[time] step", tt["step"], positive=True)), None, "[time] step"
     else:
-        per = _number(file, "[time] steps_per_wingbeat", tt["steps_per_wingbeat"], positive=True, integer=True)
-        if per > MAX_STEPS:
-            raise ScenarioError(file, "[time] steps_per_wingbeat", f"{per} steps per wingbeat: at most {MAX_STEPS}")
+        step_key = "[time] steps_per_wingbeat"
+        per = _steps_per_wingbeat(file, step_key, tt["steps_per_wingbeat"])
         step = period / per
     if "stop" in tt:
-        stop = float(_number(file, "[time] stop", tt["stop"]))
-        if stop <= start:
-            raise ScenarioError(file, "[time] stop", f"{stop!r} s is not after start {start!r} s")
-        key = "[time] stop"
+        stop, stop_key = float(_number(file, "[time] stop", tt["stop"])), "[time] stop"
     else:
-        wingbeats = _number(file, "[time] wingbeats", tt["wingbeats"], positive=True)
+        stop_key = "[time] wingbeats"
+        wingbeats = _number(file, stop_key, tt["wingbeats"], positive=True)
         if wingbeats * period / step > MAX_STEPS:
-            raise ScenarioError(file, "[time] wingbeats", f"{wingbeats!r} wingbeats of {period / step:.6g} steps "
+            raise ScenarioError(file, stop_key, f"{wingbeats!r} wingbeats of {period / step:.6g} steps "
                                 f"are more than {MAX_STEPS:.0e} steps (hours of stepping, gigabytes of results); "
                                 f"run fewer wingbeats")
         stop = start + period * wingbeats
-        key = "[time] wingbeats"
-    latest = max(abs(start), abs(stop))
-    if step < RESOLUTION * latest:
-        raise ScenarioError(file, "[time] start", f"steps of {step:.3g} s cannot be resolved at t = {latest:.3g} s "
-                            f"(a double resolves {latest * 2.2e-16:.2g} s there); start nearer 0")
-    steps = (stop - start) / step
-    if steps > MAX_STEPS:
-        raise ScenarioError(file, key, f"{steps:.3g} steps of {step:.3g} s: at most {MAX_STEPS:.0e} "
-                            f"(hours of stepping, gigabytes of results); use a longer step or a shorter run")
-    n_steps = int(round(steps))
-    if abs(steps - n_steps) > 1e-9 * steps:
-        raise ScenarioError(file, "[time] stop", f"{stop - start!r} s is not a whole number of steps of {step!r} s")
-    return start, stop, step, n_steps, f_flap
+    return time_grid(file, start, stop, step, f_flap, step_key, stop_key, per)
 
 
 def _implicit_settings(file, table: dict, fmus: dict[str, LoadedFmu], connections) -> ImplicitSettings:

@@ -383,12 +383,10 @@ def check_scheduler(address: str, timeout: float = 10.0) -> None:
 def estimate_case_seconds(sweep: Sweep, library) -> float:
     """Seconds one case takes here: the base scenario run over at most one wingbeat (or 200
     steps) in this process, scaled to its length; twice that with a compared model."""
-    import dataclasses
-
     from .master import Master
     sc = load_scenario(sweep.base, library)
     n = min(sc.n_steps, int(round(sc.period / sc.step)) if sc.period else 200)
-    short = dataclasses.replace(sc, n_steps=n, stop=sc.start + n * sc.step)
+    short = sc.with_time(sc.time.truncated(n))
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="flapfsi_estimate_") as tmp:
         Master(short).run(Path(tmp) / "run")

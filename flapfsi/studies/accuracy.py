@@ -7,7 +7,6 @@ holds magnitude and phase together; the study reports the worst, and magnitude (
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 import shutil
 import tempfile
@@ -23,16 +22,6 @@ from flapfsi.studies.monolithic import solve_model
 from flapfsi.studies.reference import one_way_model
 
 STEPS = (25, 50, 100, 200, 400, 800)
-
-
-def with_steps(sc: Scenario, steps_per_wingbeat: int, parameters: dict | None = None) -> Scenario:
-    """A copy of the scenario at another communication step (same stop time)."""
-    step = sc.period / steps_per_wingbeat
-    new = dataclasses.replace(sc, step=step, n_steps=int(round((sc.stop - sc.start) / step)))
-    if parameters:
-        new.parameters = {i: [(v, parameters.get((i, v.name), x)) for v, x in ps]
-                          for i, ps in sc.parameters.items()}
-    return new
 
 
 def reference_harmonics(sc: Scenario, samples: int = 1000) -> dict:
@@ -72,7 +61,7 @@ def convergence_study(sc: Scenario, steps=STEPS, input_orders=(2,), on_progress=
     rows = []
     for order in input_orders:
         for n in steps:
-            sc_n = with_steps(sc, n)
+            sc_n = sc.with_steps(n)
             sc_n.parameters = {i: [(v, x) for v, x in ps if not (i == struct and v.name == "input_order")]
                                for i, ps in sc.parameters.items()}
             var = sc.fmus[struct].scalars["input_order"]
@@ -159,7 +148,7 @@ def estimate_errors(sc: Scenario, summary: dict, out: Path) -> dict:
     steps = int(round(sc.period / sc.step))
     finer = []
     for n in (2 * steps, 4 * steps):
-        result = Master(with_steps(sc, n)).run(Path(out) / ESTIMATE_FOLDER / f"steps_{n}")
+        result = Master(sc.with_steps(n)).run(Path(out) / ESTIMATE_FOLDER / f"steps_{n}")
         finer.append(result.summary.get("harmonics") or {})
     estimate = {}
     for name, h in (summary.get("harmonics") or {}).items():
@@ -215,7 +204,7 @@ def auto_step_run(sc: Scenario, out: Path, on_warning=None) -> dict:
     n, runs, tried = auto.first, [], []
     while True:
         folder = out / AUTO_FOLDER / f"steps_{n}"
-        result = Master(with_steps(sc, n)).run(folder, on_warning=on_warning)
+        result = Master(sc.with_steps(n)).run(folder, on_warning=on_warning)
         runs.append(result.summary.get("harmonics") or {})
         error = _worst_error(auto.on, runs) if len(runs) >= 3 else None
         tried.append({"steps_per_wingbeat": n, "estimated_error": error})
