@@ -183,7 +183,10 @@ def cmd_table(args) -> int:
     wing = WingModel.load(Path(args.wing) if getattr(args, "wing", None) else DEFAULT_WING)
     if args.table_command == "from-run":
         out = Path(args.out) if args.out else Path(args.run_dir) / f"table_{args.form}.csv"
-        path = table_tools.from_run(args.run_dir, out, args.form, library=_library(args))
+        frozen = table_tools.from_run(args.run_dir, out, args.form, library=_library(args))
+        print(f"{frozen.path}: {frozen.form} table, {frozen.instants} instants per wingbeat, {frozen.n_modes} modes; "
+              f"replays the run's Q to {frozen.deviation:.2g} (relative)")
+        return 0
     elif args.table_command == "import":
         path = table_tools.import_cfd(args.csv, args.out, wing, n_strips=args.strips,
                                       chordwise=args.chordwise, period=args.period)
@@ -261,7 +264,7 @@ def cmd_crosscheck(args) -> int:
 
 
 def cmd_wing(args) -> int:
-    """``flapfsi wing ...``: the wing-model tools live in fmus.wing_tools."""
+    """``flapfsi wing ...``: the wing-model tools live in flapfsi.wings.tools."""
     from flapfsi.fmus.wing import WingModel
     from flapfsi.wings import tools as wing_tools
     if args.wing_command == "build":

@@ -3,7 +3,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +13,7 @@ import numpy as np
 from flapfsi.fmus.aero_table import TableError, read_csv_table, read_table, write_table
 from flapfsi.fmus.bet import blade_elements, strip_loads
 from flapfsi.fmus.wing import WingModel
-from flapfsi.orchestrator.harmonics import as_complex, harmonics
+from flapfsi.orchestrator.harmonics import as_complex, harmonics, last_period_window
 
 # Table 4 of the paper: CFD modal forces of the hovering hawkmoth, magnitude and phase (rad).
 PAPER_TABLE4_CFD = {1: {1: (2.84, -0.04), 3: (0.69, 1.6)}, 2: {1: (1.91, 3.03), 3: (0.35, 4.23)}}
@@ -50,39 +52,127 @@ def _run_inputs(run_dir: Path):
     return summary, data
 
 
-def from_run(run_dir, out, form: str = "modal", library=None) -> Path:
-    """Freeze the last wingbeat of a BET run into a table (modal, or distributed by strips)."""
+FREEZE_TOLERANCE = 1e-9     # a frozen table's Q against the run's, relative to each mode's largest
+
+
+@dataclass
+class FrozenTable:
+    """A table frozen from a run: its file, form, instants per wingbeat, and the largest
+    difference of its Q from the run's recorded Q (relative to each mode's largest |Q|)."""
+
+    path: Path
+    form: str
+    instants: int
+    n_modes: int
+    deviation: float
+
+
+def from_run(run_dir, out, form: str = "modal", library=None) -> FrozenTable:
+    """Freeze the last wingbeat of a BET run into a table the table FMU replays as that run:
+    ``modal``, the recorded ``Q`` and ``F_N``; ``distributed``, the strip loads recomputed with
+    every input the run's BET had (``Omega``, ``dOmega``, ``V_inf``, and for two-way ``q``,
+    ``dq``, ``ddq``), as the point loads the BET applies to the modes
+    (``BladeElements.chordwise_point_loads``). The table is read back as the table FMU reads it;
+    unless its ``Q`` equals the run's to FREEZE_TOLERANCE, nothing is written and TableError
+    says why."""
     from flapfsi.library import FlapFsiLibrary
     from flapfsi.orchestrator.scenario import load_scenario
     from flapfsi.studies.reference import one_way_model
+    if form not in ("modal", "distributed"):
+        raise ValueError(f"form {form!r}: expected modal or distributed")
     summary, data = _run_inputs(run_dir)
+    results = Path(run_dir) / "results.csv"
     sc = load_scenario(summary["scenario"], library or FlapFsiLibrary())
     m = one_way_model(sc)
-    aero, kin = m.instances["bet"], m.instances["kinematics"]
-    T = summary["period"]
-    t = data["time"]
-    last = t >= t[-1] - T + 0.5 * summary["time"]["step"]
-    frac = np.mod(t[last] * m.kinematics.f, 1.0)
+    aero = m.instances["bet"]
+    t = np.atleast_1d(data["time"])
+    window = last_period_window(t, summary["period"])
+    if window is None:
+        raise TableError(results, "no whole last wingbeat of evenly spaced samples to freeze")
+    rows = np.arange(window.start + 1, window.stop)       # one wingbeat: its start closes the period
+    frac = np.mod(t[rows] * m.kinematics.f, 1.0)
     order = np.argsort(frac)
-    frac = frac[order]
+    rows, frac = rows[order], frac[order]
+    Q_run = np.column_stack([_recorded(data, results, f"{aero}.Q[{k + 1}]", "the run's modal forces")[rows]
+                             for k in range(m.wing.n_modes)])
     source = f"frozen from the BET run {Path(run_dir).resolve()} (last wingbeat)"
     if form == "modal":
-        cols = {f"Q[{k + 1}]": data[f"{aero}.Q[{k + 1}]"][last][order] for k in range(m.wing.n_modes)}
-        cols["F_N"] = data[f"{aero}.F_N"][last][order]
-        return write_table(out, "modal", frac, cols, description=source)
+        cols = {f"Q[{k + 1}]": Q_run[:, k] for k in range(m.wing.n_modes)}
+        if f"{aero}.F_N" in data.dtype.names:
+            cols["F_N"] = data[f"{aero}.F_N"][rows]
+        return _write_frozen(out, "modal", frac, cols, source, m.wing, Q_run)
+    inputs = _bet_inputs(sc, m, data, rows, results)
     el = blade_elements(m.wing, m.n_strips)
-    rows = {"x": [], "y": [], "F_N": []}
-    fr = []
-    for j in np.flatnonzero(last)[order]:
-        Omega = [data[f"{kin}.Omega[{i}]"][j] for i in (1, 2, 3)]
-        dOmega = [data[f"{kin}.dOmega[{i}]"][j] for i in (1, 2, 3)]
-        loads = strip_loads(el, m.coef, Omega, dOmega)
-        fr += [np.mod(data["time"][j] * m.kinematics.f, 1.0)] * el.n_strips
-        rows["x"] += list(loads.x_cp)
-        rows["y"] += list(el.r)
-        rows["F_N"] += list(loads.dF_N + loads.dF_AM)
-    return write_table(out, "distributed", np.array(fr), {k: np.array(v) for k, v in rows.items()},
-                       description=source + f"; {el.n_strips} strips: normal force at the centre of pressure")
+    points = {"x": [], "y": [], "F_N": []}
+    for j in range(rows.size):
+        elastic = el.elastic_motion(inputs["q"][j], inputs["dq"][j], inputs["ddq"][j]) if m.two_way else None
+        loads = strip_loads(el, m.coef, inputs["Omega"][j], inputs["dOmega"][j], elastic, inputs["V_inf"][j])
+        for name, v in zip(("x", "y", "F_N"), el.chordwise_point_loads(loads)):
+            points[name].append(v.ravel())
+    per_instant = points["x"][0].size
+    cols = {k: np.concatenate(v) for k, v in points.items()}
+    return _write_frozen(out, "distributed", np.repeat(frac, per_instant), cols, source + (
+        f"; {el.n_strips} strips, each strip's normal force (Eqs. 24-25) as the BET applies it to the modes: "
+        f"{per_instant // el.n_strips} points along its chord whose resultant acts at its centre of pressure "
+        f"(Eq. 26)"), m.wing, Q_run)
+
+
+def _recorded(data, results: Path, column: str, what: str) -> np.ndarray:
+    if column not in data.dtype.names:
+        raise TableError(results, f"{what} were not recorded: add {column.split('[')[0]!r} to [output] record",
+                         column=column)
+    return np.atleast_1d(data[column])
+
+
+def _bet_inputs(sc, m, data, rows: np.ndarray, results: Path) -> dict[str, np.ndarray]:
+    """Every input the run's BET had in the steps that end at ``rows``: its own recorded input
+    where the run recorded it, else the output that fed it at the row the scheme gave it
+    (orchestrator.schemes.input_source), else its parameter or start value."""
+    from flapfsi.orchestrator.schemes import input_source
+    aero = m.instances["bet"]
+    given = {v.name: x for v, x in sc.parameters[aero]}
+    out = {}
+    for name in ("Omega", "dOmega", "V_inf") + (("q", "dq", "ddq") if m.two_way else ()):
+        cols = []
+        for v in sc.fmus[aero].lookup(name):
+            own = f"{aero}.{v.name}"
+            src = None if own in data.dtype.names else input_source(sc, aero, v.name)
+            if own in data.dtype.names:
+                cols.append(data[own][rows])
+            elif src is None:
+                cols.append(np.full(rows.size, float(given.get(v.name, v.start or 0.0))))
+            elif not src.exact:
+                raise TableError(results, f"{own} is fed back from {src.column} inside the implicit loop: what the BET "
+                                 f"was given equals the recorded output only to the coupling's tolerance; record "
+                                 f"{aero}.{name} itself ([output] record) to freeze this run's loads exactly, or freeze "
+                                 f"it in the modal form", column=own)
+            elif src.column not in data.dtype.names:
+                raise TableError(results, f"{own} comes from {src.column}, which the run did not record: record it "
+                                 f"(or {aero}.{name}) to freeze the loads", column=src.column)
+            else:
+                cols.append(data[src.column][rows - src.lag])
+        out[name] = np.column_stack(cols)
+    return out
+
+
+def _write_frozen(out, form: str, fractions, cols: dict, description: str, wing: WingModel, Q_run) -> FrozenTable:
+    """Write the table beside ``out``, read it back as the table FMU does, and put it in place
+    only if its modal forces are the run's."""
+    out = Path(out)
+    part = out.with_name(out.name + ".part")
+    try:
+        write_table(part, form, fractions, cols, description)
+        table = read_table(part, wing)
+        scale = np.abs(Q_run).max(axis=0)
+        deviation = float((np.abs(table.Q[:-1] - Q_run) / np.where(scale > 0, scale, 1.0)).max())
+        if deviation > FREEZE_TOLERANCE:
+            raise TableError(out, f"the {form} table's modal forces differ from the run's by {deviation:.3g} "
+                             f"(relative; at most {FREEZE_TOLERANCE:g}): it would not replay this run. Was the run made "
+                             f"by another BET (other parameters, wing or version) than its scenario's now?")
+        os.replace(part, out)
+    finally:
+        part.unlink(missing_ok=True)
+    return FrozenTable(out, form, table.fractions.size - 1, table.n_modes, deviation)
 
 
 def import_cfd(csv_path, out, wing: WingModel, n_strips: int = 20, chordwise: int = 1,
@@ -130,6 +220,27 @@ def import_cfd(csv_path, out, wing: WingModel, n_strips: int = 20, chordwise: in
                                    f"{n_strips} strips x {chordwise} chordwise segments, at their force centroids")
     read_table(path, wing)      # the result must be a valid table
     return path
+
+
+def table_spanwise_load(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(fractions, r, dF_N)`` of a distributed table: its loads summed over each spanwise
+    position (a UVLM table's panels of one spanwise column share their centroid's y)."""
+    data = _distributed_rows(path)
+    frac, y, F = data[:, 0], data[:, 2], data[:, 3]
+    fractions, fi = np.unique(frac, return_inverse=True)
+    r, ri = np.unique(np.round(y, 12), return_inverse=True)
+    dF = np.zeros((fractions.size, r.size))
+    np.add.at(dF, (fi, ri), F)
+    return fractions, r, dF
+
+
+def _distributed_rows(path) -> np.ndarray:
+    header, columns, rows = read_csv_table(path)
+    need = ["wingbeat_fraction", "x", "y", "F_N"]
+    if header.get("form") != "distributed" or any(c not in columns for c in need):
+        raise TableError(path, "not a distributed table with columns wingbeat_fraction, x, y, F_N")
+    idx = [columns.index(c) for c in need]
+    return np.array([[values[i] for i in idx] for _, values in rows])
 
 
 # --- compare ---------------------------------------------------------------------------------

@@ -14,11 +14,14 @@ and step, through ctypes buffers built once.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from fmpy.fmi2 import fmi2Real
 
 from .coupling import ConvergenceMeasure, make_acceleration
 from .fmi import FmuInstance, RealPort
+from .graph import stepping_order, strongly_connected_components
 from .scenario import Scenario
 
 
@@ -275,3 +278,38 @@ def _group_scale(hx: np.ndarray, groups: list[slice]) -> np.ndarray:
 
 
 SCHEMES = {"gauss-seidel": GaussSeidel, "jacobi": Jacobi, "implicit": Implicit}
+
+
+@dataclass(frozen=True)
+class InputSource:
+    """Where a run's results hold the value an input had in each step: the ``column`` of the
+    output that fed it, ``lag`` rows before the row that ends the step (0: the source stepped
+    first, its end-of-step value; 1: its value at the step's start). ``exact`` is False for a
+    value fed back inside an implicit loop, which equals the recorded output only to the
+    coupling's tolerance."""
+
+    column: str
+    lag: int
+    exact: bool = True
+
+
+def input_source(sc: Scenario, instance: str, variable: str) -> InputSource | None:
+    """The ``InputSource`` of ``instance.variable`` under the scenario's scheme; None when no
+    connection feeds it (it keeps its start value or the scenario's parameter)."""
+    for c in sc.connections:
+        if c.target != instance:
+            continue
+        for sv, dv in zip(c.source_vars, c.target_vars):
+            if dv.name != variable:
+                continue
+            column = f"{c.source}.{sv.name}"
+            if sc.scheme == "jacobi":
+                return InputSource(column, 1)
+            nodes = list(sc.fmus)
+            edges = {(e.source, e.target) for e in sc.connections}
+            if sc.scheme == "implicit" and any(
+                    {c.source, instance} <= set(loop) for loop in strongly_connected_components(nodes, edges)):
+                return InputSource(column, 0, exact=False)
+            order = stepping_order(nodes, edges)
+            return InputSource(column, 0 if order.index(c.source) < order.index(instance) else 1)
+    return None
