@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from flapfsi.fmus.bet import spanwise_force_centre
+from flapfsi.orchestrator.harmonics import last_period_window
 from flapfsi.orchestrator.recorder import read_results
 from flapfsi.plotting import pyplot
 
@@ -46,12 +48,12 @@ class Run:
         return [n for n in self.names if rx.match(n)]
 
     def last_wingbeat(self) -> tuple[np.ndarray, slice]:
-        """Wingbeat fraction ``t/T`` (0 .. 1) of the last whole wingbeat, and its rows."""
+        """Wingbeat fraction ``t/T`` (0 .. 1) of the last whole wingbeat, and its rows (both ends)."""
         t = self.column("time")
-        start = t[-1] - self.period
-        first = int(np.searchsorted(t, start - 1e-9 * self.period))
-        rows = slice(first, t.size)
-        return np.round((t[rows] - start) / self.period, 12), rows     # 0 and 1 exactly, not 1e-16 off
+        rows = last_period_window(t, self.period)
+        if rows is None:
+            raise FigureError(f"{self.folder}: the samples do not cover the last wingbeat evenly")
+        return np.round((t[rows] - t[rows.start]) / self.period, 12), rows     # 0 and 1 exactly, not 1e-16 off
 
 
 def load_run(folder) -> Run:
@@ -132,18 +134,28 @@ def read_table(path: Path) -> dict[str, np.ndarray]:
     return out
 
 
+def _has(run: Run, col: str | None) -> bool:
+    """Whether the run has the quantity: recorded, and not zero throughout (a table FMU without
+    F_N, or vacuum's aerodynamic loads, output 0: there is nothing to draw)."""
+    return col is not None and bool(np.any(run.column(col)))
+
+
 def _time_figure(runs, labels, panels, ylabel, title, scale=None):
-    """Panels of (column pattern, panel title); each run's curve over its last wingbeat."""
+    """Panels of (column pattern, panel title); each run's curve over its last wingbeat, for the
+    runs that have the quantity (the panel's title names those without)."""
     plt = pyplot()
-    shown = [(p, t) for p, t in panels if any(_column_of(r, p) for r in runs)]
+    shown = [(p, t) for p, t in panels if any(_has(r, _column_of(r, p)) for r in runs)]
     if not shown:
         return None
     fig, axes = plt.subplots(len(shown), 1, figsize=(6.4, 2.6 * len(shown) + 0.6), sharex=True, squeeze=False)
     table = {}
     for ax, (pattern, panel) in zip(axes[:, 0], shown):
+        without = [label for r, label in zip(runs, labels) if not _has(r, _column_of(r, pattern))]
+        if without:
+            panel += f" (none in {', '.join(without)})"
         for k, (r, label) in enumerate(zip(runs, labels)):
             col = _column_of(r, pattern)
-            if col is None:
+            if not _has(r, col):
                 continue
             s, rows = r.last_wingbeat()
             y = r.data[rows, r.names.index(col)] / (scale(pattern, col) if scale else 1.0)
@@ -183,7 +195,7 @@ def force_balance(runs, labels):
             s, rows = r.last_wingbeat()
             for pattern, style, what in ((rf"Q\[{k}\]", "-", "aerodynamic"), (rf"Q_inertial\[{k}\]", "--", "inertial-elastic")):
                 col = _column_of(r, pattern)
-                if col is None:
+                if not _has(r, col):
                     continue
                 y = r.data[rows, r.names.index(col)]
                 ax.plot(s, y, style, color=f"C{j}", label=f"{label}, {what}")
@@ -252,19 +264,21 @@ def harmonics(runs, labels):
 
 FIGURES = {"normal_force": normal_force, "modal_forces": modal_forces, "force_balance": force_balance,
            "responses": responses, "harmonics": harmonics}
-
-
-def spanwise_force_centre(r: np.ndarray, dF: np.ndarray) -> float:
-    """Time-averaged spanwise force centre: ``sum_t sum_i r_i |dF_i(t)| / sum_t sum_i |dF_i(t)|``
-    (samples evenly spaced in time: the force-weighted mean span position over them)."""
-    w = np.abs(np.asarray(dF, dtype=float))
-    return float((w @ np.asarray(r, dtype=float)).sum() / w.sum())
+CAPTIONS = {
+    "normal_force": "Total aerodynamic normal force F_N over the last wingbeat (paper Fig. 6)",
+    "modal_forces": "Aerodynamic modal forces Q_k over the last wingbeat (paper Fig. 7)",
+    "force_balance": "Aerodynamic (solid) against inertial-elastic (dashed) modal force, per mode (paper Fig. 10)",
+    "responses": "Modal responses q_k over the last wingbeat, normalised by the first run's largest (paper Fig. 11)",
+    "harmonics": "Magnitude and phase of the harmonics of each modal response q_k",
+    "spanwise": "Normal force of each blade element along the span over half a wingbeat, and the spanwise "
+                "force centre r_F (paper Fig. 8)",
+}
 
 
 def _overlay_uvlm(ax, path, fractions, r_bet, table, plt) -> None:
     """A UVLM table's spanwise load at the BET's plotted instants (nearest table instant), per
     BET strip width, and its force centre."""
-    from flapfsi.uvlm import table_spanwise_load
+    from flapfsi.tables import table_spanwise_load
     frac, r, dF = table_spanwise_load(path)
     scale = (r_bet[1] - r_bet[0]) / (r[1] - r[0]) if r.size > 1 and r_bet.size > 1 else 1.0
     cmap = plt.get_cmap("Reds_r")
@@ -274,6 +288,8 @@ def _overlay_uvlm(ax, path, fractions, r_bet, table, plt) -> None:
                 label="UVLM" if j == 0 else None)
         table[f"UVLM dF_N [N] per strip width at t/T = {frac[i]:.4f}"] = scale * dF[i]
     r_F = spanwise_force_centre(r, dF)
+    if r_F is None:
+        raise FigureError(f"{path}: the table carries no normal force: it has no spanwise force centre")
     ax.axvline(100 * r_F, color="tab:red", ls="--", lw=1, label=f"UVLM r_F = {100 * r_F:.2f} cm")
     table["UVLM r [m]"] = r
     table["UVLM r_F [m] (time-averaged)"] = np.array([r_F])
@@ -293,6 +309,9 @@ def plot_spanwise(folder, out: Path, formats=("png",), lines: int = 11, uvlm=Non
     dF = run.data[rows][:, [run.names.index(c) for c in dF_cols]]
     r = run.data[rows][-1, [run.names.index(c) for c in r_cols]]
     r_F = spanwise_force_centre(r, dF)
+    if r_F is None:
+        raise FigureError(f"{run.folder}: no strip carries a normal force over the last wingbeat (vacuum?): "
+                          f"there is no spanwise load to draw")
     half = np.flatnonzero(s <= 0.5 + 1e-12)
     picks = half[np.unique(np.round(np.linspace(0, half.size - 1, lines)).astype(int))]
     plt = pyplot()

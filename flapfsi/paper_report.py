@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flapfsi.figures import plot_runs, plot_spanwise
+from flapfsi.figures import CAPTIONS, plot_runs, plot_spanwise
 from flapfsi.fmus.wing import WingModel
 from flapfsi.orchestrator.harmonics import as_complex
 from flapfsi.orchestrator.master import Master
@@ -53,17 +53,21 @@ def _harm(summary: dict, name: str) -> dict[int, complex]:
     return as_complex(summary["harmonics"][name])
 
 
-def _row(quantity, ours, paper=None, note="", fmt="{:.4g}", angle=False):
-    """One table row: our value, the paper's, and their difference (relative where both are
-    numbers; for an angle the difference wrapped to (-pi, pi], in rad)."""
-    diff = None
-    if angle and paper is not None:
-        diff = f"{float(np.angle(np.exp(1j * (ours - paper)))):+.3f} rad"
-    elif isinstance(ours, (int, float)) and isinstance(paper, (int, float)) and paper != 0:
-        diff = f"{100 * (ours - paper) / abs(paper):+.1f} %"
+def _row(quantity, ours, paper=None, note="", fmt="{:.4g}", difference="relative"):
+    """One table row: our value, the paper's, and their difference where one means something:
+    ``relative`` (%, for two magnitudes), ``points`` (percentage points, for two percentages),
+    ``angle`` (rad, wrapped to (-pi, pi]), or None."""
+    diff = ""
+    if paper is not None and isinstance(ours, (int, float)) and isinstance(paper, (int, float)):
+        if difference == "angle":
+            diff = f"{float(np.angle(np.exp(1j * (ours - paper)))):+.3f} rad"
+        elif difference == "points":
+            diff = f"{ours - paper:+.1f} percentage points"
+        elif difference == "relative" and paper != 0:
+            diff = f"{100 * (ours - paper) / abs(paper):+.1f} %"
     show = (lambda v: fmt.format(v) if isinstance(v, (int, float)) else ("" if v is None else str(v)))
     return {"quantity": quantity, "ours": ours, "paper": paper, "ours_text": show(ours), "paper_text": show(paper),
-            "difference": diff or "", "note": note}
+            "difference": diff, "note": note}
 
 
 def comparisons(summaries: dict, wing: WingModel, analysis: dict | None) -> list[dict]:
@@ -82,11 +86,13 @@ def comparisons(summaries: dict, wing: WingModel, analysis: dict | None) -> list
             for j, (label, o, p) in enumerate(zip(labels, ours, PAPER["table4"][model][k])):
                 note = "the table FMU replays the paper's CFD harmonics" if model == "CFD" else (
                     "our wing's modes, not the paper's: BET forces differ as the wings do" if j == 0 else "")
-                rows.append(_row(f"Table 4, {model}: " + label.format(k=k), o, p, note, angle=j >= 2))
+                rows.append(_row(f"Table 4, {model}: " + label.format(k=k), o, p, note,
+                                 difference="angle" if j >= 2 else "relative"))
     for k in (1, 2):
         bet, cfd = _harm(summaries["air"], f"aero.Q[{k}]"), _harm(summaries["cfd"], f"aero.Q[{k}]")
-        rows.append(_row(f"Table 4: BET over CFD, |Q_{k}| at w, % diff.", 100 * (abs(bet[1]) / abs(cfd[1]) - 1),
-                         100 * (PAPER["table4"]["BET"][k][0] / PAPER["table4"]["CFD"][k][0] - 1), fmt="{:.3g}"))
+        rows.append(_row(f"Table 4: BET above CFD, |Q_{k}| at w [%]", 100 * (abs(bet[1]) / abs(cfd[1]) - 1),
+                         100 * (PAPER["table4"]["BET"][k][0] / PAPER["table4"]["CFD"][k][0] - 1), fmt="{:+.3g}",
+                         difference="points"))
     r_F = summaries["spanwise_r_F_cm"]
     rows.append(_row("spanwise force centre r_F [cm], BET", r_F, PAPER["r_F_cm"]["BET"],
                      "our planform is the FE model's outline; the paper's CFD gives 3.52 cm"))
@@ -103,7 +109,7 @@ def comparisons(summaries: dict, wing: WingModel, analysis: dict | None) -> list
     for n, name in ((1, "w"), (3, "3w")):
         dphi = abs(float(np.angle(air[2][n] / vac[2][n])))
         rows.append(_row(f"q_2 phase difference air/vacuum at {name} [rad] (paper: near pi)", dphi, float(np.pi),
-                         angle=True))
+                         difference="angle"))
     if analysis is not None:
         for k, mode in analysis["modes"].items():
             rows.append(_row(f"harmonic balance ({analysis['harmonics']} harmonics) against the time domain, "
@@ -112,10 +118,10 @@ def comparisons(summaries: dict, wing: WingModel, analysis: dict | None) -> list
     return rows
 
 
-def _img(path: Path, alt: str) -> str:
+def _img(path: Path, caption: str) -> str:
     data = base64.b64encode(Path(path).read_bytes()).decode("ascii")
-    alt = html.escape(alt)
-    return f'<figure><img alt="{alt}" src="data:image/png;base64,{data}"><figcaption>{alt}</figcaption></figure>'
+    caption = html.escape(caption)
+    return f'<figure><img alt="{caption}" src="data:image/png;base64,{data}"><figcaption>{caption}</figcaption></figure>'
 
 
 def build_report(out: Path, library, reuse: bool = True, on_progress=None, sweep: Path | None = None) -> Path:
@@ -157,7 +163,7 @@ def build_report(out: Path, library, reuse: bool = True, on_progress=None, sweep
         sections.append((f"Sensitivity to the kinematics (paper Fig. 9), sweep {Path(sweep).name}", [sweep_plot(Path(sweep))]))
     for title, paths in sections:
         body.append(f"<h2>{html.escape(title)}</h2>")
-        body += [_img(p, f"{title}: {p.stem}") for p in paths if p.suffix == ".png"]
+        body += [_img(p, CAPTIONS.get(p.stem, title)) for p in paths if p.suffix == ".png"]
     page = ("<!DOCTYPE html><html><head><meta charset='utf-8'><title>flapfsi report</title><style>"
             "body{font-family:sans-serif;max-width:60em;margin:auto}table{border-collapse:collapse}"
             "td,th{border:1px solid #ccc;padding:2px 6px;font-size:90%}img{max-width:100%}</style></head><body>"

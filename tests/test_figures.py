@@ -44,7 +44,10 @@ def test_the_figures_hold_the_runs_numbers(tmp_path, hawkmoth_fmus, capsys):
     t_over_T = forces[f"{air_label}: t/T [aero.Q[2]]"]
     assert (t_over_T[0], t_over_T[-1]) == (0.0, 1.0)
     np.testing.assert_allclose(t_over_T, s, atol=1e-12)
-    assert not np.any(forces[f"{vac_label}: aero.Q[1]"])                     # no air, no aerodynamic force
+    # no air, no aerodynamic force: vacuum has no Q or F_N line (not a flat zero drawn as a result)
+    assert not any(name.startswith(vac_label) for name in forces)
+    assert not any(name.startswith(vac_label) for name in read_table(tmp_path / "fig" / "normal_force.csv"))
+    assert f"{air_label}: aero.Q[1]" in forces
     balance = read_table(tmp_path / "fig" / "force_balance.csv")
     np.testing.assert_array_equal(balance[f"{vac_label}: structure.Q_inertial[1]"],
                                   last_wingbeat(vacuum, "structure.Q_inertial[1]")[1])

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from flapfsi.cli import main
-from flapfsi.figures import read_table
+from flapfsi.figures import CAPTIONS, read_table
 from flapfsi.fmus.wing import WingModel
 from flapfsi.orchestrator.harmonics import as_complex
 from tests.support import REPO
@@ -16,10 +16,12 @@ from tests.support import REPO
 class Page(HTMLParser):
     def __init__(self):
         super().__init__()
-        self.images, self.external, self.cells = [], [], []
+        self.images, self.external, self.cells, self.captions = [], [], [], []
+        self._in_caption = False
 
     def handle_starttag(self, tag, attrs):
         attrs = dict(attrs)
+        self._in_caption = tag == "figcaption"
         if tag == "img":
             self.images.append(attrs.get("src", ""))
         for key in ("src", "href"):
@@ -28,7 +30,12 @@ class Page(HTMLParser):
         if tag in ("script", "link", "iframe"):
             self.external.append((tag, attrs))
 
+    def handle_endtag(self, tag):
+        self._in_caption = False
+
     def handle_data(self, data):
+        if self._in_caption:
+            self.captions.append(data)
         if "http://" in data or "https://" in data:
             self.external.append(("text", data))
 
@@ -59,6 +66,19 @@ def test_the_report(tmp_path, hawkmoth_fmus, capsys):
     spanwise = read_table(tmp_path / "rep" / "figures" / "spanwise" / "spanwise.csv")
     assert rows["spanwise force centre r_F [cm], BET"]["ours"] == pytest.approx(
         100 * spanwise["r_F [m] (time-averaged)"][0], rel=1e-12)
+    # a difference only where one means something: percentage points between two percentages
+    for k in (1, 2):
+        r = rows[f"Table 4: BET above CFD, |Q_{k}| at w [%]"]
+        assert r["difference"] == f"{r['ours'] - r['paper']:+.1f} percentage points"
+    assert rows["Table 4, BET: angle Q_1 at w [rad]"]["difference"].endswith(" rad")
+    assert rows["q_2 in air: |3w| over |w| (paper: 3w dominates)"]["difference"] == ""
+    # no plotted line for a quantity a run does not have: the CFD table and vacuum have no F_N
+    for folder, without in (("bet_cfd", "hover in air (CFD table)"), ("air_vacuum", "hover in vacuum")):
+        curves = read_table(tmp_path / "rep" / "figures" / folder / "normal_force.csv")
+        assert curves and not any(name.startswith(without + ":") for name in curves), folder
+        assert any(name.startswith("hover in air (BET):") for name in curves), folder
+    # captions in words, not file stems
+    assert len(page.captions) == len(page.images) and set(page.captions) <= set(CAPTIONS.values()), page.captions
     before = (runs / "hover" / "results.csv").stat().st_mtime_ns      # a second report reuses completed runs
     assert main(["--build-dir", build, "report", "--out", str(tmp_path / "rep")]) == 0
     assert (runs / "hover" / "results.csv").stat().st_mtime_ns == before
