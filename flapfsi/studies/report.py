@@ -1,5 +1,5 @@
 """``flapfsi analyze``, ``flapfsi stability-map`` and ``flapfsi accuracy``: reports of the
-periodic analyses (fmus.analysis) and of the co-simulation's accuracy (fmus.accuracy)."""
+periodic analyses (flapfsi.studies.analysis) and of the co-simulation's accuracy (flapfsi.studies.accuracy)."""
 from __future__ import annotations
 
 import json

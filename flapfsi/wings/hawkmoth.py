@@ -105,7 +105,7 @@ def build_hawkmoth_wing(n_modes: int = 2, adjust_frequencies: bool = True,
         f_n[0] = F_BENDING
         if n_modes > 1:
             f_n[1] = F_TORSION
-    source = (f"fmus.hawkmoth.build_hawkmoth_wing: Argyris plate, {mesh.t.shape[1]} triangles, "
+    source = (f"flapfsi.wings.hawkmoth.build_hawkmoth_wing: Argyris plate, {mesh.t.shape[1]} triangles, "
               f"E = {material.E:g} Pa, nu = {material.nu}, h = {material.thickness:g} m, "
               f"rho = {material.density:.6g} kg/m3; computed f_n = "
               f"{', '.join(f'{f:.4g}' for f in computed)} Hz"
