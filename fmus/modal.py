@@ -56,8 +56,8 @@ def modal_stiffness(p: ModalParameters, Omega) -> np.ndarray:
     centrifugal softening): (n_modes,), or (instants, n_modes) when Omega's components are arrays."""
     Ox, Oy = Omega[0], Omega[1]
     softening = Ox * Ox + Oy * Oy
-    if np.ndim(softening):
-        softening = np.asarray(softening)[..., None]
+    if isinstance(softening, np.ndarray):          # instants: a column against the modes
+        softening = softening[..., None]
     return p.omega2 - softening
 
 
