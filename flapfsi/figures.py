@@ -44,7 +44,7 @@ class Run:
 
     def matching(self, pattern: str) -> list[str]:
         """Columns ``<instance>.<pattern>``, in order (``pattern`` a regular expression)."""
-        rx = re.compile(rf"^[^.]+\.{pattern}$")
+        rx = re.compile(rf"^[^.]+\.{pattern}\Z")
         return [n for n in self.names if rx.match(n)]
 
     def last_wingbeat(self) -> tuple[np.ndarray, slice]:
@@ -231,7 +231,7 @@ def harmonics(runs, labels):
     entries = []
     for r, label in zip(runs, labels):
         for name, h in sorted((r.summary.get("harmonics") or {}).items()):
-            if re.match(r"^[^.]+\.q\[\d+\]$", name):
+            if re.match(r"^[^.]+\.q\[\d+\]\Z", name):
                 for n, v in sorted(h["orders"].items(), key=lambda x: int(x[0])):
                     entries.append((label, name, int(n), v["magnitude"], v["phase"]))
     if not entries:

@@ -310,11 +310,19 @@ def _read_parameters(ssp, z, system, fmus) -> dict[str, dict]:
                 raise SspError(ssp, f"{source}: Parameter {name!r}", "has no value")
             kind, text = value.tag.split("}")[1], value.get("value")
             try:
-                out[inst][var] = {"Real": float, "Integer": int, "Boolean": lambda s: s.strip().lower() in ("true", "1"),
-                                  "String": str}[kind](text)
+                out[inst][var] = {"Real": float, "Integer": int, "Boolean": _xs_boolean, "String": str}[kind](text)
             except (KeyError, ValueError):
-                raise SspError(ssp, f"{source}: Parameter {name!r}", f"{kind} value {text!r} cannot be read") from None
+                allowed = " (xs:boolean: true, false, 1 or 0)" if kind == "Boolean" else ""
+                raise SspError(ssp, f"{source}: Parameter {name!r}", f"{kind} value {text!r} cannot be read{allowed}") from None
     return out
+
+
+def _xs_boolean(text: str) -> bool:
+    """An SSP Boolean: the lexical forms of XML Schema's boolean, nothing else ("yes" is no value)."""
+    value = {"true": True, "1": True, "false": False, "0": False}.get(text.strip())
+    if value is None:
+        raise ValueError(text)
+    return value
 
 
 def _wing(fmus: dict, folder: Path) -> Path | None:
@@ -357,7 +365,7 @@ def _scenario_data(ssp, root, system, step) -> dict:
 def _grouped(connections: list[str]) -> list[str]:
     """Element connections ``a.x[1] -> b.y[1]``, ``a.x[2] -> b.y[2]`` ... as ``a.x -> b.y`` where a
     whole run of consecutive elements, from 1, connects in order; the others as they are."""
-    pattern = re.compile(r"^(\w+)\.(\w+)\[(\d+)\] -> (\w+)\.(\w+)\[(\d+)\]$")
+    pattern = re.compile(r"^(\w+)\.(\w+)\[(\d+)\] -> (\w+)\.(\w+)\[(\d+)\]\Z")
     out, i = [], 0
     while i < len(connections):
         m = pattern.match(connections[i])

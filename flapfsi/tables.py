@@ -244,7 +244,7 @@ def _distributed_rows(path) -> np.ndarray:
 
 
 # --- compare ---------------------------------------------------------------------------------
-Q_COLUMN = re.compile(r"^(?P<inst>[^.]+)\.Q\[(?P<k>\d+)\]$")
+Q_COLUMN = re.compile(r"^(?P<inst>[^.]+)\.Q\[(?P<k>\d+)\]\Z")
 
 
 def run_harmonics(run_dir) -> dict[int, dict]:

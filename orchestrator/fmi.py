@@ -30,7 +30,7 @@ from .filecache import FileCache
 
 STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 PLATFORM = "linux64"      # the only platform whose FMU binaries flapfsi builds and tests
-ARRAY_ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
+ARRAY_ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]\Z")
 
 
 class FmuError(RuntimeError):

@@ -39,12 +39,12 @@ from .graph import strongly_connected_components
 from .schema import SCENARIO, ScenarioError, with_section
 from .schema import check as check_structure
 
-IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-ARRAY_KEY = re.compile(r"^(?P<base>.+)\[\d+\]$")
-CONNECTION = re.compile(r"^\s*(?P<src>[^\s\->]+)\s*->\s*(?P<dst>[^\s\->]+)\s*$")
+IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\Z")
+ARRAY_KEY = re.compile(r"^(?P<base>.+)\[\d+\]\Z")
+CONNECTION = re.compile(r"^\s*(?P<src>[^\s\->]+)\s*->\s*(?P<dst>[^\s\->]+)\s*\Z")
 SCHEMES = ("gauss-seidel", "jacobi", "implicit")   # orchestrator.schemes
 ACCELERATIONS = ("constant", "aitken", "iqn-ils")
-ANGLE = re.compile(r"^\s*(?P<value>[-+0-9.eE]+)\s*deg\s*$")
+ANGLE = re.compile(r"^\s*(?P<value>[-+0-9.eE]+)\s*deg\s*\Z")
 INT32 = (-2 ** 31, 2 ** 31 - 1)
 MAX_STEPS = 10 ** 8          # a run of more steps would take hours and its results gigabytes
 MIN_SAMPLES = 10             # fewer samples per period of the highest harmonic: a warning

@@ -15,8 +15,13 @@ class ScenarioError(ValueError):
     """A scenario file that cannot run: which file, which key, what was expected."""
 
     def __init__(self, file, key: str, message: str):
-        self.file, self.key, self.message = str(file), key, message
-        super().__init__(f"{file}: {key}: {message}")
+        self.file, self.key, self.message = str(file), printable(key), printable(message)
+        super().__init__(f"{file}: {self.key}: {self.message}")
+
+
+def printable(text: str) -> str:
+    """``text`` with control characters escaped (a key "kin\\n" stays on one line of the message)."""
+    return "".join(c if c.isprintable() or c == " " else repr(c)[1:-1] for c in str(text))
 
 
 @dataclass(frozen=True)

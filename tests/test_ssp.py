@@ -24,18 +24,23 @@ def exported(tmp_path, hawkmoth_fmus, name="hover", **replace):
     return sc, export_ssp(sc, tmp_path / f"{name}.ssp")
 
 
-def rewrite(ssp, out, edit):
-    """A copy of ``ssp`` with its SystemStructure.ssd changed by ``edit(root)``."""
+def rewrite(ssp, out, edit, entry="SystemStructure.ssd"):
+    """A copy of ``ssp`` with its XML ``entry`` changed by ``edit(root)``."""
     with zipfile.ZipFile(ssp) as src, zipfile.ZipFile(out, "w") as dst:
         for item in src.infolist():
             data = src.read(item)
-            if item.filename == "SystemStructure.ssd":
+            if item.filename == entry:
                 root = ET.fromstring(data)
                 edit(root)
                 data = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
-            if item.filename != "SystemStructure.ssd" or data is not None:
-                dst.writestr(item, data)
+            dst.writestr(item, data)
     return out
+
+
+def set_first_boolean(value):
+    def edit(root):
+        next(e for e in root.iter() if e.tag.endswith("}Boolean")).set("value", value)
+    return edit
 
 
 def test_the_export_validates_and_holds_the_system(tmp_path, hawkmoth_fmus):
@@ -118,10 +123,14 @@ def test_a_third_party_ssp_with_only_the_openmodelica_step(tmp_path, hawkmoth_fm
      "Connection 1 (kinematics.Omega[7]): component 'kinematics' declares no connector 'Omega[7]'"),
     (lambda root: root.find("ssd:System/ssd:Elements/ssd:Component", NS).set("source", "resources/Missing.fmu"),
      "Component 'kinematics': source 'resources/Missing.fmu' is not in the archive"),
+    # issue 25: SSP Booleans are xs:boolean; "yes" or "maybe" are not false
+    (("resources/parameters.ssv", set_first_boolean("yes")), "Boolean value 'yes' cannot be read (xs:boolean"),
+    (("resources/parameters.ssv", set_first_boolean("maybe")), "Boolean value 'maybe' cannot be read"),
 ])
 def test_a_bad_ssp_is_refused_by_name(tmp_path, hawkmoth_fmus, capsys, edit, words):
     _, ssp = exported(tmp_path, hawkmoth_fmus)
-    bad = rewrite(ssp, tmp_path / "bad.ssp", edit)
+    entry, edit = edit if isinstance(edit, tuple) else ("SystemStructure.ssd", edit)
+    bad = rewrite(ssp, tmp_path / "bad.ssp", edit, entry)
     assert main(["--build-dir", build(hawkmoth_fmus), "run", str(bad), "--out", str(tmp_path / "run")]) == 2
     err = capsys.readouterr().err
     assert "SSP error" in err and str(bad) in err and words in err, err
