@@ -13,6 +13,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -37,16 +38,29 @@ PAPER = {
 }
 
 
-def _run(name: str, out: Path, library, reuse: bool) -> tuple[Path, dict]:
+def scenario_run(name: str, out: Path, library, reuse: bool, scenarios: Path = REPO / "scenarios") -> tuple[Path, dict]:
+    """The run of a shipped scenario: the one in the folder when it completed and is of the
+    scenario as it is now (its identity: file, wing, tables, FMU source), else a new run."""
     folder = out / "runs" / name
-    summary_path = folder / "summary.json"
-    if reuse and summary_path.is_file():
-        summary = json.loads(summary_path.read_text())
-        if summary.get("status") == "completed":
-            return folder, summary
-    sc = load_scenario(REPO / "scenarios" / f"{name}.toml", library)
+    sc = load_scenario(Path(scenarios) / f"{name}.toml", library)
+    if reuse:
+        previous = completed_summary(folder)
+        if previous is not None and previous.get("identity") == sc.identity:
+            return folder, previous
+    if folder.exists():
+        shutil.rmtree(folder)          # a run of another scenario, or one that did not finish
     result = Master(sc).run(folder)
     return folder, result.summary
+
+
+def completed_summary(folder: Path) -> dict | None:
+    """A run folder's summary if the run completed (results and summary whole), else None."""
+    try:
+        summary = json.loads((folder / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+    ok = isinstance(summary, dict) and summary.get("status") == "completed" and (folder / "results.csv").is_file()
+    return summary if ok else None
 
 
 def _harm(summary: dict, name: str) -> dict[int, complex]:
@@ -129,7 +143,7 @@ def build_report(out: Path, library, reuse: bool = True, on_progress=None, sweep
     out.mkdir(parents=True, exist_ok=True)
     folders, summaries = {}, {}
     for i, (key, name) in enumerate(SCENARIOS.items()):
-        folders[key], summaries[key] = _run(name, out, library, reuse)
+        folders[key], summaries[key] = scenario_run(name, out, library, reuse)
         if on_progress is not None:
             on_progress(i + 1, len(SCENARIOS) + 1)
     figures = out / "figures"

@@ -249,7 +249,7 @@ def run_summary(sc: Scenario, rec: Recorder, wall: float, stepping, status: str,
                 kind: str = "co-simulation") -> dict:
     """What summary.json holds: the run, its timing, and the harmonics over the last wingbeat."""
     summary = {
-        "scenario": str(sc.file), "title": sc.title, "kind": kind,
+        "scenario": str(Path(sc.file).resolve()), "identity": sc.identity, "title": sc.title, "kind": kind,
         "status": status,
         "error": None if error is None else str(error),
         "interrupted_by": None if signum is None else interrupts.name(signum),

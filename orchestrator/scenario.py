@@ -26,6 +26,7 @@ the key and what was expected. Paths are relative to the scenario file.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 import re
 import tomllib
@@ -34,6 +35,7 @@ from pathlib import Path
 from typing import Protocol
 
 from .coupling import ImplicitSettings
+from .filecache import FileCache
 from .fmi import LoadedFmu, Variable, load_fmu
 from .graph import strongly_connected_components
 from .schema import SCENARIO, ScenarioError, with_section
@@ -166,6 +168,7 @@ class Scenario:
     implicit: ImplicitSettings | None = None
     warnings: list[str] = field(default_factory=list)       # said before the run, kept in the summary
     auto_step: AutoStep | None = None                      # steps_per_wingbeat = "auto" (flapfsi run)
+    identity: str = ""                                     # scenario_identity: what its results depend on
 
     # the grid's values, read-only: a new grid comes only through with_steps / with_time
     start = property(lambda self: self.time.start)
@@ -335,6 +338,7 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
                   fmu_refs={i: spec["fmu"] for i, spec in data["fmus"].items()}, fmus=fmus, parameters=parameters,
                   time=grid, scheme=scheme, connections=connections, record=record, harmonics=harm, orders=orders,
                   library_table=lib_table, implicit=implicit, auto_step=auto,
+                  identity=scenario_identity(file, data, library),
                   warnings=_harmonic_checks(file, harm, orders, f_flap, step, grid.stop - grid.start))
     if auto is not None:
         names = {f"{i}.{v.name.split('[')[0]}" for i, v in harm}
@@ -346,6 +350,35 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
     for key, msg in (library.check_scenario(sc) if hasattr(library, "check_scenario") else []):
         raise ScenarioError(file, key, msg)
     return sc
+
+
+_DIGESTS = FileCache()
+
+
+def file_digest(path) -> str:
+    """sha256 of a file's bytes, worked out once while the file is unchanged."""
+    return _DIGESTS(path, lambda p: hashlib.sha256(p.read_bytes()).hexdigest())
+
+
+def scenario_identity(file, data: dict, library) -> str:
+    """What a run of the scenario depends on: the file, every file it names (FMUs, tables, the
+    library's section such as its wing) and, for built-in FMUs, the library's build identity
+    (their source and wing). Runs, sweeps and reports that reuse results compare it."""
+    h = hashlib.sha256(Path(file).read_bytes())
+    base = Path(file).parent
+    named = []
+    for spec in (data.get("fmus") or {}).values():
+        if isinstance(spec, dict):
+            named.append(spec.get("fmu"))
+            named += list((spec.get("parameters") or {}).values())
+    section = getattr(library, "section", None)
+    named += list((data.get(section) or {}).values()) if section else []
+    for value in named:
+        if isinstance(value, str) and value and (base / value).is_file():
+            h.update(b"\0" + file_digest(base / value).encode())
+    if library is not None and hasattr(library, "identity"):
+        h.update(b"\0" + library.identity(data.get(section) or {}, base).encode())
+    return h.hexdigest()[:16]
 
 
 def _library_section(file, data: dict, library, overrides) -> dict:

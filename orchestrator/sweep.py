@@ -35,7 +35,7 @@ from pathlib import Path
 
 from .filecache import FileCache
 from .outputs import write_atomic
-from .scenario import ScenarioError, angle, load_scenario, read_toml
+from .scenario import ScenarioError, angle, load_scenario, read_toml, scenario_identity
 from .schema import SWEEP
 from .schema import check as check_structure
 
@@ -251,27 +251,13 @@ def package_scenario(path: Path, overrides: dict, library, sweep_file: Path) -> 
 
 
 def study_identity(sweep: Sweep, library) -> str:
-    """What a sweep's results depend on besides each case's values: the sweep file, its base and
-    compared scenarios, every file they name (wing, tables, .fmu files) and, for built-in FMUs,
-    the library's build identity (source and wing). A changed study has another identity."""
+    """What a sweep's results depend on besides each case's values: the sweep file and the
+    identities of its base and compared scenarios (scenario.scenario_identity). A changed study
+    has another identity."""
     h = hashlib.sha256(Path(sweep.file).read_bytes())
     for path in (sweep.base, sweep.compare):
-        if path is None:
-            continue
-        h.update(b"\0" + Path(path).read_bytes())
-        data = tomllib.loads(Path(path).read_text())
-        base = Path(path).parent
-        named = []
-        for spec in data.get("fmus", {}).values():
-            if isinstance(spec, dict):
-                named.append(spec.get("fmu"))
-                named += list((spec.get("parameters") or {}).values())
-        named += list((data.get(getattr(library, "section", ""), {}) or {}).values())
-        for value in named:
-            if isinstance(value, str) and (base / value).is_file():
-                h.update(b"\0" + _file_bytes(base / value)[1].encode())
-        if library is not None and hasattr(library, "identity"):
-            h.update(b"\0" + library.identity(data.get(library.section, {}), base).encode())
+        if path is not None:
+            h.update(b"\0" + scenario_identity(path, tomllib.loads(Path(path).read_text()), library).encode())
     return h.hexdigest()[:16]
 
 

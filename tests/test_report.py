@@ -101,3 +101,22 @@ def test_the_report_with_a_sweep_shows_fig_9(tmp_path, hawkmoth_fmus):
     page = Page()
     page.feed(text)
     assert len(page.images) >= 12 and page.external == []
+
+
+def test_a_changed_scenario_is_run_again_not_reused(tmp_path, hawkmoth_fmus):
+    """Issue 25: with rho in hover.toml changed from 1.2 to 0.6 the report showed the old run's
+    |Q_1| = 4.972; a run is reused only while its scenario's identity (file, wing, tables, FMU
+    source) is unchanged."""
+    from flapfsi.library import FlapFsiLibrary
+    from flapfsi.paper_report import scenario_run
+    from tests.support import scenario_copy
+    library = FlapFsiLibrary(hawkmoth_fmus["bet"].parent)
+    scenario_copy(tmp_path, "hover", **{"wingbeats = 25": "wingbeats = 2"}).rename(tmp_path / "hover.toml")
+    first = scenario_run("hover", tmp_path / "rep", library, True, tmp_path)[1]
+    again = scenario_run("hover", tmp_path / "rep", library, True, tmp_path)[1]
+    assert again == first                                                   # reused: the same run
+    (tmp_path / "hover.toml").write_text((tmp_path / "hover.toml").read_text().replace("rho = 1.2", "rho = 0.6"))
+    changed = scenario_run("hover", tmp_path / "rep", library, True, tmp_path)[1]
+    Q = lambda s: s["harmonics"]["aero.Q[1]"]["orders"]["1"]["magnitude"]   # noqa: E731
+    assert changed["identity"] != first["identity"]
+    assert Q(changed) == pytest.approx(Q(first) / 2, rel=1e-9)             # one-way loads scale with rho
