@@ -10,7 +10,16 @@ from pathlib import Path
 
 import numpy as np
 
-from flapfsi.fmus.aero_table import TableError, read_csv_table, read_table, write_table
+from flapfsi.fmus.aero_table import (
+    MAX_INSTANTS,
+    MAX_TABLE_ROWS,
+    TableError,
+    header_period,
+    outside_planform,
+    read_csv_table,
+    read_table,
+    write_table,
+)
 from flapfsi.fmus.bet import blade_elements, strip_loads
 from flapfsi.fmus.wing import WingModel
 from flapfsi.orchestrator.harmonics import as_complex, harmonics, last_period_window
@@ -179,7 +188,8 @@ def import_cfd(csv_path, out, wing: WingModel, n_strips: int = 20, chordwise: in
                period: float | None = None) -> Path:
     """Element forces of a CFD export (``time`` or ``wingbeat_fraction``, ``x``, ``y``, ``F_N``)
     summed into the BET's strips (and ``chordwise`` segments per strip), each a point load at
-    its force centroid."""
+    its force centroid. Elements outside the planform are refused (the export's unit, or its
+    frame, is not the wing's). Time and memory grow with the export's rows, not rows x instants."""
     csv_path = Path(csv_path)
     need = ["x", "y", "F_N"]
     head, columns, rows = read_csv_table(csv_path, numeric=["time", "wingbeat_fraction"] + need)
@@ -189,37 +199,56 @@ def import_cfd(csv_path, out, wing: WingModel, n_strips: int = 20, chordwise: in
             raise TableError(csv_path, "missing column: expected time (or wingbeat_fraction), x, y, F_N", column=c)
     data = np.array([[values[columns.index(c)] for c in [tcol] + need] for _, values in rows])
     if tcol == "time":
-        T = period or (float(head["period"]) if "period" in head else None)
-        if T is None:
+        if period is None and "period" not in head:
             raise TableError(csv_path, "a 'time' column needs --period or a '# period: T' header line", column="time")
+        T = period if period is not None else header_period(csv_path, head)
         frac = data[:, 0] / T
     else:
         frac = data[:, 0]
-    el = blade_elements(wing, n_strips)
     x, y, F = data[:, 1], data[:, 2], data[:, 3]
+    _refuse_outside(csv_path, wing, x, y, [line for line, _ in rows])
+    el = blade_elements(wing, n_strips)
     strip = np.clip(((y - wing.y_root) / el.dr).astype(int), 0, n_strips - 1)
     s = np.clip((x - wing.x_le(y)) / wing.chord(y), 0.0, 1.0 - 1e-12)
-    seg = (s * chordwise).astype(int)
-    out_rows = {"x": [], "y": [], "F_N": []}
-    fr = []
-    for tu in np.unique(frac):
-        at = frac == tu
-        for i in range(n_strips):
-            for k in range(chordwise):
-                sel = at & (strip == i) & (seg == k)
-                total = F[sel].sum()
-                lo = el.x_le[i] + el.c[i] * k / chordwise
-                hi = el.x_le[i] + el.c[i] * (k + 1) / chordwise
-                xc = (F[sel] * x[sel]).sum() / total if abs(total) > 1e-300 else 0.5 * (lo + hi)
-                fr.append(tu)
-                out_rows["x"].append(min(max(xc, lo), hi))
-                out_rows["y"].append(el.r[i])
-                out_rows["F_N"].append(total)
-    path = write_table(out, "distributed", np.array(fr), {k: np.array(v) for k, v in out_rows.items()},
+    cell = strip * chordwise + (s * chordwise).astype(int)            # strip-major, segments along the chord
+    instants, which = np.unique(frac, return_inverse=True)
+    cells = n_strips * chordwise
+    if instants.size > MAX_INSTANTS or instants.size * cells > MAX_TABLE_ROWS:
+        raise TableError(csv_path, f"{instants.size:,} instants x {cells} strip segments: a table holds at most "
+                         f"{MAX_INSTANTS:,} instants and {MAX_TABLE_ROWS:,} rows; export fewer instants of the wingbeat",
+                         column=tcol)
+    bins = which * cells + cell
+    total = np.bincount(bins, weights=F, minlength=instants.size * cells)
+    moment = np.bincount(bins, weights=F * x, minlength=instants.size * cells)
+    seg = np.arange(cells) % chordwise
+    lo = np.repeat(el.x_le, chordwise) + np.repeat(el.c, chordwise) * seg / chordwise
+    hi = lo + np.repeat(el.c, chordwise) / chordwise
+    lo, hi = np.tile(lo, instants.size), np.tile(hi, instants.size)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xc = np.where(np.abs(total) > 1e-300, moment / total, 0.5 * (lo + hi))
+    path = write_table(out, "distributed", np.repeat(instants, cells),
+                       {"x": np.clip(xc, lo, hi), "y": np.tile(np.repeat(el.r, chordwise), instants.size), "F_N": total},
                        description=f"imported from {csv_path.name}: element normal forces summed into "
                                    f"{n_strips} strips x {chordwise} chordwise segments, at their force centroids")
     read_table(path, wing)      # the result must be a valid table
     return path
+
+
+def _refuse_outside(path: Path, wing: WingModel, x, y, lines) -> None:
+    """Refuse elements outside the wing's planform, saying how many and, where scaling puts
+    them all inside, the unit they look like."""
+    outside = outside_planform(wing, x, y)
+    if not outside.any():
+        return
+    n = int(outside.sum())
+    hint = ""
+    for factor, unit in ((1e-3, "millimetres"), (1e-2, "centimetres")):
+        if not outside_planform(wing, factor * x, factor * y).any():
+            hint = f"; scaled by {factor:g} every element lies on the wing: the export looks like {unit} (metres expected)"
+            break
+    i = int(np.argmax(outside))
+    raise TableError(path, f"{n} of {x.size} elements lie outside the wing's planform (span {wing.y_root:.6g} .. "
+                     f"{wing.y_tip:.6g} m, wing frame){hint}", row=lines[i], column="y")
 
 
 def table_spanwise_load(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import csv
 import math
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -29,13 +30,29 @@ from .wing import WingModel, modal_force
 HEADER_KEYS = ("form", "period", "description", "source")
 
 
-class TableError(ValueError):
-    """A malformed table: names the file, the row and the column."""
+MAX_TABLE_BYTES = 256 * 2 ** 20     # a table file larger than this is refused before it is read
+MAX_TABLE_ROWS = 2_000_000          # data rows: a wingbeat of 100 instants x 20,000 load points
+MAX_INSTANTS = 100_000              # instants of one wingbeat (the spline's size)
+MAX_LOAD = 1e7                      # |Q_k| [N/sqrt(kg)] and |F_N| [N]: the hawkmoth's are about 5 and 0.03
+KNOWN_COLUMNS = {"wingbeat_fraction", "time", "x", "y", "r", "x_cp", "F_N", "alpha", "beta", "gamma"}
 
-    def __init__(self, path, message: str, row: int | None = None, column: str | None = None):
-        where = "".join([f", row {row}" if row is not None else "", f", column {column!r}" if column else ""])
+
+class TableError(ValueError):
+    """A malformed table: names the file, the row and the column (by name where it is one of the
+    names the reader knows, else by position: a message never quotes what a file holds)."""
+
+    def __init__(self, path, message: str, row: int | None = None, column: str | int | None = None):
+        col = "" if column is None else (f", column {column}" if isinstance(column, int) else f", column {column!r}")
+        where = (f", row {row}" if row is not None else "") + col
         self.path, self.row, self.column, self.reason = str(path), row, column, message
         super().__init__(f"{path}{where}: {message}")
+
+
+def column_label(columns: list[str], j: int, known=()) -> str | int:
+    """How a message names column ``j``: its name if it is one flapfsi reads, else its number."""
+    name = columns[j]
+    ours = name in KNOWN_COLUMNS or name in known or (name.startswith("Q[") and name[2:-1].isdigit() and name[-1] == "]")
+    return name if ours else j + 1
 
 
 @dataclass
@@ -72,16 +89,14 @@ class CsvHeader(dict):
         self.lines: dict[str, int] = {}
 
 
-def read_csv_table(path: Path, numeric=None, header_keys=HEADER_KEYS):
+def read_csv_table(path: Path, numeric=None, header_keys=HEADER_KEYS, known=()):
     """A CSV with ``# key: value`` header lines (those in ``header_keys`` are kept; None: all), a
     header row and rows of numbers: ``(header, columns, [(line number, values)])``. Only the
     columns in ``numeric`` (default all) must hold finite numbers; the others read as NaN.
-    Problems are TableErrors naming the row and the column."""
+    Problems are TableErrors naming the row and the column; a file that is not a regular file,
+    larger than MAX_TABLE_BYTES or of more than MAX_TABLE_ROWS rows is refused."""
     header, columns, rows = CsvHeader(), None, []
-    try:
-        text = Path(path).read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise TableError(path, f"cannot read the file ({getattr(exc, 'strerror', None) or exc})") from None
+    text = _table_text(Path(path))
     for lineno, line in enumerate(text.splitlines(), start=1):
         s = line.strip()
         if not s:
@@ -98,22 +113,58 @@ def read_csv_table(path: Path, numeric=None, header_keys=HEADER_KEYS):
             continue
         if len(cells) != len(columns):
             raise TableError(path, f"{len(cells)} values, the header has {len(columns)} columns", row=lineno)
-        rows.append((lineno, [_cell(path, c, name, lineno, numeric) for c, name in zip(cells, columns)]))
+        if len(rows) >= MAX_TABLE_ROWS:
+            raise TableError(path, f"more than {MAX_TABLE_ROWS:,} data rows (the limit of a table)", row=lineno)
+        rows.append((lineno, [_cell(path, c, columns, j, lineno, numeric, known) for j, c in enumerate(cells)]))
     if columns is None or not rows:
         raise TableError(path, "no header row and data rows")
     return header, columns, rows
 
 
-def _cell(path, text: str, name: str, lineno: int, numeric) -> float:
+def _table_text(path: Path) -> str:
+    """The file's text, read only if it is a regular file of at most MAX_TABLE_BYTES."""
+    try:
+        st = path.stat()
+        if not stat.S_ISREG(st.st_mode):
+            raise TableError(path, "not a regular file (a folder, device or pipe)")
+        if st.st_size > MAX_TABLE_BYTES:
+            raise TableError(path, f"{st.st_size / 2 ** 20:.0f} MiB: larger than a table may be "
+                             f"({MAX_TABLE_BYTES // 2 ** 20} MiB)")
+        with open(path, "rb") as fh:
+            data = fh.read(MAX_TABLE_BYTES + 1)
+    except OSError as exc:
+        raise TableError(path, f"cannot read the file ({exc.strerror or exc})") from None
+    if len(data) > MAX_TABLE_BYTES:
+        raise TableError(path, f"larger than a table may be ({MAX_TABLE_BYTES // 2 ** 20} MiB)")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = data[:exc.start].count(b"\n") + 1
+        raise TableError(path, "not UTF-8 text", row=line) from None
+
+
+def _cell(path, text: str, columns, j: int, lineno: int, numeric, known) -> float:
+    name = columns[j]
     if numeric is not None and name not in numeric:
         return math.nan
     try:
         v = float(text)
     except ValueError:
-        raise TableError(path, f"not a number: {text!r}", row=lineno, column=name) from None
+        raise TableError(path, "the value is not a number", row=lineno, column=column_label(columns, j, known)) from None
     if not math.isfinite(v):
-        raise TableError(path, f"{text} is not finite", row=lineno, column=name)
+        raise TableError(path, "the value is not finite", row=lineno, column=column_label(columns, j, known))
     return v
+
+
+def header_period(path, header: CsvHeader) -> float:
+    """The ``# period: T`` line's T: a positive, finite number of seconds."""
+    try:
+        T = float(header["period"])
+    except ValueError:
+        T = math.nan
+    if not (math.isfinite(T) and T > 0):
+        raise TableError(path, "'# period:' must be a positive number of seconds", row=header.lines.get("period"))
+    return T
 
 
 def read_table(path, wing: WingModel) -> AeroTable:
@@ -128,22 +179,38 @@ def read_table(path, wing: WingModel) -> AeroTable:
         tname, scale = "wingbeat_fraction", 1.0
     elif "time" in col:
         tname = "time"
-        try:
-            scale = 1.0 / float(header["period"])
-        except (KeyError, ValueError):
-            raise TableError(path, "a 'time' column needs a '# period: T' header line (seconds)", column="time") from None
+        if "period" not in header:
+            raise TableError(path, "a 'time' column needs a '# period: T' header line (seconds)", column="time")
+        scale = 1.0 / header_period(path, header)
     else:
         raise TableError(path, "missing column: expected 'wingbeat_fraction' or 'time'", column="wingbeat_fraction")
     form = header.get("form") or ("distributed" if "F_N" in col and "x" in col else "modal")
     if form not in ("modal", "distributed"):
-        raise TableError(path, f"'# form: {form}': expected modal or distributed")
+        raise TableError(path, "'# form:' must be modal or distributed", row=header.lines.get("form"))
     lines = np.array([r[0] for r in rows])
     data = np.array([r[1] for r in rows])
     frac = data[:, col[tname]] * scale
     instants = _modal_instants if form == "modal" else _distributed_instants
     t_u, Q, F, t_rows = instants(path, wing, columns, col, data, lines, frac, tname)
+    if t_u.size > MAX_INSTANTS:
+        raise TableError(path, f"{t_u.size:,} instants: at most {MAX_INSTANTS:,} in a wingbeat", column=tname)
+    _loads_in_range(path, form, data[:, col["F_N"]] if "F_N" in col else None, Q, lines, t_rows)
     t_u, Q, F = _one_period(path, t_u, Q, F, t_rows, tname)
     return AeroTable(str(path), form, t_u, Q, F, header.get("description", ""))
+
+
+def _loads_in_range(path, form, F_rows, Q, lines, t_rows) -> None:
+    """Every load within MAX_LOAD, as the BET's are within its parameters' ranges: a table cannot
+    drive the structure with a load no wing meets (a modal Q of 1e300 gave q = 1.7e295)."""
+    why = "more than any flapping wing meets (the hovering hawkmoth's |Q| is about 5 N/sqrt(kg))"
+    if F_rows is not None and np.abs(F_rows).max() > MAX_LOAD:
+        i = int(np.argmax(np.abs(F_rows)))
+        raise TableError(path, f"a load of {abs(F_rows[i]):.3g} N: beyond {MAX_LOAD:g} N, {why}", row=int(lines[i]),
+                         column="F_N")
+    if np.abs(Q).max() > MAX_LOAD:
+        i, k = np.unravel_index(int(np.argmax(np.abs(Q))), Q.shape)
+        raise TableError(path, f"a modal force of {abs(Q[i, k]):.3g} N/sqrt(kg): beyond {MAX_LOAD:g}, {why}",
+                         row=int(t_rows[i]), column=f"Q[{k + 1}]" if form == "modal" else None)
 
 
 def _modal_instants(path, wing, columns, col, data, lines, frac, tname):
@@ -166,8 +233,7 @@ def _distributed_instants(path, wing, columns, col, data, lines, frac, tname):
             raise TableError(path, "missing column for distributed loads (x or x_cp, y or r, F_N)", column=c)
     x, y, F_all = data[:, col["x"]], data[:, col["y"]], data[:, col["F_N"]]
     tol = 1e-6 * wing.span
-    outside = (y < wing.y_root - tol) | (y > wing.y_tip + tol)
-    outside |= (x < wing.x_le(y) - tol - 1e-3 * wing.span) | (x > wing.x_te(y) + tol + 1e-3 * wing.span)
+    outside = outside_planform(wing, x, y)
     if outside.any():
         i = int(np.argmax(outside))
         bad = "y" if (y[i] < wing.y_root - tol or y[i] > wing.y_tip + tol) else "x"
@@ -184,6 +250,15 @@ def _distributed_instants(path, wing, columns, col, data, lines, frac, tname):
     Q = np.array([modal_force(F_all[a:b], phi[a:b]) for a, b in zip(ends[:-1], ends[1:])])
     F = np.add.reduceat(F_all, starts)
     return t_u, Q, F, lines[starts]
+
+
+def outside_planform(wing: WingModel, x, y) -> np.ndarray:
+    """Which points ``(x, y)`` (wing frame, m) lie off the planform: beyond the span by more than
+    1e-6 of it, or beyond an edge by more than 1e-3 of the span (panel centroids and CFD elements
+    sit on a surface that the outline only approximates)."""
+    tol = 1e-6 * wing.span
+    off = (y < wing.y_root - tol) | (y > wing.y_tip + tol)
+    return off | (x < wing.x_le(y) - tol - 1e-3 * wing.span) | (x > wing.x_te(y) + tol + 1e-3 * wing.span)
 
 
 def _one_period(path, t_u, Q, F, t_rows, tname):

@@ -13,17 +13,12 @@ class PeriodicCubicSpline:
         y = np.asarray(y, dtype=float).reshape(x.size, -1)
         self.x, self.y, self.period = x, y, x[-1] - x[0]
         h = np.diff(x)
-        n = h.size
         # second derivatives M_i (i = 0..n-1, M_n = M_0) from the cyclic tridiagonal system
-        A = np.zeros((n, n))
-        rhs = np.zeros((n, y.shape[1]))
-        for i in range(n):
-            hp, hn = h[i - 1], h[i]
-            A[i, (i - 1) % n] += hp / 6
-            A[i, i] += (hp + hn) / 3
-            A[i, (i + 1) % n] += hn / 6
-            rhs[i] = (y[(i + 1)] - y[i]) / hn - (y[i] - y[i - 1 if i > 0 else n - 1]) / hp
-        self.M = np.vstack([np.linalg.solve(A, rhs), np.zeros((1, y.shape[1]))])
+        # (hp/6) M_{i-1} + ((hp + hn)/3) M_i + (hn/6) M_{i+1} = slope_i - slope_{i-1}
+        hp = np.roll(h, 1)
+        slope = (y[1:] - y[:-1]) / h[:, None]
+        rhs = slope - np.roll(slope, 1, axis=0)
+        self.M = np.vstack([cyclic_tridiagonal(hp / 6, (hp + h) / 3, h / 6, rhs), np.zeros((1, y.shape[1]))])
         self.M[-1] = self.M[0]
         self.h = h
 
@@ -46,3 +41,43 @@ class PeriodicCubicSpline:
                  + ((1.0 - 3.0 * a * a) * self.M[i] + (3.0 * b * b - 1.0) * self.M[i + 1]) * h / 6.0)
         second = a * self.M[i] + b * self.M[i + 1]
         return first, second
+
+
+def cyclic_tridiagonal(lower, diag, upper, rhs):
+    """Solve ``lower_i u_{i-1} + diag_i u_i + upper_i u_{i+1} = rhs_i`` with indices modulo n, in
+    O(n) time and memory (Sherman-Morrison on the Thomas algorithm; the spline's system is
+    diagonally dominant, so no pivoting is needed). ``rhs`` is (n, columns)."""
+    n = diag.size
+    if n == 1:
+        return rhs / (lower + diag + upper)[:, None]
+    if n == 2:
+        A = np.array([[diag[0], lower[0] + upper[0]], [lower[1] + upper[1], diag[1]]])
+        return np.linalg.solve(A, rhs)
+    gamma = -diag[0]
+    b = diag.astype(float).copy()
+    b[0] -= gamma
+    b[-1] -= upper[-1] * lower[0] / gamma
+    u = np.zeros(n)
+    u[0], u[-1] = gamma, upper[-1]
+    both = np.column_stack([rhs, u])
+    solved = _thomas(lower, b, upper, both)
+    y, z = solved[:, :-1], solved[:, -1]
+    v0, vn = 1.0, lower[0] / gamma
+    factor = (v0 * y[0] + vn * y[-1]) / (1.0 + v0 * z[0] + vn * z[-1])
+    return y - z[:, None] * factor[None, :]
+
+
+def _thomas(lower, diag, upper, rhs):
+    """The tridiagonal solve (no wrap-around), one sweep forward and one back."""
+    n = diag.size
+    c = np.empty(n)
+    d = np.empty_like(rhs, dtype=float)
+    c[0] = upper[0] / diag[0]
+    d[0] = rhs[0] / diag[0]
+    for i in range(1, n):
+        m = diag[i] - lower[i] * c[i - 1]
+        c[i] = upper[i] / m
+        d[i] = (rhs[i] - lower[i] * d[i - 1]) / m
+    for i in range(n - 2, -1, -1):
+        d[i] -= c[i] * d[i + 1]
+    return d

@@ -3,6 +3,7 @@ import hashlib
 import json
 import math
 import tomllib
+from pathlib import Path
 
 import fmpy
 import numpy as np
@@ -128,13 +129,20 @@ def bad_table(tmp_path, body, header="# form: modal"):
     ("# form: modal", "time,Q[1],Q[2]\n0,1,1\n0.01,2,1\n0.02,1,1\n0.03,0,1", None, "time", "needs a '# period: T'"),
     ("# form: distributed", "wingbeat_fraction,x,y,F_N\n0,0.005,0.01,1\n0.3,0.005,0.09,1\n0.6,0.005,0.01,1",
      4, "y", "outside the wing's planform"),
+    # issue 25: a period that is no number of seconds, loads no wing meets, contents never quoted
+    ("# form: modal\n# period: nan", "time,Q[1],Q[2]\n0,1,1\n0.01,2,1\n0.02,1,1", 2, None, "'# period:' must be a positive"),
+    ("# form: modal\n# period: 0", "time,Q[1],Q[2]\n0,1,1\n0.01,2,1\n0.02,1,1", 2, None, "'# period:' must be a positive"),
+    ("# form: modal", "wingbeat_fraction,Q[1],Q[2]\n0,1,1\n0.25,1e300,1\n0.5,2,1\n0.75,1,0", 4, "Q[1]", "beyond 1e+07"),
+    ("# form: distributed", "wingbeat_fraction,x,y,F_N\n0,0.005,0.01,1\n0.3,0.005,0.02,1e9\n0.6,0.005,0.01,1",
+     4, "F_N", "beyond 1e+07 N"),
+    ("# form: modal", "wingbeat_fraction,root:x:0:0:root,Q[2]\n0,s3cret,1\n0.5,2,1\n0.75,1,0", 3, 2, "not a number"),
 ])
 def test_malformed_tables_are_refused(tmp_path, hawkmoth_wing, hawkmoth_fmus, capsys, header, body, row, column, message):
     path = bad_table(tmp_path, body, header)
     with pytest.raises(TableError) as err:
         read_table(path, hawkmoth_wing)
     assert err.value.row == row and err.value.column == column and message in str(err.value)
-    assert str(path) in str(err.value)
+    assert str(path) in str(err.value) and "s3cret" not in str(err.value) and "root:" not in str(err.value)
     assert main(["table", "check", str(path)]) == 2
     assert message in capsys.readouterr().err
     # the FMU refuses it when it initialises, with fmi2Error and the same message
@@ -164,3 +172,54 @@ def test_paper_table_header_says_what_it_is(hawkmoth_wing):
     assert "Table 4" in text and "What it is not" in text and "phase origin" in text
     t = read_table(SCEN / "tables" / "paper_table4_cfd.csv", hawkmoth_wing)
     assert t.form == "modal" and t.F_N is None and t.n_modes == 2
+
+
+def cfd_export(path, wing, instants, points=40, scale=1.0):
+    """One wingbeat of ``points`` element forces per instant on the wing, coordinates times ``scale``."""
+    rng = np.random.default_rng(7)
+    y = wing.y_root + (0.05 + 0.9 * rng.random(points)) * wing.span
+    x = wing.x_le(y) + (0.1 + 0.8 * rng.random(points)) * wing.chord(y)
+    lines = ["wingbeat_fraction,x,y,F_N"]
+    for j in range(instants):
+        f = 1e-3 * math.cos(2 * math.pi * j / instants)
+        lines += [f"{j / instants},{scale * a},{scale * b},{f}" for a, b in zip(x, y)]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_an_export_in_millimetres_is_refused_with_its_unit(tmp_path, hawkmoth_wing):
+    """Issue 25: coordinates in mm were clipped into the tip strip (|Q_1| 452 -> 692), exit 0."""
+    export = cfd_export(tmp_path / "mm.csv", hawkmoth_wing, 8, scale=1e3)
+    with pytest.raises(TableError) as err:
+        import_cfd(export, tmp_path / "t.csv", hawkmoth_wing)
+    assert "320 of 320 elements lie outside the wing's planform" in str(err.value)
+    assert "looks like millimetres" in str(err.value)
+    assert not (tmp_path / "t.csv").exists()
+    import_cfd(cfd_export(tmp_path / "m.csv", hawkmoth_wing, 8), tmp_path / "t.csv", hawkmoth_wing)   # in metres: fine
+
+
+def test_a_long_export_costs_its_rows_not_rows_times_instants(tmp_path, hawkmoth_wing):
+    """Issue 25: 10^6 instants ran for more than 300 s. Now one pass over the rows (the same
+    strips by hand as the old per-instant loop), and too many instants refused before writing."""
+    export = cfd_export(tmp_path / "e.csv", hawkmoth_wing, 2000, points=5)
+    table = read_table(import_cfd(export, tmp_path / "t.csv", hawkmoth_wing, n_strips=4), hawkmoth_wing)
+    assert table.fractions.size == 2001
+    # F_N of each instant is the sum of its elements
+    np.testing.assert_allclose(table.F_N[:-1], 5e-3 * np.cos(2 * math.pi * np.arange(2000) / 2000), rtol=1e-12, atol=1e-18)
+    too_many = tmp_path / "many.csv"
+    too_many.write_text("wingbeat_fraction,x,y,F_N\n" + "".join(f"{j / 200_000},0.005,0.02,1e-3\n" for j in range(200_000)))
+    with pytest.raises(TableError, match="200,000 instants x 20 strip segments"):
+        import_cfd(too_many, tmp_path / "t2.csv", hawkmoth_wing)
+
+
+def test_files_that_are_not_tables_are_refused_before_they_are_read(tmp_path, hawkmoth_wing):
+    """Issue 25: /dev/zero read until memory ran out; a folder; a file beyond the size limit."""
+    from flapfsi.fmus.aero_table import MAX_TABLE_BYTES
+    for path in (Path("/dev/zero"), tmp_path):
+        with pytest.raises(TableError, match="not a regular file"):
+            read_table(path, hawkmoth_wing)
+    big = tmp_path / "big.csv"
+    with open(big, "wb") as fh:
+        fh.truncate(MAX_TABLE_BYTES + 1)            # sparse: no disk used
+    with pytest.raises(TableError, match="larger than a table may be"):
+        read_table(big, hawkmoth_wing)
