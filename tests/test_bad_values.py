@@ -149,6 +149,24 @@ def test_a_coarse_step_warns_and_stays_stable(tmp_path, build, capsys):
     assert any("harmonic 1 gets 8 samples" in w for w in summary["warnings"])
 
 
+def test_the_structure_guards_against_divergence_whatever_the_aerodynamics(tmp_path, build, capsys):
+    """Issue 25: a modal table of absurd loads gave q = 1.7e295 and exit 0. Loads beyond 1e7 are
+    refused as the table is read; below that, the structure refuses a deflection of more than 10
+    spans whatever FMU drives it, and the run stops with what it computed."""
+    table = tmp_path / "huge.csv"
+    table.write_text("# form: modal\nwingbeat_fraction,Q[1],Q[2]\n" + "".join(f"{j / 8},1e6,1e6\n" for j in range(8)))
+    scenario = tmp_path / "huge.toml"
+    text = (SCEN / "hover_cfd_table.toml").read_text().replace("wings/", str(SCEN / "wings") + "/")
+    scenario.write_text(text.replace("tables/paper_table4_cfd.csv", str(table)).replace("wingbeats = 25", "wingbeats = 2"))
+    code, _, err = run_cli(build, capsys, "run", scenario, "--out", tmp_path / "run")
+    assert code == 1 and "diverged at t =" in err and "more than 10 spans" in err, err
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["status"] != "completed"
+    table.write_text(table.read_text().replace("1e6,1e6", "1e300,1"))
+    code, _, err = run_cli(build, capsys, "run", scenario, "--out", tmp_path / "run2")
+    assert code == 1 and "beyond 1e+07" in err and "nothing had been computed" in err, err
+
+
 def test_a_growing_run_is_reported_diverged_not_ok(tmp_path, build, capsys):
     """120 Hz with 150 deg of roll in vacuum: centrifugal softening beats the stiffness and the
     modes grow without bound; the run says so and exits non-zero."""

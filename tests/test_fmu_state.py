@@ -175,6 +175,45 @@ def _valid_blob(slave):
     return blob
 
 
+def resealed(body: bytes) -> bytes:
+    """A blob with its CRC-32 made to match (what a deliberate forgery does)."""
+    import struct
+    import zlib
+    return body[:-4] + struct.pack("<I", zlib.crc32(body[:-4]))
+
+
+def forged(blob: bytes, field: str, value) -> bytes:
+    """``blob`` with the scalar ``field`` set to ``value`` and its checksum recomputed."""
+    import json
+    import struct
+    length = struct.unpack_from("<I", blob, 20)[0]
+    fields = json.loads(blob[24:24 + length])["fields"]
+    pos = 24 + length
+    for name, kind, shape in fields:
+        size = 0 if kind == "none" else (shape[0] if kind == "str" else 8 * int(np.prod(shape)) if kind in ("f8", "i8") else 1)
+        if name == field:
+            packed = struct.pack("<q" if kind == "i8" else "<d", value)
+            return resealed(blob[:pos] + packed + blob[pos + 8:])
+        pos += size
+    raise KeyError(field)
+
+
+@pytest.mark.parametrize("field, value", [("input_order", -5), ("input_order", 9), ("input_order", 2 ** 62),
+                                          ("substeps", 0), ("substeps", -3), ("substeps", 10 ** 9),
+                                          ("start_time", float("nan"))])
+def test_a_forged_structure_state_is_refused(hawkmoth_fmus, unzipped, field, value):
+    """Issue 25: restored input_order of -5, 9 or 2^62 and substeps of 0 or -3 were not checked,
+    substeps = 10^9 made the next doStep hang: a restored state meets the parameters' ranges."""
+    s, log, _ = logging_slave(hawkmoth_fmus["structure"], unzipped["structure"])
+    with pytest.raises(fmpy.fmi1.FMICallException) as err:
+        s.deSerializeFMUstate(forged(_valid_blob(s), field, value))
+    assert err.value.status == 3
+    assert any(st == 3 and repr(field) in t and ("outside" in t or "not finite" in t) for st, t in log), log
+    s.doStep(0.0, H)                                                 # the instance is as it was
+    s.terminate()
+    s.freeInstance()
+
+
 @pytest.mark.parametrize("role", ["kinematics", "bet", "structure", "table"])
 def test_malicious_and_foreign_state_blobs_are_refused(hawkmoth_fmus, unzipped, role, tmp_path):
     import pickle
@@ -190,9 +229,12 @@ def test_malicious_and_foreign_state_blobs_are_refused(hawkmoth_fmus, unzipped, 
         "pickle": (pickle.dumps(CreatesAFile(marker)), "no flapfsi state header"),
         "other FMU": (foreign, "not by this FMU"),
         "other version": (good[:16] + struct.pack("<I", version + 1) + good[20:], "state format version"),
-        "truncated": (good[:-5], "the blob ends inside it"),
-        "trailing bytes": (good + b"\0", "bytes after the last field"),
+        "truncated": (good[:-5], "the checksum does not match"),
+        "trailing bytes": (good + b"\0", "the checksum does not match"),
         "empty": (b"", "no flapfsi state header"),
+        # issue 25: one flipped byte restored with fmi2OK (a structure's q became -3.6e296)
+        "one flipped byte": (good[:-12] + bytes([good[-12] ^ 0x40]) + good[-11:], "the checksum does not match"),
+        "a field that lies, checksum recomputed": (resealed(good[:-4] + b"\0" + good[-4:]), "bytes after the last field"),
     }
     for what, (blob, reason) in blobs.items():
         log.clear()
@@ -220,7 +262,9 @@ def test_state_blob_is_versioned_data(hawkmoth_fmus, unzipped):
     assert blob[:16] == b"FLAPFSI\x00STATE\x00\x00\x00"
     version, length = struct.unpack_from("<II", blob, 16)
     header = json.loads(blob[24:24 + length])
-    assert version == 1 and header["model"].endswith(".ModalStructure")
+    assert version == 2 and header["model"].endswith(".ModalStructure")
+    import zlib
+    assert struct.unpack("<I", blob[-4:])[0] == zlib.crc32(blob[:-4])          # the CRC-32 trailer
     fields = {name: (kind, shape) for name, kind, shape in header["fields"]}
     assert fields["integrator.samples"] == ("f8", [1, 6]) and fields["q"] == ("f8", [2])
     assert fields["failure"] == ("none", []) and fields["initialized"] == ("b1", [])

@@ -18,7 +18,7 @@ from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variabil
 from pythonfmu.fmi2slave import Fmi2Slave
 from pythonfmu.variables import Boolean, Integer, Real, String
 
-from ._state import INVALID, InvalidState, StateError, decode, encode
+from ._state import INVALID, InvalidState, StateError, check_values, decode, encode
 
 CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
              "output": Fmi2Causality.output}
@@ -84,6 +84,7 @@ class FlapFsiSlave(Fmi2Slave):
     author = "flapfsi"
     license = "MIT"
     STATE = {"start_time": "f8", "failure": "str?", "initialized": "b1", "stepping": "b1", "inputs_changed": "b1"}
+    STATE_LIMITS: dict = {}      # name -> (lo, hi) of hidden state fields; declared parameters add their ranges
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -132,6 +133,13 @@ class FlapFsiSlave(Fmi2Slave):
         if var.causality == Fmi2Causality.parameter and (getattr(var, "min", None) is not None
                                                          or getattr(var, "max", None) is not None):
             self._ranges.append((var.name, var.getter, var.min, var.max, unit, why))
+            # the same range for the state field a restored state sets (an array's elements share it)
+            limits = type(self).__dict__.get("_declared_limits")
+            if limits is None:
+                limits = {}
+                type(self)._declared_limits = limits
+            lo, hi = (-math.inf if var.min is None else var.min), (math.inf if var.max is None else var.max)
+            limits[var.name.split("[")[0]] = (lo, hi)
 
     def real(self, name, causality, variability, unit, description, attr=None, index=None,
              min=None, max=None, why=None):
@@ -374,7 +382,9 @@ class FlapFsiSlave(Fmi2Slave):
         """Never raises (pythonfmu would turn it into fmi2Fatal): a bad blob becomes an
         InvalidState, which the launcher refuses with fmi2Error and the reason."""
         try:
-            return decode(cls._model(), cls.STATE, data)
+            values = decode(cls._model(), cls.STATE, data)
+            check_values(values, {**cls.__dict__.get("_declared_limits", {}), **cls.STATE_LIMITS})
+            return values
         except StateError as exc:
             return InvalidState(f"state blob refused: {exc}")
         except Exception as exc:  # noqa: BLE001

@@ -5,6 +5,7 @@
     length   uint32 little-endian: bytes of the header that follows
     header   UTF-8 JSON: {"model": "<module>.<class>", "fields": [[name, kind, shape], ...]}
     payload  the fields' values in header order, little-endian, no padding
+    crc      uint32 little-endian: CRC-32 of every byte before it (a flipped bit is refused)
 
 Kinds: ``f8`` float64, ``i8`` int64, ``b1`` bool (one byte 0 or 1), ``str`` UTF-8 text (shape =
 [bytes]), ``none`` (no payload: an absent optional value). ``shape`` is ``[]`` for a scalar, the
@@ -22,11 +23,12 @@ from __future__ import annotations
 import json
 import math
 import struct
+import zlib
 
 import numpy as np
 
 MAGIC = b"FLAPFSI\x00STATE\x00\x00\x00"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 INVALID = b"FLAPFSI\x00INVALID\x00"     # what an InvalidState serialises to: the launcher refuses it
 MAX_HEADER = 1 << 20
 _SCALAR = {"f8": "<f8", "i8": "<i8", "b1": "|u1"}
@@ -87,7 +89,8 @@ def encode(model: str, declared: dict[str, str], values: dict) -> bytes:
         elif kind != "none":
             chunks.append(np.asarray(value, dtype=_SCALAR[kind]).tobytes())
     header = json.dumps({"model": model, "fields": fields}, separators=(",", ":")).encode("utf-8")
-    return MAGIC + struct.pack("<II", FORMAT_VERSION, len(header)) + header + b"".join(chunks)
+    body = MAGIC + struct.pack("<II", FORMAT_VERSION, len(header)) + header + b"".join(chunks)
+    return body + struct.pack("<I", zlib.crc32(body))
 
 
 def decode(model: str, declared: dict[str, str], blob: bytes) -> dict:
@@ -98,6 +101,9 @@ def decode(model: str, declared: dict[str, str], blob: bytes) -> dict:
     version, length = struct.unpack_from("<II", blob, len(MAGIC))
     if version != FORMAT_VERSION:
         raise StateError(f"state format version {version}; this FMU reads version {FORMAT_VERSION}")
+    if len(blob) < len(MAGIC) + 12 or struct.unpack("<I", blob[-4:])[0] != zlib.crc32(blob[:-4]):
+        raise StateError("the checksum does not match: the blob was changed or damaged since it was saved")
+    blob = blob[:-4]
     start = len(MAGIC) + 8
     if length > MAX_HEADER or start + length > len(blob):
         raise StateError(f"header of {length} bytes does not fit in a blob of {len(blob)} bytes")
@@ -143,3 +149,15 @@ def decode(model: str, declared: dict[str, str], blob: bytes) -> dict:
     if pos != len(blob):
         raise StateError(f"{len(blob) - pos} bytes after the last field")
     return out
+
+
+def check_values(values: dict, limits: dict) -> None:
+    """Every float of a decoded state finite, and each field of ``limits`` (name -> (lo, hi))
+    within its range: a restored state meets the checks a parameter set by a master meets."""
+    for name, value in values.items():
+        if isinstance(value, float | np.ndarray) and not np.all(np.isfinite(value)):
+            raise StateError(f"field {name!r}: not finite")
+    for name, (lo, hi) in limits.items():
+        value = values.get(name)
+        if value is not None and not np.all((np.asarray(value) >= lo) & (np.asarray(value) <= hi)):
+            raise StateError(f"field {name!r}: {value!r} outside {lo} .. {hi}")

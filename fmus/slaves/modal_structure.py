@@ -9,6 +9,8 @@ from ..modal import MAX_SUBSTEPS, SAMPLES_PER_PERIOD, ModalIntegrator, ModalPara
 from ..wing import WingModel
 from ._base import FlapFsiSlave, all_finite, require, require_finite
 
+DEFLECTION_LIMIT = 10.0     # spans: the largest elastic deflection before a run is called diverged
+
 
 class ModalStructure(FlapFsiSlave):
     description = ("Modal response of a flapping wing, Eq. 18: centrifugal softening, Euler and "
@@ -46,6 +48,7 @@ class ModalStructure(FlapFsiSlave):
         self.Q_inertial = np.zeros(n)
         self.integrator = None
         self._warned_step = None
+        self._phi_max = np.abs(self.wing.phi).max(axis=0).tolist()     # a mode's largest deflection per unit q
 
         self.vector("f_n", "parameter", "fixed", "Hz", "Natural frequency", min=0.01, max=1e5,
                     why="a natural frequency of a wing mode")
@@ -75,6 +78,18 @@ class ModalStructure(FlapFsiSlave):
         self.vector("ddq", "output", "continuous", "m.sqrt(kg)/s2", "Modal acceleration")
         self.vector("Q_inertial", "output", "continuous", "N/sqrt(kg)",
                     "Inertial-elastic modal force: dOmega.b_k - Omega_z*(Omega.a_k)")
+
+    def _check_deflection(self, t: float) -> None:
+        """The divergence guard, whatever drives the structure: a wing whose elastic deflection
+        exceeds DEFLECTION_LIMIT spans has left every regime Eq. 18 describes (a table's Q of 1e300
+        gave q = 1.7e295, reported as a result)."""
+        q = self.integrator.q
+        reach = sum(abs(x) * p for x, p in zip(q.tolist(), self._phi_max))     # floats: a hot path
+        if not reach <= DEFLECTION_LIMIT * self.wing.span:
+            k = int(np.argmax(np.abs(q) * self._phi_max))
+            raise ValueError(f"diverged at t = {t:.9g} s: q[{k + 1}] = {float(q[k]):.3g} m.sqrt(kg) deflects the wing by "
+                             f"up to {reach:.3g} m, more than {DEFLECTION_LIMIT:g} spans "
+                             f"({DEFLECTION_LIMIT * self.wing.span:.3g} m); its loads are not a wing's")
 
     def _inputs(self) -> np.ndarray:
         if not all_finite(self._u):
@@ -144,6 +159,7 @@ class ModalStructure(FlapFsiSlave):
         if h != self._warned_step:
             self._warn_coarse(h)
         self.integrator.step(t, h, self._inputs())
+        self._check_deflection(t + h)         # also catches a restored state's diverged response
         self._publish()
 
     def _warn_coarse(self, h: float) -> None:
