@@ -192,6 +192,7 @@ def angular_acceleration(angles, rates, accels, xp=math) -> tuple:
 
 KINEMATICS_COLUMNS = ("wingbeat_fraction", "alpha", "beta", "gamma")
 MIN_SAMPLES = 8               # per wingbeat: fewer cannot describe a stroke
+MAX_ANGLE_DEG = 360.0         # an angle of a kinematics table: the parameters allow mean + amplitude of 2 pi
 WRAP_JUMP = 5.0               # a jump across the wingbeat's end this many times the largest step: not periodic
 
 
@@ -216,9 +217,18 @@ def kinematics_table(path, f: float) -> TableKinematics:
         j = 0 if s[0] < 0 else s.size - 1
         raise TableError(path, f"fraction {s[j]:g} outside [0, 1): one wingbeat, without repeating 0 at 1",
                          row=lines[j], column="wingbeat_fraction")
-    if np.abs(deg).max() <= math.pi and np.ptp(deg, axis=0).max() > 0.1:
+    units = header.get("units", "").strip().lower()
+    if units not in ("", "deg", "degree", "degrees"):
+        raise TableError(path, "'# units:' must be degrees (the angles of a kinematics table are in degrees)",
+                         row=header.lines.get("units"))
+    if not units and np.abs(deg).max() <= math.pi and np.ptp(deg, axis=0).max() > 0.1:
         raise TableError(path, f"every angle lies within +-{math.pi:.4g}: these look like radians; the table "
-                         f"is in degrees", column="alpha")
+                         f"is in degrees (if these small angles are degrees, say so with a '# units: degrees' line)",
+                         column="alpha")
+    if np.abs(deg).max() > MAX_ANGLE_DEG:
+        i, j = np.unravel_index(int(np.argmax(np.abs(deg))), deg.shape)
+        raise TableError(path, f"{deg[i, j]:.6g} deg: beyond +-{MAX_ANGLE_DEG:g} deg, more than a wing turns",
+                         row=lines[i], column=KINEMATICS_COLUMNS[j + 1])
     for j, name in enumerate(("alpha", "beta", "gamma")):
         inner = np.abs(np.diff(deg[:, j])).max()
         wrap = abs(deg[0, j] - deg[-1, j])

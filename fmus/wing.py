@@ -26,6 +26,8 @@ TEXT_KEYS = ("name", "source")
 ORTHONORMALITY_TOLERANCE = 1e-6
 COVERAGE = 0.06        # outline points must lie within this fraction of the span of a node
 AREAL_DENSITY = (1e-3, 10.0)   # kg/m^2: wing mass over planform area, insect wings ~0.01 to 0.5
+MAX_NODES = 4000               # the thin-plate spline's dense system: 128 MiB, a few seconds
+MAX_MODES = 64
 KERNEL_ELEMENTS = 2 ** 21      # points x nodes of the interpolation kernel held at once (16 MiB)
 
 
@@ -95,6 +97,12 @@ def _size_problems(a: dict) -> list[str]:
         if a[k].size != n_st:
             problems.append(f"{k}: {a[k].size} stations, planform_y has {n_st}")
     n_nodes = a["x"].size
+    if n_nodes > MAX_NODES:
+        problems.append(f"x: {n_nodes} nodes, more than {MAX_NODES}: the interpolation of the modes between them "
+                        f"solves a dense system of {8 * (n_nodes + 3) ** 2 / 2 ** 30:.2g} GiB; coarsen the mesh "
+                        f"(the modes a BET needs are smooth: a few hundred nodes suffice)")
+    if a["phi"].ndim == 2 and a["phi"].shape[1] > MAX_MODES:
+        problems.append(f"phi: {a['phi'].shape[1]} modes, more than {MAX_MODES}")
     for k in ("y", "dm"):
         if a[k].size != n_nodes:
             problems.append(f"{k}: {a[k].size} values, x has {n_nodes} nodes")

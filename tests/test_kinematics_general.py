@@ -210,6 +210,11 @@ def test_forward_flight_breaks_the_stroke_symmetry(tmp_path, hawkmoth_fmus):
     ("wingbeat_fraction,alpha,beta,gamma\n" + "".join(f"{i / 12},{5 * i},30,0\n" for i in range(12)),
      "not periodic: alpha jumps from 55 to 0 deg"),
     ("wingbeat_fraction,alpha,beta\n0,1,2\n", "missing column"),
+    # issue 25: kinematics check passed 1e9 deg
+    ("wingbeat_fraction,alpha,beta,gamma\n" + "".join(f"{i / 12},{1e9 * math.sin(2 * math.pi * i / 12)},30,0\n"
+                                                      for i in range(12)), "beyond +-360 deg"),
+    ("# units: radians\nwingbeat_fraction,alpha,beta,gamma\n" + "".join(f"{i / 12},{60 * math.sin(2 * math.pi * i / 12)},30,0\n"
+                                                                        for i in range(12)), "'# units:' must be degrees"),
 ])
 def test_bad_kinematics_tables_are_refused(tmp_path, body, words):
     path = tmp_path / "bad.csv"
@@ -217,6 +222,20 @@ def test_bad_kinematics_tables_are_refused(tmp_path, body, words):
     with pytest.raises(TableError) as err:
         kinematics_table(path, 25.0)
     assert words in str(err.value) and str(path) in str(err.value)
+
+
+def test_small_angles_in_degrees_are_read_when_the_table_says_so(tmp_path):
+    """Issue 25: a genuine +-3 deg table was refused as radians; '# units: degrees' says what it is."""
+    body = "wingbeat_fraction,alpha,beta,gamma\n" + "".join(f"{i / 12},{3 * math.sin(2 * math.pi * i / 12)},1,0\n"
+                                                           for i in range(12))
+    path = tmp_path / "small.csv"
+    path.write_text(body)
+    with pytest.raises(TableError, match="'# units: degrees' line"):
+        kinematics_table(path, 25.0)
+    path.write_text("# units: degrees\n" + body)
+    k = kinematics_table(path, 25.0)
+    angles, _, _ = k.angles(0.25 / 25.0)
+    assert math.degrees(angles[0]) == pytest.approx(3.0, rel=1e-12)
 
 
 @pytest.mark.slow

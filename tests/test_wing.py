@@ -65,3 +65,19 @@ def test_default_wing_ships_in_the_repository():
     assert wing.span == pytest.approx(0.054, rel=1e-9) and wing.area == pytest.approx(867e-6, rel=1e-6)
     assert wing.mass == pytest.approx(47e-6, rel=1e-9)
     np.testing.assert_allclose(wing.f_n, [59.0, 75.0])
+
+
+def test_a_wing_the_fmus_cannot_hold_is_refused_by_its_check(tmp_path, hawkmoth_wing, capsys):
+    """Issue 25: wing check passed a 50,000-node wing for which the BET wanted 18.9 GiB (the
+    interpolation's dense system): the check applies the FMUs' own limit, in the same function."""
+    from flapfsi.cli import main
+    n = 50_000
+    a = arrays_of(hawkmoth_wing)
+    rng = np.random.default_rng(0)
+    a["x"], a["y"] = rng.uniform(0, 0.01, n), rng.uniform(0, 0.05, n)
+    a["dm"], a["phi"] = np.full(n, 47e-6 / n), np.ones((n, 2))
+    with pytest.raises(WingFileError, match="50000 nodes, more than 4000.*19 GiB"):
+        WingModel.from_arrays(a)
+    np.savez(tmp_path / "dense.npz", **a)
+    assert main(["wing", "check", str(tmp_path / "dense.npz")]) != 0
+    assert "more than 4000" in capsys.readouterr().err
