@@ -48,7 +48,7 @@ def cmd_reference(args) -> int:
 
 def _scenario(args):
     overrides = {"file": str(Path(args.wing).resolve())} if getattr(args, "wing", None) else None
-    return load_scenario(args.scenario, _library(args), overrides)
+    return load_scenario(args.scenario, _library(args), overrides, data_dirs=getattr(args, "data_dir", ()))
 
 
 def cmd_plot(args) -> int:
@@ -423,14 +423,30 @@ def cmd_run(args) -> int:
     if str(args.scenario).lower().endswith(".ssp"):
         from flapfsi.ssp import import_ssp
         with tempfile.TemporaryDirectory(prefix="flapfsi_ssp_") as tmp:
-            args.scenario = str(import_ssp(Path(args.scenario), Path(tmp) / (Path(args.scenario).stem + ".toml")))
+            ssp = Path(args.scenario)
+            args.scenario = str(import_ssp(ssp, Path(tmp) / (ssp.stem + ".toml")))
             args.out = args.out or str(Path("runs") / Path(args.scenario).stem)
-            return _run_scenario(args)
+            return _run_scenario(args, ssp)
     return _run_scenario(args)
 
 
-def _run_scenario(args) -> int:
+def fmu_provenance(scenario, ssp: Path) -> list[str]:
+    """What running an SSP trusts: its FMUs are programs, run with the user's rights."""
+    from flapfsi.orchestrator.scenario import file_digest
+    lines = [f"{ssp}: its {len(scenario.fmus)} FMUs are programs and run with your rights; run archives whose "
+             f"source you trust. They are:"]
+    for inst, fmu in scenario.fmus.items():
+        md = fmu.model_description
+        made = ", ".join(x for x in (md.generationTool, md.generationDateAndTime, md.author and f"author {md.author}") if x)
+        lines.append(f"  {inst}: {md.modelName} ({Path(scenario.fmu_files[inst]).name}, sha256 "
+                     f"{file_digest(scenario.fmu_files[inst])[:16]}{'; ' + made if made else ''})")
+    return lines
+
+
+def _run_scenario(args, ssp: Path | None = None) -> int:
     scenario = _scenario(args)
+    for line in fmu_provenance(scenario, ssp) if ssp is not None else ():
+        print(f"flapfsi: note: {line}", file=sys.stderr)
     for text in stability_warnings(scenario):
         print(f"flapfsi: warning: {args.scenario}: {text}", file=sys.stderr)
     out = Path(args.out) if args.out else Path("runs") / Path(args.scenario).stem
@@ -481,6 +497,8 @@ def _run_auto_step(args, scenario, out: Path, warn) -> int:
 
 def add_wing_option(p) -> None:
     p.add_argument("--wing", help="wing model .npz, instead of the scenario's [wing] file")
+    p.add_argument("--data-dir", action="append", default=[], metavar="DIR",
+                   help="a folder besides the scenario's own that the tables it names may lie in (repeatable)")
 
 
 def _add_build_commands(sub) -> None:

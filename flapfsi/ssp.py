@@ -13,11 +13,13 @@ naming the element.
 """
 from __future__ import annotations
 
+import math
 import os
 import re
 import shutil
 import tomllib
 import zipfile
+import zlib
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
@@ -37,6 +39,7 @@ for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
 
 PARAMETERS = "resources/parameters.ssv"
+DATA_FOLDER = "resources/files"       # tables the parameters name, inside the archive
 KIND = {"input": "input", "output": "output", "parameter": "parameter", "calculatedParameter": "calculatedParameter"}
 # SI base-unit exponents of the units our FMUs use that SSP can express (integer exponents only;
 # the modal units m.sqrt(kg), N/sqrt(kg) cannot be, and are left without a unit element).
@@ -57,22 +60,122 @@ def _q(ns: str, tag: str) -> str:
     return f"{{{NS[ns]}}}{tag}"
 
 
+MAX_SSP_ENTRIES = 1000               # files in an archive
+MAX_SSP_BYTES = 1 << 30              # their total size, uncompressed (the hover SSP's is 1.3 MB)
+MAX_XML_BYTES = 16 << 20             # an .ssd or .ssv (the hover SSP's are 30 kB)
+
+
+class Archive:
+    """An SSP archive from someone else, read within bounds: checked before anything is extracted
+    (a zip, at most MAX_SSP_ENTRIES entries of at most MAX_SSP_BYTES in all, plain names, no
+    encryption, stored or deflated) and read with the declared sizes and CRC enforced. Every
+    failure is an SspError naming the archive and the entry."""
+
+    def __init__(self, ssp: Path):
+        self.ssp = Path(ssp)
+        try:
+            self.zip = zipfile.ZipFile(self.ssp)
+            infos = self.zip.infolist()
+        except (OSError, zipfile.BadZipFile, ValueError, EOFError) as exc:
+            raise SspError(self.ssp, "(file)", f"not an SSP archive ({getattr(exc, 'strerror', None) or exc})") from None
+        if len(infos) > MAX_SSP_ENTRIES:
+            raise SspError(self.ssp, "(file)", f"{len(infos)} entries: an SSP may hold at most {MAX_SSP_ENTRIES}")
+        total = sum(i.file_size for i in infos)
+        if total > MAX_SSP_BYTES:       # before anything is extracted
+            raise SspError(self.ssp, "(file)", f"{total / 2 ** 20:.0f} MiB uncompressed: an SSP may hold at most "
+                           f"{MAX_SSP_BYTES >> 20} MiB")
+        self.infos = {}
+        for info in infos:
+            name = info.filename
+            parts = name.split("/")
+            if name.startswith("/") or "\\" in name or any(p in ("..", ".") for p in parts) or ":" in parts[0]:
+                raise SspError(self.ssp, f"entry {name!r}", "not a plain path inside the archive")
+            if info.flag_bits & 0x1:
+                raise SspError(self.ssp, f"entry {name!r}", "encrypted: cannot be read")
+            if info.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
+                raise SspError(self.ssp, f"entry {name!r}", f"compression method {info.compress_type}: "
+                               f"only stored and deflated entries are read")
+            self.infos[name] = info
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.zip.close()
+
+    def namelist(self) -> list[str]:
+        return list(self.infos)
+
+    def read(self, name: str, limit: int | None = None) -> bytes:
+        """An entry's bytes; at most ``limit`` (default MAX_XML_BYTES: the .ssd and .ssv)."""
+        limit = MAX_XML_BYTES if limit is None else limit
+        info = self.infos[name]
+        if info.file_size > limit:
+            raise SspError(self.ssp, f"entry {name!r}", f"{info.file_size / 2 ** 20:.0f} MiB: larger than "
+                           f"{limit >> 20} MiB, the most such an entry may be")
+        try:
+            with self.zip.open(info) as fh:
+                data = fh.read(limit + 1)
+        except (zipfile.BadZipFile, zlib.error, EOFError, OSError, NotImplementedError, RuntimeError) as exc:
+            raise SspError(self.ssp, f"entry {name!r}", f"damaged ({exc})") from None
+        if len(data) != info.file_size:
+            raise SspError(self.ssp, f"entry {name!r}", f"holds {len(data)} bytes where the archive says "
+                           f"{info.file_size}: damaged")
+        return data
+
+    def extract(self, name: str, target: Path) -> Path:
+        """Copy an entry to ``target`` (written beside it and renamed: never half a file)."""
+        data = self.read(name, limit=MAX_SSP_BYTES)
+        part = target.with_name(target.name + ".part")
+        try:
+            part.write_bytes(data)
+            os.replace(part, target)
+        except OSError as exc:
+            part.unlink(missing_ok=True)
+            raise SspError(self.ssp, f"entry {name!r}", f"cannot write {target} ({exc.strerror or exc})") from None
+        return target
+
+
 # --- export --------------------------------------------------------------------------------
 def export_ssp(sc: Scenario, out: Path) -> Path:
     """Write ``sc`` as an SSP 1.0 archive at ``out`` (atomically) and return its path."""
     data = read_toml(sc.file)
     out = Path(out)
     names = _resource_names(sc)
-    ssd = _system_structure(sc, data, names)
-    ssv = _parameter_set(sc)
+    files = _data_files(sc)
+    values = {inst: [(var, files.get(x, x) if var.type == "String" else x) for var, x in ps]
+              for inst, ps in sc.parameters.items()}
+    ssd = _system_structure(sc, data, names, values)
+    ssv = _parameter_set(sc, values)
     part = out.with_name(out.name + ".part")
-    with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("SystemStructure.ssd", ssd)
-        z.writestr(PARAMETERS, ssv)
-        for inst, path in sc.fmu_files.items():
-            z.write(path, f"resources/{names[inst]}")
-    part.replace(out)
+    try:
+        with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr("SystemStructure.ssd", ssd)
+            z.writestr(PARAMETERS, ssv)
+            for inst, path in sc.fmu_files.items():
+                z.write(path, f"resources/{names[inst]}")
+            for path, entry in files.items():
+                z.write(path, entry)
+        part.replace(out)
+    except OSError as exc:
+        part.unlink(missing_ok=True)
+        raise SspError(out, "(export)", f"cannot write the archive ({exc.strerror or exc})") from None
     return out
+
+
+def _data_files(sc: Scenario) -> dict[str, str]:
+    """The files the scenario's String parameters name (tables) -> their entry in the archive:
+    they travel inside it, never as a path of this machine."""
+    files, taken = {}, set()
+    for values in sc.parameters.values():
+        for var, value in values:
+            if var.type == "String" and value and Path(value).is_absolute() and Path(value).is_file() and value not in files:
+                name, n = Path(value).name, 2
+                while name in taken:
+                    name, n = f"{Path(value).stem}_{n}{Path(value).suffix}", n + 1
+                taken.add(name)
+                files[value] = f"{DATA_FOLDER}/{name}"
+    return files
 
 
 def _resource_names(sc: Scenario) -> dict[str, str]:
@@ -108,7 +211,7 @@ def _used_variables(sc: Scenario) -> dict[str, dict[str, object]]:
     return used
 
 
-def _system_structure(sc: Scenario, data: dict, names: dict[str, str]) -> bytes:
+def _system_structure(sc: Scenario, data: dict, names: dict[str, str], parameter_values: dict) -> bytes:
     name = sc.file.stem
     root = ET.Element(_q("ssd", "SystemStructureDescription"), {"version": "1.0", "name": name})
     system = ET.SubElement(root, _q("ssd", "System"), {"name": name, "description": sc.title})
@@ -127,13 +230,13 @@ def _system_structure(sc: Scenario, data: dict, names: dict[str, str]) -> bytes:
                 attrs["unit"] = var.unit
                 units.add(var.unit)
             ET.SubElement(conn, _q("ssc", var.type), attrs)
-        if sc.parameters.get(inst):
+        if parameter_values.get(inst):
             # The same values again, inline per component (libcosim and Ecos read only these; Ecos
             # applies the set named like the .ssv's, the scenario's stem, when asked for it).
             values = ET.SubElement(ET.SubElement(ET.SubElement(comp, _q("ssd", "ParameterBindings")),
                                                  _q("ssd", "ParameterBinding")), _q("ssd", "ParameterValues"))
             _parameters(ET.SubElement(values, _q("ssv", "ParameterSet"), {"version": "1.0", "name": sc.file.stem}),
-                        [(var.name, var, value) for var, value in sc.parameters[inst]])
+                        [(var.name, var, value) for var, value in parameter_values[inst]])
     connections = ET.SubElement(system, _q("ssd", "Connections"))
     for c in sc.connections:
         for sv, tv in zip(c.source_vars, c.target_vars):
@@ -183,10 +286,11 @@ def _parameters(parameter_set, items) -> set:
     return units
 
 
-def _parameter_set(sc: Scenario) -> bytes:
+def _parameter_set(sc: Scenario, values: dict) -> bytes:
+    """The .ssv of the parameter values (tables named by their entries in the archive)."""
     root = ET.Element(_q("ssv", "ParameterSet"), {"version": "1.0", "name": sc.file.stem})
     units = _parameters(root, [(f"{inst}.{var.name}", var, value)
-                               for inst, values in sc.parameters.items() for var, value in values])
+                               for inst, pairs in values.items() for var, value in pairs])
     if units:
         unit_list = ET.SubElement(root, _q("ssv", "Units"))
         for u in sorted(units):
@@ -229,33 +333,46 @@ def import_ssp(ssp: Path, scenario_out: Path, step: float | None = None) -> Path
     """Write the scenario of an SSP archive to ``scenario_out`` (TOML), its FMUs extracted into
     ``<scenario_out stem>_fmus/`` beside it; returns the scenario's path."""
     ssp, scenario_out = Path(ssp), Path(scenario_out)
+    folder = scenario_out.with_name(scenario_out.stem + "_fmus")
+    existed = folder.exists()
     try:
-        z = zipfile.ZipFile(ssp)
-    except (OSError, zipfile.BadZipFile) as exc:
-        raise SspError(ssp, "(file)", f"not an SSP archive ({exc})") from None
-    with z:
+        return _import(ssp, scenario_out, folder, step)
+    except BaseException:
+        if not existed:                     # nothing of a refused archive stays on disk
+            shutil.rmtree(folder, ignore_errors=True)
+        raise
+
+
+def _import(ssp: Path, scenario_out: Path, folder: Path, step) -> Path:
+    with Archive(ssp) as z:
         if "SystemStructure.ssd" not in z.namelist():
             raise SspError(ssp, "SystemStructure.ssd", "missing: an SSP archive has it at its top level")
         try:
             root = ET.fromstring(z.read("SystemStructure.ssd"))
-        except ET.ParseError as exc:
+        except (ET.ParseError, ValueError) as exc:
             raise SspError(ssp, "SystemStructure.ssd", f"not well-formed XML ({exc})") from None
         system = root.find("ssd:System", NS)
         if system is None:
             raise SspError(ssp, "SystemStructureDescription", "has no System")
-        folder = scenario_out.with_name(scenario_out.stem + "_fmus")
-        folder.mkdir(parents=True, exist_ok=True)
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise SspError(ssp, "(import)", f"cannot make {folder} ({exc.strerror or exc})") from None
         fmus, connectors = {}, {}
         for comp in system.findall("ssd:Elements/ssd:Component", NS):
             name, source = comp.get("name"), comp.get("source") or ""
             where = f"Component {name!r}"
+            if not name or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
+                raise SspError(ssp, where, "a component needs a name that is an identifier (letters, digits, _)")
+            if name in fmus:
+                raise SspError(ssp, where, "two components of this name")
             if comp.get("type", "application/x-fmu-sharedlibrary") != "application/x-fmu-sharedlibrary":
                 raise SspError(ssp, where, f"type {comp.get('type')!r}: only FMUs can be run")
             if source not in z.namelist():
                 raise SspError(ssp, where, f"source {source!r} is not in the archive")
-            target = folder / Path(source).name
-            with z.open(source) as src, open(target, "wb") as dst:
-                shutil.copyfileobj(src, dst)
+            if not source.endswith(".fmu"):
+                raise SspError(ssp, where, f"source {source!r} is not an .fmu file")
+            target = z.extract(source, folder / Path(source).name)
             fmus[name] = target
             connectors[name] = {c.get("name") for c in comp.findall("ssd:Connectors/ssd:Connector", NS)}
         if not fmus:
@@ -273,6 +390,11 @@ def import_ssp(ssp: Path, scenario_out: Path, step: float | None = None) -> Path
                                    f"component {element!r} declares no connector {connector!r}")
             connections.append(f"{ends[0][0]}.{ends[0][1]} -> {ends[1][0]}.{ends[1][1]}")
         parameters = _read_parameters(ssp, z, system, fmus)
+        for values in parameters.values():      # files the archive carries: extracted beside the FMUs
+            for var, value in values.items():
+                if isinstance(value, str) and value.startswith(DATA_FOLDER + "/") and value in z.namelist():
+                    target = z.extract(value, folder / Path(value).name)
+                    values[var] = os.path.relpath(target.resolve(), scenario_out.parent.resolve())
         wing = _wing(fmus, folder)
     data = _scenario_data(ssp, root, system, step)
     here = scenario_out.parent.resolve()
@@ -297,7 +419,7 @@ def _read_parameters(ssp, z, system, fmus) -> dict[str, dict]:
             raise SspError(ssp, where, "is not in the archive")
         try:
             ssv = ET.fromstring(z.read(source))
-        except ET.ParseError as exc:
+        except (ET.ParseError, ValueError) as exc:
             raise SspError(ssp, where, f"not well-formed XML ({exc})") from None
         for p in ssv.findall("ssv:Parameters/ssv:Parameter", NS):
             name = p.get("name") or ""
@@ -350,16 +472,27 @@ def _scenario_data(ssp, root, system, step) -> dict:
     experiment = root.find("ssd:DefaultExperiment", NS)
     oms = system.find("ssd:Annotations/ssc:Annotation[@type='org.openmodelica']//oms:FixedStepMaster", NS)
     if step is None and oms is not None and oms.get("stepSize"):
-        step = float(oms.get("stepSize"))
+        step = _seconds(ssp, "FixedStepMaster stepSize", oms.get("stepSize"))
     if step is None:
         raise SspError(ssp, "System", "no communication step: give it with --step, or in OpenModelica's "
                        "FixedStepMaster annotation")
-    start = float(experiment.get("startTime", 0.0)) if experiment is not None else 0.0
+    start = _seconds(ssp, "DefaultExperiment startTime", experiment.get("startTime", "0")) if experiment is not None else 0.0
     if experiment is None or experiment.get("stopTime") is None:
         raise SspError(ssp, "DefaultExperiment", "no stopTime: the run needs an end")
     return {"title": system.get("description") or system.get("name") or ssp.stem,
-            "time": {"start": start, "stop": float(experiment.get("stopTime")), "step": step},
+            "time": {"start": start, "stop": _seconds(ssp, "DefaultExperiment stopTime", experiment.get("stopTime")),
+                     "step": step},
             "coupling": {"scheme": "jacobi"}}
+
+
+def _seconds(ssp, where: str, text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise SspError(ssp, where, "not a number of seconds")
+    return value
 
 
 def _grouped(connections: list[str]) -> list[str]:

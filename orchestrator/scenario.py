@@ -225,7 +225,7 @@ def check_range(file, key, var: Variable, value) -> None:
                                        f"declares{about}")
 
 
-def _parameter_value(file, key, var: Variable, value):
+def _parameter_value(file, key, var: Variable, value, data_dirs=()):
     """Convert a TOML value to the FMI type of ``var`` (Real accepts "<x> deg" when unit is rad;
     a String naming a file next to the scenario becomes that file's absolute path), checked
     against the range the FMU declares."""
@@ -252,10 +252,26 @@ def _parameter_value(file, key, var: Variable, value):
         return value
     if not isinstance(value, str):
         raise ScenarioError(file, key, f"expected a string for String {var.name}, got {value!r}")
-    candidate = Path(file).parent / value
-    if value and not Path(value).is_absolute() and candidate.is_file():
-        return str(candidate.resolve())
-    return value
+    return _file_value(file, key, value, data_dirs)
+
+
+def _file_value(file, key, value: str, data_dirs=()) -> str:
+    """A String naming a file (relative to the scenario, or with a path in it) becomes the file's
+    absolute path, which must lie inside the scenario's folder or a folder the user named
+    (``data_dirs``): a scenario from someone else cannot make an FMU read /etc/passwd. Any other
+    string is passed on as it is."""
+    base = Path(file).parent
+    if not value or not ("/" in value or "\\" in value or value.startswith(".") or (base / value).exists()):
+        return value
+    target = (base / value).resolve()
+    roots = [base.resolve(), *(Path(d).resolve() for d in data_dirs)]
+    if not any(target.is_relative_to(r) for r in roots):
+        where = " or ".join(str(r) for r in roots)
+        raise ScenarioError(file, key, f"{value!r} lies outside the scenario's folder ({where}); a file a scenario "
+                            f"names must be inside it, or in a folder you allow with --data-dir")
+    if not target.is_file():
+        raise ScenarioError(file, key, f"{value!r}: no such file (looked for {target})")
+    return str(target)
 
 
 def _variable(file, key, scenario_fmus: dict[str, LoadedFmu], ref: str, causality: str | None,
@@ -303,15 +319,17 @@ def read_toml(file: Path) -> dict:
         raise ScenarioError(file, "(syntax)", f"not valid TOML: {exc}") from None
 
 
-def load_scenario(path, library: FmuLibrary | None = None, library_overrides: dict | None = None) -> Scenario:
-    """Read and check a scenario file; ``library_overrides`` replace keys of the library table.
+def load_scenario(path, library: FmuLibrary | None = None, library_overrides: dict | None = None,
+                  data_dirs=()) -> Scenario:
+    """Read and check a scenario file; ``library_overrides`` replace keys of the library table;
+    ``data_dirs``: folders besides the scenario's own that the files it names may lie in.
     First the structure (orchestrator.schema), then each section against the FMUs."""
     file = Path(path)
     data = read_toml(file)
     check_structure(file, data, with_section(SCENARIO, library.section if library else None))
     lib_table = _library_section(file, data, library, library_overrides)
     fmu_files, fmus = _load_fmus(file, data.get("fmus", {}), library, lib_table)
-    parameters = {inst: _parameters(file, inst, fmus[inst], spec.get("parameters", {}))
+    parameters = {inst: _parameters(file, inst, fmus[inst], spec.get("parameters", {}), data_dirs)
                   for inst, spec in data["fmus"].items()}
     tt = dict(data.get("time", {}))
     auto = _auto_step(file, tt)
@@ -428,7 +446,7 @@ def _load_fmus(file, fmus_table: dict, library, lib_table: dict):
     return fmu_files, fmus
 
 
-def _parameters(file, inst: str, fmu: LoadedFmu, params: dict) -> list[tuple[Variable, object]]:
+def _parameters(file, inst: str, fmu: LoadedFmu, params: dict, data_dirs=()) -> list[tuple[Variable, object]]:
     """The ``[fmus.<inst>.parameters]`` table as (variable, value) pairs of the FMU's types."""
     key = f"[fmus.{inst}.parameters]"
     settable = [n for n in fmu.names() if all(v.causality in ("parameter", "input") for v in fmu.lookup(n))]
@@ -444,14 +462,15 @@ def _parameters(file, inst: str, fmu: LoadedFmu, params: dict) -> list[tuple[Var
             raise ScenarioError(file, f"{key} {name}", f"not a parameter of {inst} ({fmu.path.name}); "
                                                        f"its parameters: {', '.join(settable)}")
         if len(vars_) == 1:
-            out.append((vars_[0], _parameter_value(file, f"{key} {name}", vars_[0], value)))
+            out.append((vars_[0], _parameter_value(file, f"{key} {name}", vars_[0], value, data_dirs)))
             continue
         if not isinstance(value, list):
             value = [value] * len(vars_)          # one value for every element
         if len(value) != len(vars_):
             raise ScenarioError(file, f"{key} {name}", f"expected one value or a list of {len(vars_)} values, "
                                                        f"got {value!r}")
-        out += [(v, _parameter_value(file, f"{key} {name}[{i + 1}]", v, x)) for i, (v, x) in enumerate(zip(vars_, value))]
+        out += [(v, _parameter_value(file, f"{key} {name}[{i + 1}]", v, x, data_dirs))
+                for i, (v, x) in enumerate(zip(vars_, value))]
     return out
 
 

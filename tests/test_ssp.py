@@ -1,5 +1,6 @@
 """The whole system as one SSP 1.0 file: export validated against the schemas, the round trip
 scenario -> SSP -> scenario, runs of the SSP equal to the scenario's, bad SSPs refused by name."""
+import shutil
 import zipfile
 from xml.etree import ElementTree as ET
 
@@ -11,7 +12,7 @@ from flapfsi.library import FlapFsiLibrary
 from flapfsi.orchestrator.recorder import read_results
 from flapfsi.orchestrator.scenario import load_scenario
 from flapfsi.ssp import NS, export_ssp, import_ssp, schema_errors
-from tests.support import scenario_copy
+from tests.support import REPO, scenario_copy
 
 
 def build(hawkmoth_fmus):
@@ -93,7 +94,10 @@ def test_running_the_ssp_is_running_the_scenario(tmp_path, hawkmoth_fmus, capsys
     assert main(["--build-dir", build(hawkmoth_fmus), "ssp", "export", str(path), "--out", str(tmp_path / "h.ssp")]) == 0
     assert "validated against the SSP 1.0 schemas" in capsys.readouterr().out
     assert main(["--build-dir", build(hawkmoth_fmus), "run", str(path), "--out", str(tmp_path / "a")]) == 0
+    capsys.readouterr()
     assert main(["--build-dir", build(hawkmoth_fmus), "run", str(tmp_path / "h.ssp"), "--out", str(tmp_path / "b")]) == 0
+    err = capsys.readouterr().err               # issue 25: what running an archive trusts, said
+    assert "FMUs are programs and run with your rights" in err and "aero: BetLoad (BetLoad.fmu, sha256 " in err
     names_a, a = read_results(tmp_path / "a")
     names_b, b = read_results(tmp_path / "b")
     assert names_a == names_b
@@ -242,3 +246,121 @@ def test_the_exported_ssp_runs_in_fmpy(tmp_path, hawkmoth_fmus):
     ssp = export_ssp(sc, tmp_path / "hover.ssp")
     theirs = foreign_run(FMPY, ssp, sc.stop, sc.step)
     np.testing.assert_allclose(theirs, ours(tmp_path, hawkmoth_fmus, path), rtol=1e-7)
+
+
+# --- archives from others (issue 25): every lie refused by name, nothing left on disk ------
+def _variant(ssp, out, entries=None, compress=zipfile.ZIP_DEFLATED, extra=()):
+    """A copy of ``ssp`` with ``entries`` (name -> bytes) replacing or adding entries."""
+    entries = entries or {}
+    with zipfile.ZipFile(ssp) as src, zipfile.ZipFile(out, "w", compress) as dst:
+        for item in src.infolist():
+            dst.writestr(item.filename, entries.pop(item.filename, src.read(item)), compress_type=compress)
+        for name, data in entries.items():
+            dst.writestr(name, data)
+        for name, data in extra:
+            dst.writestr(name, data)
+    return out
+
+
+def _patched(path, find: bytes, replace: bytes, count=1):
+    data = path.read_bytes()
+    assert find in data
+    path.write_bytes(data.replace(find, replace, count))
+    return path
+
+
+def _central_field(path, entry: str, offset: int, fmt: str, value):
+    """Set a field of ``entry``'s central-directory header (``offset`` bytes into its 46-byte
+    fixed part) to ``value``: an archive that lies about an entry."""
+    import struct
+    data = bytearray(path.read_bytes())
+    at = bytes(data).find(entry.encode(), bytes(data).find(b"PK\x01\x02"))
+    struct.pack_into(fmt, data, at - 46 + offset, value)
+    path.write_bytes(bytes(data))
+    return path
+
+
+def _archive_cases(tmp_path, ssp):
+    ssd = zipfile.ZipFile(ssp).read("SystemStructure.ssd")
+    entry = "SystemStructure.ssd"
+    stored = lambda name: _variant(ssp, tmp_path / name, compress=zipfile.ZIP_STORED)    # noqa: E731
+    size = zipfile.ZipFile(ssp).getinfo(entry).file_size
+    return {
+        "not a zip": (_write(tmp_path / "plain.ssp", b"just text"), "not an SSP archive"),
+        "an entry named ..": (_variant(ssp, tmp_path / "dots.ssp", extra=[("resources/../../evil.fmu", b"x")]),
+                              "not a plain path inside the archive"),
+        "a CRC that lies": (_patched(stored("crc.ssp"), b"<ssd:Elements>", b"<ssd:Elementz>"), "damaged"),
+        "a size that lies": (_central_field(stored("size.ssp"), entry, 24, "<I", size + 1000), "damaged"),
+        "encrypted": (_central_field(stored("encrypted.ssp"), entry, 8, "<H", 0x1), "encrypted"),
+        "LZMA compression": (_variant(ssp, tmp_path / "lzma.ssp", compress=zipfile.ZIP_LZMA), "compression method 14"),
+        "a component without a name": (_variant(ssp, tmp_path / "noname.ssp", {entry: ssd.replace(
+            b'name="kinematics" type=', b'type=', 1)}), "a component needs a name"),
+        "a step that is no number": (_variant(ssp, tmp_path / "fast.ssp", {entry: _no_annotation(ssd).replace(
+            b'stepSize="0.0004"', b'stepSize="fast"')}), "FixedStepMaster stepSize: not a number of seconds"),
+    }
+
+
+def _write(path, data):
+    path.write_bytes(data)
+    return path
+
+
+def _no_annotation(ssd: bytes) -> bytes:
+    root = ET.fromstring(ssd)
+    notes = root.find("ssd:System/ssd:Annotations", NS)
+    for a in notes.findall("ssc:Annotation", NS):
+        if a.get("type") != "org.openmodelica":
+            notes.remove(a)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def test_archives_that_lie_are_refused_by_name(tmp_path, hawkmoth_fmus, capsys):
+    """Issue 25: each of these ended in 'flapfsi: internal error' (exit 70)."""
+    _, ssp = exported(tmp_path, hawkmoth_fmus)
+    for what, (bad, words) in _archive_cases(tmp_path, ssp).items():
+        out = tmp_path / f"imported_{bad.stem}"
+        code = main(["--build-dir", build(hawkmoth_fmus), "ssp", "import", str(bad), "--out", str(out / "s.toml")])
+        err = capsys.readouterr().err
+        assert code == 2 and "SSP error" in err and words in err and "internal error" not in err, (what, err)
+        assert not (out / "s_fmus").exists() and not (tmp_path / "evil.fmu").exists(), what      # nothing left
+
+
+def test_archive_sizes_are_bounded_before_anything_is_extracted(tmp_path, hawkmoth_fmus, capsys, monkeypatch):
+    """Issue 25: a 2 GB zero-filled FMU entry was extracted and left behind; a 2 GB .ssd ran out of
+    memory. The limits (1 GiB in all, 16 MiB for XML) scaled down here to keep the test small."""
+    import flapfsi.ssp as ssp_module
+    _, ssp = exported(tmp_path, hawkmoth_fmus)
+    big = _variant(ssp, tmp_path / "big.ssp", extra=[("resources/zeros.fmu", bytes(3 << 20))])
+    monkeypatch.setattr(ssp_module, "MAX_SSP_BYTES", 4 << 20)
+    assert main(["ssp", "import", str(big), "--out", str(tmp_path / "a" / "s.toml")]) == 2
+    assert "an SSP may hold at most 4 MiB" in capsys.readouterr().err
+    assert not (tmp_path / "a" / "s_fmus").exists()
+    monkeypatch.setattr(ssp_module, "MAX_SSP_BYTES", 1 << 30)
+    monkeypatch.setattr(ssp_module, "MAX_XML_BYTES", 1 << 10)
+    assert main(["ssp", "import", str(ssp), "--out", str(tmp_path / "b" / "s.toml")]) == 2
+    assert "entry 'SystemStructure.ssd'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name, file", [("hover_cfd_table", "paper_table4_cfd.csv"), ("hover_measured", "synthetic_hover.csv")])
+def test_tables_travel_inside_the_archive(tmp_path, hawkmoth_fmus, capsys, name, file):
+    """Issue 25: ssp export stored this machine's absolute table path (the archive failed
+    elsewhere and revealed the path). Now the table is an entry of the archive, and the SSP
+    runs as the scenario does from another folder."""
+    scenarios = tmp_path / "scenarios"
+    shutil.copytree(REPO / "scenarios", scenarios, ignore=shutil.ignore_patterns("*.npz"))
+    path = scenarios / f"{name}.toml"
+    path.write_text(path.read_text().replace("wings/hawkmoth.npz", str(REPO / "scenarios" / "wings" / "hawkmoth.npz"))
+                    .replace("wingbeats = 25", "wingbeats = 2"))
+    ssp = tmp_path / "s.ssp"
+    assert main(["--build-dir", build(hawkmoth_fmus), "ssp", "export", str(path), "--out", str(ssp)]) == 0
+    with zipfile.ZipFile(ssp) as z:
+        assert f"resources/files/{file}" in z.namelist()
+        text = b"".join(z.read(n) for n in z.namelist() if n.endswith((".ssd", ".ssv"))).decode()
+    assert str(tmp_path) not in text and f'value="resources/files/{file}"' in text
+    assert main(["--build-dir", build(hawkmoth_fmus), "run", str(path), "--out", str(tmp_path / "a")]) == 0
+    shutil.rmtree(scenarios)                                      # the scenario's folder is gone: the SSP runs alone
+    assert main(["--build-dir", build(hawkmoth_fmus), "run", str(ssp), "--out", str(tmp_path / "b")]) == 0
+    names_a, a = read_results(tmp_path / "a")
+    names_b, b = read_results(tmp_path / "b")
+    assert names_a == names_b
+    np.testing.assert_array_equal(a, b)
