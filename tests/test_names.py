@@ -18,7 +18,7 @@ def named_paths() -> dict[str, str]:
     files = subprocess.run(["git", "ls-files", "*.py", "*.md"], cwd=REPO, capture_output=True, text=True,
                            check=True).stdout.split()
     found = {}
-    for f in files:
+    for f in (f for f in files if f != "tests/test_names.py"):     # its own examples name stale paths
         for m in DOTTED.finditer((REPO / f).read_text()):
             if m.group(0).rsplit(".", 1)[-1] not in FILE_SUFFIXES:
                 found.setdefault(m.group(0), f)
