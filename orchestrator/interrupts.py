@@ -1,10 +1,12 @@
-"""SIGINT and SIGTERM belong to the master, never to an FMU.
+"""SIGINT, SIGTERM and SIGHUP belong to the master, never to an FMU.
 
 A Python exception raised by a signal handler while an FMU's Python code runs would cross the FMU
 boundary (pythonfmu turns it into fmi2Fatal; a host may then crash). So while FMUs are live the
 handlers only note the signal (``deferred``), and the stepping loop looks at ``pending()`` between
 FMU calls. Elsewhere (set-up, reading, writing) a signal raises ``Interrupted`` at once, which the
-command line turns into exit status 130 (SIGINT) or 143 (SIGTERM).
+command line turns into exit status 130 (SIGINT), 143 (SIGTERM) or 129 (SIGHUP: a closed terminal
+or SSH session). Once a signal has been noted, further ones are ignored until the process ends:
+a second Ctrl-C must not cut short the writing of what the first one saved.
 
 Handlers are installed only in the main thread (Dask workers run cases in other threads; their
 process's signals are the worker's business).
@@ -15,7 +17,7 @@ import signal
 import threading
 from contextlib import contextmanager
 
-SIGNALS = (signal.SIGINT, signal.SIGTERM)
+SIGNALS = (signal.SIGINT, signal.SIGTERM) + ((signal.SIGHUP,) if hasattr(signal, "SIGHUP") else ())
 
 
 class Interrupted(KeyboardInterrupt):
@@ -36,8 +38,14 @@ _pending: int | None = None
 _previous: dict = {}
 
 
+_received = False     # a signal came: the process is stopping, later ones are ignored
+
+
 def _handler(signum, frame):
-    global _pending
+    global _pending, _received
+    if _received:
+        return
+    _received = True
     if _defer > 0:
         _pending = _pending or signum
         return
@@ -60,8 +68,8 @@ def handled():
     finally:
         _depth -= 1
         if _depth == 0:
-            for s, h in _previous.items():
-                signal.signal(s, h)
+            for s, h in _previous.items():      # after a signal: ignore the rest while the process exits
+                signal.signal(s, signal.SIG_IGN if _received else h)
             _previous.clear()
 
 
@@ -86,6 +94,12 @@ def clear() -> int | None:
     global _pending
     signum, _pending = _pending, None
     return signum
+
+
+def reset() -> None:
+    """Listen to signals again (a process that goes on after acting on one: a sweep's worker)."""
+    global _received
+    _received = False
 
 
 def name(signum: int) -> str:

@@ -65,8 +65,9 @@ def build(hawkmoth_fmus):
     return hawkmoth_fmus["bet"].parent
 
 
-@pytest.mark.parametrize("signum, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+@pytest.mark.parametrize("signum, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143), (signal.SIGHUP, 129)])
 def test_signal_mid_run_keeps_every_step(tmp_path, build, signum, code):
+    """SIGHUP too (issue 25: a closed terminal killed the run, leaving .part files and FMU folders)."""
     scenario = hover_copy(tmp_path, 4000)                     # 400,000 steps: a minute or more
     out, tmpdir = tmp_path / "run", tmp_path / "tmp"
     tmpdir.mkdir()
@@ -87,6 +88,26 @@ def test_signal_mid_run_keeps_every_step(tmp_path, build, signum, code):
     assert np.isfinite(data).all()
     assert not (out / "results.csv.part").exists() and not (out / "summary.json.part").exists()
     assert list(tmpdir.iterdir()) == []                     # unpacked FMUs removed
+
+
+@pytest.mark.parametrize("attempt", range(4))
+def test_a_double_ctrl_c_still_leaves_complete_files(tmp_path, build, attempt):
+    """Issue 25: a second Ctrl-C, arriving while the first one's files were being written, made
+    the process exit by the signal in 2 of 6 tries. The second is ignored: exit 130, whole files."""
+    scenario = hover_copy(tmp_path, 4000)
+    out, tmpdir = tmp_path / "run", tmp_path / "tmp"
+    tmpdir.mkdir()
+    p = flapfsi(build, "run", scenario, "--out", out, tmpdir=tmpdir)
+    wait_for(lambda: rows_in(out / "results.csv.part") > 2000, what="rows on disk")
+    p.send_signal(signal.SIGINT)
+    time.sleep(0.002 * attempt)                             # the second one at several moments of the stop
+    p.send_signal(signal.SIGINT)
+    _, stderr = p.communicate(timeout=120)
+    assert p.returncode == 130, (p.returncode, stderr)
+    summary = json.loads((out / "summary.json").read_text())
+    columns, data = read_results(out)
+    assert summary["status"] == "interrupted" and data.shape == (summary["time"]["steps_done"] + 1, len(columns))
+    assert not list(out.glob("*.part")) and list(tmpdir.iterdir()) == []
 
 
 def test_a_second_run_into_the_same_folder_is_refused(tmp_path, build):
