@@ -232,8 +232,10 @@ class RunEnding:
 
     def raise_if_stopped(self) -> None:
         sc, out, done = self.sc, self.rec.folder, max(self.done, 0)
-        kept = (f"the {self.done} steps computed before are in {self.rec.results}" if self.done > 0
-                else "nothing had been computed yet")
+        written = max(self.rec.rows_written - 1, 0)        # rows in the file, less the initial one
+        kept = (f"the {written} steps computed before are in {self.rec.results}" if written > 0
+                else "nothing had been computed yet" if self.done <= 0
+                else f"none of the {self.done} steps computed could be written to {self.rec.results}")
         if self.error is not None:
             raise RunError(f"{sc.file}: run stopped: {self.error}; {kept}", out, done)
         if self.status == "diverged":

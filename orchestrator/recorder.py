@@ -9,6 +9,7 @@ row and raises ``OutputError``: the rows before are kept and parseable.
 """
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
@@ -33,6 +34,7 @@ from .outputs import (
 BLOCK_ROWS = 4096
 FLUSH_SECONDS = 1.0
 BYTES_PER_VALUE = 24          # a float written in full with its comma, for the size estimate
+MAX_VALUE_BYTES = 25          # the longest: repr of -2.2250738585072014e-308 and its comma
 SUMMARY_RESERVE = 64 * 1024   # space set aside for summary.json, plus some per harmonic variable
 RESULTS = "results.csv"
 SUMMARY = "summary.json"
@@ -85,15 +87,34 @@ class Recorder:
             if need > WARN_BYTES:
                 self.warnings.append(f"{self.results} will be about {human_bytes(need)} "
                                      f"({self.n_rows} rows x {len(self.columns) + 1} columns)")
+            for path in (self.results, self.summary_path):
+                if path.is_dir():
+                    raise OutputError(f"{path} is a folder: the run could not put its results there; "
+                                      f"remove it or choose another --out")
             reserve(self._summary_part, SUMMARY_RESERVE + 512 * len(self.harmonic_columns))
             try:
                 self._fh = open(self._results_part, "w")
             except OSError as exc:
                 raise OutputError(f"cannot write {self._results_part}: {exc.strerror or exc}") from None
-            self._write(",".join(["time"] + self.columns) + "\n")
+            header = ",".join(["time"] + self.columns) + "\n"
+            self._preallocate(len(header) + self.n_rows * (len(self.columns) + 1) * MAX_VALUE_BYTES)
+            self._write(header)
         except BaseException:
             self._abandon()
             raise
+
+    def _preallocate(self, size: int) -> None:
+        """Reserve the disk blocks the rows can need at most: a disk that another program fills
+        during the run then cannot take them (before, the rows of the block in memory were lost).
+        Where the file system cannot reserve, the rows are written as they come."""
+        try:
+            os.posix_fallocate(self._fh.fileno(), 0, size)
+        except OSError as exc:
+            if exc.errno == errno.ENOSPC:
+                raise OutputError(f"{self.results}: the results need up to {human_bytes(size)}, more than "
+                                  f"{self.folder} has free; record fewer variables or steps, or choose another --out") from None
+        except AttributeError:
+            pass
 
     # --- during the run ------------------------------------------------------------------
     def add(self, t: float, row) -> None:
@@ -190,6 +211,8 @@ class Recorder:
             error = exc
         try:
             if self._fh is not None:
+                self._fh.flush()
+                os.ftruncate(self._fh.fileno(), self._good_size)      # the reserved blocks beyond the rows
                 self._fh.close()
                 self._fh = None
             os.replace(self._results_part, self.results)

@@ -2,6 +2,7 @@
 import contextlib
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -187,47 +188,70 @@ def test_results_larger_than_the_disk_are_refused_up_front(tmp_path, build):
         assert not (small / "run" / "results.csv").exists()
 
 
-def test_disk_full_mid_run_leaves_parseable_files(tmp_path, build, monkeypatch):
-    """A disk that fills while the run goes on (another program's file): the run stops with a
-    message naming results.csv, whose rows up to the failure parse, and summary.json is written
-    into the space reserved for it."""
+def test_a_disk_filled_by_another_program_mid_run_loses_no_row(tmp_path, build, monkeypatch):
+    """Issue 25: a disk that filled during the run dropped the rows in memory (4,095). The rows'
+    blocks are reserved when the run starts: another program filling the disk cannot take them,
+    and the run completes with every row."""
     sc = load_scenario(hover_copy(tmp_path, 40), FlapFsiLibrary(build))
     monkeypatch.setattr(recorder_module, "FLUSH_SECONDS", 0.0)     # write every row at once
     with small_filesystem(tmp_path / "disk", "3m") as disk:
-        if disk is None:                                    # inject the failure at the write instead
-            disk = tmp_path / "disk"
-            writes = {"n": 0}
-            original = Recorder._write
+        if disk is None:
+            pytest.fail("this machine cannot mount a tmpfs (needs root); the check cannot run here")
 
-            def failing(self, text):
-                writes["n"] += 1
-                if writes["n"] == 300:
-                    self._fh.write(text[: len(text) // 2])     # a torn line, as a full disk leaves
-                    self._fh.flush()
-                    self._cut_back()
-                    raise recorder_module.OutputError(f"cannot write {self.results}: No space left on device")
-                original(self, text)
-            monkeypatch.setattr(Recorder, "_write", failing)
-        else:
-            def fill():
-                wait_for(lambda: rows_in(disk / "run" / "results.csv.part") > 200, what="rows")
-                with open(disk / "filler", "wb") as fh:
-                    with contextlib.suppress(OSError):
-                        while True:
-                            fh.write(b"\0" * 65536)
-                            fh.flush()
-            filler = threading.Thread(target=fill)
-            filler.start()
-        with pytest.raises(RunError) as err:
-            Master(sc).run(disk / "run")
-        assert "No space left on device" in str(err.value) and str(disk / "run" / "results.csv") in str(err.value)
-        summary = json.loads((disk / "run" / "summary.json").read_text())
-        assert summary["status"] == "failed" and "No space left on device" in summary["error"]
+        full = {}
+
+        def fill():
+            wait_for(lambda: rows_in(disk / "run" / "results.csv.part") > 200, what="rows")
+            with contextlib.suppress(OSError), open(disk / "filler", "wb", buffering=0) as fh:
+                while True:
+                    fh.write(b"\0" * 4096)
+            full["free"] = shutil.disk_usage(disk).free
+        filler = threading.Thread(target=fill)
+        filler.start()
+        result = Master(sc).run(disk / "run")
+        filler.join()
+        assert full["free"] < 64 * 1024 and (disk / "filler").stat().st_size > 0        # the disk did fill
+        assert result.summary["status"] == "completed"
         columns, data = read_results(disk / "run")
-        assert data.shape[0] >= 200 and data.shape[1] == len(columns) and np.isfinite(data).all()
-        np.testing.assert_allclose(np.diff(data[:, 0]), sc.step, rtol=1e-6)
-        if "filler" in dir():
-            filler.join()
+        assert data.shape == (sc.n_steps + 1, len(columns)) and np.isfinite(data).all()
+        assert not list((disk / "run").glob("*.part"))
+
+
+def test_a_write_that_fails_says_truthfully_what_is_kept(tmp_path, build, monkeypatch):
+    """Where a write fails all the same (a file system that cannot reserve), the rows up to the
+    failure parse and the message counts the steps that are in the file (it said '0 steps
+    written' and '4095 steps computed before are in results.csv' at once)."""
+    sc = load_scenario(hover_copy(tmp_path, 40), FlapFsiLibrary(build))
+    monkeypatch.setattr(recorder_module, "FLUSH_SECONDS", 0.0)
+    writes = {"n": 0}
+    original = Recorder._write
+
+    def failing(self, text):
+        writes["n"] += 1
+        if writes["n"] == 300:
+            self._fh.write(text[: len(text) // 2])     # a torn line, as a full disk leaves
+            self._fh.flush()
+            self._cut_back()
+            raise recorder_module.OutputError(f"cannot write {self.results}: No space left on device")
+        original(self, text)
+    monkeypatch.setattr(Recorder, "_write", failing)
+    with pytest.raises(RunError) as err:
+        Master(sc).run(tmp_path / "run")
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["status"] == "failed" and "No space left on device" in summary["error"]
+    columns, data = read_results(tmp_path / "run")
+    assert data.shape[0] >= 200 and data.shape[1] == len(columns) and np.isfinite(data).all()
+    np.testing.assert_allclose(np.diff(data[:, 0]), sc.step, rtol=1e-6)
+    assert f"the {data.shape[0] - 1} steps computed before are in {tmp_path / 'run' / 'results.csv'}" in str(err.value)
+
+
+def test_results_csv_that_is_a_folder_is_refused_before_the_run(tmp_path, build):
+    """Issue 25: the whole run computed, summary.json said completed, the rows stayed in .part."""
+    sc = load_scenario(hover_copy(tmp_path, 2), FlapFsiLibrary(build))
+    (tmp_path / "run" / "results.csv").mkdir(parents=True)
+    with pytest.raises(Exception, match="results.csv is a folder"):
+        Master(sc).run(tmp_path / "run")
+    assert not (tmp_path / "run" / "summary.json").exists()
 
 
 def test_memory_of_a_run_does_not_grow_with_its_length(tmp_path, build):
