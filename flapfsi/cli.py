@@ -12,7 +12,7 @@ from pathlib import Path
 from flapfsi.orchestrator import interrupts
 from flapfsi.orchestrator.fmi import FmuError
 from flapfsi.orchestrator.master import Master, RunError, RunInterrupted
-from flapfsi.orchestrator.outputs import OutputError
+from flapfsi.orchestrator.outputs import OutputError, write_atomic
 from flapfsi.orchestrator.scenario import ScenarioError, load_scenario
 from flapfsi.progress import progress
 from flapfsi.ssp import SspError
@@ -273,7 +273,7 @@ def cmd_wing(args) -> int:
         out = Path(args.out) if args.out else DEFAULT_WING
         wing = build_hawkmoth_wing(args.modes, adjust_frequencies=not args.keep_frequencies,
                                    mesh_cells=tuple(args.mesh))
-        wing.save(out)
+        write_atomic(out, wing.to_bytes())
         print(wing_tools.describe(wing, str(out)))
         return 0
     if args.wing_command == "check":

@@ -13,6 +13,7 @@ be read back and checked.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import re
 from dataclasses import dataclass
@@ -22,6 +23,7 @@ import numpy as np
 
 from flapfsi.fmus.bet import spanwise_force_centre
 from flapfsi.orchestrator.harmonics import last_period_window
+from flapfsi.orchestrator.outputs import save_figure, write_atomic
 from flapfsi.orchestrator.recorder import read_results
 from flapfsi.plotting import pyplot
 
@@ -105,7 +107,7 @@ def plot_runs(folders, out: Path, formats=("png",)) -> list[Path]:
         fig, table = made
         for fmt in formats:
             path = out / f"{name}.{fmt}"
-            fig.savefig(path, dpi=120)
+            save_figure(fig, path, dpi=120)
             written.append(path)
         written.append(_write_table(out / f"{name}.csv", table))
         pyplot().close(fig)
@@ -116,11 +118,12 @@ def _write_table(path: Path, table: dict[str, np.ndarray]) -> Path:
     """Columns of possibly different lengths (runs of different steps), blank where one ends."""
     names = list(table)
     length = max(len(v) for v in table.values())
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(names)
-        for i in range(length):
-            w.writerow([repr(float(table[n][i])) if i < len(table[n]) else "" for n in names])
+    text = io.StringIO(newline="")
+    w = csv.writer(text)
+    w.writerow(names)
+    for i in range(length):
+        w.writerow([repr(float(table[n][i])) if i < len(table[n]) else "" for n in names])
+    write_atomic(path, text.getvalue())
     return path
 
 
@@ -336,7 +339,7 @@ def plot_spanwise(folder, out: Path, formats=("png",), lines: int = 11, uvlm=Non
     written = []
     for fmt in formats:
         path = out / f"spanwise.{fmt}"
-        fig.savefig(path, dpi=120)
+        save_figure(fig, path, dpi=120)
         written.append(path)
     plt.close(fig)
     written.append(_write_table(out / "spanwise.csv", table))

@@ -9,6 +9,7 @@ import numpy as np
 
 from flapfsi.fmus.aero_table import TableError
 from flapfsi.fmus.kinematics import ANGLES, HARMONICS, FourierKinematics, fourier_table, kinematics_table
+from flapfsi.orchestrator.outputs import save_figure, write_atomic
 from flapfsi.orchestrator.scenario import ScenarioError, angle, read_toml
 from flapfsi.plotting import pyplot
 
@@ -68,7 +69,7 @@ def write_kinematics_table(out, k: FourierKinematics, source: str, samples: int 
              "wingbeat_fraction,alpha,beta,gamma"]
     lines += [",".join(repr(float(v)) for v in (si, *row)) for si, row in zip(s, deg)]
     out = Path(out)
-    out.write_text("\n".join(lines) + "\n")
+    write_atomic(out, "\n".join(lines) + "\n")
     kinematics_table(out, k.f)                  # what was written must read back
     return out
 
@@ -116,7 +117,7 @@ def plot(kin, label: str, out) -> Path:
         ax.legend(fontsize=8)
     fig.suptitle(f"{label}: one wingbeat at {kin.f:g} Hz", fontsize=10)
     out = Path(out)
-    fig.savefig(out, dpi=110)
+    save_figure(fig, out, dpi=110)
     plt.close(fig)
     data = np.column_stack([t / T, *np.degrees(angles), *Omega])
     np.savetxt(out.with_suffix(".csv"), data, delimiter=",", comments="",

@@ -22,6 +22,7 @@ from flapfsi.figures import CAPTIONS, plot_runs, plot_spanwise
 from flapfsi.fmus.wing import WingModel
 from flapfsi.orchestrator.harmonics import as_complex
 from flapfsi.orchestrator.master import Master
+from flapfsi.orchestrator.outputs import write_atomic
 from flapfsi.orchestrator.scenario import load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
@@ -158,7 +159,7 @@ def build_report(out: Path, library, reuse: bool = True, on_progress=None, sweep
         on_progress(len(SCENARIOS) + 1, len(SCENARIOS) + 1)
     wing = WingModel.load(REPO / "scenarios" / "wings" / "hawkmoth.npz")
     rows = comparisons(summaries, wing, analysis)
-    (out / "report.json").write_text(json.dumps({"rows": rows, "runs": {k: str(v) for k, v in folders.items()}},
+    write_atomic(out / "report.json", json.dumps({"rows": rows, "runs": {k: str(v) for k, v in folders.items()}},
                                                 indent=2) + "\n")
     body = ["<h1>flapfsi against the paper (Sec. 3)</h1>",
             "<p>Hover of the hawkmoth wing (Tables 1 and 3): BET in air and in vacuum, the paper's CFD "
@@ -183,5 +184,5 @@ def build_report(out: Path, library, reuse: bool = True, on_progress=None, sweep
             "td,th{border:1px solid #ccc;padding:2px 6px;font-size:90%}img{max-width:100%}</style></head><body>"
             + "\n".join(body) + "</body></html>\n")
     path = out / "report.html"
-    path.write_text(page)
+    write_atomic(path, page)
     return path

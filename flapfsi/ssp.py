@@ -25,6 +25,7 @@ from xml.etree import ElementTree as ET
 
 import tomli_w
 
+from flapfsi.orchestrator.outputs import write_atomic
 from flapfsi.orchestrator.scenario import Scenario, read_toml
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -404,7 +405,7 @@ def _import(ssp: Path, scenario_out: Path, folder: Path, step) -> Path:
     data.setdefault("coupling", {})["connections"] = _grouped(connections)
     if wing is not None:
         data["wing"] = {"file": os.path.relpath(wing.resolve(), here)}
-    scenario_out.write_text(tomli_w.dumps(data))
+    write_atomic(scenario_out, tomli_w.dumps(data))
     return scenario_out
 
 

@@ -13,6 +13,7 @@ import numpy as np
 
 from flapfsi.fmus.kinematics import rotation
 from flapfsi.orchestrator.harmonics import harmonics, last_period_window
+from flapfsi.orchestrator.outputs import save_figure
 from flapfsi.orchestrator.scenario import angle
 from flapfsi.plotting import pyplot
 
@@ -81,7 +82,7 @@ def sweep_plot(out: Path) -> Path:
     axes[0, 0].legend(fontsize=7)
     fig.suptitle("Sensitivity of the modal forces: base model against the compared one (Fig. 9)", fontsize=10)
     path = out / "sensitivity.png"
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -133,7 +134,7 @@ def advance_ratio_plot(out: Path, library=None) -> Path:
     fig.suptitle(f"Forward flight: modal forces and responses against advance ratio (mean tip speed "
                  f"{tip_speed:.3g} m/s)", fontsize=10)
     path = out / "advance_ratio.png"
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     np.savetxt(out / "advance_ratio.csv", np.column_stack(list(table.values())), delimiter=",",
                header=",".join(table), comments="")

@@ -18,11 +18,18 @@ from flapfsi.fmus.aero_table import (
     outside_planform,
     read_csv_table,
     read_table,
-    write_table,
+    table_text,
 )
 from flapfsi.fmus.bet import blade_elements, strip_loads
 from flapfsi.fmus.wing import WingModel
 from flapfsi.orchestrator.harmonics import as_complex, harmonics, last_period_window
+from flapfsi.orchestrator.outputs import write_atomic
+
+
+def write_table(path, form: str, fractions, columns: dict[str, np.ndarray], description: str) -> Path:
+    """Write a table (fmus.aero_table.table_text) beside ``path`` and rename it into place."""
+    return write_atomic(Path(path), table_text(form, fractions, columns, description))
+
 
 # Table 4 of the paper: CFD modal forces of the hovering hawkmoth, magnitude and phase (rad).
 PAPER_TABLE4_CFD = {1: {1: (2.84, -0.04), 3: (0.69, 1.6)}, 2: {1: (1.91, 3.03), 3: (0.35, 4.23)}}

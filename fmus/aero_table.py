@@ -292,14 +292,12 @@ def _one_period(path, t_u, Q, F, t_rows, tname):
     return t_u, Q, F
 
 
-def write_table(path, form: str, fractions, columns: dict[str, np.ndarray], description: str) -> Path:
-    """Write a table: ``columns`` in order after ``wingbeat_fraction``."""
-    path = Path(path)
+def table_text(form: str, fractions, columns: dict[str, np.ndarray], description: str) -> str:
+    """A table's text (the format ``read_table`` reads): ``columns`` in order after ``wingbeat_fraction``."""
     names = ["wingbeat_fraction"] + list(columns)
     data = np.column_stack([fractions] + [np.asarray(v, dtype=float) for v in columns.values()])
     lines = ["# flapfsi aerodynamic table", f"# form: {form}"]
     lines += [f"# description: {d}" for d in description.splitlines() if d.strip()]
     lines.append(",".join(names))
     lines += [",".join(f"{v:.17g}" for v in row) for row in data]
-    path.write_text("\n".join(lines) + "\n")
-    return path
+    return "\n".join(lines) + "\n"

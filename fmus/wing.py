@@ -14,6 +14,7 @@ at run time.
 """
 from __future__ import annotations
 
+import io
 import zipfile
 import zlib
 from dataclasses import dataclass, field
@@ -259,10 +260,14 @@ class WingModel:
             raise WingFileError(str(path), [f"not a readable .npz archive ({reason}); truncated or corrupt?"]) from None
         return cls.from_arrays(arrays, origin=str(path))
 
-    def save(self, path) -> None:
+    def to_bytes(self) -> bytes:
+        """The wing file's bytes (an .npz archive of the keys above)."""
         arrays = {k: getattr(self, k) for k in REQUIRED_KEYS}
         arrays.update(name=np.str_(self.name), source=np.str_(self.source))
-        np.savez(path, **arrays)
+        return npz_bytes(arrays)
+
+    def save(self, path) -> None:
+        Path(path).write_bytes(self.to_bytes())
 
     # --- geometry -------------------------------------------------------------------------
     @property
@@ -341,6 +346,13 @@ def modal_force(F_N, phi) -> np.ndarray:
     if phi.ndim == 2:
         return F_N @ phi
     return (F_N[..., None, :] @ phi)[..., 0, :]
+
+
+def npz_bytes(arrays: dict) -> bytes:
+    """``arrays`` as the bytes of an .npz archive (written by the caller as it chooses: atomically)."""
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    return buffer.getvalue()
 
 
 class ThinPlateSpline:

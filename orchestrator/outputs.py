@@ -48,12 +48,13 @@ def fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through ``path.part`` and a rename."""
+def write_atomic(path: Path, text: str | bytes) -> Path:
+    """Write ``text`` (or bytes) to ``path`` through ``path.part`` and a rename: an interrupt or a
+    full disk never leaves half a file under the final name (OutputError names the file)."""
     path = Path(path)
     part = path.with_name(path.name + ".part")
     try:
-        with open(part, "w") as fh:
+        with open(part, "wb" if isinstance(text, bytes) else "w") as fh:
             fh.write(text)
             fh.flush()
             os.fsync(fh.fileno())
@@ -64,6 +65,15 @@ def write_atomic(path: Path, text: str) -> None:
         except OSError:
             pass
         raise OutputError(f"cannot write {path}: {_reason(exc)}") from None
+    return path
+
+
+def save_figure(fig, path: Path, **kw) -> Path:
+    """A matplotlib figure written as ``write_atomic`` writes (its format from the suffix)."""
+    import io
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format=Path(path).suffix.lstrip(".") or "png", **kw)
+    return write_atomic(path, buffer.getvalue())
 
 
 def make_folder(path: Path) -> Path:

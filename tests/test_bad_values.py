@@ -12,6 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from flapfsi.cli import main
+from flapfsi.orchestrator.recorder import read_results
 from tests.support import REPO, logging_slave, plate_wing
 
 SCEN = REPO / "scenarios"
@@ -98,8 +99,19 @@ def test_a_table_frequency_other_than_the_kinematics_is_refused(tmp_path, build,
     text = (SCEN / "hover_cfd_table.toml").read_text().replace("wings/", str(SCEN / "wings") + "/")
     text = text.replace("tables/", str(SCEN / "tables") + "/").replace("f = 25.0 }", "f = 10.0 }")
     (tmp_path / "t.toml").write_text(text)
-    code, _, err = run_cli(build, capsys, "run", tmp_path / "t.toml", "--out", tmp_path / "run")
+    code, _, err = run_cli(build, capsys, "run", tmp_path / "t.toml", "--out", tmp_path / "run",
+                           "--data-dir", SCEN / "tables")          # the table lies outside the scenario's folder
     assert code == 2 and "[fmus.aero.parameters] f" in err and "the table's wingbeat would drift" in err
+
+
+@pytest.mark.parametrize("path", ["../../../etc/passwd", "/etc/passwd", "tables/../../../../etc/hostname"])
+def test_a_table_path_outside_the_scenarios_folder_is_refused(tmp_path, build, capsys, path):
+    """Issue 25: a table path of ../../../etc/passwd answered with the system's account lines."""
+    text = (SCEN / "hover_cfd_table.toml").read_text().replace("wings/", str(SCEN / "wings") + "/")
+    (tmp_path / "t.toml").write_text(text.replace("tables/paper_table4_cfd.csv", path))
+    code, out, err = run_cli(build, capsys, "run", tmp_path / "t.toml", "--out", tmp_path / "run")
+    assert code == 2 and "[fmus.aero.parameters] table" in err and "lies outside the scenario's folder" in err
+    assert "root:" not in err + out and not (tmp_path / "run" / "results.csv").exists()
 
 
 def test_fmus_built_for_another_wing_are_not_mixed(tmp_path, build, capsys, hawkmoth_wing, fmus_for):
@@ -151,7 +163,7 @@ def test_a_coarse_step_warns_and_stays_stable(tmp_path, build, capsys):
 
 def test_the_structure_guards_against_divergence_whatever_the_aerodynamics(tmp_path, build, capsys):
     """Issue 25: a modal table of absurd loads gave q = 1.7e295 and exit 0. Loads beyond 1e7 are
-    refused as the table is read; below that, the structure refuses a deflection of more than 10
+    refused as the table is read; below that, the structure refuses a deflection of more than 1000
     spans whatever FMU drives it, and the run stops with what it computed."""
     table = tmp_path / "huge.csv"
     table.write_text("# form: modal\nwingbeat_fraction,Q[1],Q[2]\n" + "".join(f"{j / 8},1e6,1e6\n" for j in range(8)))
@@ -159,7 +171,7 @@ def test_the_structure_guards_against_divergence_whatever_the_aerodynamics(tmp_p
     text = (SCEN / "hover_cfd_table.toml").read_text().replace("wings/", str(SCEN / "wings") + "/")
     scenario.write_text(text.replace("tables/paper_table4_cfd.csv", str(table)).replace("wingbeats = 25", "wingbeats = 2"))
     code, _, err = run_cli(build, capsys, "run", scenario, "--out", tmp_path / "run")
-    assert code == 1 and "diverged at t =" in err and "more than 10 spans" in err, err
+    assert code == 1 and "diverged at t =" in err and "more than 1000 spans" in err, err
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["status"] != "completed"
     table.write_text(table.read_text().replace("1e6,1e6", "1e300,1"))
@@ -168,14 +180,25 @@ def test_the_structure_guards_against_divergence_whatever_the_aerodynamics(tmp_p
 
 
 def test_a_growing_run_is_reported_diverged_not_ok(tmp_path, build, capsys):
-    """120 Hz with 150 deg of roll in vacuum: centrifugal softening beats the stiffness and the
-    modes grow without bound; the run says so and exits non-zero."""
-    path = edited(tmp_path, ("f = 25.0", "f = 120.0"), ('alpha0 = "60 deg"', 'alpha0 = "150 deg"'),
-                  ("rho = 1.2", "rho = 0.0"), wingbeats=6)
+    """75 Hz in vacuum: the periodic stiffness pumps the modes (a parametric resonance) and they
+    grow from wingbeat to wingbeat; the run says so and exits non-zero."""
+    path = edited(tmp_path, ("f = 25.0", "f = 75.0"), ("rho = 1.2", "rho = 0.0"), wingbeats=6)
     code, _, err = run_cli(build, capsys, "run", path, "--out", tmp_path / "run")
     assert code == 1 and "the run diverged" in err and "grew" in err
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["status"] == "diverged"
+
+
+def test_a_runaway_is_stopped_before_it_overflows(tmp_path, build, capsys):
+    """120 Hz with 150 deg of roll in vacuum: centrifugal softening beats the stiffness and the
+    modes grow a thousandfold within a wingbeat; the structure's guard stops the run with what it
+    computed, long before the numbers overflow."""
+    path = edited(tmp_path, ("f = 25.0", "f = 120.0"), ('alpha0 = "60 deg"', 'alpha0 = "150 deg"'),
+                  ("rho = 1.2", "rho = 0.0"), wingbeats=6)
+    code, _, err = run_cli(build, capsys, "run", path, "--out", tmp_path / "run")
+    assert code == 1 and "diverged at t =" in err and "more than 1000 spans" in err
+    columns, data = read_results(tmp_path / "run")
+    assert np.isfinite(data).all() and data.shape[0] > 10
 
 
 def test_implicit_non_convergence_is_said_on_the_console(tmp_path, build, capsys):

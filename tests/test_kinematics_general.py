@@ -314,7 +314,7 @@ def test_table_kinematics_hover_matches_the_monolithic_solution(tmp_path, hawkmo
     text = (SCEN / "hover_measured.toml").read_text().replace("wings/", str(SCEN / "wings") + "/")
     text = text.replace("kinematics/", str(SCEN / "kinematics") + "/").replace("wingbeats = 25", "wingbeats = 6")
     (tmp_path / "m.toml").write_text(text)
-    sc = load_scenario(tmp_path / "m.toml", FlapFsiLibrary(hawkmoth_fmus["bet"].parent))
+    sc = load_scenario(tmp_path / "m.toml", FlapFsiLibrary(hawkmoth_fmus["bet"].parent), data_dirs=[SCEN])
     res = Master(sc).run(tmp_path / "run")
     ref = reference_harmonics(sc)
     for k in range(2):

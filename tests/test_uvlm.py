@@ -184,7 +184,7 @@ def test_measured_kinematics_table(tmp_path):
         '"kinematics/', f'"{SCENARIOS / "kinematics"}/')
     path = tmp_path / "measured.toml"
     path.write_text(text)
-    case = case_from_scenario(load_scenario(path, FlapFsiLibrary(tmp_path / "fmus")))
+    case = case_from_scenario(load_scenario(path, FlapFsiLibrary(tmp_path / "fmus"), data_dirs=[SCENARIOS]))
     made = make_table(case, UvlmSettings(chordwise=3, spanwise=6, wingbeats=2, steps_per_wingbeat=16),
                       tmp_path / "t.csv")
     assert "kinematics: table" in made.path.read_text()
@@ -201,7 +201,7 @@ def test_forward_flight_runs_in_the_free_stream_minus_U(tmp_path):
     text = (SCENARIOS / "forward_flight.toml").read_text().replace('"wings/', f'"{SCENARIOS / "wings"}/')
     path = tmp_path / "ff.toml"
     path.write_text(text)
-    case = case_from_scenario(load_scenario(path, FlapFsiLibrary(tmp_path / "fmus")))
+    case = case_from_scenario(load_scenario(path, FlapFsiLibrary(tmp_path / "fmus"), data_dirs=[SCENARIOS]))
     settings = UvlmSettings(chordwise=4, spanwise=8, wingbeats=3, steps_per_wingbeat=24)
     air, note = free_stream(case, settings)
     np.testing.assert_allclose(air, [1.35, 0.0, 0.5])
@@ -308,7 +308,7 @@ def test_bad_settings_and_cases_are_refused(tmp_path):
     bad.write_text(cfd.read_text().replace('"wings/', f'"{SCENARIOS / "wings"}/').replace(
         '"tables/', f'"{SCENARIOS / "tables"}/'))
     with pytest.raises(UvlmError, match="needs the built-in bet FMU"):
-        case_from_scenario(load_scenario(bad, lib))
+        case_from_scenario(load_scenario(bad, lib, data_dirs=[SCENARIOS]))
     run = subprocess.run([sys.executable, "-m", "flapfsi.cli", "table", "from-uvlm", str(k), "--steps", "5",
                           "--out", str(tmp_path / "x.csv")], capture_output=True, text=True, timeout=120)
     assert run.returncode == 2 and "--steps: expected a whole number from 12 to 400, got 5" in run.stderr

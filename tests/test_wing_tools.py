@@ -43,7 +43,7 @@ def test_import_from_an_fe_export_in_mm_and_mg(tmp_path, hawkmoth_wing, capsys):
 
 @pytest.mark.parametrize("lines, message", [
     (["x,y,phi_1", "0,0,1"], "missing column(s) dm"),
-    (["x,y,dm,phi_1", "0,0,1e-6,oops"], "row 3: not a number"),
+    (["x,y,dm,phi_1", "0,0,1e-6,oops"], "row 3: the value is not a number"),
     (["x,y,dm,phi_1", "0,0,1e-6"], "row 3: 3 values, the header has 4"),
 ])
 def test_bad_csv_is_refused(tmp_path, capsys, lines, message):

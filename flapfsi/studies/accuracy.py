@@ -16,6 +16,7 @@ import numpy as np
 
 from flapfsi.orchestrator.harmonics import as_complex, harmonics
 from flapfsi.orchestrator.master import Master, RunInterrupted
+from flapfsi.orchestrator.outputs import save_figure, write_atomic
 from flapfsi.orchestrator.scenario import Scenario
 from flapfsi.plotting import pyplot
 from flapfsi.studies.monolithic import solve_model
@@ -98,7 +99,7 @@ def write_study(rows: list[dict], out: Path, title: str) -> tuple[Path, Path]:
         lines.append(f"| {r['steps_per_wingbeat']} | {r['input_order']} | {r['relative']:.3e} | "
                      f"{r['magnitude_pct']:.4f} | {r['phase_rad']:.2e} | {order} |")
     table = out / "accuracy.md"
-    table.write_text("\n".join(lines) + "\n")
+    write_atomic(table, "\n".join(lines) + "\n")
     fig, ax = plt.subplots(figsize=(5.5, 4.2), constrained_layout=True)
     for order in sorted({r["input_order"] for r in rows}):
         sub = [r for r in rows if r["input_order"] == order]
@@ -119,7 +120,7 @@ def write_study(rows: list[dict], out: Path, title: str) -> tuple[Path, Path]:
     ax.legend(fontsize=8)
     ax.set_title(title, fontsize=9)
     plot = out / "accuracy.png"
-    fig.savefig(plot, dpi=110)
+    save_figure(fig, plot, dpi=110)
     plt.close(fig)
     return table, plot
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flapfsi.orchestrator.outputs import save_figure, write_atomic
 from flapfsi.orchestrator.scenario import Scenario
 from flapfsi.plotting import pyplot
 from flapfsi.studies.accuracy import reference_harmonics
@@ -71,7 +72,7 @@ def write_analysis(a: dict, out: Path) -> Path:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     path = out / "analysis.json"
-    path.write_text(json.dumps(a, indent=2) + "\n")
+    write_atomic(path, json.dumps(a, indent=2) + "\n")
     return path
 
 
@@ -119,7 +120,7 @@ def map_stability(sc: Scenario, x: str, y: str, out: Path, steps: int = 600) -> 
     fig.suptitle(f"{Path(sc.file).name}: stability of Eq. 18 (black: |multiplier| = 1)", fontsize=10)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
+    save_figure(fig, out, dpi=110)
     plt.close(fig)
     return {"x": xn, "y": yn, "unstable_fraction": [float((rho[:, :, k] > 1).mean()) for k in range(n)],
             "png": str(out)}

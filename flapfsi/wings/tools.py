@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 
 from flapfsi.fmus.aero_table import TableError, read_csv_table
-from flapfsi.fmus.wing import WingFileError, WingModel, wing_problems
+from flapfsi.fmus.wing import WingFileError, WingModel, npz_bytes, wing_problems
+from flapfsi.orchestrator.outputs import OutputError, save_figure, write_atomic
 from flapfsi.plotting import pyplot
 
 PAPER_A = {1: (-0.57e-4, -2.0e-4), 2: (-0.42e-4, -0.06e-4)}   # Sec. 3.1, a_1 and a_2 (x, y)
@@ -171,10 +172,9 @@ def import_csv(csv_path, out, frequencies=None, zeta=None, planform=None, normal
     if out.is_dir() or out.suffix != ".npz":
         raise WingFileError(str(out), ["--out: expected a file name ending in .npz"])
     try:
-        with open(out, "wb") as fh:                     # np.savez would add .npz to other names
-            np.savez(fh, **{k: v for k, v in arrays.items()})
-    except OSError as exc:
-        raise WingFileError(str(out), [f"cannot write the wing file ({exc.strerror or exc})"]) from None
+        write_atomic(out, npz_bytes(arrays))           # beside it, then renamed: never half a wing file
+    except OutputError as exc:
+        raise WingFileError(str(out), [f"cannot write the wing file ({exc})"]) from None
     return wing
 
 
@@ -221,7 +221,7 @@ def plot(wing: WingModel, out, n_strips: int = 20) -> Path:
     axes[0].set_ylabel("y [mm] (span)")
     fig.suptitle(wing.name or "wing")
     out = Path(out)
-    fig.savefig(out, dpi=110)
+    save_figure(fig, out, dpi=110)
     plt.close(fig)
     return out
 

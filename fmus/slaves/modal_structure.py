@@ -9,7 +9,7 @@ from ..modal import MAX_SUBSTEPS, SAMPLES_PER_PERIOD, ModalIntegrator, ModalPara
 from ..wing import WingModel
 from ._base import FlapFsiSlave, all_finite, require, require_finite
 
-DEFLECTION_LIMIT = 10.0     # spans: the largest elastic deflection before a run is called diverged
+DEFLECTION_LIMIT = 1000.0   # spans: an elastic deflection no linear plate model describes (hover: 0.7 span)
 
 
 class ModalStructure(FlapFsiSlave):
