@@ -793,6 +793,12 @@ def _dispatch(args) -> int:
     except ValueError as exc:   # wing files and other bad input named by their own messages
         print(f"flapfsi: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:      # a path that is a file where a folder is needed, a full or read-only disk
+        where = " -> ".join(str(f) for f in (exc.filename, exc.filename2) if f) or "a file"
+        why = "a file is in the way where a folder is needed" if isinstance(exc, (FileExistsError, NotADirectoryError)) \
+            else exc.strerror or str(exc)
+        print(f"flapfsi: error: {where}: {why}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("flapfsi: interrupted", file=sys.stderr)
         return 130

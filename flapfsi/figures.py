@@ -64,10 +64,16 @@ def load_run(folder) -> Run:
     for path in (summary_path, results):
         if not path.is_file():
             raise FigureError(f"{folder}: no {path.name}: not a run folder (flapfsi run writes one)")
-    summary = json.loads(summary_path.read_text())
+    try:
+        summary = json.loads(summary_path.read_text())
+    except (OSError, ValueError) as exc:
+        raise FigureError(f"{summary_path}: not a run's summary ({getattr(exc, 'strerror', None) or 'not JSON'})") from None
+    if not isinstance(summary, dict):
+        raise FigureError(f"{summary_path}: not a run's summary (a JSON object is expected)")
     period = summary.get("period")
-    if not period:
-        raise FigureError(f"{folder}: summary.json has no period: the figures are over a wingbeat")
+    if not isinstance(period, int | float) or isinstance(period, bool) or not period > 0:
+        raise FigureError(f"{folder}: summary.json has no period (a positive number of seconds): the figures are "
+                          f"over a wingbeat")
     names, data = read_results(folder)
     if data.shape[0] < 2 or data[-1, 0] - data[0, 0] < period * (1 - 1e-9):
         raise FigureError(f"{folder}: less than one wingbeat recorded")

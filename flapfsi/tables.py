@@ -5,6 +5,7 @@ import json
 import math
 import os
 import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -61,11 +62,15 @@ def _run_inputs(run_dir: Path):
         raise TableError(run_dir / "summary.json", f"the run did not complete (status {status}): "
                          f"its last wingbeat is not a periodic state; run it again to the end")
     try:
-        data = np.genfromtxt(run_dir / "results.csv", delimiter=",", names=True, deletechars="")
-    except (OSError, ValueError) as exc:
-        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)        # an empty file: said below, by name
+            data = np.genfromtxt(run_dir / "results.csv", delimiter=",", names=True, deletechars="")
+    except (OSError, ValueError, IndexError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else "no header row"
         raise TableError(run_dir / "results.csv", f"cannot read the run's results ({reason})") from None
-    return summary, data
+    if data.dtype.names is None or data.size == 0 or "time" not in data.dtype.names:
+        raise TableError(run_dir / "results.csv", "holds no rows of results (a header at most)")
+    return summary, np.atleast_1d(data)
 
 
 FREEZE_TOLERANCE = 1e-9     # a frozen table's Q against the run's, relative to each mode's largest

@@ -27,6 +27,8 @@ TEXT_KEYS = ("name", "source")
 ORTHONORMALITY_TOLERANCE = 1e-6
 COVERAGE = 0.06        # outline points must lie within this fraction of the span of a node
 AREAL_DENSITY = (1e-3, 10.0)   # kg/m^2: wing mass over planform area, insect wings ~0.01 to 0.5
+F_N_RANGE = (0.01, 1e5)        # Hz: the natural frequencies a wing mode may have (structure FMU's f_n)
+ZETA_RANGE = (0.0, 10.0)       # modal damping ratio: 0 undamped, 1 critical
 MAX_NODES = 4000               # the thin-plate spline's dense system: 128 MiB, a few seconds
 MAX_MODES = 64
 KERNEL_ELEMENTS = 2 ** 21      # points x nodes of the interpolation kernel held at once (16 MiB)
@@ -133,12 +135,12 @@ def _value_problems(a: dict) -> list[str]:
     if np.any(a["dm"] <= 0):
         i = int(np.argmin(a["dm"]))
         problems.append(f"dm: non-positive mass {a['dm'][i]:.6g} kg at node {i}")
-    if np.any(a["f_n"] <= 0):
-        i = int(np.argmin(a["f_n"]))
-        problems.append(f"f_n: non-positive natural frequency {a['f_n'][i]:.6g} Hz for mode {i + 1}")
-    if np.any(a["zeta"] < 0):
-        i = int(np.argmin(a["zeta"]))
-        problems.append(f"zeta: negative damping ratio {a['zeta'][i]:.6g} for mode {i + 1}")
+    for key, (lo, hi), what in (("f_n", F_N_RANGE, "natural frequency [Hz]"), ("zeta", ZETA_RANGE, "damping ratio")):
+        bad = (a[key] < lo) | (a[key] > hi)
+        if np.any(bad):
+            i = int(np.argmax(bad))
+            problems.append(f"{key}: {what} {a[key][i]:.6g} of mode {i + 1} outside {lo:g} .. {hi:g} "
+                            f"(the range the structure FMU accepts)")
     return problems
 
 

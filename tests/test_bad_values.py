@@ -304,6 +304,9 @@ def test_masses_in_grams_are_flagged(tmp_path, build, capsys, hawkmoth_wing):
     ("f_n", np.array([True, True]), "f_n: Boolean values; expected real numbers"),
     ("f_n", np.array([59.0 + 1j, 75.0]), "f_n: complex values; expected real numbers"),
     ("dm", np.array(["a"] * 352), "dm: text values"),
+    # issue 25: "Array must not contain infs or NaNs", naming nothing; the structure FMU's own range
+    ("f_n", np.array([1e12, 75.0]), "f_n: natural frequency [Hz] 1e+12 of mode 1 outside 0.01 .. 100000"),
+    ("zeta", np.array([0.05, 50.0]), "zeta: damping ratio 50 of mode 2 outside 0 .. 10"),
 ])
 def test_wing_arrays_of_the_wrong_kind(tmp_path, hawkmoth_wing, key, value, words, capsys, build):
     a = wing_arrays(hawkmoth_wing)
@@ -515,3 +518,44 @@ def test_an_fmu_without_a_linux_binary(tmp_path, build, capsys, hawkmoth_fmus):
     path = edited(tmp_path, ('fmu = "bet"', f'fmu = "{bad}"'))
     code, _, err = run_cli(build, capsys, "run", path, "--out", tmp_path / "run")
     assert code == 2 and "[fmus.aero] fmu" in err and "has no binary for this platform" in err and "win64" in err
+
+
+@pytest.fixture(scope="module")
+def small_run(build, tmp_path_factory):
+    out = tmp_path_factory.mktemp("small") / "run"
+    path = edited(out.parent, wingbeats=2, name="small.toml")
+    assert main(["--build-dir", str(build), "run", str(path), "--out", str(out)]) == 0
+    return out
+
+
+def broken_run(tmp_path, small_run, results=None, summary=None):
+    folder = tmp_path / "broken"
+    folder.mkdir()
+    (folder / "results.csv").write_text((small_run / "results.csv").read_text() if results is None else results)
+    (folder / "summary.json").write_text((small_run / "summary.json").read_text() if summary is None else summary)
+    return folder
+
+
+@pytest.mark.parametrize("make, args, words", [
+    # issue 25: each of these was 'flapfsi: internal error' (exit 70)
+    (lambda t, r: (t / "afile").write_text("x"), ["plot", "{run}", "--out", "{tmp}/afile"], "a file is in the way"),
+    (lambda t, r: (t / "afile").write_text("x"), ["build", "--out", "{tmp}/afile"], "a file is in the way"),
+    (lambda t, r: (t / "afile").write_text("x"), ["crosscheck", "--out", "{tmp}/afile"], "a file is in the way"),
+    (lambda t, r: broken_run(t, r, results=""), ["table", "from-run", "{tmp}/broken", "--out", "{tmp}/t.csv"],
+     "cannot read the run's results"),
+    (lambda t, r: broken_run(t, r, results="time,aero.Q[1]\n"), ["compare", "{tmp}/broken", "{tmp}/broken"],
+     "holds no rows of results"),
+    (lambda t, r: broken_run(t, r, summary="[1, 2]"), ["plot", "{tmp}/broken"], "a JSON object is expected"),
+    (lambda t, r: broken_run(t, r, summary='{"period": "fast"}'), ["plot", "{tmp}/broken"], "has no period"),
+])
+def test_no_internal_errors(tmp_path, build, capsys, small_run, make, args, words):
+    make(tmp_path, small_run)
+    code, _, err = run_cli(build, capsys, *[a.format(run=small_run, tmp=tmp_path) for a in args])
+    assert code in (1, 2) and words in err and "internal error" not in err, err
+
+
+def test_a_bad_build_dir_is_named(tmp_path, capsys):
+    (tmp_path / "afile").write_text("x")
+    code = main(["--build-dir", str(tmp_path / "afile"), "run", str(edited(tmp_path)), "--out", str(tmp_path / "r")])
+    err = capsys.readouterr().err
+    assert code == 1 and str(tmp_path / "afile") in err and "a file is in the way" in err, err

@@ -6,7 +6,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
 from ..modal import MAX_SUBSTEPS, SAMPLES_PER_PERIOD, ModalIntegrator, ModalParameters
-from ..wing import WingModel
+from ..wing import F_N_RANGE, ZETA_RANGE, WingModel
 from ._base import FlapFsiSlave, all_finite, require, require_finite
 
 DEFLECTION_LIMIT = 1000.0   # spans: an elastic deflection no linear plate model describes (hover: 0.7 span)
@@ -50,9 +50,9 @@ class ModalStructure(FlapFsiSlave):
         self._warned_step = None
         self._phi_max = np.abs(self.wing.phi).max(axis=0).tolist()     # a mode's largest deflection per unit q
 
-        self.vector("f_n", "parameter", "fixed", "Hz", "Natural frequency", min=0.01, max=1e5,
+        self.vector("f_n", "parameter", "fixed", "Hz", "Natural frequency", min=F_N_RANGE[0], max=F_N_RANGE[1],
                     why="a natural frequency of a wing mode")
-        self.vector("zeta", "parameter", "fixed", "1", "Modal damping ratio", min=0.0, max=10.0,
+        self.vector("zeta", "parameter", "fixed", "1", "Modal damping ratio", min=ZETA_RANGE[0], max=ZETA_RANGE[1],
                     why="a damping ratio: 0 undamped, 1 critical")
         self.vector("q0", "parameter", "fixed", "m.sqrt(kg)", "Initial modal response", min=-1.0, max=1.0,
                     why="modal responses of insect wings are of order 1e-4")
