@@ -559,3 +559,21 @@ def test_a_bad_build_dir_is_named(tmp_path, capsys):
     code = main(["--build-dir", str(tmp_path / "afile"), "run", str(edited(tmp_path)), "--out", str(tmp_path / "r")])
     err = capsys.readouterr().err
     assert code == 1 and str(tmp_path / "afile") in err and "a file is in the way" in err, err
+
+
+@pytest.mark.parametrize("role", ["kinematics", "bet", "structure", "table"])
+def test_a_bad_value_reference_is_fmi2error_for_every_type(hawkmoth_fmus, tmp_path, role):
+    """Issue 25: fmi2GetInteger and fmi2GetString of an unknown reference gave fmi2Fatal."""
+    s, log, vr = slave(hawkmoth_fmus[role], tmp_path)
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    for call in (s.getReal, s.getInteger, s.getBoolean, s.getString):
+        log.clear()
+        with pytest.raises(fmpy.fmi1.FMICallException) as err:
+            call([999999])
+        assert err.value.status == 3, call                                        # fmi2Error, not fmi2Fatal
+        assert any(st == 3 and "value reference 999999 names no variable" in t for st, t in log), (call, log)
+    s.doStep(0.0, 1e-3)                                                           # still usable
+    s.terminate()
+    s.freeInstance()

@@ -271,6 +271,24 @@ class FlapFsiSlave(Fmi2Slave):
             self.log(f"{self.instance_name}: fmi2GetReal: {self._describe(exc, vrs)}", Fmi2Status.error)
             return [math.nan] * len(vrs)
 
+    def _get_typed(self, what: str, getter, vrs, default):
+        """pythonfmu's typed getters raise on an unknown or mistyped reference (fmi2Fatal): log it
+        (the launcher then returns fmi2Error) and give the host default values."""
+        try:
+            return getter(vrs)
+        except Exception as exc:  # noqa: BLE001 - the host must get a message, not a crash
+            self.log(f"{self.instance_name}: {what}: {self._describe(exc, vrs)}", Fmi2Status.error)
+            return [default] * len(vrs)
+
+    def get_integer(self, vrs):
+        return self._get_typed("fmi2GetInteger", super().get_integer, vrs, 0)
+
+    def get_boolean(self, vrs):
+        return self._get_typed("fmi2GetBoolean", super().get_boolean, vrs, False)
+
+    def get_string(self, vrs):
+        return self._get_typed("fmi2GetString", super().get_string, vrs, "")
+
     def set_real(self, vrs, values):
         key = tuple(vrs)
         plan = self._set_plans.get(key)
@@ -299,7 +317,7 @@ class FlapFsiSlave(Fmi2Slave):
         if isinstance(exc, KeyError):
             vr = exc.args[0]
             var = self.vars.get(vr)
-            return (f"value reference {vr} is not a settable Real" if var is None
+            return (f"value reference {vr} names no variable of this FMU" if var is None
                     else f"{var.name} cannot be set or read here")
         return str(exc)
 
