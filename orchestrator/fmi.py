@@ -7,9 +7,13 @@ per-call cost.
 """
 from __future__ import annotations
 
+import atexit
 import ctypes
+import hashlib
 import re
 import shutil
+import sys
+import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -132,6 +136,35 @@ def load_fmu(path) -> LoadedFmu:
     return _LOADED(path, LoadedFmu)
 
 
+_UNPACKED: dict[str, str] = {}     # FMU content digest -> its folder, once per process
+_DIGESTS = FileCache()
+_ROOT: list[str] = []
+
+
+def unpacked(path: Path) -> str:
+    """The folder an FMU is extracted into: one per distinct FMU file content and process,
+    under a temporary folder the process removes when it exits (a sweep's worker: inside the
+    sweep's work folder, which the sweep removes). A shared library once loaded stays mapped
+    whatever dlclose says; extracting every instance anew mapped another copy of the FMU's
+    binaries each time (0.84 MB a sweep case)."""
+    digest = _DIGESTS(path, lambda p: hashlib.sha256(p.read_bytes()).hexdigest())
+    folder = _UNPACKED.get(digest)
+    if folder is None or not Path(folder).is_dir():
+        if not _ROOT:
+            _ROOT.append(tempfile.mkdtemp(prefix="flapfsi_fmus_"))
+            atexit.register(shutil.rmtree, _ROOT[0], True)
+        folder = str(Path(_ROOT[0]) / digest[:24])
+        shutil.rmtree(folder, ignore_errors=True)
+        _UNPACKED[digest] = extract(str(path), unzipdir=folder)
+    return _UNPACKED[digest]
+
+
+def _dedupe_sys_path() -> None:
+    """pythonfmu appends an FMU's resources to sys.path at every instantiation: keep each once."""
+    seen = set()
+    sys.path[:] = [p for p in sys.path if not (p in seen or seen.add(p))]
+
+
 class FmuInstance:
     """An instantiated co-simulation slave; every failing call raises ``FmuError``."""
 
@@ -143,7 +176,7 @@ class FmuInstance:
         self.errors_logged = 0          # log lines with status fmi2Error or worse
         self.time: float | None = None
         md = loaded.model_description
-        self.unzip_dir = extract(str(loaded.path))
+        self.unzip_dir = unpacked(loaded.path)
         self.slave = FMU2Slave(guid=md.guid, unzipDirectory=self.unzip_dir,
                                modelIdentifier=md.coSimulation.modelIdentifier,
                                instanceName=instance_name)
@@ -158,6 +191,8 @@ class FmuInstance:
             reason = "; ".join(self.log[-3:]) or str(exc)
             self.free()
             raise FmuError(instance_name, "fmi2Instantiate", 3, None, [reason]) from None
+        finally:
+            _dedupe_sys_path()
         self._instantiated = True
         dll = self.slave.dll
         self._doStep = dll.fmi2DoStep
@@ -224,7 +259,6 @@ class FmuInstance:
             except Exception:  # noqa: BLE001
                 pass
             self._instantiated = False
-        shutil.rmtree(getattr(self, "unzip_dir", ""), ignore_errors=True)
 
 
 class RealPort:

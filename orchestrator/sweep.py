@@ -531,19 +531,25 @@ def _run(sweep, out, library, counts, workers, scheduler, progress, stop_after, 
 
 
 def _quiet_cluster(n_workers: int, work_dir: Path):
-    """A local cluster whose processes ignore SIGINT: Ctrl-C at a terminal reaches the whole
-    process group, and the workers would each print a traceback; this process handles it."""
+    """A local cluster whose processes ignore SIGINT and SIGHUP: Ctrl-C or a closed terminal
+    reaches the whole process group, and the workers would each print a traceback; this process
+    handles it."""
     import signal
 
     from distributed import LocalCluster
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if _main_thread() else None
+    # SIGHUP too: a closed terminal reaches the whole group; this process stops the cluster
+    quiet = [signal.SIGINT] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
+    previous = {s: signal.signal(s, signal.SIG_IGN) for s in quiet} if _main_thread() else {}
+    scratch = Path(work_dir) / "tmp"          # the workers' temporary files (unpacked FMUs, case folders)
+    scratch.mkdir(parents=True, exist_ok=True)
     try:
         return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
                             dashboard_address=":0", silence_logs=40,        # no fixed port
-                            local_directory=str(work_dir))                 # removed at the end
+                            local_directory=str(work_dir),                 # removed at the end
+                            env={"TMPDIR": str(scratch)})                  # so is what a killed worker leaves
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 def _main_thread() -> bool:

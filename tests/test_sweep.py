@@ -151,9 +151,11 @@ def test_a_failing_case_is_recorded_and_the_sweep_goes_on(tmp_path, library):
     assert sum("[time] wingbeats" in m and "positive" in m for m in failed.values()) == 1
 
 
-def test_ctrl_c_keeps_the_finished_cases(tmp_path, hawkmoth_fmus):
-    """A real SIGINT to `flapfsi sweep`: exit 130 with a message, no half-written case, and the
-    same command then runs only what is missing."""
+@pytest.mark.parametrize("signame, code", [("SIGINT", 130), ("SIGINT", 130), ("SIGHUP", 129)])
+def test_ctrl_c_keeps_the_finished_cases(tmp_path, hawkmoth_fmus, signame, code):
+    """A real SIGINT (or SIGHUP: a closed terminal) to `flapfsi sweep`: an exit with a message, no
+    half-written case, no unpacked FMU left in the temporary folder (issue 25: 4 of 5 tries left
+    the running cases'), and the same command then runs only what is missing."""
     import signal
     small_sweep(tmp_path, values=('"50 deg"', '"55 deg"', '"65 deg"', '"70 deg"'))
     (tmp_path / "base.toml").write_text((tmp_path / "base.toml").read_text().replace("wingbeats = 4", "wingbeats = 25"))
@@ -168,9 +170,9 @@ def test_ctrl_c_keeps_the_finished_cases(tmp_path, hawkmoth_fmus):
     deadline = time.time() + 120
     while not list(cases.glob("*.json")) and time.time() < deadline:   # interrupt after the first case
         time.sleep(0.05)
-    os.killpg(p.pid, signal.SIGINT)              # as Ctrl-C at a terminal: the whole process group
+    os.killpg(p.pid, getattr(signal, signame))   # as Ctrl-C at a terminal: the whole process group
     out, err = p.communicate(timeout=120)
-    assert p.returncode == 130 and "sweep interrupted; the finished cases are kept" in err
+    assert p.returncode == code and "sweep interrupted; the finished cases are kept" in err, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err      # the workers stay quiet
     kept = len(list(cases.glob("*.json")))
     assert 1 <= kept < 8 and not list(cases.glob("*.part"))
@@ -320,3 +322,32 @@ def test_a_truncated_case_file_is_run_again(tmp_path, library):
     again = run_sweep(small_sweep(tmp_path), tmp_path / "out", library, workers=1)
     assert again["skipped"] == 3 and again["done"] == 1
     assert json.loads(case.read_text())["status"] == "ok"
+
+
+@pytest.mark.slow
+def test_a_workers_memory_stays_flat_over_many_cases(tmp_path, library):
+    """Issue 25: a worker grew 0.85 MB per case (146 -> 570 MB after 1,113 cases): each case
+    extracted its FMUs anew, and a loaded shared library stays mapped. The cases run here as a
+    worker runs them (run_case, one process); benchmarks/sweep_memory.py measures 10^4 on Dask."""
+    import gc
+
+    from flapfsi.orchestrator.sweep import package_scenario, run_case
+
+    def rss_mb():
+        with open("/proc/self/status") as fh:
+            return next(int(line.split()[1]) for line in fh if line.startswith("VmRSS")) / 1024
+    small_sweep(tmp_path)
+    base = tmp_path / "base.toml"
+    base.write_text(base.read_text().replace("wingbeats = 4", "wingbeats = 1"))
+    package = package_scenario(base, {}, library, base)
+    package = {"toml": package["toml"], "files": {k: v[0] for k, v in package["files"].items()}}
+    for i in range(40):                                   # warm-up: caches, first imports
+        run_case(package, f"w{i}")
+    gc.collect()
+    before, path_before = rss_mb(), len(sys.path)
+    for i in range(160):
+        run_case(package, f"c{i}")
+    gc.collect()
+    grown = rss_mb() - before
+    assert grown < 8.0, f"{grown:.1f} MB over 160 cases (0.85 MB a case leaked before: 136 MB)"
+    assert len(sys.path) == path_before
