@@ -158,7 +158,8 @@ def cmd_table_from_uvlm(args) -> int:
                             free_wake=not args.prescribed_wake, tolerance=args.tolerance).check()
     case = case_from_scenario(sc)
     cache = None if args.no_cache else Path(args.build_dir).parent / "uvlm-cache"
-    made = make_table(case, settings, Path(args.out), cache)
+    say = lambda s: print(f"  solving: about {s:.3g} s on a machine like docs/benchmarks.md's", flush=True)  # noqa: E731
+    made = make_table(case, settings, Path(args.out), cache, allow_long=args.allow_long, on_estimate=say)
     print(f"{made.path}: distributed table, {ns * nc} panels x {settings.steps_per_wingbeat} instants "
           f"({'from the cache' if made.cached else f'solved in {made.seconds:.1f} s'})")
     print(f"  {made.note}")
@@ -634,6 +635,7 @@ def _add_table_commands(sub) -> None:
                    help="periodicity: last wingbeat's harmonics against the one before (default 0.03)")
     p.add_argument("--keep-unperiodic", action="store_true", help="exit 0 even if the loads are not yet periodic")
     p.add_argument("--no-cache", action="store_true", help="solve again even if this case was solved before")
+    p.add_argument("--allow-long", action="store_true", help="solve even if the estimate is beyond 2 hours")
     add_wing_option(p)
     p = tsub.add_parser("paper", help="write the modal table rebuilt from the paper's Table 4 (CFD)")
     p.add_argument("--out", default="scenarios/tables/paper_table4_cfd.csv")

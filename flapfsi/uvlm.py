@@ -46,6 +46,8 @@ from flapfsi.orchestrator.harmonics import as_complex, harmonics
 from flapfsi.orchestrator.outputs import write_atomic
 
 CACHE_FORMAT = 2            # bump when the table a case gives changes
+SECONDS_PER_INTERACTION = 50e-9     # fitted to docs/benchmarks.md's solves (40 to 57 ns over 7 cases)
+MAX_SECONDS = 2 * 3600              # longer solves are refused unless asked for (--allow-long)
 
 
 class UvlmError(ValueError):
@@ -68,6 +70,16 @@ class UvlmSettings:
     LIMITS = {"chordwise": (1, 40), "spanwise": (2, 200), "wingbeats": (2, 60),
               "steps_per_wingbeat": (12, 400), "advance_ratio": (0.005, 2.0), "wake_wingbeats": (0, 60),
               "tolerance": (1e-6, 1.0)}
+
+    def estimated_seconds(self) -> float:
+        """The solve's time on the 2-core machine of docs/benchmarks.md: each step costs about
+        SECONDS_PER_INTERACTION per pair of vortex rings (bound and wake, free wake: every ring
+        moves every other), the wake growing by a spanwise row per step up to what is kept."""
+        bound, steps = self.chordwise * self.spanwise, self.wingbeats * self.steps_per_wingbeat
+        kept = steps if self.wake_wingbeats == 0 else self.wake_wingbeats * self.steps_per_wingbeat
+        k = np.arange(steps, dtype=float)
+        rings = bound + self.spanwise * np.minimum(k, kept)
+        return float(SECONDS_PER_INTERACTION * np.sum(rings * rings)) + 1.0
 
     def check(self) -> UvlmSettings:
         for name, (lo, hi) in self.LIMITS.items():
@@ -370,14 +382,24 @@ class UvlmTable:
     note: str
 
 
-def make_table(case: UvlmCase, settings: UvlmSettings, out: Path, cache_dir: Path | None = None) -> UvlmTable:
+def make_table(case: UvlmCase, settings: UvlmSettings, out: Path, cache_dir: Path | None = None,
+               allow_long: bool = False, on_estimate=None) -> UvlmTable:
     """Solve (or take from ``cache_dir``) and write the table to ``out``; the table is read back
-    by the table FMU's reader as a check."""
+    by the table FMU's reader as a check. A solve estimated beyond MAX_SECONDS is refused unless
+    ``allow_long``; ``on_estimate(seconds)`` hears the estimate before it starts."""
     import importlib.metadata
     settings.check()
     version = importlib.metadata.version("pterasoftware")
     key = case.identity(settings, version)
     cached = cache_dir is not None and (Path(cache_dir) / f"{key}.csv").is_file()
+    if not cached:
+        estimate = settings.estimated_seconds()
+        if estimate > MAX_SECONDS and not allow_long:
+            raise UvlmError(f"this solve would take about {estimate / 3600:.3g} h here (more than "
+                            f"{MAX_SECONDS / 3600:g} h, and memory to match): use fewer panels, steps or wingbeats, "
+                            f"keep less wake (--wake-wingbeats), or ask for it with --allow-long")
+        if on_estimate is not None:
+            on_estimate(estimate)
     t0 = time.perf_counter()
     if cached:
         _write_atomic(Path(out), (Path(cache_dir) / f"{key}.csv").read_text())

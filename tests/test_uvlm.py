@@ -313,3 +313,20 @@ def test_bad_settings_and_cases_are_refused(tmp_path):
                           "--out", str(tmp_path / "x.csv")], capture_output=True, text=True, timeout=120)
     assert run.returncode == 2 and "--steps: expected a whole number from 12 to 400, got 5" in run.stderr
     assert not (tmp_path / "x.csv").exists()
+
+
+def test_a_solve_of_hours_is_estimated_and_refused_unless_asked(tmp_path):
+    """Issue 25: --panels 40,200 --wingbeats 60 --steps 400 --wake-wingbeats 0 printed no estimate
+    and passed 1.7 GB in 60 s. The estimate follows docs/benchmarks.md's solves within a factor
+    of 1.5; beyond 2 hours the command refuses before solving and writes nothing."""
+    measured = [((4, 12, 40, 5), 7.4), ((6, 16, 40, 5), 15.9), ((6, 16, 80, 5), 85.0),
+                ((6, 16, 120, 6), 347.0), ((8, 24, 60, 8), 186.0)]
+    for (nc, ns, steps, wingbeats), seconds in measured:
+        estimate = UvlmSettings(chordwise=nc, spanwise=ns, steps_per_wingbeat=steps, wingbeats=wingbeats,
+                                wake_wingbeats=2).estimated_seconds()
+        assert seconds / 1.5 < estimate < seconds * 1.5, (nc, ns, steps, wingbeats, estimate)
+    run = subprocess.run([sys.executable, "-m", "flapfsi.cli", "table", "from-uvlm", str(SCENARIOS / "hover.toml"),
+                          "--panels", "40,200", "--wingbeats", "60", "--steps", "400", "--wake-wingbeats", "0",
+                          "--out", str(tmp_path / "u.csv")], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2 and "would take about" in run.stderr and "--allow-long" in run.stderr, run.stderr
+    assert not list(tmp_path.iterdir())
