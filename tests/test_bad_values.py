@@ -577,3 +577,77 @@ def test_a_bad_value_reference_is_fmi2error_for_every_type(hawkmoth_fmus, tmp_pa
     s.doStep(0.0, 1e-3)                                                           # still usable
     s.terminate()
     s.freeInstance()
+
+
+# --- property-based: tables and SSP archives from others (issue 25) ------------------------
+CELL = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=64).map(repr),
+                 st.integers(-10 ** 30, 10 ** 30).map(str), st.text(alphabet="0123456789.eE+-x ,\"#:", max_size=8))
+COLUMN = st.sampled_from(["wingbeat_fraction", "time", "x", "y", "F_N", "Q[1]", "Q[2]", "Q[3]", "r", "x_cp", "zzz"])
+HEADER = st.sampled_from(["# form: modal", "# form: distributed", "# form: other", "# period: 0.04", "# period: nan",
+                          "# period: -1", "# period: 0", "# description: x", ""])
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(header=st.lists(HEADER, max_size=3), columns=st.lists(COLUMN, min_size=1, max_size=5, unique=True),
+       rows=st.lists(st.lists(CELL, min_size=1, max_size=6), max_size=12))
+def test_any_table_reads_as_a_table_or_a_named_refusal(tmp_path, hawkmoth_wing, header, columns, rows):
+    """Whatever a table file holds: an AeroTable whose loads are finite and within the limit, or a
+    TableError naming the file; never another exception, never a quoted cell."""
+    from flapfsi.fmus.aero_table import MAX_LOAD, TableError, read_table
+    path = tmp_path / "t.csv"
+    path.write_text("\n".join(header + [",".join(columns)] + [",".join(r) for r in rows]) + "\n")
+    try:
+        table = read_table(path, hawkmoth_wing)
+    except TableError as exc:
+        assert str(path) in str(exc)
+        return
+    assert np.isfinite(table.Q).all() and np.abs(table.Q).max() <= MAX_LOAD
+    assert table.fractions[0] == pytest.approx(0.0, abs=1e-9) and table.fractions[-1] == 1.0
+
+
+@pytest.fixture(scope="module")
+def exported_ssp(build, tmp_path_factory):
+    from flapfsi.library import FlapFsiLibrary
+    from flapfsi.orchestrator.scenario import load_scenario
+    from flapfsi.ssp import export_ssp
+    folder = tmp_path_factory.mktemp("ssp")
+    path = edited(folder, wingbeats=1, name="hover.toml")
+    return export_ssp(load_scenario(path, FlapFsiLibrary(build)), folder / "hover.ssp").read_bytes()
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_any_ssp_archive_imports_or_is_refused_by_name(tmp_path, exported_ssp, data):
+    """Flip, drop, cut or splice bytes of an exported SSP: importing it gives a scenario or an
+    SspError naming the archive, never another exception, and nothing is written outside the
+    import's own folder (nor left there after a refusal)."""
+    from flapfsi.ssp import SspError, import_ssp
+    blob = bytearray(exported_ssp)
+    for _ in range(data.draw(st.integers(1, 4))):
+        kind = data.draw(st.sampled_from(["flip", "cut", "drop", "splice"]))
+        at = data.draw(st.integers(0, len(blob) - 1))
+        if kind == "flip":
+            blob[at] ^= 1 << data.draw(st.integers(0, 7))
+        elif kind == "cut":
+            del blob[at:]
+        elif kind == "drop":
+            del blob[at:at + data.draw(st.integers(1, 64))]
+        else:
+            blob[at:at] = data.draw(st.binary(min_size=1, max_size=64))
+        if not blob:
+            blob = bytearray(b"x")
+    sandbox = tmp_path / "sandbox"
+    sandbox.mkdir(exist_ok=True)
+    for old in sandbox.iterdir():
+        import shutil
+        shutil.rmtree(old) if old.is_dir() else old.unlink()
+    ssp = sandbox / "in.ssp"
+    ssp.write_bytes(bytes(blob))
+    out = sandbox / "imported" / "s.toml"
+    try:
+        import_ssp(ssp, out)
+    except SspError as exc:
+        assert str(ssp) in str(exc)
+        assert not (sandbox / "imported" / "s_fmus").exists()
+    written = {p.relative_to(sandbox) for p in sandbox.rglob("*")}
+    assert all(p.parts[0] in ("in.ssp", "imported") for p in written), written
