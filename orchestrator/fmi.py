@@ -31,6 +31,7 @@ from fmpy.fmi2 import (
 )
 
 from .filecache import FileCache
+from .outputs import OutputError
 
 STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 PLATFORM = "linux64"      # the only platform whose FMU binaries flapfsi builds and tests
@@ -155,7 +156,12 @@ def unpacked(path: Path) -> str:
             atexit.register(shutil.rmtree, _ROOT[0], True)
         folder = str(Path(_ROOT[0]) / digest[:24])
         shutil.rmtree(folder, ignore_errors=True)
-        _UNPACKED[digest] = extract(str(path), unzipdir=folder)
+        try:
+            _UNPACKED[digest] = extract(str(path), unzipdir=folder)
+        except OSError as exc:
+            shutil.rmtree(folder, ignore_errors=True)
+            raise OutputError(f"cannot unpack {Path(path).name} into {_ROOT[0]}: {exc.strerror or exc} "
+                              f"(the temporary folder; set TMPDIR to a folder with room)") from None
     return _UNPACKED[digest]
 
 

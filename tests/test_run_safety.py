@@ -156,6 +156,19 @@ def small_filesystem(path: Path, size: str, read_only=False):
         subprocess.run(["umount", "-l", str(path)], capture_output=True)
 
 
+def test_a_full_temporary_folder_is_named(tmp_path, build):
+    """Issue 25: a full temporary folder ended in an internal error; now the run stops before
+    stepping, names the folder and what to do, and leaves nothing in it."""
+    with small_filesystem(tmp_path / "tiny", "64k") as tiny:
+        if tiny is None:
+            pytest.fail("this machine cannot mount a tmpfs (needs root); the check cannot run here")
+        p = flapfsi(build, "run", hover_copy(tmp_path, 2), "--out", tmp_path / "run", tmpdir=tiny)
+        _, stderr = p.communicate(timeout=120)
+        assert p.returncode == 1 and "cannot unpack" in stderr and "No space left on device" in stderr, stderr
+        assert "set TMPDIR" in stderr and "internal error" not in stderr
+        assert list(tiny.iterdir()) == []
+
+
 def test_unwritable_outputs_fail_before_stepping(tmp_path, build, capsys):
     from flapfsi.cli import main
     scenario = hover_copy(tmp_path, 2)
