@@ -297,7 +297,7 @@ def cmd_wing(args) -> int:
         wing = wing_tools.import_csv(args.csv, args.out, frequencies=args.frequencies, zeta=args.zeta,
                                      planform=args.planform, normalise=args.normalise,
                                      length_unit=args.length_unit, mass_unit=args.mass_unit,
-                                     name=args.name)
+                                     name=args.name, probes=args.probes)
         print(wing_tools.describe(wing, args.out))
         for text in wing_tools.plausibility_warnings(wing):
             print(f"{args.out}: warning: {text}", file=sys.stderr)
@@ -730,6 +730,8 @@ def _add_wing_commands(sub) -> None:
     p.add_argument("--mass-unit", choices=["kg", "g", "mg"],
                    help="unit of dm (required unless the file has a '# mass_unit: ...' line)")
     p.add_argument("--name", default="", help="name stored in the wing file")
+    p.add_argument("--probes", help="CSV with columns name,x,y (the nodes' length unit): where the structure FMU "
+                   "reports the deflection W (default: leading edge, mid-chord, trailing edge at 90 %% span)")
     p = wsub.add_parser("plot", help="PNG of the planform, the strips and each mode shape")
     p.add_argument("file")
     p.add_argument("--out", help="PNG to write (default: the wing file with .png)")

@@ -319,6 +319,25 @@ def modal_forces(el: BladeElements, loads: StripLoads) -> tuple[np.ndarray, floa
     return (Q, float(dF.sum())) if dF.ndim == 1 else (Q, dF.sum(axis=-1))
 
 
+def wing_loads(el: BladeElements, loads: StripLoads, Omega, V_inf=None, dq=None) -> tuple[np.ndarray, np.ndarray, float]:
+    """The aerodynamic force ``F_w`` and moment ``M_w`` about the hinge in the wing frame, and the
+    aerodynamic power ``P_aero`` (docs/conventions.md, physical results), of one instant's strips:
+    strip force ``f_i = (dF_A, 0, dF_N + dF_AM)`` at its load point ``p_i = (x_cp, r, 0)``,
+    ``M_w = sum p_i x f_i``, ``P_aero = -sum f_i . u_i`` with ``u_i = Omega x p_i - V_inf`` (plus
+    the elastic normal velocity at ``p_i`` from the modal velocities ``dq``, two-way)."""
+    fa, fn = loads.dF_A, loads.dF_N + loads.dF_AM
+    x, r = loads.x_cp, el.r
+    F_w = np.array([fa.sum(), 0.0, fn.sum()])
+    M_w = np.array([r @ fn, -(x @ fn), -(r @ fa)])
+    Ox, Oy, Oz = (float(v) for v in Omega)
+    ux, uz = -Oz * r, Ox * r - Oy * x                  # Omega x p, its x and z (y carries no force)
+    if V_inf is not None:
+        ux, uz = ux - float(V_inf[0]), uz - float(V_inf[2])
+    if dq is not None:
+        uz = uz + el.load_shapes(loads) @ np.asarray(dq, dtype=float)
+    return F_w, M_w, float(-(fa @ ux + fn @ uz))
+
+
 def spanwise_force_centre(r, dF_N) -> float | None:
     """The spanwise force centre (paper Fig. 8): ``r_F = sum r_i |dF_N,i| / sum |dF_N,i|`` over the
     strips at ``r`` (n,) and, for loads of several instants (instants, n), over the instants too

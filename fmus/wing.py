@@ -24,6 +24,9 @@ import numpy as np
 
 REQUIRED_KEYS = ("planform_y", "planform_x_le", "planform_x_te", "x", "y", "dm", "phi", "f_n", "zeta")
 TEXT_KEYS = ("name", "source")
+PROBE_KEYS = ("probe_x", "probe_y", "probe_names")     # optional: where the structure FMU reports W
+MAX_PROBES = 64
+DEFAULT_PROBE_SPAN = 0.9       # without probes: leading edge, mid-chord and trailing edge at 90 % of the span
 ORTHONORMALITY_TOLERANCE = 1e-6
 COVERAGE = 0.06        # outline points must lie within this fraction of the span of a node
 AREAL_DENSITY = (1e-3, 10.0)   # kg/m^2: wing mass over planform area, insect wings ~0.01 to 0.5
@@ -57,6 +60,37 @@ def wing_problems(arrays: dict) -> list[str]:
         problems = stage(a)
         if problems:
             return problems
+    return _probe_problems(arrays, a)
+
+
+def _probe_problems(arrays: dict, a: dict) -> list[str]:
+    """Optional probe points: probe_x, probe_y (m, wing frame) together, of one length, on the
+    planform; probe_names, if given, one text per probe."""
+    have = [k for k in PROBE_KEYS if k in arrays]
+    if not have:
+        return []
+    if "probe_x" not in arrays or "probe_y" not in arrays:
+        return ["probe_x, probe_y: give both (the probes' positions in the wing frame, m)"]
+    try:
+        px, py = (np.asarray(arrays[k], dtype=float) for k in ("probe_x", "probe_y"))
+    except (TypeError, ValueError):
+        return ["probe_x, probe_y: expected real numbers"]
+    if px.ndim != 1 or px.shape != py.shape or not 1 <= px.size <= MAX_PROBES:
+        return [f"probe_x, probe_y: expected two 1-D arrays of one length, 1 to {MAX_PROBES} probes"]
+    if not (np.all(np.isfinite(px)) and np.all(np.isfinite(py))):
+        return ["probe_x, probe_y: non-finite value"]
+    y0, y1 = a["planform_y"][0], a["planform_y"][-1]
+    tol = 1e-6 * (y1 - y0)
+    off = (py < y0 - tol) | (py > y1 + tol)
+    off |= (px < np.interp(py, a["planform_y"], a["planform_x_le"]) - tol)
+    off |= (px > np.interp(py, a["planform_y"], a["planform_x_te"]) + tol)
+    if np.any(off):
+        i = int(np.argmax(off))
+        return [f"probe_x, probe_y: probe {i + 1} at ({px[i]:.6g}, {py[i]:.6g}) m is off the planform"]
+    if "probe_names" in arrays:
+        names = np.asarray(arrays["probe_names"])
+        if names.dtype.kind != "U" or names.shape != px.shape:
+            return ["probe_names: expected one text per probe"]
     return []
 
 
@@ -235,6 +269,9 @@ class WingModel:
     zeta: np.ndarray
     name: str = ""
     source: str = ""
+    probe_x: np.ndarray | None = None
+    probe_y: np.ndarray | None = None
+    probe_names: tuple = ()
     _interpolator: object = field(default=None, repr=False, compare=False)
 
     @classmethod
@@ -245,6 +282,9 @@ class WingModel:
         kw = {k: np.array(arrays[k], dtype=float) for k in REQUIRED_KEYS}
         for k in TEXT_KEYS:
             kw[k] = str(np.asarray(arrays[k])) if k in arrays else ""
+        if "probe_x" in arrays:
+            kw["probe_x"], kw["probe_y"] = (np.array(arrays[k], dtype=float) for k in ("probe_x", "probe_y"))
+            kw["probe_names"] = tuple(str(n) for n in arrays["probe_names"]) if "probe_names" in arrays else ()
         return cls(**kw)
 
     @classmethod
@@ -266,6 +306,9 @@ class WingModel:
         """The wing file's bytes (an .npz archive of the keys above)."""
         arrays = {k: getattr(self, k) for k in REQUIRED_KEYS}
         arrays.update(name=np.str_(self.name), source=np.str_(self.source))
+        if self.probe_x is not None:
+            names, x, y = self.probes()
+            arrays.update(probe_x=x, probe_y=y, probe_names=np.array(names))
         return npz_bytes(arrays)
 
     def save(self, path) -> None:
@@ -332,6 +375,19 @@ class WingModel:
         if self._interpolator is None:
             self._interpolator = ThinPlateSpline(self.x, self.y, self.phi, scale=self.span)
         return self._interpolator(np.ravel(x), np.ravel(y))
+
+    def probes(self) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
+        """``(names, x, y)`` of the points where the structure FMU reports the deflection ``W``:
+        the wing file's, or the leading edge, mid-chord and trailing edge at 90 % of the span."""
+        if self.probe_x is not None:
+            n = self.probe_x.size
+            names = self.probe_names or tuple(f"probe {i + 1}" for i in range(n))
+            return tuple(names), self.probe_x.copy(), self.probe_y.copy()
+        y = self.y_root + DEFAULT_PROBE_SPAN * self.span
+        le, te = float(self.x_le(y)), float(self.x_te(y))
+        pct = f"{100 * DEFAULT_PROBE_SPAN:g} % span"
+        return ((f"leading edge, {pct}", f"mid-chord, {pct}", f"trailing edge, {pct}"),
+                np.array([le, 0.5 * (le + te), te]), np.full(3, y))
 
     def modal_forces_at(self, x, y, F_N) -> np.ndarray:
         """Eq. 16 for normal point loads ``F_N`` (..., n_points) at the points ``(x, y)`` (n_points,),

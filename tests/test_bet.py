@@ -98,3 +98,27 @@ def test_normal_force_opposes_the_stroke(hawkmoth_fmus, hawkmoth_wing):
 def test_bet_fmu_alone_in_simulate_fmu(hawkmoth_fmus):
     res = fmpy.simulate_fmu(str(hawkmoth_fmus["bet"]), stop_time=0.01, step_size=1e-3)
     assert res["time"][-1] == pytest.approx(0.01) and np.all(res["F_N"] == 0.0)
+
+
+@pytest.mark.parametrize("V_inf", [(0.0, 0.0, 0.0), (-1.2, 0.3, 0.4)])
+def test_force_moment_and_power_of_one_strip_by_hand(rect_wing, fmus_for, V_inf):
+    """Issue 26: the BET FMU's F_w, M_w, P_aero from one strip by hand (f = (dF_A, 0, dF_N + dF_AM)
+    at (x_cp, r, 0); P_aero = -f . (Omega x p - V_inf)); for the rigid wing P_aero is also
+    -Omega . M_w + F_w . V_inf (docs/conventions.md)."""
+    Omega, dOmega = (120.0, -35.0, 80.0), (9000.0, -4000.0, 2000.0)
+    h = hand_strip(0.025, 0.05, -0.003, 0.009, Omega, dOmega, V_inf=V_inf)
+    dF_A = h["dD"] * math.cos(h["A"]) - h["dL"] * math.sin(h["A"])
+    f = np.array([dF_A, 0.0, h["dFN"] + h["dFAM"]])
+    p = np.array([h["x_cp"], 0.025, 0.0])
+    F_hand, M_hand = f, np.cross(p, f)
+    P_hand = -f @ (np.cross(Omega, p) - np.array(V_inf))
+    start = {f"{n}[{i + 1}]": v for n, vec in (("Omega", Omega), ("dOmega", dOmega), ("V_inf", V_inf))
+             for i, v in enumerate(vec)}
+    res = fmpy.simulate_fmu(str(fmus_for(rect_wing, "bet")), stop_time=1e-3, step_size=1e-3,
+                            start_values={**start, "n_strips": 1})[0]
+    F_w = np.array([res[f"F_w[{i}]"] for i in (1, 2, 3)])
+    M_w = np.array([res[f"M_w[{i}]"] for i in (1, 2, 3)])
+    np.testing.assert_allclose(F_w, F_hand, rtol=1e-12, atol=1e-18)
+    np.testing.assert_allclose(M_w, M_hand, rtol=1e-12, atol=1e-20)
+    assert res["P_aero"] == pytest.approx(P_hand, rel=1e-12)
+    assert res["P_aero"] == pytest.approx(-np.dot(Omega, M_w) + np.dot(F_w, V_inf), rel=1e-12)

@@ -285,7 +285,7 @@ def test_memory_of_a_run_does_not_grow_with_its_length(tmp_path, build):
             Recorder.open = original
         assert result.time.size == 100 * wingbeats + 1
     short, long = seen
-    assert long._block.shape == (BLOCK_ROWS, 26) and short._block.shape[0] <= BLOCK_ROWS
+    assert long._block.shape == (BLOCK_ROWS, 36) and short._block.shape[0] <= BLOCK_ROWS
     assert long._ring.shape == short._ring.shape == (201, 6)    # two wingbeats of the 6 harmonic columns
 
 

@@ -87,3 +87,35 @@ def test_harmonic_forcing_at_the_hover_step(hawkmoth_fmus, hawkmoth_wing, order,
     assert error < tolerance
     if order == 0:
         assert error > 0.5 * W * 4e-4 / 2       # the h/2 lag is really there
+
+
+def test_deflection_at_the_probes_is_eq_7(fmus_for, tmp_path):
+    """Issue 26: W[p] = sum_k phi_k(probe p) q_k: at a node exactly phi @ q there, between nodes
+    the interpolation the wing defines (fmus.wing.WingModel.modes_at); a wing without probes
+    reports the default three at 90 % of the span; the probes' names are in the model description."""
+    import dataclasses
+
+    from tests.support import plate_wing
+    base = plate_wing(0.0, 0.05, [-0.003, -0.003], [0.009, 0.009],
+                      [lambda x, y: y * y, lambda x, y: (x - 0.001) * y], n_span=11, n_chord=5)
+    node = 17                                                     # a structural node
+    between = (0.00123, 0.0317)                                   # no node there
+    wing = dataclasses.replace(base, probe_x=np.array([base.x[node], between[0]]),
+                               probe_y=np.array([base.y[node], between[1]]), probe_names=("node 17", "between"))
+    for w, expected_names in ((wing, ["node 17", "between"]), (base, None)):
+        fmu = fmus_for(w, "structure")
+        md = fmpy.read_model_description(str(fmu))
+        described = [v.description for v in md.modelVariables if v.name.startswith("W[")]
+        names, px, py = w.probes()
+        assert len(described) == len(names) and all(n in d for n, d in zip(names, described))
+        if expected_names:
+            assert list(names) == expected_names
+        else:
+            assert len(names) == 3 and np.allclose(py, 0.045) and px[0] == -0.003 and px[2] == 0.009
+        res = run(fmu, 0.02, 1e-4, {"Q[1]": 3.0, "Q[2]": -1.5})
+        q = np.column_stack([res["q[1]"], res["q[2]"]])
+        W = np.column_stack([res[f"W[{i + 1}]"] for i in range(len(names))])
+        assert np.abs(q).max() > 0
+        np.testing.assert_allclose(W, q @ w.modes_at(px, py).T, rtol=1e-12, atol=1e-15)
+        if expected_names:
+            np.testing.assert_allclose(W[:, 0], q @ w.phi[node], rtol=1e-9, atol=1e-15)     # exact at the node

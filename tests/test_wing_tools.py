@@ -127,3 +127,28 @@ def test_analytic_wing_through_a_scenario(tmp_path, hawkmoth_fmus):
             Q += (h["dFN"] + h["dFAM"]) * (phi[:, 0] + phi[:, 1] * h["x_cp"] + phi[:, 2] * r)
         got = np.array([row[header.index(f"aero.Q[{k}]")] for k in (1, 2, 3)])
         np.testing.assert_allclose(got, Q, rtol=1e-8, atol=1e-10 * np.abs(Q).max())
+
+
+def test_import_with_probes_and_show_them(tmp_path, hawkmoth_wing, capsys):
+    """Issue 26: probes given with --probes (in the nodes' unit) go into the wing file, wing show
+    lists them, and a probe off the planform is refused by name."""
+    csv = tmp_path / "fe.csv"
+    write_csv(csv, hawkmoth_wing)
+    probes = tmp_path / "probes.csv"
+    probes.write_text("name,x,y\ntip leading edge,0.5,52\nmid-span trailing edge,10,27\n")
+    out = tmp_path / "w.npz"
+    assert main(["wing", "import", str(csv), "--out", str(out), "--length-unit", "mm", "--mass-unit", "mg",
+                 "--probes", str(probes)]) == 0
+    w = WingModel.load(out)
+    names, x, y = w.probes()
+    assert names == ("tip leading edge", "mid-span trailing edge")
+    np.testing.assert_allclose(x, [0.0005, 0.010], rtol=1e-12)
+    np.testing.assert_allclose(y, [0.052, 0.027], rtol=1e-12)
+    capsys.readouterr()
+    assert main(["wing", "show", str(out)]) == 0
+    shown = capsys.readouterr().out
+    assert "W[1] tip leading edge: x = 0.5 mm, y = 52 mm" in shown and "W[2] mid-span trailing edge" in shown
+    probes.write_text("name,x,y\noff the wing,40,20\n")
+    assert main(["wing", "import", str(csv), "--out", str(tmp_path / "bad.npz"), "--length-unit", "mm",
+                 "--mass-unit", "mg", "--probes", str(probes)]) == 2
+    assert "probe 1 at (0.04, 0.02) m is off the planform" in capsys.readouterr().err

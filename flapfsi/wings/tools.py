@@ -33,7 +33,32 @@ def describe(wing: WingModel, path: str = "") -> str:
                      f"   {ptxt:>20}   ({b[0]:+8.3f}, {b[1]:+8.3f})")
     I0 = wing.inertia_tensor
     lines.append("  I_0 [kg m^2] (Sec. 2.1): " + "; ".join(" ".join(f"{v:+.4e}" for v in row) for row in I0))
+    names, px, py = wing.probes()
+    lines.append(f"  probes ({'the wing file' + chr(39) + 's' if wing.probe_x is not None else 'default'}): the "
+                 f"structure FMU's W[1..{len(names)}] [mm]")
+    lines += [f"    W[{i + 1}] {n}: x = {1e3 * x:.4g} mm, y = {1e3 * y:.4g} mm" for i, (n, x, y) in enumerate(zip(names, px, py))]
     return "\n".join(lines)
+
+
+def _probes(path: Path, length_scale: float) -> dict:
+    """A probes CSV (``name,x,y``, in the nodes' length unit): where the structure FMU reports W."""
+    try:
+        _, header, rows = read_csv_table(path, numeric=["x", "y"], known=("name",))
+    except TableError as exc:
+        raise WingFileError(str(path), [f"row {exc.row}: {exc.reason}" if exc.row else exc.reason]) from None
+    if "x" not in header or "y" not in header:
+        raise WingFileError(str(path), ["header: expected columns name,x,y (the probes' positions)"])
+    names = _text_column(path, "name") if "name" in header else [f"probe {i + 1}" for i in range(len(rows))]
+    return {"probe_x": length_scale * np.array([v[header.index("x")] for _, v in rows]),
+            "probe_y": length_scale * np.array([v[header.index("y")] for _, v in rows]),
+            "probe_names": np.array(names)}
+
+
+def _text_column(path: Path, column: str) -> list[str]:
+    import csv
+    with open(path, newline="") as fh:
+        lines = [line for line in fh if line.strip() and not line.lstrip().startswith("#")]
+    return [row[column].strip() for row in csv.DictReader(lines)]
 
 
 def check(path) -> list[str]:
@@ -107,7 +132,7 @@ def _node_extent(x: np.ndarray, y: np.ndarray):
 
 
 def import_csv(csv_path, out, frequencies=None, zeta=None, planform=None, normalise=False,
-               length_unit=None, mass_unit=None, name="") -> WingModel:
+               length_unit=None, mass_unit=None, name="", probes=None) -> WingModel:
     """A wing file from an FE tool's export of nodes, lumped masses and mode shapes.
 
     The CSV (docs/wings.md) has a header row ``x,y,dm,phi_1,...,phi_n`` and may carry
@@ -163,6 +188,8 @@ def import_csv(csv_path, out, frequencies=None, zeta=None, planform=None, normal
     arrays = dict(planform_y=py, planform_x_le=pxl, planform_x_te=pxt, x=x, y=y, dm=dm, phi=phi,
                   f_n=f_n, zeta=z, name=np.str_(name or csv_path.stem),
                   source=np.str_(f"imported from {csv_path.name}" + (", mass-normalised" if normalise else "")))
+    if probes is not None:
+        arrays.update(_probes(Path(probes), L))
     problems = wing_problems(arrays)
     if problems:
         hint = "" if normalise else " (--normalise mass-normalises the modes)"
