@@ -68,6 +68,13 @@ def inertial_forces(p: ModalParameters, Omega, dOmega) -> np.ndarray:
     return p.b @ np.asarray(dOmega, dtype=float) - Omega[2] * (p.a @ Omega)
 
 
+def modal_energies(p: ModalParameters, q, dq) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per instant (rows of q, dq): the elastic energy ``1/2 sum w_k^2 q_k^2``, the kinetic energy
+    ``1/2 sum dq_k^2`` and the structural dissipation ``D = sum 2 zeta_k w_k dq_k^2`` of the modes."""
+    q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
+    return (0.5 * (q * q) @ p.omega2, 0.5 * np.sum(dq * dq, axis=-1), (dq * dq) @ (2.0 * p.zeta * p.omega))
+
+
 def modal_acceleration(p: ModalParameters, q, dq, Omega, dOmega, Q) -> np.ndarray:
     """``q''`` from Eq. 18 with modal damping."""
     return (inertial_forces(p, Omega, dOmega) + np.asarray(Q, dtype=float)

@@ -395,6 +395,21 @@ class WingModel:
         return modal_force(F_N, self.modes_at(x, y))
 
 
+def inertial_power(I_0: np.ndarray, Omega, dOmega) -> np.ndarray:
+    """The power the flight muscles spend accelerating the rigid wing (docs/conventions.md):
+    ``P_inertial = Omega . (I_0 dOmega + Omega x I_0 Omega)``, rows of Omega, dOmega (..., 3);
+    it is d/dt of the kinetic energy 1/2 Omega . I_0 Omega, so its mean over a period is zero."""
+    Omega, dOmega = np.asarray(Omega, dtype=float), np.asarray(dOmega, dtype=float)
+    L = Omega @ I_0.T
+    return np.sum(Omega * (dOmega @ I_0.T + np.cross(Omega, L)), axis=-1)
+
+
+def elastic_twist(W_le, W_te, chord):
+    """The elastic twist at a spanwise station (docs/conventions.md): ``atan((W_TE - W_LE) / c)``,
+    positive when the trailing edge deflects along +z."""
+    return np.arctan((np.asarray(W_te) - np.asarray(W_le)) / chord)
+
+
 def modal_force(F_N, phi) -> np.ndarray:
     """Eq. 16: ``Q_k = sum_i F_N,i phi_k(p_i)``, the modal force of normal point loads ``F_N``
     (..., n_points) at points where the mode shapes are ``phi`` (n_points, n_modes), or one set of

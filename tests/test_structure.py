@@ -119,3 +119,30 @@ def test_deflection_at_the_probes_is_eq_7(fmus_for, tmp_path):
         np.testing.assert_allclose(W, q @ w.modes_at(px, py).T, rtol=1e-12, atol=1e-15)
         if expected_names:
             np.testing.assert_allclose(W[:, 0], q @ w.phi[node], rtol=1e-9, atol=1e-15)     # exact at the node
+
+
+def test_rigid_wing_inertia_and_its_power(tmp_path):
+    """Issue 26: I_0 of a uniform rectangular plate against its closed form (about a corner on
+    the hinge line: I_xx = m b^2/3, I_yy = m a^2/3, I_xy = -m a b/4, I_zz = I_xx + I_yy), and the
+    inertial power integrates to zero over a wingbeat (it is d/dt of 1/2 Omega . I_0 Omega)."""
+    from flapfsi.fmus.kinematics import FourierKinematics
+    from flapfsi.fmus.wing import inertial_power
+    from tests.support import plate_wing
+    a, b, m = 0.012, 0.05, 1e-3                                   # chord along x, span along y, mass
+    wing = plate_wing(0.0, b, [0.0, 0.0], [a, a], [lambda x, y: y], n_span=61, n_chord=21)
+    nx, ny = 21, 61                                               # lumped masses by the trapezoid rule
+    wx, wy = np.full(nx, 1.0), np.full(ny, 1.0)
+    wx[[0, -1]] = wy[[0, -1]] = 0.5
+    dm = (np.outer(wy, wx) / (wx.sum() * wy.sum()) * m).ravel()
+    import dataclasses
+    wing = dataclasses.replace(wing, dm=dm)
+    I = wing.inertia_tensor
+    exact = np.array([[m * b * b / 3, -m * a * b / 4, 0], [-m * a * b / 4, m * a * a / 3, 0],
+                      [0, 0, m * (a * a + b * b) / 3]])
+    np.testing.assert_allclose(I, exact, rtol=2e-3)           # the trapezoid rule's error: 1/(2 n^2) of x^2
+    k = FourierKinematics({"f": 25.0, "alpha0": 1.0, "beta0": 0.7, "gamma0": 0.3, "phi_beta": 1.5,
+                           "phi_gamma": 0.4, "alpha_2": 0.2, "phi_alpha_2": 0.3})
+    t = np.arange(400) / 400 / 25.0
+    _, Omega, dOmega = k.state(t, np)
+    P = inertial_power(I, np.column_stack(Omega), np.column_stack(dOmega))
+    assert np.abs(P).max() > 0 and abs(P.mean()) < 1e-10 * np.abs(P).max()
