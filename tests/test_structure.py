@@ -136,13 +136,13 @@ def test_rigid_wing_inertia_and_its_power(tmp_path):
     dm = (np.outer(wy, wx) / (wx.sum() * wy.sum()) * m).ravel()
     import dataclasses
     wing = dataclasses.replace(wing, dm=dm)
-    I = wing.inertia_tensor
+    I_0 = wing.inertia_tensor
     exact = np.array([[m * b * b / 3, -m * a * b / 4, 0], [-m * a * b / 4, m * a * a / 3, 0],
                       [0, 0, m * (a * a + b * b) / 3]])
-    np.testing.assert_allclose(I, exact, rtol=2e-3)           # the trapezoid rule's error: 1/(2 n^2) of x^2
+    np.testing.assert_allclose(I_0, exact, rtol=2e-3)           # the trapezoid rule's error: 1/(2 n^2) of x^2
     k = FourierKinematics({"f": 25.0, "alpha0": 1.0, "beta0": 0.7, "gamma0": 0.3, "phi_beta": 1.5,
                            "phi_gamma": 0.4, "alpha_2": 0.2, "phi_alpha_2": 0.3})
     t = np.arange(400) / 400 / 25.0
     _, Omega, dOmega = k.state(t, np)
-    P = inertial_power(I, np.column_stack(Omega), np.column_stack(dOmega))
+    P = inertial_power(I_0, np.column_stack(Omega), np.column_stack(dOmega))
     assert np.abs(P).max() > 0 and abs(P.mean()) < 1e-10 * np.abs(P).max()
