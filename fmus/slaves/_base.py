@@ -104,6 +104,9 @@ class FlapFsiSlave(Fmi2Slave):
         self._get_plans: dict = {}        # tuple of value references -> segments (see _plan)
         self._set_plans: dict = {}
         self._ranges: list = []           # (name, getter, min, max, unit, why) of ranged parameters
+        self._derived_vrs = frozenset()   # outputs worked out only when read (derive_outputs)
+        self._derived_fresh = False
+        self._wants_derived: dict = {}
 
     # --- declarations --------------------------------------------------------------------
     def _declare(self, var, unit=None, why=None):
@@ -244,9 +247,27 @@ class FlapFsiSlave(Fmi2Slave):
                 segments.append((attr, index, None if index is None else index + 1, j, j + 1))
         return segments
 
+    def derive_outputs(self, attrs: tuple[str, ...], compute) -> None:
+        """The outputs bound to ``attrs`` are worked out by ``compute()`` only when a master reads
+        one of them (a run that does not record them pays nothing); ``outputs_changed()`` after
+        every evaluation makes them stale."""
+        self._derived_vrs = frozenset(vr for vr, (attr, _, _) in self._where.items() if attr in attrs)
+        self._derived_compute = compute
+
+    def outputs_changed(self) -> None:
+        self._derived_fresh = False
+
     def get_real(self, vrs):
         # Runs of array elements are read with one tolist() each (a master reads the same
         # references every step, so the plan is made once).
+        if not self._derived_fresh and self._derived_vrs:
+            key = tuple(vrs)
+            wants = self._wants_derived.get(key)
+            if wants is None:
+                wants = self._wants_derived[key] = not self._derived_vrs.isdisjoint(key)
+            if wants and self.initialized:
+                self._guard("fmi2GetReal", self._derived_compute)
+                self._derived_fresh = True
         try:
             if self.inputs_changed:
                 self.refresh()
@@ -365,6 +386,7 @@ class FlapFsiSlave(Fmi2Slave):
     def restored(self) -> None:
         """Rebuild what initialisation derives from the restored parameters."""
         self.parameters_changed = True
+        self._derived_fresh = False
 
     def _get_fmu_state(self):
         try:

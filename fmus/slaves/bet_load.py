@@ -71,12 +71,10 @@ class BetLoad(FlapFsiSlave):
         self.real("F_N", "output", "continuous", "N", "Total aerodynamic normal force incl. added mass")
         # Physical results (docs/conventions.md), worked out only when a master reads them
         self.F_w, self.M_w, self.P_aero = np.zeros(3), np.zeros(3), 0.0
-        self._physical_fresh = False
-        self._wants_physical: dict = {}
         self.vector("F_w", "output", "continuous", "N", "Aerodynamic force on the wing, wing frame (strip forces summed)")
         self.vector("M_w", "output", "continuous", "N.m", "Aerodynamic moment about the hinge, wing frame")
         self.real("P_aero", "output", "continuous", "W", "Aerodynamic power: the rate at which the wing does work on the air")
-        self._physical_vrs = {vr for vr, (attr, _, _) in self._where.items() if attr in ("F_w", "M_w", "P_aero")}
+        self.derive_outputs(("F_w", "M_w", "P_aero"), self._physical)
 
     def _coefficients(self) -> AeroCoefficients:
         values = dict(rho=self.rho, CLmax=self.CLmax, CDmax=self.CDmax, CD0=self.CD0)
@@ -104,17 +102,7 @@ class BetLoad(FlapFsiSlave):
             loads = strip_loads(self._elements, self._coef, self.Omega, self.dOmega, elastic, self.V_inf)
             Q, self.F_N = modal_forces(self._elements, loads)
         self.Q[:] = Q
-        self._physical_fresh = False
-
-    def get_real(self, vrs):
-        if not self._physical_fresh:
-            key = tuple(vrs)
-            wants = self._wants_physical.get(key)
-            if wants is None:
-                wants = self._wants_physical[key] = not self._physical_vrs.isdisjoint(key)
-            if wants and self._elements is not None:
-                self._physical()
-        return super().get_real(vrs)
+        self.outputs_changed()
 
     def _physical(self) -> None:
         """F_w, M_w, P_aero of the instant Q belongs to (the inputs last set)."""
@@ -124,7 +112,6 @@ class BetLoad(FlapFsiSlave):
             loads = strip_loads(el, self._coef, self.Omega, self.dOmega, elastic, self.V_inf)
             F_w, M_w, self.P_aero = wing_loads(el, loads, self.Omega, self.V_inf, self.dq if self.two_way else None)
         self.F_w[:], self.M_w[:] = F_w, M_w
-        self._physical_fresh = True
 
     def _sample(self, t: float) -> None:
         self.history.add(t, self._inputs)
@@ -137,7 +124,6 @@ class BetLoad(FlapFsiSlave):
 
     def restored(self) -> None:
         super().restored()
-        self._physical_fresh = False
         if not self.initialized:
             self._elements = None
         elif self._elements is None or self._elements.n_strips != self.n_strips:
@@ -161,7 +147,7 @@ class BetLoad(FlapFsiSlave):
                                                      self.two_way, now=1.0 if self.inputs_at_step_end else 0.0)
         self.Q[:] = Q
         self.Q_mean[:] = Q_mean
-        self._physical_fresh = False
+        self.outputs_changed()
 
     def state_part(self, name: str):
         if name.startswith("history."):

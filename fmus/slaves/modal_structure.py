@@ -83,13 +83,10 @@ class ModalStructure(FlapFsiSlave):
         self._probes = (probe_x, probe_y)
         self._probe_modes = None
         self.W = np.zeros(len(self.probe_names))
-        self._W_fresh = False
-        self._wants_W: dict = {}
-        first = len(self.vars)
         for i, name in enumerate(self.probe_names):
             self.real(f"W[{i + 1}]", "output", "continuous", "m", f"Elastic deflection (Eq. 7) along +z at {name} "
                       f"(x = {probe_x[i]:.6g} m, y = {probe_y[i]:.6g} m)", attr="W", index=i)
-        self._W_vrs = set(range(first, len(self.vars)))
+        self.derive_outputs(("W",), self._deflection)
 
     def _check_deflection(self, t: float) -> None:
         """The divergence guard, whatever drives the structure: a wing whose elastic deflection
@@ -111,24 +108,13 @@ class ModalStructure(FlapFsiSlave):
     def _publish(self) -> None:
         it = self.integrator
         self.q[:], self.dq[:], self.ddq[:], self.Q_inertial[:] = it.q, it.dq, it.ddq, it.Q_inertial
-        self._W_fresh = False
+        self.outputs_changed()
 
-    def get_real(self, vrs):
-        if not self._W_fresh:
-            key = tuple(vrs)
-            wants = self._wants_W.get(key)
-            if wants is None:
-                wants = self._wants_W[key] = not self._W_vrs.isdisjoint(key)
-            if wants:
-                if self._probe_modes is None:
-                    self._probe_modes = self.wing.modes_at(*self._probes)
-                self.W[:] = self._probe_modes @ self.q
-                self._W_fresh = True
-        return super().get_real(vrs)
-
-    def restored(self) -> None:
-        super().restored()
-        self._W_fresh = False
+    def _deflection(self) -> None:
+        """W at the probes, Eq. 7 with the wing's interpolation of the modes."""
+        if self._probe_modes is None:
+            self._probe_modes = self.wing.modes_at(*self._probes)
+        self.W[:] = self._probe_modes @ self.q
 
     def state_part(self, name: str):
         if not name.startswith("integrator."):
