@@ -97,7 +97,9 @@ class Recorder:
             except OSError as exc:
                 raise OutputError(f"cannot write {self._results_part}: {exc.strerror or exc}") from None
             header = ",".join(["time"] + self.columns) + "\n"
-            self._preallocate(len(header) + self.n_rows * (len(self.columns) + 1) * MAX_VALUE_BYTES)
+            most = len(header) + self.n_rows * (len(self.columns) + 1) * MAX_VALUE_BYTES
+            # the most the rows can take, or what the disk has beyond the estimate checked above
+            self._preallocate(most if free < 0 else max(min(most, free - SUMMARY_RESERVE - (1 << 20)), need))
             self._write(header)
         except BaseException:
             self._abandon()

@@ -125,7 +125,7 @@ def test_a_second_run_into_the_same_folder_is_refused(tmp_path, build):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["scenario"].endswith("long.toml")        # the first run's files, whole
     columns, data = read_results(out)
-    assert data.shape[0] == summary["time"]["steps_done"] + 1 and len(columns) == 26   # time + 25 outputs
+    assert data.shape[0] == summary["time"]["steps_done"] + 1 and len(columns) == 36   # time + 35 outputs
 
 
 def test_lock_dies_with_its_process(tmp_path, build):
@@ -205,9 +205,9 @@ def test_a_disk_filled_by_another_program_mid_run_loses_no_row(tmp_path, build, 
     """Issue 25: a disk that filled during the run dropped the rows in memory (4,095). The rows'
     blocks are reserved when the run starts: another program filling the disk cannot take them,
     and the run completes with every row."""
-    sc = load_scenario(hover_copy(tmp_path, 40), FlapFsiLibrary(build))
+    sc = load_scenario(hover_copy(tmp_path, 100), FlapFsiLibrary(build))      # 10,000 steps: seconds
     monkeypatch.setattr(recorder_module, "FLUSH_SECONDS", 0.0)     # write every row at once
-    with small_filesystem(tmp_path / "disk", "3m") as disk:
+    with small_filesystem(tmp_path / "disk", "12m") as disk:        # the rows need up to 9.3 MB
         if disk is None:
             pytest.fail("this machine cannot mount a tmpfs (needs root); the check cannot run here")
 
@@ -219,11 +219,13 @@ def test_a_disk_filled_by_another_program_mid_run_loses_no_row(tmp_path, build, 
                 while True:
                     fh.write(b"\0" * 4096)
             full["free"] = shutil.disk_usage(disk).free
+            full["when"] = rows_in(disk / "run" / "results.csv.part")
         filler = threading.Thread(target=fill)
         filler.start()
         result = Master(sc).run(disk / "run")
         filler.join()
         assert full["free"] < 64 * 1024 and (disk / "filler").stat().st_size > 0        # the disk did fill
+        assert full["when"] < result.summary["time"]["steps"]                           # while the run went on
         assert result.summary["status"] == "completed"
         columns, data = read_results(disk / "run")
         assert data.shape == (sc.n_steps + 1, len(columns)) and np.isfinite(data).all()
