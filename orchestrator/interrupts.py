@@ -96,11 +96,5 @@ def clear() -> int | None:
     return signum
 
 
-def reset() -> None:
-    """Listen to signals again (a process that goes on after acting on one: a sweep's worker)."""
-    global _received
-    _received = False
-
-
 def name(signum: int) -> str:
     return signal.Signals(signum).name
