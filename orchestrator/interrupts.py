@@ -55,11 +55,12 @@ def _handler(signum, frame):
 @contextmanager
 def handled():
     """Install the master's handlers for the duration (re-entrant; main thread only)."""
-    global _depth
+    global _depth, _received
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     if _depth == 0:
+        _received = False                   # a new command (or a script's next run) listens again
         for s in SIGNALS:
             _previous[s] = signal.signal(s, _handler)
     _depth += 1
