@@ -25,7 +25,7 @@ from xml.etree import ElementTree as ET
 
 import tomli_w
 
-from flapfsi.orchestrator.outputs import write_atomic
+from flapfsi.orchestrator.outputs import OutputError, write_atomic
 from flapfsi.orchestrator.scenario import Scenario, read_toml
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -126,15 +126,10 @@ class Archive:
 
     def extract(self, name: str, target: Path) -> Path:
         """Copy an entry to ``target`` (written beside it and renamed: never half a file)."""
-        data = self.read(name, limit=MAX_SSP_BYTES)
-        part = target.with_name(target.name + ".part")
         try:
-            part.write_bytes(data)
-            os.replace(part, target)
-        except OSError as exc:
-            part.unlink(missing_ok=True)
-            raise SspError(self.ssp, f"entry {name!r}", f"cannot write {target} ({exc.strerror or exc})") from None
-        return target
+            return write_atomic(target, self.read(name, limit=MAX_SSP_BYTES))
+        except OutputError as exc:
+            raise SspError(self.ssp, f"entry {name!r}", str(exc)) from None
 
 
 # --- export --------------------------------------------------------------------------------
