@@ -9,19 +9,31 @@ Three layers, dependencies flowing one way (docs/architecture.md):
   flapfsi (this)        the application: the command line, wings, studies, tables, cross-checks
 
 
-The Python API (flapfsi.api) is re-exported here, loaded on first use so that importing a layer
-below does not import the application:
+The Python API (flapfsi.api, docs/api.md) is re-exported here, loaded on first use so that
+importing a layer below does not import the application:
 
-    load_scenario, Scenario, run, Run, load_run, sweep, SweepTable, ScenarioError, RunError,
-    RunInterrupted, RunDiverged
+    scenarios and runs   load_scenario, Scenario, run, Run, load_run, stability_warnings, SCENARIOS,
+                         BUILD
+    sweeps               sweep, SweepTable
+    references, studies  reference, accuracy, energy_balance, analyze, Study
+    FMUs, wings, SSP     build_fmus, load_wing, save_wing, check_wing, WingCheck, build_wing, import_wing,
+                         export_ssp, import_ssp
+    errors               ScenarioError, RunError, RunInterrupted, RunDiverged, FmuError,
+                         OutputError, WingFileError, SspError, NotOneWayScenario, StepNotFound,
+                         SchedulerError
 """
 
-_API = {
-    "load_scenario": "flapfsi.api", "Scenario": "flapfsi.api", "run": "flapfsi.api", "Run": "flapfsi.api",
-    "load_run": "flapfsi.api", "sweep": "flapfsi.api", "SweepTable": "flapfsi.api",
+_API = {name: "flapfsi.api" for name in (
+    "load_scenario", "Scenario", "run", "Run", "load_run", "stability_warnings", "sweep", "SweepTable",
+    "reference", "accuracy", "energy_balance", "analyze", "Study", "build_fmus", "load_wing", "check_wing",
+    "WingCheck", "build_wing", "import_wing", "save_wing", "export_ssp", "import_ssp", "SCENARIOS", "BUILD")}
+_API.update({
     "ScenarioError": "flapfsi.orchestrator.schema", "RunError": "flapfsi.orchestrator.master",
     "RunInterrupted": "flapfsi.orchestrator.master", "RunDiverged": "flapfsi.orchestrator.master",
-}
+    "FmuError": "flapfsi.orchestrator.fmi", "OutputError": "flapfsi.orchestrator.outputs",
+    "WingFileError": "flapfsi.fmus.wing", "SspError": "flapfsi.ssp", "NotOneWayScenario": "flapfsi.studies.reference",
+    "StepNotFound": "flapfsi.studies.accuracy", "SchedulerError": "flapfsi.orchestrator.sweep",
+})
 __all__ = sorted(_API)
 
 

@@ -17,10 +17,17 @@ from pathlib import Path
 
 import numpy as np
 
-from flapfsi.library import DEFAULT_BUILD, FlapFsiLibrary
+from flapfsi.library import REPO, FlapFsiLibrary
 from flapfsi.orchestrator import scenario as _scenario
 from flapfsi.orchestrator.master import Master
 from flapfsi.orchestrator.recorder import read_results
+
+SCENARIOS = REPO / "scenarios"          # the shipped scenarios, wings, tables and kinematics
+BUILD = REPO / "build" / "fmus"         # where the API builds and finds the built-in FMUs (make fmus's)
+
+
+def _build_root(build_dir) -> Path:
+    return Path(build_dir) if build_dir is not None else BUILD
 
 
 class Scenario(_scenario.Scenario):
@@ -38,6 +45,13 @@ class Scenario(_scenario.Scenario):
         """The same scenario on another wing model (.npz, docs/wings.md); the built-in FMUs are
         built for it (and reused while it is unchanged)."""
         return self.with_changes(tables={"wing": {"file": str(Path(wing).resolve())}})
+
+    def with_wingbeats(self, wingbeats: int, steps_per_wingbeat: int | None = None) -> Scenario:
+        """The same scenario over ``wingbeats`` wingbeats (and ``steps_per_wingbeat``, if given):
+        a short run for a first look, a long one for a converged steady state."""
+        values = {"wingbeats": wingbeats, **({} if steps_per_wingbeat is None else
+                                            {"steps_per_wingbeat": steps_per_wingbeat})}
+        return self.with_changes(tables={"time": values})
 
     def with_flight(self, up=None, body_mass: float | None = None, source: str | None = None) -> Scenario:
         """The ``[flight]`` table changed: the vertical ``up`` in XYZ, ``body_mass`` in kg."""
@@ -60,14 +74,15 @@ def load_scenario(source, *, wing=None, base_dir=None, data_dirs=(), build_dir=N
     data_dirs : sequence of paths
         Folders besides the scenario's own that the files it names may lie in.
     build_dir : str or Path, optional
-        Where the built-in FMUs are built and found (default ``build/fmus``).
+        Where the built-in FMUs are built and found (default `BUILD`: the repository's
+        ``build/fmus``, where ``make fmus`` built them, whatever the current folder).
 
     Raises
     ------
     ScenarioError
         Naming the file, the key and what is wrong, as ``flapfsi run`` prints it.
     """
-    library = FlapFsiLibrary(Path(build_dir) if build_dir else DEFAULT_BUILD)
+    library = FlapFsiLibrary(_build_root(build_dir))
     if isinstance(source, dict):
         data = copy.deepcopy(source)
         path = Path(base_dir or Path.cwd()).resolve() / f"{data.get('title', 'scenario')}.toml"
@@ -118,6 +133,18 @@ class Run:
         """``{variable: {"mean", "orders": {n: {"magnitude", "phase"}}}}`` over the last wingbeat."""
         return self.summary.get("harmonics", {})
 
+    def harmonic(self, name: str, order: int) -> complex:
+        """The complex amplitude ``X_n`` (``|X_n| e^{i phase}``) of a variable of ``[output]
+        harmonics`` at ``order`` times the flap frequency, over the last wingbeat."""
+        import cmath
+        if name not in self.harmonics:
+            raise KeyError(f"{name!r} has no harmonics; those with: {', '.join(self.harmonics) or 'none'}")
+        orders = self.harmonics[name]["orders"]
+        if str(order) not in orders:
+            raise KeyError(f"{name!r}: no order {order}; orders: {', '.join(orders)}")
+        h = orders[str(order)]
+        return cmath.rect(h["magnitude"], h["phase"])
+
     @property
     def physical(self) -> dict:
         """Forces, lift, power, deflection, twist and the energy balance (docs/conventions.md)."""
@@ -155,45 +182,78 @@ def load_run(folder) -> Run:
     return Run(names, data, json.loads((folder / "summary.json").read_text()), folder)
 
 
-def run(scenario: Scenario, out=None, check_stability: bool = False) -> Run:
+def run(scenario: Scenario, out=None, *, check_stability: bool = False, estimate_error: bool = False,
+        on_warning=None, on_progress=None) -> Run:
     """Run a scenario; its physical results are in the summary.
 
     Parameters
     ----------
     scenario : Scenario
-        From ``load_scenario``.
+        From `load_scenario`. A scenario with ``steps_per_wingbeat = "auto"`` is refined until its
+        estimated error is below its tolerance; the summary's ``auto_step`` says what was chosen.
     out : str or Path, optional
         The run folder (results.csv, summary.json); without one the run is made in a temporary
         folder and kept in memory only.
     check_stability : bool
-        First the Floquet check of ``flapfsi run`` (``stability_warnings``, once per scenario):
-        its verdicts join the summary's warnings.
+        First the Floquet check of ``flapfsi run`` (`stability_warnings`, worked out once per
+        scenario): its verdicts join the summary's warnings.
+    estimate_error : bool
+        Then the run again at 1/2 and 1/4 of its step: each harmonic's estimated error
+        (Richardson, observed order) joins the summary as ``error_estimate``.
+    on_warning, on_progress : callable, optional
+        ``on_warning(text)`` for each warning as it happens; ``on_progress(done, total)`` steps.
+
+    Returns
+    -------
+    Run
 
     Raises
     ------
-    RunError, RunInterrupted, RunDiverged
+    RunError, RunInterrupted, RunDiverged, StepNotFound
         As ``flapfsi run``: what was computed until then is in ``out`` (without ``out``, in the
         temporary folder the message names, which is then kept).
     """
     import dataclasses
-
-    from flapfsi.physical import for_scenario
     if check_stability:
         verdicts = stability_warnings(scenario)
         if verdicts:
             scenario = dataclasses.replace(scenario, warnings=list(scenario.warnings) + verdicts)
-    section = for_scenario(scenario)
-    sections = [section] if section is not None else []
-    if out is not None:
-        Master(scenario, sections=sections).run(Path(out))
-        result = load_run(out)
-    else:                              # a temporary folder, kept (and named) if the run fails
-        tmp = Path(tempfile.mkdtemp(prefix="flapfsi_run_"))
-        Master(scenario, sections=sections).run(tmp)
-        result = load_run(tmp)
-        shutil.rmtree(tmp, ignore_errors=True)
-        result.folder = None
+
+    def work(folder: Path) -> None:
+        if scenario.auto_step is not None:
+            from flapfsi.studies.accuracy import auto_step_run
+            auto_step_run(scenario, folder, on_warning=on_warning)
+            return
+        summary = Master(scenario, sections=_sections(scenario)).run(folder, on_warning=on_warning,
+                                                                      on_progress=on_progress).summary
+        if estimate_error and summary.get("harmonics"):
+            from flapfsi.orchestrator.outputs import write_atomic
+            from flapfsi.orchestrator.recorder import SUMMARY, summary_text
+            from flapfsi.studies.accuracy import estimate_errors
+            summary = {**summary, "error_estimate": estimate_errors(scenario, summary, folder)}
+            write_atomic(folder / SUMMARY, summary_text(summary))
+    result = _in_folder(out, work)
     result.scenario = scenario
+    return result
+
+
+def _sections(scenario) -> list:
+    from flapfsi.physical import for_scenario
+    section = for_scenario(scenario)
+    return [section] if section is not None else []
+
+
+def _in_folder(out, work) -> Run:
+    """``work(folder)`` writes a run into ``out``, or into a temporary folder that is read into
+    memory and removed (kept, and named by the error, if ``work`` fails)."""
+    if out is not None:
+        work(Path(out))
+        return load_run(out)
+    tmp = Path(tempfile.mkdtemp(prefix="flapfsi_run_"))
+    work(tmp)
+    result = load_run(tmp)
+    shutil.rmtree(tmp, ignore_errors=True)
+    result.folder = None
     return result
 
 
@@ -223,11 +283,12 @@ def stability_warnings(scenario: Scenario) -> list[str]:
 
 class SweepTable:
     """A sweep's results: one row per case (``rows``, dicts of the results.csv columns, numbers as
-    floats), the counts of the run, the folder."""
+    floats), the ``counts`` of the run (cases, done, failed, skipped, wall_time_s, interrupted),
+    its ``folder``, and whether it ``compared`` a second model (Fig. 9: flapfsi.sweeps.sweep_plot)."""
 
-    def __init__(self, folder: Path, counts: dict):
+    def __init__(self, folder: Path, counts: dict, compared: bool = False):
         import csv
-        self.folder, self.counts = Path(folder), counts
+        self.folder, self.counts, self.compared = Path(folder), counts, compared
         with open(self.folder / "results.csv", newline="") as fh:
             self.rows = [{k: _number(v) for k, v in row.items()} for row in csv.DictReader(fh)]
 
@@ -262,11 +323,227 @@ def sweep(sweep_file, out, *, workers: int | None = None, scheduler: str | None 
     from flapfsi.physical import flight_problems
     from flapfsi.sweeps import WingMetrics
     sw = load_sweep(sweep_file)
+    if workers is not None and workers < 1:
+        raise _scenario.ScenarioError(sw.file, "workers", f"expected at least 1 worker, got {workers}")
     flight = _scenario.read_toml(sw.base).get("flight", {})
     for key, msg in flight_problems(flight if isinstance(flight, dict) else {"up": flight}):
         raise _scenario.ScenarioError(sw.base, f"[flight] {key}", msg)
-    library = FlapFsiLibrary(Path(build_dir) if build_dir else DEFAULT_BUILD)
+    library = FlapFsiLibrary(_build_root(build_dir))
     counts = run_sweep(sw, Path(out), library, workers=workers, scheduler=scheduler, progress=progress,
                        retry_failed=retry_failed, restart=restart, case_metrics=WingMetrics(flight),
                        announce=announce)
-    return SweepTable(Path(out), counts)
+    return SweepTable(Path(out), counts, compared=sw.compare is not None)
+
+
+# --- references and studies -----------------------------------------------------------------
+
+def reference(scenario: Scenario, out=None, *, on_progress=None) -> Run:
+    """The monolithic solution of a one-way (or two-way BET) scenario's equations, no FMI:
+    the same results and summary as `run` writes (``flapfsi reference``).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Built-in kinematics, BET and structure FMUs wired as the paper's system.
+    out : str or Path, optional
+        The run folder; without one the result is kept in memory only.
+
+    Raises
+    ------
+    NotOneWayScenario
+        The scenario is not that wiring.
+    RunInterrupted
+        SIGINT/SIGTERM: the wingbeats solved until then are in ``out``.
+    """
+    from flapfsi.studies.reference import reference_run
+    result = _in_folder(out, lambda folder: reference_run(scenario, folder, on_progress=on_progress))
+    result.scenario = scenario
+    return result
+
+
+class Study:
+    """A refinement study: its ``rows`` (one dict per step count and setting), and the ``table``
+    (Markdown) and ``figure`` (PNG) written when it was given a folder."""
+
+    def __init__(self, rows, table: Path | None = None, figure: Path | None = None):
+        self.rows, self.table, self.figure = rows, table, figure
+
+    def __repr__(self) -> str:
+        return f"<Study: {len(self.rows)} rows{f' in {self.table.parent}' if self.table else ''}>"
+
+
+def accuracy(scenario: Scenario, steps=(25, 50, 100, 200, 400, 800), input_orders=(0, 1, 2), out=None, *,
+             on_progress=None) -> Study:
+    """Co-simulation against the monolithic solution at each number of steps per wingbeat
+    (``flapfsi accuracy``): the worst relative error of the modal harmonics and its observed order.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    steps : sequence of int
+        Steps per wingbeat, each at least 7 (the 3ω harmonic needs more than 6).
+    input_orders : sequence of int
+        The structure's ``input_order`` values compared: 0 held, 1 linear, 2 quadratic in time.
+    out : str or Path, optional
+        Folder for accuracy.md and accuracy.png.
+
+    Raises
+    ------
+    RunInterrupted
+        With the finished refinements in its ``rows``.
+    """
+    from flapfsi.studies.accuracy import convergence_study, write_study
+    rows = convergence_study(scenario, steps=list(steps), input_orders=list(input_orders), on_progress=on_progress)
+    if out is None:
+        return Study(rows)
+    return Study(rows, *write_study(rows, Path(out), f"{Path(scenario.file).name}: co-simulation against the "
+                                                      "monolithic solution"))
+
+
+def energy_balance(scenarios, steps=(50, 100, 200, 400), out=None, *, on_progress=None) -> Study:
+    """The modes' energy balance (forcing power into the modes against their dissipation over the
+    last wingbeat) at each number of steps per wingbeat, for one scenario or several
+    (``flapfsi accuracy --energy``); ``rows`` is ``{title: [row, ...]}``."""
+    from flapfsi.studies.accuracy import energy_balance_study, write_energy_study
+    scenarios = [scenarios] if isinstance(scenarios, _scenario.Scenario) else list(scenarios)
+    rows = {sc.title: energy_balance_study(sc, list(steps), on_progress=on_progress) for sc in scenarios}
+    return Study(rows) if out is None else Study(rows, *write_energy_study(rows, Path(out)))
+
+
+def analyze(scenario: Scenario, harmonics: int = 5) -> dict:
+    """Harmonic balance of a one-way scenario's Eq. 18 with ``harmonics`` terms against its
+    time-domain steady state, and the Floquet verdict of every mode (``flapfsi analyze``)."""
+    from flapfsi.studies.report import analyze as harmonic_balance
+    return harmonic_balance(scenario, harmonics)
+
+
+# --- FMUs, wings, SSP -----------------------------------------------------------------------
+
+def build_fmus(wing=None, out=None, *, table=None, kinematics_table=None) -> dict[str, Path]:
+    """The kinematics, BET, table and structure FMUs for a wing model (default: the shipped
+    hawkmoth wing) in ``out`` (default `BUILD`); ``{role: path of the .fmu}``.
+
+    ``table`` is shipped in the table FMU as its default; ``kinematics_table`` in the
+    kinematics driver (used when its ``table`` parameter is empty)."""
+    from flapfsi.fmus.build import build_fmus as build
+    from flapfsi.library import DEFAULT_WING, default_table
+    wing = Path(wing) if wing is not None else DEFAULT_WING
+    return build(wing, _build_root(out),
+                 table=Path(table) if table is not None else default_table(wing),
+                 kinematics_table=Path(kinematics_table) if kinematics_table is not None else None)
+
+
+def load_wing(path):
+    """A wing model file (.npz, docs/wings.md) as a `flapfsi.fmus.wing.WingModel`; raises
+    `WingFileError` listing every problem of a bad one."""
+    from flapfsi.fmus.wing import WingModel
+    return WingModel.load(path)
+
+
+def save_wing(wing, path) -> Path:
+    """Write a `WingModel` (e.g. a changed copy: ``dataclasses.replace(wing, f_n=[59, 80])``) to
+    a wing file, whole or not at all; the path. Raises `WingFileError` if the wing is not valid."""
+    import io
+
+    from flapfsi.fmus.wing import WingModel
+    from flapfsi.orchestrator.outputs import write_atomic
+    data = wing.to_bytes()
+    with np.load(io.BytesIO(data), allow_pickle=False) as npz:     # every check of a wing file, before it is one
+        WingModel.from_arrays({k: npz[k] for k in npz.files}, str(path))
+    write_atomic(Path(path), data)
+    return Path(path)
+
+
+class WingCheck:
+    """What `check_wing` found: ``problems`` (the file cannot be used), ``warnings`` (unusual for
+    an insect), and the ``wing`` where it loads."""
+
+    def __init__(self, problems: list[str], warnings: list[str], wing=None):
+        self.problems, self.warnings, self.wing = problems, warnings, wing
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+
+def check_wing(path) -> WingCheck:
+    """Every problem of a wing file (as ``key: what is wrong``), and what is implausible about it."""
+    from flapfsi.wings import tools
+    problems = tools.check(path)
+    if problems:
+        return WingCheck(problems, [])
+    wing = load_wing(path)
+    return WingCheck([], tools.plausibility_warnings(wing), wing)
+
+
+def build_wing(n_modes: int = 2, out=None, *, adjust_frequencies: bool = True, mesh_cells=(31, 10)):
+    """The paper's hawkmoth plate model (scikit-fem, docs/wings.md) with ``n_modes`` modes;
+    written to ``out`` (.npz) when given. ``adjust_frequencies`` sets the paper's 59 and 75 Hz."""
+    from flapfsi.orchestrator.outputs import write_atomic
+    from flapfsi.wings.hawkmoth import build_hawkmoth_wing
+    wing = build_hawkmoth_wing(n_modes, adjust_frequencies=adjust_frequencies, mesh_cells=tuple(mesh_cells))
+    if out is not None:
+        write_atomic(Path(out), wing.to_bytes())
+    return wing
+
+
+def import_wing(csv, out, *, frequencies=None, zeta=None, planform=None, normalise: bool = False,
+                length_unit: str | None = None, mass_unit: str | None = None, name: str = "", probes=None):
+    """A wing file from an FE tool's export of nodes, lumped masses and mode shapes.
+
+    Parameters
+    ----------
+    csv : str or Path
+        Columns ``x,y,dm,phi_1,...,phi_n`` (docs/wings.md); may carry ``# f_n:``, ``# zeta:``,
+        ``# length_unit:`` and ``# mass_unit:`` lines.
+    out : str or Path
+        The wing .npz to write.
+    frequencies, zeta : sequence of float, optional
+        Natural frequencies [Hz] and modal damping ratios, where the CSV gives none.
+    planform : str or Path, optional
+        CSV ``y,x_le,x_te`` (default: the nodes' extent).
+    normalise : bool
+        Mass-normalise the modes against ``dm``.
+    length_unit, mass_unit : str, optional
+        ``"m"``/``"mm"`` and ``"kg"``/``"g"``/``"mg"``, unless the file says.
+    probes : str or Path, optional
+        CSV ``name,x,y`` of where the structure FMU reports the deflection.
+
+    Returns
+    -------
+    WingModel
+
+    Raises
+    ------
+    WingFileError
+        Every problem of the input, by row and column.
+    """
+    from flapfsi.wings import tools
+    return tools.import_csv(csv, out, frequencies=frequencies, zeta=zeta, planform=planform, normalise=normalise,
+                            length_unit=length_unit, mass_unit=mass_unit, name=name, probes=probes)
+
+
+def export_ssp(scenario: Scenario, out) -> Path:
+    """The scenario as an SSP 1.0 archive (its FMUs, wiring, parameters and step), validated
+    against the SSP 1.0 schemas (``flapfsi ssp export``, docs/ssp.md).
+
+    Raises
+    ------
+    SspError
+        The archive written does not validate (the first schema errors named).
+    """
+    from flapfsi.ssp import SspError, schema_errors
+    from flapfsi.ssp import export_ssp as export
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    path = export(scenario, Path(out))
+    errors = schema_errors(path)
+    if errors:
+        raise SspError(f"{path} does not validate against SSP 1.0: " + "; ".join(errors[:5]))
+    return path
+
+
+def import_ssp(ssp, out, *, step: float | None = None, build_dir=None) -> Scenario:
+    """The scenario of an SSP archive, written to ``out`` (.toml; its FMUs extracted beside it
+    in ``<out>_fmus``) and loaded; ``step`` [s] where the SSP gives none."""
+    from flapfsi.ssp import import_ssp as extract
+    return load_scenario(extract(Path(ssp), Path(out), step=step), build_dir=build_dir)

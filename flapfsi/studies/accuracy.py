@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from flapfsi.orchestrator.harmonics import as_complex, harmonics
-from flapfsi.orchestrator.master import Master, RunInterrupted
+from flapfsi.orchestrator.master import Master, RunError, RunInterrupted
 from flapfsi.orchestrator.outputs import save_figure, write_atomic
 from flapfsi.orchestrator.scenario import Scenario
 from flapfsi.plotting import pyplot
@@ -166,8 +166,12 @@ def estimate_errors(sc: Scenario, summary: dict, out: Path) -> dict:
 AUTO_FOLDER = "auto_step"
 
 
-class StepNotFound(RuntimeError):
-    """``steps_per_wingbeat = "auto"`` reached its largest step count above the tolerance."""
+class StepNotFound(RunError):
+    """``steps_per_wingbeat = "auto"`` reached its largest step count above the tolerance (the
+    refinements are kept in ``out_dir``)."""
+
+    def __init__(self, message: str, out_dir: Path):
+        super().__init__(message, out_dir, 0)
 
 
 def finest_error(x_h: complex, x_h2: complex, x_h4: complex) -> float | None:
@@ -219,7 +223,7 @@ def auto_step_run(sc: Scenario, out: Path, on_warning=None) -> dict:
         if 2 * n > auto.largest:
             raise StepNotFound(f"{sc.file}: [time] tolerance {auto.tolerance:g} not reached by {n} steps per "
                                f"wingbeat (estimated errors {[t['estimated_error'] for t in tried]}); the "
-                               f"runs are in {out / AUTO_FOLDER}; raise max_steps_per_wingbeat or the tolerance")
+                               f"runs are in {out / AUTO_FOLDER}; raise max_steps_per_wingbeat or the tolerance", out)
         n *= 2
     (folder / "results.csv").replace(out / "results.csv")
     shutil.rmtree(folder)           # its summary is the run's now

@@ -1,0 +1,89 @@
+"""The ``flapfsi`` command: a thin shell over the Python API (flapfsi.api).
+
+One module per command group (argument parsing and printing only), each with ``register(sub)``
+adding its subcommands, every one dispatched by ``set_defaults(func=...)``; this module turns
+the errors a user can cause into one line and an exit status."""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+import traceback
+from pathlib import Path
+
+from flapfsi.cli import kinematics, plot, run, ssp, study, sweep, table, wing
+from flapfsi.orchestrator import interrupts
+from flapfsi.orchestrator.fmi import FmuError
+from flapfsi.orchestrator.master import RunError, RunInterrupted
+from flapfsi.orchestrator.outputs import OutputError
+from flapfsi.orchestrator.scenario import ScenarioError
+from flapfsi.ssp import SspError
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="flapfsi", description=(
+        "FMI co-simulation of flapping, flexible insect wings: kinematics, blade-element "
+        "aerodynamics and a modal structure, each an FMU, stepped by a Python master."))
+    parser.add_argument("--build-dir", default="build/fmus",
+                        help="where built-in FMUs are built and looked up (default build/fmus)")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for group in (kinematics, run, study, table, sweep, wing, ssp, plot):
+        group.register(sub)
+
+    args = parser.parse_args(argv)
+    try:
+        return _dispatch(args)
+    except BrokenPipeError:               # `flapfsi ... | head`: the reader went away; say nothing
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except OSError:
+            pass
+        return 0
+    except Exception as exc:  # noqa: BLE001 - a bug: one line for the user, the details in a file
+        report = Path(tempfile.gettempdir()) / f"flapfsi-error-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}.txt"
+        try:
+            report.write_text(f"flapfsi {' '.join(sys.argv[1:] if argv is None else argv)}\n\n"
+                              + "".join(traceback.format_exception(exc)))
+            where = f"full report in {report}"
+        except OSError:
+            where = "no report could be written"
+        print(f"flapfsi: internal error: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''} "
+              f"({where}; please report it)", file=sys.stderr)
+        return 70
+
+
+def _dispatch(args) -> int:
+    """Run the subcommand; the errors a user can cause become one line and an exit status."""
+    try:
+        with interrupts.handled():
+            return args.func(args)
+    except ScenarioError as exc:
+        print(f"flapfsi: scenario error: {exc}", file=sys.stderr)
+        return 2
+    except RunInterrupted as exc:
+        print(f"flapfsi: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except (RunError, FmuError, OutputError) as exc:
+        print(f"flapfsi: {exc}", file=sys.stderr)
+        return 1
+    except SspError as exc:
+        print(f"flapfsi: SSP error: {exc}", file=sys.stderr)
+        return 2
+    except interrupts.Interrupted as exc:
+        print(f"flapfsi: interrupted by {exc}", file=sys.stderr)
+        return exc.exit_code
+    except ValueError as exc:   # wing files and other bad input named by their own messages
+        print(f"flapfsi: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:      # a path that is a file where a folder is needed, a full or read-only disk
+        where = " -> ".join(str(f) for f in (exc.filename, exc.filename2) if f) or "a file"
+        why = "a file is in the way where a folder is needed" if isinstance(exc, (FileExistsError, NotADirectoryError)) \
+            else exc.strerror or str(exc)
+        print(f"flapfsi: error: {where}: {why}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("flapfsi: interrupted", file=sys.stderr)
+        return 130
