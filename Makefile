@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.flapfsi-installed
 
-.PHONY: run test fmus bench clean
+.PHONY: run test fmus docs bench clean
 
 run: fmus
 	$(BIN)/flapfsi run scenarios/hover.toml
@@ -19,6 +19,12 @@ test: fmus
 
 fmus: $(STAMP)
 	$(BIN)/flapfsi build
+
+# The documentation site (Sphinx: the API from its docstrings, docs/*.md, the examples' gallery run
+# as written) in build/docs/index.html.
+docs: fmus
+	$(BIN)/sphinx-build -W --keep-going -q -b html docs build/docs
+	@echo "  documentation: build/docs/index.html"
 
 # Timings for docs/benchmarks.md (several minutes; the 1,000-case sweep takes most of them).
 bench: fmus

@@ -31,37 +31,107 @@ def _build_root(build_dir) -> Path:
 
 
 class Scenario(_scenario.Scenario):
-    """A checked scenario (``flapfsi.orchestrator.scenario.Scenario``) with flapfsi's changes.
+    """A checked scenario: its FMUs, parameters, time grid, coupling and outputs.
 
-    Every ``with_*`` returns a new scenario, loaded again through every check of a scenario file.
+    Made by `load_scenario`. Every ``with_*`` returns a new scenario, loaded again through every
+    check of a scenario file (the same `ScenarioError` for a bad value); the scenario itself
+    does not change.
+
+    Attributes
+    ----------
+    file : Path
+        The scenario file (for a dict: the name its relative paths start from).
+    title : str
+    source : dict
+        The tables it was loaded from, as a scenario file writes them.
+    step, stop, period : float
+        Communication step, stop time and wingbeat period [s].
     """
 
     def with_parameters(self, parameters: dict | None = None, **named) -> Scenario:
-        """FMU parameters changed: ``{"aero.rho": 0.6, "kinematics.alpha0": "50 deg"}`` (the values
-        a scenario file takes: numbers, ``"<x> deg"``, lists for FMI arrays)."""
+        """The scenario with FMU parameters changed.
+
+        Parameters
+        ----------
+        parameters : dict, optional
+            ``{"instance.name": value}``, e.g. ``{"aero.rho": 0.6, "kinematics.alpha0": "50 deg"}``:
+            the values a scenario file takes (numbers, ``"<x> deg"``, lists for FMI arrays).
+        **named
+            The same, where the name is a Python identifier.
+
+        Returns
+        -------
+        Scenario
+        """
         return self.with_changes(parameters={**(parameters or {}), **named})
 
     def with_wing(self, wing) -> Scenario:
-        """The same scenario on another wing model (.npz, docs/wings.md); the built-in FMUs are
-        built for it (and reused while it is unchanged)."""
+        """The same scenario on another wing model.
+
+        Parameters
+        ----------
+        wing : str or Path
+            A wing file (.npz, docs/wings.md). The built-in FMUs are built for it (about 1.5 s)
+            and reused while it is unchanged.
+
+        Returns
+        -------
+        Scenario
+        """
         return self.with_changes(tables={"wing": {"file": str(Path(wing).resolve())}})
 
     def with_wingbeats(self, wingbeats: int, steps_per_wingbeat: int | None = None) -> Scenario:
-        """The same scenario over ``wingbeats`` wingbeats (and ``steps_per_wingbeat``, if given):
-        a short run for a first look, a long one for a converged steady state."""
-        values = {"wingbeats": wingbeats, **({} if steps_per_wingbeat is None else
-                                            {"steps_per_wingbeat": steps_per_wingbeat})}
-        return self.with_changes(tables={"time": values})
+        """The same scenario over another number of wingbeats.
+
+        Parameters
+        ----------
+        wingbeats : int
+            Periods of the flap frequency to run (instead of ``[time] stop`` or ``wingbeats``):
+            a short run for a first look, a long one for a converged steady state.
+        steps_per_wingbeat : int, optional
+            Instead of ``[time] step`` or ``steps_per_wingbeat``.
+
+        Returns
+        -------
+        Scenario
+        """
+        data = copy.deepcopy(self.source)
+        grid = data.setdefault("time", {})
+        grid.pop("stop", None)
+        grid["wingbeats"] = wingbeats
+        if steps_per_wingbeat is not None:
+            grid.pop("step", None)
+            grid["steps_per_wingbeat"] = steps_per_wingbeat
+        return self._reloaded(data)
 
     def with_flight(self, up=None, body_mass: float | None = None, source: str | None = None) -> Scenario:
-        """The ``[flight]`` table changed: the vertical ``up`` in XYZ, ``body_mass`` in kg."""
+        """The scenario with its ``[flight]`` table changed (what lift and weight support mean).
+
+        Parameters
+        ----------
+        up : sequence of 3 float, optional
+            The vertical in XYZ: lift is ``F . up``.
+        body_mass : float, optional
+            The body's mass [kg], for the weight support of two wings and the specific power.
+        source : str, optional
+            Where the mass comes from.
+
+        Returns
+        -------
+        Scenario
+        """
         values = {k: v for k, v in (("up", None if up is None else [float(c) for c in up]),
                                     ("body_mass", body_mass), ("body_mass_source", source)) if v is not None}
         return self.with_changes(tables={"flight": values})
 
+    def _reloaded(self, data: dict) -> Scenario:
+        library, data_dirs = self.loaded_with
+        out = _scenario.load_scenario(self.file, library, data_dirs=data_dirs, data=data)
+        return Scenario(**{name: getattr(out, name) for name in out.__dataclass_fields__})
+
 
 def load_scenario(source, *, wing=None, base_dir=None, data_dirs=(), build_dir=None) -> Scenario:
-    """A scenario from a ``.toml`` file or from a dict of the same tables.
+    """A scenario from a ``.toml`` file or from a dict of the same tables (docs/scenarios.md).
 
     Parameters
     ----------
@@ -76,6 +146,10 @@ def load_scenario(source, *, wing=None, base_dir=None, data_dirs=(), build_dir=N
     build_dir : str or Path, optional
         Where the built-in FMUs are built and found (default `BUILD`: the repository's
         ``build/fmus``, where ``make fmus`` built them, whatever the current folder).
+
+    Returns
+    -------
+    Scenario
 
     Raises
     ------
@@ -100,6 +174,17 @@ class Run:
 
     ``run["structure.q[1]"]`` is one column; ``run["structure.q"]`` an FMI array's elements as
     columns (instants, n); ``run.time`` the instants.
+
+    Attributes
+    ----------
+    columns : list of str
+        The recorded variables, as results.csv names them.
+    summary : dict
+        summary.json: time grid, coupling, wall time, warnings, harmonics, physical results.
+    folder : Path or None
+        The run folder (None for a run kept in memory only).
+    scenario : Scenario or None
+        What was run, when `run` made it.
     """
 
     def __init__(self, names: list[str], data: np.ndarray, summary: dict, folder: Path | None = None,
@@ -130,12 +215,25 @@ class Run:
 
     @property
     def harmonics(self) -> dict:
-        """``{variable: {"mean", "orders": {n: {"magnitude", "phase"}}}}`` over the last wingbeat."""
+        """Every harmonic of the summary: ``{variable: {"mean", "orders": {"n": {"magnitude",
+        "phase"}}}}`` over the last wingbeat."""
         return self.summary.get("harmonics", {})
 
     def harmonic(self, name: str, order: int) -> complex:
-        """The complex amplitude ``X_n`` (``|X_n| e^{i phase}``) of a variable of ``[output]
-        harmonics`` at ``order`` times the flap frequency, over the last wingbeat."""
+        """One harmonic of a variable over the last wingbeat.
+
+        Parameters
+        ----------
+        name : str
+            A variable of the scenario's ``[output] harmonics``, by element (``"structure.q[2]"``).
+        order : int
+            ``n`` of ``n`` times the flap frequency (one of ``[output] orders``).
+
+        Returns
+        -------
+        complex
+            ``X_n = |X_n| e^{i phase}``, the complex amplitude (docs/conventions.md).
+        """
         import cmath
         if name not in self.harmonics:
             raise KeyError(f"{name!r} has no harmonics; those with: {', '.join(self.harmonics) or 'none'}")
@@ -151,9 +249,27 @@ class Run:
         return self.summary.get("physical", {})
 
     def plot(self, out=None, physical: bool = False, others=()) -> list[Path]:
-        """The figures of ``flapfsi plot`` (or ``--physical``) of this run, overlaid with the runs
-        ``others`` (Run objects or folders), into ``out`` (default ``<folder>/figures``); the paths
-        written. Needs a run with a folder (``flapfsi.run(sc, out=...)`` or ``load_run``)."""
+        """The figures of ``flapfsi plot`` of this run (docs/figures.md).
+
+        Parameters
+        ----------
+        out : str or Path, optional
+            Folder for the PNGs and the CSVs of their data (default ``<folder>/figures``).
+        physical : bool
+            What the wing does instead (``flapfsi plot --physical``): deflection, twist, lift, power.
+        others : sequence of Run or paths
+            Runs overlaid (this one is the reference responses are normalised by).
+
+        Returns
+        -------
+        list of Path
+            The files written.
+
+        Raises
+        ------
+        FigureError
+            A run kept in memory only (run it with ``out=``), or a run folder that cannot be read.
+        """
         from flapfsi.figures import FigureError, plot_physical, plot_runs
         if self.folder is None:
             raise FigureError("this run was kept in memory only: run it with out=FOLDER to draw it")
@@ -165,7 +281,12 @@ class Run:
         return plot_runs(folders, out)
 
     def to_pandas(self):
-        """The time series as a ``pandas.DataFrame`` indexed by time (pandas must be installed)."""
+        """The time series as a ``pandas.DataFrame`` indexed by time (pandas must be installed).
+
+        Returns
+        -------
+        pandas.DataFrame
+        """
         import pandas as pd
         return pd.DataFrame(self._data[:, 1:], index=pd.Index(self.time, name="time"), columns=self.columns)
 
@@ -175,7 +296,22 @@ class Run:
 
 
 def load_run(folder) -> Run:
-    """A finished run folder (results.csv, summary.json) as a ``Run``."""
+    """A finished run folder as a `Run`.
+
+    Parameters
+    ----------
+    folder : str or Path
+        Written by `run`, `reference` or ``flapfsi run`` (results.csv, summary.json).
+
+    Returns
+    -------
+    Run
+
+    Raises
+    ------
+    OutputError
+        A folder without readable results.
+    """
     import json
     folder = Path(folder)
     names, data = read_results(folder)
@@ -258,27 +394,88 @@ def _in_folder(out, work) -> Run:
 
 
 _STABILITY: dict[str, list[str]] = {}      # scenario identity -> its verdicts (the Floquet analysis, once)
+_ANALYSIS_SOURCES = ("studies/analysis.py", "studies/model.py", "studies/reference.py")
 
 
 def stability_warnings(scenario: Scenario) -> list[str]:
-    """The Floquet verdicts of a one-way scenario's modes that are not stable (none otherwise,
-    and none for a scenario that is not one-way). Worked out once per scenario identity: a
-    script that runs the same scenario in a loop pays the analysis (about 0.8 s for hover) once."""
-    from flapfsi.studies.analysis import floquet
-    from flapfsi.studies.reference import NotOneWayScenario, one_way_model
-    key = f"{scenario.identity}:{scenario.step!r}"
+    """The Floquet verdicts of the modes of a one-way scenario that are not stable.
+
+    Worked out once per scenario identity, and kept beside the built FMUs (``build/stability``)
+    while the scenario, its files and the analysis are unchanged: a script that runs the same
+    scenario in a loop, or ``flapfsi run`` run again, pays the analysis (about 0.8 s for hover,
+    most of it importing SciPy) once.
+
+    Parameters
+    ----------
+    scenario : Scenario
+
+    Returns
+    -------
+    list of str
+        One line per mode that is not stable; none for a stable or a not one-way scenario.
+    """
+    import hashlib
+    here = Path(__file__).parent
+    code = hashlib.sha256(b"".join((here / f).read_bytes() for f in _ANALYSIS_SOURCES)).hexdigest()[:16]
+    key = f"{scenario.identity}:{scenario.step!r}:{code}"
     if key not in _STABILITY:
-        try:
-            model = one_way_model(scenario)
-        except NotOneWayScenario:
-            verdicts = []
-        else:
-            verdicts = [f"mode {f['mode']}: {f['verdict']} (max |Floquet multiplier| {f['spectral_radius']:.3f}); "
-                        f"see flapfsi analyze" for f in floquet(model) if f["verdict"] != "stable"]
+        stored = _stability_file(scenario, key)
+        verdicts = _read_verdicts(stored, key)
+        if verdicts is None:
+            verdicts = _floquet_verdicts(scenario)
+            _write_verdicts(stored, key, verdicts)
         if len(_STABILITY) >= 64:
             _STABILITY.clear()
         _STABILITY[key] = verdicts
     return list(_STABILITY[key])
+
+
+def _floquet_verdicts(scenario) -> list[str]:
+    from flapfsi.studies.analysis import floquet
+    from flapfsi.studies.reference import NotOneWayScenario, one_way_model
+    try:
+        model = one_way_model(scenario)
+    except NotOneWayScenario:
+        return []
+    return [f"mode {f['mode']}: {f['verdict']} (max |Floquet multiplier| {f['spectral_radius']:.3f}); "
+            f"see flapfsi analyze" for f in floquet(model) if f["verdict"] != "stable"]
+
+
+def _stability_file(scenario, key: str) -> Path | None:
+    import hashlib
+    library = scenario.loaded_with[0]
+    root = getattr(library, "build_root", None)
+    if root is None:
+        return None
+    return Path(root).parent / "stability" / f"{hashlib.sha256(key.encode()).hexdigest()[:24]}.json"
+
+
+def _read_verdicts(path: Path | None, key: str) -> list[str] | None:
+    """The stored verdicts, if the file is ours and whole; None (work them out) otherwise."""
+    import json
+    if path is None:
+        return None
+    try:
+        with open(path, "rb") as fh:
+            data = json.loads(fh.read(65536))
+    except (OSError, ValueError):
+        return None
+    verdicts = data.get("verdicts") if isinstance(data, dict) and data.get("key") == key else None
+    ok = isinstance(verdicts, list) and all(isinstance(v, str) for v in verdicts)
+    return verdicts if ok else None
+
+
+def _write_verdicts(path: Path | None, key: str, verdicts: list[str]) -> None:
+    import json
+
+    from flapfsi.orchestrator.outputs import OutputError, write_atomic
+    if path is None:
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(path, json.dumps({"key": key, "verdicts": verdicts}))
+    except (OSError, OutputError):
+        pass                          # a read-only build folder: work them out again next time
 
 
 class SweepTable:
@@ -293,10 +490,26 @@ class SweepTable:
             self.rows = [{k: _number(v) for k, v in row.items()} for row in csv.DictReader(fh)]
 
     def column(self, name: str) -> list:
-        """One column over the cases (None where a case has no value)."""
+        """One column of results.csv over the cases (None where a case has no value).
+
+        Parameters
+        ----------
+        name : str
+            E.g. ``"lift_mean_N"``, ``"structure.q[2]|3w|mag"``, ``"param:kinematics.alpha0"``.
+
+        Returns
+        -------
+        list
+        """
         return [row.get(name) for row in self.rows]
 
     def to_pandas(self):
+        """results.csv as a ``pandas.DataFrame`` (pandas must be installed).
+
+        Returns
+        -------
+        pandas.DataFrame
+        """
         import pandas as pd
         return pd.read_csv(self.folder / "results.csv")
 
@@ -313,12 +526,45 @@ def _number(text):
 
 def sweep(sweep_file, out, *, workers: int | None = None, scheduler: str | None = None, restart: bool = False,
           retry_failed: bool = True, build_dir=None, progress=None, announce=None) -> SweepTable:
-    """Run a sweep file (docs/sweeps.md) on Dask (a local cluster of ``workers``, or the
-    ``scheduler`` at that address) into ``out``; each case's row holds its harmonics and its
-    physical results (flapfsi.sweeps.WingMetrics, with the base scenario's ``[flight]``).
-    Finished cases in ``out`` are kept (``restart`` discards them). Raises ScenarioError for a bad
-    sweep or base scenario, SchedulerError for a scheduler that does not answer; an interrupted
-    sweep returns with ``counts["interrupted"]`` set and every finished case kept."""
+    """Run a sweep file on Dask (docs/sweeps.md).
+
+    Each case's row holds its parameters, harmonics and physical results (with the base
+    scenario's ``[flight]``). Finished cases in ``out`` are kept, so the same call goes on after an
+    interruption.
+
+    Parameters
+    ----------
+    sweep_file : str or Path
+        The sweep .toml (its base scenario, parameters and mode).
+    out : str or Path
+        The sweep folder: results.csv, sweep.json, a folder per case.
+    workers : int, optional
+        Worker processes of a local cluster (default: the cores).
+    scheduler : str, optional
+        Address of a running Dask scheduler instead, e.g. ``"tcp://10.0.0.5:8786"``.
+    restart : bool
+        Discard the finished cases of a different study found in ``out``.
+    retry_failed : bool
+        Run again the cases that failed before.
+    build_dir : str or Path, optional
+        Where the built-in FMUs are (default `BUILD`).
+    progress : callable, optional
+        ``progress(counts, elapsed_s, left_s)`` as cases finish.
+    announce : callable, optional
+        ``announce(text)`` for what the sweep says before it starts (the cluster's address).
+
+    Returns
+    -------
+    SweepTable
+        ``counts["interrupted"]`` is set for an interrupted sweep (every finished case kept).
+
+    Raises
+    ------
+    ScenarioError
+        A bad sweep file or base scenario.
+    SchedulerError
+        A scheduler that does not answer.
+    """
     from flapfsi.orchestrator.sweep import load_sweep, run_sweep
     from flapfsi.physical import flight_problems
     from flapfsi.sweeps import WingMetrics
@@ -347,6 +593,12 @@ def reference(scenario: Scenario, out=None, *, on_progress=None) -> Run:
         Built-in kinematics, BET and structure FMUs wired as the paper's system.
     out : str or Path, optional
         The run folder; without one the result is kept in memory only.
+    on_progress : callable, optional
+        ``on_progress(done, total)`` after each wingbeat.
+
+    Returns
+    -------
+    Run
 
     Raises
     ------
@@ -386,6 +638,12 @@ def accuracy(scenario: Scenario, steps=(25, 50, 100, 200, 400, 800), input_order
         The structure's ``input_order`` values compared: 0 held, 1 linear, 2 quadratic in time.
     out : str or Path, optional
         Folder for accuracy.md and accuracy.png.
+    on_progress : callable, optional
+        ``on_progress(done, total)`` after the reference and after each co-simulation.
+
+    Returns
+    -------
+    Study
 
     Raises
     ------
@@ -401,9 +659,26 @@ def accuracy(scenario: Scenario, steps=(25, 50, 100, 200, 400, 800), input_order
 
 
 def energy_balance(scenarios, steps=(50, 100, 200, 400), out=None, *, on_progress=None) -> Study:
-    """The modes' energy balance (forcing power into the modes against their dissipation over the
-    last wingbeat) at each number of steps per wingbeat, for one scenario or several
-    (``flapfsi accuracy --energy``); ``rows`` is ``{title: [row, ...]}``."""
+    """The modes' energy balance at each number of steps per wingbeat (``flapfsi accuracy --energy``).
+
+    Over the last wingbeat: the mean power of the forcing into the modes against their mean
+    dissipation, their relative difference (zero for the exact solution) and its observed order.
+
+    Parameters
+    ----------
+    scenarios : Scenario or sequence of Scenario
+    steps : sequence of int
+        Steps per wingbeat.
+    out : str or Path, optional
+        Folder for energy_balance.md and energy_balance.png.
+    on_progress : callable, optional
+        ``on_progress(done, total)`` after each step count, scenario by scenario.
+
+    Returns
+    -------
+    Study
+        ``rows`` is ``{title: [row, ...]}``.
+    """
     from flapfsi.studies.accuracy import energy_balance_study, write_energy_study
     scenarios = [scenarios] if isinstance(scenarios, _scenario.Scenario) else list(scenarios)
     rows = {sc.title: energy_balance_study(sc, list(steps), on_progress=on_progress) for sc in scenarios}
@@ -411,8 +686,24 @@ def energy_balance(scenarios, steps=(50, 100, 200, 400), out=None, *, on_progres
 
 
 def analyze(scenario: Scenario, harmonics: int = 5) -> dict:
-    """Harmonic balance of a one-way scenario's Eq. 18 with ``harmonics`` terms against its
-    time-domain steady state, and the Floquet verdict of every mode (``flapfsi analyze``)."""
+    """Harmonic balance and Floquet stability of a one-way scenario's Eq. 18 (``flapfsi analyze``).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    harmonics : int
+        Harmonics in the balance.
+
+    Returns
+    -------
+    dict
+        Per mode the balance's harmonics against the time-domain steady state and their
+        convergence in the number of harmonics; ``floquet``: each mode's multipliers and verdict.
+
+    Raises
+    ------
+    NotOneWayScenario
+    """
     from flapfsi.studies.report import analyze as harmonic_balance
     return harmonic_balance(scenario, harmonics)
 
@@ -420,11 +711,25 @@ def analyze(scenario: Scenario, harmonics: int = 5) -> dict:
 # --- FMUs, wings, SSP -----------------------------------------------------------------------
 
 def build_fmus(wing=None, out=None, *, table=None, kinematics_table=None) -> dict[str, Path]:
-    """The kinematics, BET, table and structure FMUs for a wing model (default: the shipped
-    hawkmoth wing) in ``out`` (default `BUILD`); ``{role: path of the .fmu}``.
+    """Build the kinematics, BET, table and structure FMUs for a wing model (``flapfsi build``).
 
-    ``table`` is shipped in the table FMU as its default; ``kinematics_table`` in the
-    kinematics driver (used when its ``table`` parameter is empty)."""
+    Parameters
+    ----------
+    wing : str or Path, optional
+        The wing file (default: the shipped hawkmoth wing).
+    out : str or Path, optional
+        Folder for the .fmu files (default `BUILD`).
+    table : str or Path, optional
+        An aerodynamic table shipped in the table FMU as its default.
+    kinematics_table : str or Path, optional
+        A kinematics table shipped in the kinematics driver (used when its ``table`` parameter
+        is empty).
+
+    Returns
+    -------
+    dict
+        ``{role: path of the .fmu}``.
+    """
     from flapfsi.fmus.build import build_fmus as build
     from flapfsi.library import DEFAULT_WING, default_table
     wing = Path(wing) if wing is not None else DEFAULT_WING
@@ -434,15 +739,47 @@ def build_fmus(wing=None, out=None, *, table=None, kinematics_table=None) -> dic
 
 
 def load_wing(path):
-    """A wing model file (.npz, docs/wings.md) as a `flapfsi.fmus.wing.WingModel`; raises
-    `WingFileError` listing every problem of a bad one."""
+    """Read a wing model file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A wing .npz (docs/wings.md).
+
+    Returns
+    -------
+    flapfsi.fmus.wing.WingModel
+        Planform, nodes, lumped masses ``dm``, mode shapes ``phi``, ``f_n``, ``zeta``, ``span``,
+        ``mass``.
+
+    Raises
+    ------
+    WingFileError
+        Every problem of a bad file.
+    """
     from flapfsi.fmus.wing import WingModel
     return WingModel.load(path)
 
 
 def save_wing(wing, path) -> Path:
-    """Write a `WingModel` (e.g. a changed copy: ``dataclasses.replace(wing, f_n=[59, 80])``) to
-    a wing file, whole or not at all; the path. Raises `WingFileError` if the wing is not valid."""
+    """Write a wing model to a wing file, whole or not at all.
+
+    Parameters
+    ----------
+    wing : flapfsi.fmus.wing.WingModel
+        E.g. a changed copy: ``dataclasses.replace(wing, f_n=[59.0, 80.0])``.
+    path : str or Path
+        The .npz to write.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    WingFileError
+        The wing is not valid (every check of a wing file, before it is written).
+    """
     import io
 
     from flapfsi.fmus.wing import WingModel
@@ -467,7 +804,16 @@ class WingCheck:
 
 
 def check_wing(path) -> WingCheck:
-    """Every problem of a wing file (as ``key: what is wrong``), and what is implausible about it."""
+    """Every problem of a wing file, and what is implausible about it for an insect.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    WingCheck
+    """
     from flapfsi.wings import tools
     problems = tools.check(path)
     if problems:
@@ -477,8 +823,23 @@ def check_wing(path) -> WingCheck:
 
 
 def build_wing(n_modes: int = 2, out=None, *, adjust_frequencies: bool = True, mesh_cells=(31, 10)):
-    """The paper's hawkmoth plate model (scikit-fem, docs/wings.md) with ``n_modes`` modes;
-    written to ``out`` (.npz) when given. ``adjust_frequencies`` sets the paper's 59 and 75 Hz."""
+    """The paper's hawkmoth plate model (Kirchhoff plate, scikit-fem; docs/wings.md).
+
+    Parameters
+    ----------
+    n_modes : int
+        Modes kept: bending, torsion, then the next by frequency.
+    out : str or Path, optional
+        The .npz to write.
+    adjust_frequencies : bool
+        Set the first two to the paper's 59 and 75 Hz.
+    mesh_cells : (int, int)
+        Cells along the span and the chord.
+
+    Returns
+    -------
+    flapfsi.fmus.wing.WingModel
+    """
     from flapfsi.orchestrator.outputs import write_atomic
     from flapfsi.wings.hawkmoth import build_hawkmoth_wing
     wing = build_hawkmoth_wing(n_modes, adjust_frequencies=adjust_frequencies, mesh_cells=tuple(mesh_cells))
@@ -506,6 +867,8 @@ def import_wing(csv, out, *, frequencies=None, zeta=None, planform=None, normali
         Mass-normalise the modes against ``dm``.
     length_unit, mass_unit : str, optional
         ``"m"``/``"mm"`` and ``"kg"``/``"g"``/``"mg"``, unless the file says.
+    name : str
+        Stored in the wing file.
     probes : str or Path, optional
         CSV ``name,x,y`` of where the structure FMU reports the deflection.
 
@@ -524,8 +887,18 @@ def import_wing(csv, out, *, frequencies=None, zeta=None, planform=None, normali
 
 
 def export_ssp(scenario: Scenario, out) -> Path:
-    """The scenario as an SSP 1.0 archive (its FMUs, wiring, parameters and step), validated
-    against the SSP 1.0 schemas (``flapfsi ssp export``, docs/ssp.md).
+    """The scenario as an SSP 1.0 archive (``flapfsi ssp export``, docs/ssp.md).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    out : str or Path
+        The .ssp to write: its FMUs, wiring, parameters and step, validated against the SSP 1.0
+        schemas.
+
+    Returns
+    -------
+    Path
 
     Raises
     ------
@@ -543,7 +916,26 @@ def export_ssp(scenario: Scenario, out) -> Path:
 
 
 def import_ssp(ssp, out, *, step: float | None = None, build_dir=None) -> Scenario:
-    """The scenario of an SSP archive, written to ``out`` (.toml; its FMUs extracted beside it
-    in ``<out>_fmus``) and loaded; ``step`` [s] where the SSP gives none."""
+    """The scenario of an SSP archive (``flapfsi ssp import``).
+
+    Parameters
+    ----------
+    ssp : str or Path
+        The .ssp archive (read as untrusted: sizes and paths checked).
+    out : str or Path
+        The scenario .toml to write; the FMUs are extracted beside it in ``<out stem>_fmus``.
+    step : float, optional
+        Communication step [s], where the SSP gives none.
+    build_dir : str or Path, optional
+        Where the built-in FMUs are (default `BUILD`).
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    SspError
+    """
     from flapfsi.ssp import import_ssp as extract
     return load_scenario(extract(Path(ssp), Path(out), step=step), build_dir=build_dir)

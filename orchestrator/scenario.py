@@ -198,9 +198,19 @@ class Scenario:
         return self.with_time(self.time.with_steps(steps_per_wingbeat, self.file))
 
     def with_changes(self, parameters: dict | None = None, tables: dict | None = None) -> Scenario:
-        """The scenario loaded again, with every check, from its tables changed:
-        ``parameters`` ``{"instance.name": value}`` (as a scenario file writes them) and
-        ``tables`` ``{"table": {key: value}}`` merged into top-level tables (e.g. the library's)."""
+        """The scenario loaded again, with every check, from its tables changed.
+
+        Parameters
+        ----------
+        parameters : dict, optional
+            ``{"instance.name": value}``, as a scenario file writes them.
+        tables : dict, optional
+            ``{"table": {key: value}}``, merged into the top-level tables (e.g. ``time``, ``wing``).
+
+        Returns
+        -------
+        Scenario
+        """
         data = copy.deepcopy(self.source)
         for name, value in (parameters or {}).items():
             inst, dot, var = str(name).partition(".")

@@ -1,5 +1,7 @@
 """Issue 27: flapfsi as a Python library, used as a user would (no CLI), against the CLI's run."""
+import json
 import re
+import shutil
 import tomllib
 from pathlib import Path
 
@@ -90,6 +92,7 @@ def test_the_stability_check_is_worked_out_once_per_scenario(tmp_path, hawkmoth_
     real = analysis.floquet
     monkeypatch.setattr(analysis, "floquet", lambda model: calls.append(1) or real(model))
     build = hawkmoth_fmus["bet"].parent
+    shutil.rmtree(build.parent / "stability", ignore_errors=True)     # what another test stored
     sc = flapfsi.load_scenario(hover_tables(), base_dir=tmp_path, build_dir=build)
     first = flapfsi.api.stability_warnings(sc)
     assert flapfsi.api.stability_warnings(sc) == first == [] and len(calls) == 1    # hover is stable
@@ -105,6 +108,30 @@ def test_the_stability_check_is_worked_out_once_per_scenario(tmp_path, hawkmoth_
     assert kept.is_file()                                        # an in-memory run's files, kept when it fails
 
 
+def test_the_stability_verdicts_are_kept_on_disk_as_data(tmp_path, hawkmoth_fmus, monkeypatch):
+    """A new process (here: the memory cache emptied) reads the verdicts stored beside the FMUs;
+    a damaged or foreign file is worked out again, never trusted."""
+    import flapfsi.studies.analysis as analysis
+    calls = []
+    real = analysis.floquet
+    monkeypatch.setattr(analysis, "floquet", lambda model: calls.append(1) or real(model))
+    build = hawkmoth_fmus["bet"].parent
+    sc = flapfsi.load_scenario(hover_tables(), base_dir=tmp_path, build_dir=build).with_parameters(
+        {"structure.f_n": [3.0, 70.0]})
+    first = flapfsi.api.stability_warnings(sc)
+    assert any("unstable" in w for w in first) and len(calls) == 1
+    stored = list((build.parent / "stability").glob("*.json"))
+    assert stored and all(json.loads(f.read_text())["verdicts"] is not None for f in stored)
+    monkeypatch.setattr(flapfsi.api, "_STABILITY", {})
+    assert flapfsi.api.stability_warnings(sc) == first and len(calls) == 1
+    for damaged in ('{"key": "another", "verdicts": []}', '{"verdicts": [1, 2]', "[]"):
+        for f in stored:
+            f.write_text(damaged)
+        monkeypatch.setattr(flapfsi.api, "_STABILITY", {})
+        assert flapfsi.api.stability_warnings(sc) == first
+    assert len(calls) == 4
+
+
 def test_a_sweep_of_three_cases_returns_its_table(tmp_path, hawkmoth_fmus):
     text = (SCENARIOS / "hover.toml").read_text().replace('"wings/', f'"{SCENARIOS}/wings/')
     (tmp_path / "base.toml").write_text(text.replace("wingbeats = 25", "wingbeats = 4"))
@@ -118,3 +145,54 @@ def test_a_sweep_of_three_cases_returns_its_table(tmp_path, hawkmoth_fmus):
     one = flapfsi.run(flapfsi.load_scenario(tmp_path / "base.toml", build_dir=hawkmoth_fmus["bet"].parent))
     assert lift[1.2] == pytest.approx(one.physical["lift"]["mean_N"], rel=1e-12)
     assert list(table.to_pandas()["status"]) == ["ok"] * 3
+
+
+def test_wingbeats_and_harmonics_from_python(tmp_path, hawkmoth_fmus):
+    """with_wingbeats replaces whichever way [time] gave the length; harmonic(name, n) is the
+    summary's magnitude and phase as one complex amplitude."""
+    import cmath
+    build = hawkmoth_fmus["bet"].parent
+    tables = hover_tables()
+    del tables["time"]["wingbeats"]
+    tables["time"]["stop"] = 0.2
+    sc = flapfsi.load_scenario(tables, base_dir=tmp_path, build_dir=build)
+    short = sc.with_wingbeats(3, steps_per_wingbeat=50)
+    assert (short.stop, short.step) == (pytest.approx(3 / 25), pytest.approx(1 / 1250)) and sc.stop == 0.2
+    run = flapfsi.run(short)
+    h = run.summary["harmonics"]["structure.q[2]"]["orders"]["3"]
+    assert run.harmonic("structure.q[2]", 3) == cmath.rect(h["magnitude"], h["phase"])
+    with pytest.raises(KeyError, match="no order 2"):
+        run.harmonic("structure.q[2]", 2)
+    with pytest.raises(KeyError, match="has no harmonics"):
+        run.harmonic("kinematics.Omega[1]", 1)
+
+
+def test_wings_through_the_api(tmp_path, hawkmoth_wing):
+    import dataclasses
+    changed = dataclasses.replace(hawkmoth_wing, f_n=np.array([59.0, 80.0]))
+    path = flapfsi.save_wing(changed, tmp_path / "w.npz")
+    check = flapfsi.check_wing(path)
+    assert check.ok and check.warnings == [] and list(check.wing.f_n) == [59.0, 80.0]
+    np.testing.assert_array_equal(flapfsi.load_wing(path).phi, hawkmoth_wing.phi)
+    with pytest.raises(flapfsi.WingFileError, match="f_n"):           # refused before anything is written
+        flapfsi.save_wing(dataclasses.replace(hawkmoth_wing, f_n=np.array([59.0, -1.0])), tmp_path / "bad.npz")
+    assert not (tmp_path / "bad.npz").exists()
+    (tmp_path / "junk.npz").write_bytes(b"not a wing")
+    bad = flapfsi.check_wing(tmp_path / "junk.npz")
+    assert not bad.ok and bad.problems and bad.wing is None
+
+
+def test_reference_study_and_ssp_through_the_api_equal_the_cli(tmp_path, hawkmoth_fmus):
+    build = hawkmoth_fmus["bet"].parent
+    text = (SCENARIOS / "hover_vacuum.toml").read_text().replace('"wings/', f'"{SCENARIOS}/wings/')
+    (tmp_path / "vac.toml").write_text(text.replace("wingbeats = 25", "wingbeats = 2"))
+    sc = flapfsi.load_scenario(tmp_path / "vac.toml", build_dir=build)
+    ref = flapfsi.reference(sc)
+    assert main(["--build-dir", str(build), "reference", str(tmp_path / "vac.toml"), "--out", str(tmp_path / "r")]) == 0
+    names, data = read_results(tmp_path / "r")
+    np.testing.assert_array_equal(ref["structure.q[1]"], data[:, names.index("structure.q[1]")])
+    study = flapfsi.accuracy(sc, steps=(25, 50), input_orders=(2,))
+    assert [r["steps_per_wingbeat"] for r in study.rows] == [25, 50] and study.rows[1]["relative"] < study.rows[0]["relative"]
+    ssp = flapfsi.export_ssp(sc, tmp_path / "sub" / "vac.ssp")          # its folder made
+    back = flapfsi.import_ssp(ssp, tmp_path / "back.toml", build_dir=build)
+    assert sorted(back.fmus) == sorted(sc.fmus) and back.step == sc.step

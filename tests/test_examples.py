@@ -1,0 +1,62 @@
+"""The documentation's examples run (with a few wingbeats), and the site builds without a warning."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from tests.support import REPO
+
+EXAMPLES = sorted((REPO / "docs" / "examples").glob("plot_*.py"))
+
+
+def run_example(path, cwd):
+    env = {**os.environ, "FLAPFSI_QUICK": "1", "MPLBACKEND": "Agg"}
+    return subprocess.run([sys.executable, str(path)], cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
+
+
+def test_there_are_the_examples_the_docs_promise():
+    names = {p.stem for p in EXAMPLES}
+    for topic in ("hover_air_vacuum", "five_wings", "own_wing", "two_way", "forward_flight", "table_swap", "sweep",
+                  "other_master"):
+        assert any(topic in n for n in names), topic
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.stem)
+def test_every_example_runs(path, tmp_path):
+    done = run_example(path, tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "Traceback" not in done.stderr and "Warning" not in done.stderr, done.stderr[-3000:]
+    if path.stem.endswith("other_master"):        # a master of 25 lines on FMPy is flapfsi.run, bit for bit
+        assert done.stdout.count("largest difference 0 of") == 2, done.stdout
+    if path.stem.endswith("two_way"):             # co-simulation and the monolithic solution of the same equations
+        rows = {line.split("|q_1|")[0].strip(): line for line in done.stdout.splitlines() if "|q_1|" in line}
+        cosim, mono = (float(rows[k].split("at w ")[1].split(",")[0]) for k in ("two-way, co-simulation",
+                                                                                  "two-way, monolithic"))
+        assert abs(cosim - mono) <= 2e-3 * mono, done.stdout
+
+
+def test_the_five_wing_study_is_ten_lines():
+    text = (REPO / "docs" / "examples" / "plot_2_five_wings.py").read_text()
+    study = text.split("# the study:")[1].strip().splitlines()
+    assert len(study) <= 11, study                 # its comment line and ten of Python
+
+
+@pytest.mark.slow
+def test_the_documentation_builds_without_warnings(tmp_path):
+    """Sphinx with -W: the API reference from the docstrings (numpydoc: every parameter
+    documented), the pages through MyST; the examples' pages without running them again."""
+    import shutil
+    docs = shutil.copytree(REPO / "docs", tmp_path / "docs", ignore=shutil.ignore_patterns("gallery", "runs"))
+    env = {**os.environ, "FLAPFSI_DOCS_PLOT": "False"}          # the gallery written into the copy
+    done = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-E", "-q", "-b", "html",
+                           "-d", str(tmp_path / "doctrees"), str(docs), str(tmp_path / "html")],
+                          capture_output=True, text=True, env=env, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    api = (tmp_path / "html" / "api.html").read_text()
+    import flapfsi
+    for name in flapfsi.__all__:
+        assert f'id="flapfsi.{name}"' in api, name
