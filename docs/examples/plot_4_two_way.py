@@ -16,7 +16,7 @@ import flapfsi
 
 # Ten wingbeats reach the steady state (5 % damping); the monolithic two-way solution evaluates the
 # BET at every right-hand side and takes about 7 s a wingbeat. make test runs the examples quick.
-wingbeats = 4 if os.environ.get("FLAPFSI_QUICK") else 10
+wingbeats = 2 if os.environ.get("FLAPFSI_QUICK") else 10
 
 one_way = flapfsi.load_scenario(flapfsi.SCENARIOS / "hover.toml").with_wingbeats(wingbeats)
 two_way = flapfsi.load_scenario(flapfsi.SCENARIOS / "hover_bilateral.toml").with_wingbeats(wingbeats)
