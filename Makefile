@@ -28,6 +28,7 @@ docs: fmus
 
 # Timings for docs/benchmarks.md (several minutes; the 1,000-case sweep takes most of them).
 bench: fmus
+	$(BIN)/python benchmarks/whole_process.py
 	$(BIN)/python benchmarks/hover_speed.py
 	$(BIN)/python benchmarks/limit.py
 	$(BIN)/python benchmarks/scaling.py
