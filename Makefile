@@ -21,9 +21,10 @@ fmus: $(STAMP)
 	$(BIN)/flapfsi build
 
 # The documentation site (Sphinx: the API from its docstrings, docs/*.md, the examples' gallery run
-# as written) in build/docs/index.html.
+# as written, from scratch: about two minutes) in build/docs/index.html.
 docs: fmus
-	$(BIN)/sphinx-build -W --keep-going -q -b html docs build/docs
+	rm -rf docs/gallery build/docs
+	$(BIN)/sphinx-build -W --keep-going -E -q -b html docs build/docs
 	@echo "  documentation: build/docs/index.html"
 
 # Timings for docs/benchmarks.md (several minutes; the 1,000-case sweep takes most of them).
