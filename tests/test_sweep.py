@@ -380,33 +380,48 @@ def test_the_same_log_text_is_one_object_whatever_the_instance():
     assert a is not b and _shared(a) is _shared(b)
 
 
+WORKER_MEMORY = r"""
+import gc, json, sys
+from pathlib import Path
+from flapfsi.library import FlapFsiLibrary
+from flapfsi.orchestrator.sweep import package_scenario, run_case
+
+def rss_mb():
+    with open("/proc/self/status") as fh:
+        return next(int(line.split()[1]) for line in fh if line.startswith("VmRSS")) / 1024
+
+base, build = Path(sys.argv[1]), Path(sys.argv[2])
+package = package_scenario(base, {}, FlapFsiLibrary(build), base)
+package = {"toml": package["toml"], "files": {k: v[0] for k, v in package["files"].items()}}
+for i in range(40):                                   # warm-up: caches, first imports
+    run_case(package, f"w{i}")
+gc.collect()
+before, path_before, blocks_before = rss_mb(), len(sys.path), sys.getallocatedblocks()
+for i in range(160):
+    run_case(package, f"c{i}")
+gc.collect()
+print(json.dumps({"grown_mb": rss_mb() - before, "blocks": sys.getallocatedblocks() - blocks_before,
+                  "path_grown": len(sys.path) - path_before}))
+"""
+
+
 @pytest.mark.slow
 def test_a_workers_memory_stays_flat_over_many_cases(tmp_path, library):
     """Issue 25: a worker grew 0.85 MB per case (146 -> 570 MB after 1,113 cases): each case
     extracted its FMUs anew, and a loaded shared library stays mapped. The cases run here as a
-    worker runs them (run_case, one process); benchmarks/sweep_memory.py measures 10^4 on Dask."""
-    import gc
-
-    from flapfsi.orchestrator.sweep import package_scenario, run_case
-
-    def rss_mb():
-        with open("/proc/self/status") as fh:
-            return next(int(line.split()[1]) for line in fh if line.startswith("VmRSS")) / 1024
+    worker runs them (run_case), in a process of their own: in the test process, the threads of
+    earlier tests' Dask clients allocate meanwhile (~500 blocks over the 160 cases' 10 s).
+    benchmarks/sweep_memory.py measures 10^4 cases on Dask."""
+    import json
     small_sweep(tmp_path)
     base = tmp_path / "base.toml"
     base.write_text(base.read_text().replace("wingbeats = 4", "wingbeats = 1"))
-    package = package_scenario(base, {}, library, base)
-    package = {"toml": package["toml"], "files": {k: v[0] for k, v in package["files"].items()}}
-    for i in range(40):                                   # warm-up: caches, first imports
-        run_case(package, f"w{i}")
-    gc.collect()
-    before, path_before, blocks_before = rss_mb(), len(sys.path), sys.getallocatedblocks()
-    for i in range(160):
-        run_case(package, f"c{i}")
-    gc.collect()
-    grown, blocks = rss_mb() - before, sys.getallocatedblocks() - blocks_before
-    assert grown < 8.0, f"{grown:.1f} MB over 160 cases (0.85 MB a case leaked before: 136 MB)"
+    done = subprocess.run([sys.executable, "-c", WORKER_MEMORY, str(base), str(library.build_root)],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    m = json.loads(done.stdout.strip().splitlines()[-1])
+    assert m["grown_mb"] < 8.0, f"{m['grown_mb']:.1f} MB over 160 cases (0.85 MB a case leaked before: 136 MB)"
     # Python objects: ~45 a case stayed alive (instantiation, log lines); malloc's arenas make
     # the RSS alone swing by a few MB either way.
-    assert abs(blocks) < 400, f"{blocks} Python memory blocks more after 160 cases"
-    assert len(sys.path) == path_before
+    assert abs(m["blocks"]) < 400, f"{m['blocks']} Python memory blocks more after 160 cases"
+    assert m["path_grown"] == 0
