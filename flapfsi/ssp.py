@@ -397,7 +397,7 @@ def _import(ssp: Path, scenario_out: Path, folder: Path, step) -> Path:
     data["fmus"] = {name: {"fmu": os.path.relpath(path.resolve(), here),
                            **({"parameters": parameters[name]} if parameters.get(name) else {})}
                     for name, path in fmus.items()}
-    data.setdefault("coupling", {})["connections"] = _grouped(connections)
+    data.setdefault("coupling", {})["connections"] = _grouped(connections, _array_sizes(fmus))
     if wing is not None:
         data["wing"] = {"file": os.path.relpath(wing.resolve(), here)}
     write_atomic(scenario_out, tomli_w.dumps(data))
@@ -491,26 +491,38 @@ def _seconds(ssp, where: str, text: str) -> float:
     return value
 
 
-def _grouped(connections: list[str]) -> list[str]:
-    """Element connections ``a.x[1] -> b.y[1]``, ``a.x[2] -> b.y[2]`` ... as ``a.x -> b.y`` where a
-    whole run of consecutive elements, from 1, connects in order; the others as they are."""
+def _array_sizes(fmus: dict[str, Path]) -> dict[tuple[str, str], int]:
+    """``{(component, base name): n}`` of each FMU's arrays ``x[1] .. x[n]`` (its model description)."""
+    import fmpy
+    sizes = {}
+    for name, path in fmus.items():
+        for v in fmpy.read_model_description(str(path)).modelVariables:
+            m = re.fullmatch(r"(\w+)\[(\d+)\]", v.name)
+            if m:
+                sizes[(name, m.group(1))] = max(sizes.get((name, m.group(1)), 0), int(m.group(2)))
+    return sizes
+
+
+def _grouped(connections: list[str], sizes: dict[tuple[str, str], int]) -> list[str]:
+    """Element connections ``a.x[1] -> b.y[1]`` ... ``a.x[n] -> b.y[n]`` as one ``a.x -> b.y``
+    where they connect the whole of both arrays (``sizes``), element k to element k, in whatever
+    order the SSD lists them; every other connection as it is. The wiring never changes."""
     pattern = re.compile(r"^(\w+)\.(\w+)\[(\d+)\] -> (\w+)\.(\w+)\[(\d+)\]\Z")
-    out, i = [], 0
-    while i < len(connections):
-        m = pattern.match(connections[i])
-        if not m or m.group(3) != "1" or m.group(6) != "1":
-            out.append(connections[i])
-            i += 1
-            continue
-        a, x, b, y = m.group(1), m.group(2), m.group(4), m.group(5)
-        j = i + 1
-        while j < len(connections):
-            mj = pattern.match(connections[j])
-            k = j - i + 1
-            if not mj or (mj.group(1), mj.group(2), mj.group(4), mj.group(5)) != (a, x, b, y) or \
-                    (mj.group(3), mj.group(6)) != (str(k), str(k)):
-                break
-            j += 1
-        out.append(f"{a}.{x} -> {b}.{y}")
-        i = j
+    pairs: dict[tuple, list] = {}
+    for c in connections:
+        m = pattern.match(c)
+        if m:
+            pairs.setdefault((m[1], m[2], m[4], m[5]), []).append((int(m[3]), int(m[6])))
+    whole = {key for key, got in pairs.items()
+             if sizes.get(key[:2]) == sizes.get(key[2:]) == len(got)
+             and sorted(got) == [(k, k) for k in range(1, len(got) + 1)]}
+    out, written = [], set()
+    for c in connections:
+        m = pattern.match(c)
+        key = (m[1], m[2], m[4], m[5]) if m else None
+        if key not in whole:
+            out.append(c)
+        elif key not in written:
+            out.append(f"{key[0]}.{key[1]} -> {key[2]}.{key[3]}")
+            written.add(key)
     return out

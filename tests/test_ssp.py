@@ -364,3 +364,55 @@ def test_tables_travel_inside_the_archive(tmp_path, hawkmoth_fmus, capsys, name,
     names_b, b = read_results(tmp_path / "b")
     assert names_a == names_b
     np.testing.assert_array_equal(a, b)
+
+
+# --- issue 28: an import keeps the wiring exactly ---------------------------------------------
+def _connections(root):
+    return root.find("ssd:System/ssd:Connections", NS)
+
+
+def _element_wiring(sc):
+    """Every element connection of a scenario: (source, its variable, target, its variable)."""
+    return {(c.source, sv.name, c.target, dv.name) for c in sc.connections
+            for sv, dv in zip(c.source_vars, c.target_vars)}
+
+
+def test_a_partial_connection_stays_element_wise(tmp_path, hawkmoth_fmus):
+    """An SSP that connects only aero.Omega[1] (and dOmega[1..2]) is imported as exactly those
+    elements, not as whole arrays; the others keep their start values."""
+    _, ssp = exported(tmp_path, hawkmoth_fmus, "hover", **{"wingbeats = 25": "wingbeats = 1"})
+
+    def partial(root):
+        conns = _connections(root)
+        for c in list(conns):
+            element = (c.get("startConnector"), c.get("endElement"))
+            if element in {("Omega[2]", "aero"), ("Omega[3]", "aero"), ("dOmega[3]", "aero")}:
+                conns.remove(c)
+    imported = import_ssp(rewrite(ssp, tmp_path / "partial.ssp", partial), tmp_path / "p" / "partial.toml")
+    sc = load_scenario(imported, FlapFsiLibrary(build(hawkmoth_fmus)))
+    to_aero = sorted(dv for _, _, target, dv in _element_wiring(sc) if target == "aero")
+    assert to_aero == ["Omega[1]", "dOmega[1]", "dOmega[2]"], to_aero
+    text = imported.read_text()
+    assert '"kinematics.Omega -> aero.Omega"' not in text and '"kinematics.Omega[1] -> aero.Omega[1]"' in text
+    assert '"kinematics.Omega -> structure.Omega"' in text          # the whole arrays stay whole
+
+
+def test_interleaved_connections_import_and_run_as_the_ordered_ones(tmp_path, hawkmoth_fmus):
+    """The element connections in another order (as OMSimulator may write them: each element to
+    every receiver before the next element) are the same wiring."""
+    _, ssp = exported(tmp_path, hawkmoth_fmus, "hover", **{"wingbeats = 25": "wingbeats = 1"})
+
+    def interleave(root):
+        conns = _connections(root)
+        items = list(conns)
+        for c in items:
+            conns.remove(c)
+        key = lambda c: (c.get("startConnector")[-2:], c.get("startElement"), c.get("endElement"))  # noqa: E731
+        for c in sorted(items, key=key):
+            conns.append(c)
+    ordered = import_ssp(ssp, tmp_path / "a" / "ordered.toml")
+    shuffled = import_ssp(rewrite(ssp, tmp_path / "mixed.ssp", interleave), tmp_path / "b" / "mixed.toml")
+    lib = FlapFsiLibrary(build(hawkmoth_fmus))
+    a, b = load_scenario(ordered, lib), load_scenario(shuffled, lib)
+    assert _element_wiring(a) == _element_wiring(b) and len(_element_wiring(a)) == 14
+    assert "kinematics.Omega -> aero.Omega" in shuffled.read_text()
