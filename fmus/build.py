@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import hashlib
+import importlib
 import json
 import os
 import shutil
@@ -137,10 +138,32 @@ def compile_shim(out: Path) -> Path | None:
     return out
 
 
-def install_shim(fmu: Path, model: str, shim: Path | None) -> None:
+def model_structure(description: bytes, feedthrough: dict[str, tuple[str, ...]]) -> bytes:
+    """The model description with every output's ``dependencies``: the indices of the inputs it
+    follows directly (``feedthrough``, by base name), none for the others. pythonfmu writes none,
+    which FMI reads as "depends on every input"."""
+    from xml.etree import ElementTree as ET
+    root = ET.fromstring(description)
+    variables = root.findall("ModelVariables/ScalarVariable")
+    base = [v.get("name").split("[")[0] for v in variables]
+    inputs = {}
+    for index, (v, name) in enumerate(zip(variables, base), start=1):
+        if v.get("causality") == "input":
+            inputs.setdefault(name, []).append(index)
+    for unknown in root.findall("ModelStructure/Outputs/Unknown"):
+        follows = feedthrough.get(base[int(unknown.get("index")) - 1], ())
+        indices = sorted(i for name in follows for i in inputs.get(name, ()))
+        unknown.set("dependencies", " ".join(map(str, indices)))
+        if indices:
+            unknown.set("dependenciesKind", " ".join(["dependent"] * len(indices)))
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def install_shim(fmu: Path, model: str, shim: Path | None, feedthrough: dict | None = None) -> None:
     """Rename pythonfmu's linux64 binary to <model>.pythonfmu.so and put the launcher in its place;
     leave out the binaries of other platforms (pythonfmu ships them, never built or tested here,
-    without the launcher and runtime record: a host would load them and fail)."""
+    without the launcher and runtime record: a host would load them and fail); give the outputs
+    their dependencies (``model_structure``)."""
     tmp = fmu.with_suffix(".tmp")
     with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
         for item in src.infolist():
@@ -148,7 +171,9 @@ def install_shim(fmu: Path, model: str, shim: Path | None) -> None:
                     and item.filename != "binaries/":
                 continue
             data = src.read(item.filename)
-            if shim is not None and item.filename == f"binaries/linux64/{model}.so":
+            if item.filename == "modelDescription.xml":
+                dst.writestr(item, model_structure(data, feedthrough or {}))
+            elif shim is not None and item.filename == f"binaries/linux64/{model}.so":
                 dst.writestr(f"binaries/linux64/{model}.pythonfmu.so", data)
                 dst.write(shim, f"binaries/linux64/{model}.so")
             else:
@@ -295,7 +320,8 @@ def _build_with_installed_pythonfmu(wing: Path, out_dir: Path, roles, table, kin
                     canSerializeFMUstate=True))
             finally:
                 _forget_staged(script.stem, package)
-            install_shim(built[name], role.model, shim)
+            slave = getattr(importlib.import_module(f"{__package__}.slaves.{role.module}"), role.model)
+            install_shim(built[name], role.model, shim, slave.FEEDTHROUGH)
     shim_dir.cleanup()
     return built
 

@@ -113,3 +113,65 @@ def test_an_instance_says_which_python_and_numpy_it_runs_on(hawkmoth_fmus):
     m = re.search(r"Python (\S+) \((.+)\), numpy (\S+) \((.+)\)", line)
     assert m and m.group(1) == sys.version.split()[0] and m.group(3) == np.__version__, line
     assert Path(m.group(4), "__init__.py").exists(), line
+
+
+def observed_feedthrough(path: Path, two_way: bool = False) -> dict[str, set[str]]:
+    """What each Real output follows at once: after three steps, each input changed alone (and
+    set back); an output whose value moves with it depends on it directly."""
+    from fmpy.fmi2 import FMU2Slave
+    md = fmpy.read_model_description(str(path))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(str(path)), modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="probe")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    if two_way:
+        fmu.setBoolean([next(v.valueReference for v in md.modelVariables if v.name == "two_way")], [True])
+    ins = [v for v in md.modelVariables if v.causality == "input" and v.type == "Real"]
+    outs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    fmu.enterInitializationMode()
+    fmu.setReal([v.valueReference for v in ins], [0.3 + 0.01 * i for i in range(len(ins))])
+    fmu.exitInitializationMode()
+    for k in range(3):
+        fmu.doStep(k * 1e-3, 1e-3)
+    seen = {o.name: set() for o in outs}
+    for v in ins:
+        old = fmu.getReal([v.valueReference])[0]
+        fmu.setReal([v.valueReference], [old])
+        before = fmu.getReal([o.valueReference for o in outs])
+        fmu.setReal([v.valueReference], [old + 0.5])
+        after = fmu.getReal([o.valueReference for o in outs])
+        fmu.setReal([v.valueReference], [old])
+        for o, a, b in zip(outs, before, after):
+            if a != b:
+                seen[o.name].add(v.name)
+    fmu.terminate()
+    fmu.freeInstance()
+    return seen
+
+
+def declared_dependencies(path: Path) -> dict[str, set[str]]:
+    md = fmpy.read_model_description(str(path))
+    return {u.variable.name: {d.name for d in u.dependencies} for u in md.outputs}
+
+
+@pytest.mark.parametrize("role, two_way", [("bet", False), ("bet", True), ("bet_spanwise", True), ("structure", False),
+                                           ("table", False), ("kinematics", False)])
+def test_each_output_declares_the_inputs_it_follows_directly(hawkmoth_fmus, role, two_way):
+    """Issue 28: no dependencies declared reads as "every output depends on every input", so a
+    master that honours it (OMSimulator) re-read the BET's Q after setting the new Omega. Each
+    output now lists exactly the inputs that move it at once: every dependency seen is declared,
+    and what declares none follows none; fmpy validates the result."""
+    path = hawkmoth_fmus[role]
+    assert validate_fmu(str(path)) == []
+    declared, seen = declared_dependencies(path), observed_feedthrough(path, two_way)
+    assert set(declared) == set(seen)
+    for name, inputs in seen.items():
+        assert inputs <= declared[name], (name, inputs - declared[name])
+        assert declared[name] or not inputs, name
+    if role.startswith("bet"):
+        base = {n.split("[")[0] for n in declared["Q[1]"]}
+        assert base == {"Omega", "dOmega", "V_inf", "q", "dq", "ddq"} and declared["Q_mean[1]"] == set()
+        if two_way:                                    # the wing's elastic motion acts on the air at once
+            assert {"q[1]", "q[2]", "dq[1]", "dq[2]"} <= seen["Q[1]"], seen["Q[1]"]
+    if role in ("structure", "table", "kinematics"):
+        assert all(d == set() for d in declared.values())

@@ -99,6 +99,10 @@ class FlapFsiSlave(Fmi2Slave):
     license = "MIT"
     STATE = {"start_time": "f8", "failure": "str?", "initialized": "b1", "stepping": "b1", "inputs_changed": "b1"}
     STATE_LIMITS: dict = {}      # name -> (lo, hi) of hidden state fields; declared parameters add their ranges
+    # Output -> the inputs it follows at once (direct feedthrough), by base name; the builder writes
+    # them as the model description's ModelStructure dependencies. An output not listed follows
+    # no input until the next step (FMI reads a missing list as "depends on every input").
+    FEEDTHROUGH: dict[str, tuple[str, ...]] = {}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

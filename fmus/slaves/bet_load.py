@@ -17,9 +17,12 @@ class BetLoad(FlapFsiSlave):
     description = ("Quasi-steady blade-element aerodynamics with added mass; modal forces Q_k (Eq. 16); "
                    "optionally two-way (the wing's elastic motion acts on the air)")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.08, step_size=4e-4)
+    INPUTS = ("Omega", "dOmega", "V_inf", "q", "dq", "ddq")
+    # refresh(): the instantaneous loads follow the inputs set; Q_mean is the last step's mean
+    FEEDTHROUGH = dict.fromkeys(("Q", "F_N", "F_w", "M_w", "P_aero"), INPUTS)
     STATE = FlapFsiSlave.STATE | {"n_strips": "i8", "rho": "f8", "CLmax": "f8", "CDmax": "f8", "CD0": "f8",
                                   "two_way": "b1", "inputs_at_step_end": "b1", "F_N": "f8"} | {
-        name: "f8[]" for name in ("Omega", "dOmega", "V_inf", "q", "dq", "ddq", "Q", "Q_mean")} | {
+        name: "f8[]" for name in INPUTS + ("Q", "Q_mean")} | {
         "history.times": "f8[]", "history.rows": "f8[,]"}
 
     def __init__(self, **kwargs):

@@ -16,6 +16,7 @@ STRIPS = 20
 
 class BetLoadSpanwise(BetLoad):
     description = BetLoad.description + f"; with the spanwise load of its {STRIPS} strips (dF_N, x_cp, r, r_F)"
+    FEEDTHROUGH = BetLoad.FEEDTHROUGH | dict.fromkeys(("dF_N", "x_cp", "r_F"), BetLoad.INPUTS)
     STATE = BetLoad.STATE | {"dF_N": "f8[]", "x_cp": "f8[]", "r": "f8[]", "r_F": "f8"}
 
     def __init__(self, **kwargs):
