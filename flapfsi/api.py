@@ -886,8 +886,9 @@ def import_wing(csv, out, *, frequencies=None, zeta=None, planform=None, normali
                             length_unit=length_unit, mass_unit=mass_unit, name=name, probes=probes)
 
 
-def export_ssp(scenario: Scenario, out) -> Path:
-    """The scenario as an SSP 1.0 archive (``flapfsi ssp export``, docs/ssp.md).
+def export_ssp(scenario: Scenario, out, master: str = "flapfsi", on_note=None) -> Path:
+    """The scenario as an SSP 1.0 archive for the master that will run it (``flapfsi ssp export``,
+    docs/ssp.md).
 
     Parameters
     ----------
@@ -895,6 +896,13 @@ def export_ssp(scenario: Scenario, out) -> Path:
     out : str or Path
         The .ssp to write: its FMUs, wiring, parameters and step, validated against the SSP 1.0
         schemas.
+    master : str
+        ``"flapfsi"`` (the scenario as it is), or ``"libcosim"``, ``"ecos"``, ``"fmpy"``,
+        ``"omsimulator"``: the scenario's Jacobi variant (inputs at the step's start, what those
+        masters do), tables inside the FMUs that read them, Booleans as that master reads them.
+    on_note : callable, optional
+        ``on_note(text)`` for what a user of that master must know (how to call it; that a
+        Gauss-Seidel scenario's results will differ there, and how to avoid it).
 
     Returns
     -------
@@ -908,7 +916,7 @@ def export_ssp(scenario: Scenario, out) -> Path:
     from flapfsi.ssp import SspError, schema_errors
     from flapfsi.ssp import export_ssp as export
     Path(out).parent.mkdir(parents=True, exist_ok=True)
-    path = export(scenario, Path(out))
+    path = export(scenario, Path(out), master=master, on_note=on_note)
     errors = schema_errors(path)
     if errors:
         raise SspError(f"{path} does not validate against SSP 1.0: " + "; ".join(errors[:5]))

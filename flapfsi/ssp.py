@@ -133,23 +133,53 @@ class Archive:
 
 
 # --- export --------------------------------------------------------------------------------
-def export_ssp(sc: Scenario, out: Path) -> Path:
-    """Write ``sc`` as an SSP 1.0 archive at ``out`` (atomically) and return its path."""
+MASTERS = ("flapfsi", "libcosim", "ecos", "fmpy", "omsimulator")
+PARAMETER_SET = "parameters"          # the .ssv's and the components' sets: the name Ecos is told
+SHIPPED_TABLES = {"TableLoad": "table.csv", "KinematicsDriver": "kinematics.csv"}   # read when `table` is empty
+SCHEMES = {"gauss-seidel": "Gauss-Seidel", "implicit": "implicitly (iterated to convergence)"}
+
+
+def export_ssp(sc: Scenario, out: Path, master: str = "flapfsi", on_note=None) -> Path:
+    """Write ``sc`` as an SSP 1.0 archive at ``out`` (atomically) for ``master`` to run; return its path.
+
+    For flapfsi the archive is the scenario as it is. Other masters step Jacobi-style with every
+    input from the step's start: the archive is the scenario's Jacobi variant (and says so through
+    ``on_note`` when the scenario is not Jacobi), its tables inside the FMUs that read them, and
+    what else that master needs (FMPy: no Boolean it would read as true). ``on_note(text)`` gets
+    what a user of that master must know."""
+    if master not in MASTERS:
+        raise SspError(out, "master", f"unknown master {master!r}: one of {', '.join(MASTERS)}")
+    note = on_note or (lambda text: None)
     data = read_toml(sc.file)
     out = Path(out)
     names = _resource_names(sc)
     files = _data_files(sc)
     values = {inst: [(var, files.get(x, x) if var.type == "String" else x) for var, x in ps]
               for inst, ps in sc.parameters.items()}
-    ssd = _system_structure(sc, data, names, values)
-    ssv = _parameter_set(sc, values)
+    scheme, packed = sc.scheme, {}
+    if master != "flapfsi":
+        scheme, values = "jacobi", _jacobi_values(sc, values, master, out, note)
+        values, packed, files = _tables_into_fmus(sc, values, files)
+        for inst in packed:                 # its own copy: another instance may share the FMU file
+            if any(names[o] == names[inst] for o in names if o != inst):
+                names[inst] = f"{Path(names[inst]).stem}_{inst}.fmu"
+        if master == "fmpy":
+            values = _without_default_booleans(sc, values, out, note)
+        note(MASTER_NOTES[master].format(file=out.name, stop=repr(sc.stop), step=repr(sc.step),
+                                         early=repr(sc.stop - sc.step / 2), set=PARAMETER_SET))
+    ssd = _system_structure(sc, data, names, values, scheme)
+    ssv = _parameter_set(values)
     part = out.with_name(out.name + ".part")
     try:
         with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("SystemStructure.ssd", ssd)
             z.writestr(PARAMETERS, ssv)
+            written = set()
             for inst, path in sc.fmu_files.items():
-                z.write(path, f"resources/{names[inst]}")
+                entry = f"resources/{names[inst]}"
+                if entry not in written:
+                    z.writestr(entry, packed[inst]) if inst in packed else z.write(path, entry)
+                    written.add(entry)
             for path, entry in files.items():
                 z.write(path, entry)
         part.replace(out)
@@ -157,6 +187,89 @@ def export_ssp(sc: Scenario, out: Path) -> Path:
         part.unlink(missing_ok=True)
         raise SspError(out, "(export)", f"cannot write the archive ({exc.strerror or exc})") from None
     return out
+
+
+MASTER_NOTES = {
+    "libcosim": "libcosim: CosimExecution.from_ssp_file({file!r}) takes the step from the archive; step it "
+                "to t = {stop} s",
+    "ecos": 'Ecos: EcosSimulation(ssp_path={file!r}, step_size={step}), then sim.init(parameter_set="{set}") '
+            "(without that name Ecos runs the FMUs' defaults, silently)",
+    "fmpy": "FMPy: simulate_ssp({file!r}, stop_time={early}, step_size={step}, parameter_set=read_ssv({file!r}, "
+            "resource='resources/parameters.ssv')): it starts every input at 0 and labels each row with its "
+            "step's start, so stop half a step early and let the start-up die out",
+    "omsimulator": "OMSimulator: its command line ignores the archive's stop time (OMSimulator "
+                   "--stopTime={stop} {file}), its Python API the fixed step (call setFixedStepSize with {step})",
+}
+
+
+def _jacobi_values(sc: Scenario, values: dict, master: str, out: Path, note) -> dict:
+    """The parameter values of the scenario's Jacobi variant: every FMU that can take its inputs
+    at the step's end is told to take them at its start, as a Jacobi master gives them."""
+    changed = []
+    result = {}
+    for inst, pairs in values.items():
+        result[inst] = []
+        for var, value in pairs:
+            if var.name == "inputs_at_step_end" and value in (True, 1, "true"):
+                value = False
+                changed.append(f"{inst}.inputs_at_step_end")
+            result[inst].append((var, value))
+    if sc.scheme != "jacobi":
+        how = SCHEMES.get(sc.scheme, sc.scheme)
+        note(f"{sc.file.name} is stepped {how}; {master} steps every FMU from the outputs of the step before "
+             f"(Jacobi): {out.name} is the scenario's Jacobi variant (inputs at the step's start"
+             + (", no iterations" if sc.scheme == "implicit" else "") + f"), and its results differ from "
+             f"flapfsi run {sc.file.name} (hover's q_1 and q_2 by about 11 % and 37 %). flapfsi run {out.name} "
+             "runs the same variant here; a scenario with scheme = \"jacobi\" exports unchanged")
+    elif changed:
+        note(f"{', '.join(changed)} set false: a Jacobi master gives each FMU its inputs at the step's start")
+    return result
+
+
+def _tables_into_fmus(sc: Scenario, values: dict, files: dict):
+    """Another master cannot resolve a path inside the archive: a built-in FMU that reads a table
+    from its own resources when its ``table`` parameter is empty gets the table there (a copy of
+    the FMU) and no parameter. Returns the values, the copies' bytes by instance, the files left."""
+    import io
+    entries = {entry: path for path, entry in files.items()}
+    packed, used = {}, set()
+    result = {}
+    for inst, pairs in values.items():
+        model = sc.fmus[inst].model_description.coSimulation.modelIdentifier
+        result[inst] = []
+        for var, value in pairs:
+            if var.name == "table" and model in SHIPPED_TABLES and value in entries:
+                buffer = io.BytesIO()
+                with zipfile.ZipFile(sc.fmu_files[inst]) as src, zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as dst:
+                    for item in src.infolist():
+                        if item.filename != f"resources/{SHIPPED_TABLES[model]}":
+                            dst.writestr(item, src.read(item.filename))
+                    dst.write(entries[value], f"resources/{SHIPPED_TABLES[model]}")
+                packed[inst] = buffer.getvalue()
+                continue
+            if var.type == "String" and value in entries:
+                used.add(value)
+            result[inst].append((var, value))
+    return result, packed, {path: entry for path, entry in files.items() if entry in used}
+
+
+def _without_default_booleans(sc: Scenario, values: dict, out: Path, note) -> dict:
+    """FMPy's simulate_ssp sets every Boolean it is given to true: leave out those at their
+    default false; a false the FMU does not default to cannot be said to FMPy at all."""
+    left, result = [], {}
+    for inst, pairs in values.items():
+        result[inst] = []
+        for var, value in pairs:
+            if var.type == "Boolean" and value not in (True, 1, "true"):
+                if str(var.start).lower() not in ("false", "0"):
+                    raise SspError(out, f"{inst}.{var.name}", "false, but FMPy sets every Boolean given to true and "
+                                   "the FMU's default is true: this scenario cannot be said to FMPy")
+                left.append(f"{inst}.{var.name}")
+                continue
+            result[inst].append((var, value))
+    if left:
+        note(f"FMPy sets every Boolean it is given to true: {', '.join(left)} (false, their default) left out")
+    return result
 
 
 def _data_files(sc: Scenario) -> dict[str, str]:
@@ -207,7 +320,8 @@ def _used_variables(sc: Scenario) -> dict[str, dict[str, object]]:
     return used
 
 
-def _system_structure(sc: Scenario, data: dict, names: dict[str, str], parameter_values: dict) -> bytes:
+def _system_structure(sc: Scenario, data: dict, names: dict[str, str], parameter_values: dict,
+                      scheme: str) -> bytes:
     name = sc.file.stem
     root = ET.Element(_q("ssd", "SystemStructureDescription"), {"version": "1.0", "name": name})
     system = ET.SubElement(root, _q("ssd", "System"), {"name": name, "description": sc.title})
@@ -228,10 +342,10 @@ def _system_structure(sc: Scenario, data: dict, names: dict[str, str], parameter
             ET.SubElement(conn, _q("ssc", var.type), attrs)
         if parameter_values.get(inst):
             # The same values again, inline per component (libcosim and Ecos read only these; Ecos
-            # applies the set named like the .ssv's, the scenario's stem, when asked for it).
+            # applies the set of the name it is asked for).
             values = ET.SubElement(ET.SubElement(ET.SubElement(comp, _q("ssd", "ParameterBindings")),
                                                  _q("ssd", "ParameterBinding")), _q("ssd", "ParameterValues"))
-            _parameters(ET.SubElement(values, _q("ssv", "ParameterSet"), {"version": "1.0", "name": sc.file.stem}),
+            _parameters(ET.SubElement(values, _q("ssv", "ParameterSet"), {"version": "1.0", "name": PARAMETER_SET}),
                         [(var.name, var, value) for var, value in parameter_values[inst]])
     connections = ET.SubElement(system, _q("ssd", "Connections"))
     for c in sc.connections:
@@ -245,13 +359,15 @@ def _system_structure(sc: Scenario, data: dict, names: dict[str, str], parameter
                                                         "absoluteTolerance": "1e-4", "relativeTolerance": "1e-4"})
     ours = ET.SubElement(notes, _q("ssc", "Annotation"), {"type": ANNOTATION})
     scenario = {k: data[k] for k in ("title", "time", "coupling", "output") if k in data}
-    scenario["coupling"] = {k: v for k, v in scenario.get("coupling", {}).items() if k != "connections"}
+    scenario["coupling"] = {k: v for k, v in scenario.get("coupling", {}).items() if k != "connections"
+                            and (scheme == sc.scheme or k != "implicit")}
+    scenario["coupling"]["scheme"] = scheme
     scenario["time"] = {**scenario.get("time", {}), "step": sc.step}
     for k in ("wingbeats", "steps_per_wingbeat", "stop", "tolerance", "tolerance_on", "first_steps_per_wingbeat",
               "max_steps_per_wingbeat"):
         scenario["time"].pop(k, None)
     scenario["time"]["stop"] = sc.stop
-    ET.SubElement(ours, _q("flapfsi", "Scenario"), {"scheme": sc.scheme, "stepSize": repr(sc.step)}).text = \
+    ET.SubElement(ours, _q("flapfsi", "Scenario"), {"scheme": scheme, "stepSize": repr(sc.step)}).text = \
         tomli_w.dumps(scenario)
     if units:
         unit_list = ET.SubElement(root, _q("ssd", "Units"))
@@ -282,9 +398,9 @@ def _parameters(parameter_set, items) -> set:
     return units
 
 
-def _parameter_set(sc: Scenario, values: dict) -> bytes:
+def _parameter_set(values: dict) -> bytes:
     """The .ssv of the parameter values (tables named by their entries in the archive)."""
-    root = ET.Element(_q("ssv", "ParameterSet"), {"version": "1.0", "name": sc.file.stem})
+    root = ET.Element(_q("ssv", "ParameterSet"), {"version": "1.0", "name": PARAMETER_SET})
     units = _parameters(root, [(f"{inst}.{var.name}", var, value)
                                for inst, pairs in values.items() for var, value in pairs])
     if units:

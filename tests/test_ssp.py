@@ -155,28 +155,6 @@ assert ex.step(int(sys.argv[2]))
 print("RESULT " + json.dumps(obs.last_real_values(idx["structure"], [vr["q[1]"], vr["q[2]"]])))
 """
 
-ECOS = r"""
-import ctypes, json, sys, zipfile
-from pathlib import Path
-from xml.etree import ElementTree as ET
-ctypes.CDLL(str(Path(sys.prefix) / "lib" / "libtbb.so.12"), mode=ctypes.RTLD_GLOBAL)   # from the tbb package
-from ecospy import EcosSimulation
-SSV = "{http://ssp-standard.org/SSP1/SystemStructureParameterValues}"
-with EcosSimulation(ssp_path=sys.argv[1], step_size=float(sys.argv[3])) as sim:
-    # Ecos 0.7 reads Integer and Boolean values from the SSP as 0 and false: set them itself
-    with zipfile.ZipFile(sys.argv[1]) as z:
-        for p in ET.fromstring(z.read("resources/parameters.ssv")).iter(SSV + "Parameter"):
-            inst, _, var = p.get("name").partition(".")
-            for kind, put in (("Integer", lambda k, v: sim.set_integer(k, int(v))),
-                              ("Boolean", lambda k, v: sim.set_bool(k, v in ("true", "1")))):
-                e = p.find(SSV + kind)
-                if e is not None:
-                    put(f"{inst}::{var}", e.get("value"))
-    sim.init(parameter_set=sys.argv[4])
-    sim.step(int(sys.argv[2]))
-    print("RESULT " + json.dumps([sim.get_real("structure::q[1]"), sim.get_real("structure::q[2]")]))
-"""
-
 JACOBI = {'scheme = "gauss-seidel"': 'scheme = "jacobi"', "wingbeats = 25": "wingbeats = 2"}
 
 
@@ -205,19 +183,6 @@ def test_the_exported_ssp_runs_in_libcosim(tmp_path, hawkmoth_fmus):
     sc = load_scenario(path, FlapFsiLibrary(build(hawkmoth_fmus)))
     ssp = export_ssp(sc, tmp_path / "hover.ssp")
     theirs = foreign_run(LIBCOSIM, ssp, sc.n_steps)
-    np.testing.assert_allclose(theirs, ours(tmp_path, hawkmoth_fmus, path), rtol=1e-9)
-
-
-@pytest.mark.integration
-def test_the_exported_ssp_runs_in_ecos(tmp_path, hawkmoth_fmus):
-    """Ecos (ecospy 0.7, with libtbb.so.12 from the tbb package) loads the archive and applies the
-    parameter set it is told to. Its SSP reader sets Real and String values, but reads Integers and
-    Booleans as 0 and false (it looks for their value one element too deep): the script sets those
-    itself from the .ssv, as a user of Ecos 0.7 must. Then the same Jacobi export as libcosim's."""
-    path = scenario_copy(tmp_path, "hover", **JACOBI, **{"inputs_at_step_end = true": "inputs_at_step_end = false"})
-    sc = load_scenario(path, FlapFsiLibrary(build(hawkmoth_fmus)))
-    ssp = export_ssp(sc, tmp_path / "hover.ssp")
-    theirs = foreign_run(ECOS, ssp, sc.n_steps, sc.step, path.stem)
     np.testing.assert_allclose(theirs, ours(tmp_path, hawkmoth_fmus, path), rtol=1e-9)
 
 
@@ -416,3 +381,88 @@ def test_interleaved_connections_import_and_run_as_the_ordered_ones(tmp_path, ha
     a, b = load_scenario(ordered, lib), load_scenario(shuffled, lib)
     assert _element_wiring(a) == _element_wiring(b) and len(_element_wiring(a)) == 14
     assert "kinematics.Omega -> aero.Omega" in shuffled.read_text()
+
+
+# --- issue 28: an export for the master that will run it --------------------------------------
+def exported_for(tmp_path, hawkmoth_fmus, master, name="hover", wingbeats=25, **replace):
+    """hover.toml as it ships (Gauss-Seidel, end-of-step inputs), exported for ``master``; the
+    notes the export made; and flapfsi's run of that archive (q_1, q_2 at the end)."""
+    if "table" in name:                 # the scenario's tables beside it, as they ship
+        shutil.copytree(REPO / "scenarios" / "tables", tmp_path / "tables")
+    path = scenario_copy(tmp_path, name, **{"wingbeats = 25": f"wingbeats = {wingbeats}"}, **replace)
+    sc = load_scenario(path, FlapFsiLibrary(build(hawkmoth_fmus)))
+    notes = []
+    ssp = export_ssp(sc, tmp_path / f"{name}_{master}.ssp", master=master, on_note=notes.append)
+    assert schema_errors(ssp) == []
+    return sc, ssp, notes, ours(tmp_path, hawkmoth_fmus, ssp)
+
+
+def test_an_export_for_another_master_is_the_jacobi_variant_and_says_so(tmp_path, hawkmoth_fmus):
+    sc, ssp, notes, theirs = exported_for(tmp_path, hawkmoth_fmus, "libcosim", wingbeats=2)
+    assert any("Gauss-Seidel" in n and "Jacobi" in n and "differ" in n for n in notes), notes
+    with zipfile.ZipFile(ssp) as z:
+        ssv = z.read("resources/parameters.ssv").decode()
+    assert 'name="parameters"' in ssv and "inputs_at_step_end" in ssv
+    back = load_scenario(import_ssp(ssp, tmp_path / "back" / "x.toml"), FlapFsiLibrary(build(hawkmoth_fmus)))
+    assert back.scheme == "jacobi"
+    assert all(value is False for params in back.parameters.values() for var, value in params
+               if var.name == "inputs_at_step_end")
+    (tmp_path / "j").mkdir()
+    _, _, same, _ = exported_for(tmp_path / "j", hawkmoth_fmus, "flapfsi", wingbeats=2)
+    assert same == []                                             # for flapfsi: the scenario as it is
+
+
+def test_an_export_for_fmpy_leaves_out_the_booleans_it_would_read_as_true(tmp_path, hawkmoth_fmus):
+    sc, ssp, notes, _ = exported_for(tmp_path, hawkmoth_fmus, "fmpy", wingbeats=2)
+    with zipfile.ZipFile(ssp) as z:
+        ssv = z.read("resources/parameters.ssv").decode()
+    assert "inputs_at_step_end" not in ssv and 'Q_step_mean' in ssv     # false is the default; true is kept
+    assert any("every Boolean" in n for n in notes), notes
+
+
+def test_tables_travel_inside_the_fmus_for_other_masters(tmp_path, hawkmoth_fmus):
+    """Another master cannot resolve a path inside the archive: the table FMU carries the table as
+    its own default instead, and the export names no file."""
+    sc, ssp, notes, q = exported_for(tmp_path, hawkmoth_fmus, "libcosim", name="hover_cfd_table", wingbeats=2)
+    with zipfile.ZipFile(ssp) as z:
+        assert "resources/files/paper_table4_cfd.csv" not in z.namelist()
+        assert "table" not in [p.split(".")[-1] for p in z.read("resources/parameters.ssv").decode().split('name="')[1:]]
+        inner = zipfile.ZipFile(z.open("resources/TableLoad.fmu"))
+        assert inner.read("resources/table.csv") == (REPO / "scenarios" / "tables" / "paper_table4_cfd.csv").read_bytes()
+    assert np.all(np.isfinite(q)) and abs(q[0]) > 1e-6
+
+
+@pytest.mark.integration
+def test_the_export_for_libcosim_runs_there_as_in_flapfsi(tmp_path, hawkmoth_fmus):
+    sc, ssp, _, flapfsi_q = exported_for(tmp_path, hawkmoth_fmus, "libcosim")
+    np.testing.assert_allclose(foreign_run(LIBCOSIM, ssp, sc.n_steps), flapfsi_q, rtol=1e-8)
+
+
+ECOS_PLAIN = r"""
+import ctypes, json, sys
+from pathlib import Path
+ctypes.CDLL(str(Path(sys.prefix) / "lib" / "libtbb.so.12"), mode=ctypes.RTLD_GLOBAL)   # from the tbb package
+from ecospy import EcosSimulation
+with EcosSimulation(ssp_path=sys.argv[1], step_size=float(sys.argv[3])) as sim:
+    sim.init(parameter_set="parameters")
+    sim.step(int(sys.argv[2]))
+    print("RESULT " + json.dumps([sim.get_real("structure::q[1]"), sim.get_real("structure::q[2]")]))
+"""
+
+
+@pytest.mark.integration
+def test_the_export_for_ecos_runs_there_as_in_flapfsi(tmp_path, hawkmoth_fmus):
+    """ecospy 0.7.2 reads every parameter type from the set it is told (the Integer/Boolean bug
+    of 0.7.0 does not reproduce): the plain recipe, with the set's name the export gives. The air
+    is thinner than the FMU's default, so a set not applied would show."""
+    sc, ssp, notes, flapfsi_q = exported_for(tmp_path, hawkmoth_fmus, "ecos", **{"rho = 1.2": "rho = 0.9"})
+    assert any('parameter_set="parameters"' in n for n in notes), notes
+    np.testing.assert_allclose(foreign_run(ECOS_PLAIN, ssp, sc.n_steps, sc.step), flapfsi_q, rtol=1e-8)
+
+
+@pytest.mark.integration
+def test_the_export_for_fmpy_runs_there_as_in_flapfsi(tmp_path, hawkmoth_fmus):
+    """FMPy 0.3 starts every input at 0 and labels a row with its step's start: after 25
+    wingbeats the start-up difference has died out (e^-18); stop half a step early."""
+    sc, ssp, _, flapfsi_q = exported_for(tmp_path, hawkmoth_fmus, "fmpy")
+    np.testing.assert_allclose(foreign_run(FMPY, ssp, sc.stop, sc.step), flapfsi_q, rtol=1e-8)

@@ -4,12 +4,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import flapfsi.api
-from flapfsi.cli.common import add_wing_option, output, scenario
+from flapfsi.cli.common import add_wing_option, output, say, scenario
+from flapfsi.ssp import MASTERS
 
 
 def cmd_export(args) -> int:
     sc = scenario(args)
-    path = flapfsi.api.export_ssp(sc, output(args, args.scenario, ".ssp"))
+    path = flapfsi.api.export_ssp(sc, output(args, args.scenario, ".ssp"), master=args.master,
+                                  on_note=lambda text: say(f"flapfsi: note: {text}"))
     print(f"{path}: SSP 1.0 ({len(sc.fmus)} FMUs, {sum(len(c.source_vars) for c in sc.connections)} connections, "
           f"{sum(len(v) for v in sc.parameters.values())} parameter values); validated against the SSP 1.0 schemas")
     return 0
@@ -28,6 +30,9 @@ def register(sub) -> None:
     p = ssub.add_parser("export", help="write a scenario as an SSP 1.0 archive (FMUs, connections, parameters)")
     p.add_argument("scenario", help="scenario .toml file")
     p.add_argument("--out", help="the .ssp file (default runs/<scenario>.ssp)")
+    p.add_argument("--for", dest="master", choices=MASTERS, default="flapfsi",
+                   help="the master that will run it: flapfsi (default; the scenario as it is), or the "
+                        "Jacobi variant that libcosim, ecos, fmpy and omsimulator step, with what each needs")
     add_wing_option(p)
     p.set_defaults(func=cmd_export)
     p = ssub.add_parser("import", help="write the scenario of an SSP archive (its FMUs extracted beside it)")
