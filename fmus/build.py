@@ -41,7 +41,8 @@ SHIM_SOURCE = PACKAGE_DIR / "native" / "flapfsi_shim.c"
 # The script therefore takes one reference to its own namespace each time it runs.
 # In a C or C++ host the FMU's launcher (fmus/native/flapfsi_shim.c) starts Python itself and sets
 # FLAPFSI_EMBEDDED_PYTHON; that interpreter sees its base installation only, so the script puts
-# the environment recorded at build time (or $FLAPFSI_PYTHONPATH) first on sys.path, for numpy.
+# $FLAPFSI_PYTHONPATH (the launcher's choice: the recorded environment where it exists, a virtual
+# environment on PATH) or else the environment recorded at build time first on sys.path, for numpy.
 ENTRY_SCRIPT = '''"""Entry point of the {model} FMU (flapfsi); pythonfmu imports it by name."""
 import os
 import sys

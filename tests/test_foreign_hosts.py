@@ -63,7 +63,7 @@ def c_host(tmp_path_factory):
     return exe
 
 
-def run_c_host(c_host, fmu: Path, tmp_path: Path, extra=()):
+def run_c_host(c_host, fmu: Path, tmp_path: Path, extra=(), env=None):
     md = fmpy.read_model_description(str(fmu))
     unzipped = tmp_path / fmu.stem
     with zipfile.ZipFile(fmu) as z:
@@ -79,8 +79,7 @@ def run_c_host(c_host, fmu: Path, tmp_path: Path, extra=()):
         args += [",".join(str(by_name[n]) for n in names), str(table)]
     args += list(extra)
     # nothing preloaded, no Python on the environment: a plain C program
-    env = {"PATH": "/usr/bin:/bin"}
-    return subprocess.run(args, capture_output=True, text=True, env=env, timeout=120)
+    return subprocess.run(args, capture_output=True, text=True, env=env or {"PATH": "/usr/bin:/bin"}, timeout=120)
 
 
 @pytest.mark.parametrize("role", ["kinematics", "bet", "structure", "table"])
@@ -93,6 +92,77 @@ def test_c_host_matches_fmpy(hawkmoth_fmus, c_host, tmp_path, role):
     assert got.shape == ref.shape
     np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-300)
     assert np.abs(ref[:, 1:]).max() > 0
+
+
+def other_python_venv(tmp_path) -> Path:
+    """A virtual environment with numpy and fmpy (nothing of this project) on another installation
+    of the build's Python minor version where the machine has one (Debian's /usr/bin/python3.X
+    here), else on the build's own; the FMUs must find it without being told."""
+    minor = f"python{sys.version_info.major}.{sys.version_info.minor}"
+    others = [p for p in (Path("/usr/bin") / minor, Path("/usr/local/bin") / minor)
+              if p.is_file() and Path(p).resolve().parent.parent != Path(sys.base_prefix).resolve()]
+    base = str(others[0]) if others else sys.executable
+    venv = tmp_path / "other-python"
+    subprocess.run([base, "-m", "venv", str(venv)], check=True)
+    pip = subprocess.run([str(venv / "bin" / "python"), "-m", "pip", "install", "--quiet", "numpy", "fmpy"],
+                         capture_output=True, text=True)
+    assert pip.returncode == 0, pip.stderr
+    return venv
+
+
+def moved_away(fmu: Path, folder: Path, version: str | None = None) -> Path:
+    """The FMU as another machine gets it: every path its build recorded (the interpreter's
+    prefix, libpython, the build's virtual environment) no longer exists (and with ``version``,
+    it was built for a Python that machine does not have)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    out = folder / fmu.name
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as dst:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            if item.filename == "resources/flapfsi_runtime.txt":
+                lines = dict(line.split("=", 1) for line in data.decode().splitlines() if "=" in line)
+                for key in ("libpython", "pythonhome", "pythonpath"):
+                    lines[key] = "/gone/build-machine" + lines.get(key, "").split(os.pathsep)[0]
+                if version:
+                    lines["python_version"] = version
+                data = "".join(f"{k}={v}\n" for k, v in lines.items()).encode()
+            dst.writestr(item, data)
+    return out
+
+
+@pytest.mark.parametrize("role", ["bet", "structure"])
+def test_the_fmus_run_on_another_machine_with_its_own_python(hawkmoth_fmus, c_host, tmp_path, role):
+    """Issue 28: the FMUs recorded the build machine's paths and stopped without them. Now, with
+    those gone and no environment variable set, a C host's FMU finds libpython3.X by the
+    system's loader path (or the usual prefixes, or the interpreter on PATH) and numpy in that
+    interpreter's own site-packages; a Python host (fmpy) of that installation runs it as well."""
+    venv = other_python_venv(tmp_path)
+    fmu = moved_away(hawkmoth_fmus[role], tmp_path / "elsewhere")
+    done = run_c_host(c_host, fmu, tmp_path, env={"PATH": f"{venv / 'bin'}:/usr/bin:/bin"})
+    assert done.returncode == 0, done.stderr[-3000:]
+    np.testing.assert_allclose(np.loadtxt(done.stdout.splitlines(), delimiter=","), fmpy_reference(hawkmoth_fmus[role]),
+                               rtol=1e-12, atol=1e-300)
+    sig = input_signal(fmpy.read_model_description(str(fmu)))
+    np.save(tmp_path / "in.npy", sig)
+    script = (f"import fmpy, numpy as np\nsig = np.load({str(tmp_path / 'in.npy')!r})\n"
+              f"res = fmpy.simulate_fmu({str(fmu)!r}, stop_time={STOP}, step_size={STEP}, output_interval={STEP}, "
+              f"input=sig)\nnp.save({str(tmp_path / 'out.npy')!r}, np.column_stack([res[n] for n in res.dtype.names]))")
+    env = {"PATH": f"{venv / 'bin'}:/usr/bin:/bin", "HOME": str(tmp_path)}
+    ran = subprocess.run([str(venv / "bin" / "python"), "-c", script], capture_output=True, text=True, env=env,
+                         cwd=tmp_path, timeout=300)
+    assert ran.returncode == 0, ran.stderr[-3000:]
+    np.testing.assert_allclose(np.load(tmp_path / "out.npy")[:, 1:], fmpy_reference(hawkmoth_fmus[role])[:, 1:],
+                               rtol=1e-12, atol=1e-300)
+
+
+def test_without_any_python_the_launcher_says_what_it_tried(hawkmoth_fmus, c_host, tmp_path):
+    """Built for a Python this machine lacks (3.99): the message lists every place looked in."""
+    fmu = moved_away(hawkmoth_fmus["structure"], tmp_path / "elsewhere", version="3.99.0")
+    done = run_c_host(c_host, fmu, tmp_path)
+    assert done.returncode != 0
+    for tried in ("/gone/build-machine", "libpython3.99.so.1.0", "loader path", "/usr/lib/x86_64-linux-gnu", "PATH",
+                  "FLAPFSI_LIBPYTHON", "Install Python 3.99 with numpy"):
+        assert tried in done.stderr, (tried, done.stderr[-2000:])
 
 
 def test_c_host_gets_fmi2error_for_a_bad_parameter(hawkmoth_fmus, c_host, tmp_path):

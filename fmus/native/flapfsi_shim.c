@@ -3,10 +3,12 @@
  * pythonfmu's binary needs a running Python (its Python symbols unresolved until libpython is in
  * the process) and reports errors only through its log. This library has no Python dependency:
  * on the first fmi2Instantiate it
- *   1. loads libpython with RTLD_GLOBAL if the process has none yet (a C or C++ host) - the path
- *      comes from $FLAPFSI_LIBPYTHON or from resources/flapfsi_runtime.txt, written at build
- *      time - with PYTHONHOME (unless set) from the same file, and sets FLAPFSI_EMBEDDED_PYTHON=1
- *      so the FMU's Python code adds the recorded environment (or $FLAPFSI_PYTHONPATH) to sys.path;
+ *   1. loads libpython with RTLD_GLOBAL if the process has none yet (a C or C++ host): the first
+ *      that loads of $FLAPFSI_LIBPYTHON, the runtime recorded at build time in
+ *      resources/flapfsi_runtime.txt, libpython3.X.so.1.0 by the loader's path and the usual
+ *      prefixes, and the one beside python3.X on PATH (load_runtime says in which order and why),
+ *      with PYTHONHOME (unless set) of the installation it came from; it sets
+ *      FLAPFSI_EMBEDDED_PYTHON=1 and FLAPFSI_PYTHONPATH (where numpy is) for the FMU's Python code;
  *   2. loads pythonfmu's binary, shipped beside this one as <modelIdentifier>.pythonfmu.so,
  * and forwards every FMI call to it. It also watches the FMU's log (pythonfmu's logging stays on;
  * debug messages reach the host only if it asked for them, warnings and errors always): a call
@@ -19,6 +21,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "fmi2Functions.h"
 
@@ -119,29 +122,218 @@ static void release_runtime(void) {
     if (fin) fin();
 }
 
-static int load_runtime(fmi2String instance, fmi2String resourceLocation, const fmi2CallbackFunctions *cb) {
+/* Append one attempt to the list the failure message gives (and log it when the host logs). */
+static void tried(char *list, size_t n, const fmi2CallbackFunctions *cb, fmi2String instance, int log,
+                  const char *what, const char *path, const char *why) {
+    size_t len = strlen(list);
+    snprintf(list + len, n - len, "%s%s %s (%s)", len ? "; " : "", what, path, why);
+    if (log && cb && cb->logger) {
+        char text[4600];
+        snprintf(text, sizeof text, "flapfsi: Python runtime: %s %s: %s", what, path, why);
+        cb->logger(cb->componentEnvironment, instance, fmi2OK, "logAll", escape_percent(text));
+    }
+}
+
+static void *open_python(const char *path, char *list, size_t n, const fmi2CallbackFunctions *cb, fmi2String instance,
+                         int log, const char *what) {
+    if (!*path) return NULL;
+    if (strchr(path, '/') && access(path, R_OK) != 0) {
+        tried(list, n, cb, instance, log, what, path, "no such file");
+        return NULL;
+    }
+    void *py = dlopen(path, RTLD_NOW | RTLD_GLOBAL);
+    if (!py) {
+        const char *e = dlerror();
+        tried(list, n, cb, instance, log, what, path, e ? e : "cannot be loaded");
+        return NULL;
+    }
+    if (!dlsym(py, "Py_InitializeEx")) {
+        tried(list, n, cb, instance, log, what, path, "not a Python runtime");
+        return NULL;
+    }
+    tried(list, n, cb, instance, log, what, path, "loaded");
+    return py;
+}
+
+/* <prefix> of a runtime <prefix>/lib[/<multiarch>]/libpython3.X.so.1.0: the folder above it that
+ * holds lib/python3.X/os.py (the standard library); empty if there is none. */
+static void home_of(const char *lib, const char *version, char *home, size_t n) {
+    char real[4096], probe[4600];
+    home[0] = 0;
+    if (!realpath(lib, real)) return;
+    for (int up = 0; up < 3; up++) {
+        char *slash = strrchr(real, '/');
+        if (!slash || slash == real) return;
+        *slash = 0;
+        snprintf(probe, sizeof probe, "%s/lib/python%s/os.py", real, version);
+        if (access(probe, R_OK) == 0) {
+            snprintf(home, n, "%s", real);
+            return;
+        }
+    }
+}
+
+/* The folder above python3.X's bin/ if it is a virtual environment (pyvenv.cfg), and its base
+ * installation (pyvenv.cfg's home, one up); else the installation of the interpreter itself. */
+static int installation(const char *dir, const char *version, char *base, size_t base_n, char *venv, size_t venv_n) {
+    char exe[4600], cfg[4600], line[4096];
+    base[0] = 0;
+    if (venv) venv[0] = 0;
+    snprintf(exe, sizeof exe, "%s/python%s", dir, version);
+    if (access(exe, X_OK) != 0) return 0;
+    snprintf(cfg, sizeof cfg, "%s/../pyvenv.cfg", dir);
+    FILE *f = fopen(cfg, "r");
+    if (f) {
+        while (fgets(line, sizeof line, f)) {
+            char *eq = strchr(line, '=');
+            if (strncmp(line, "home", 4) == 0 && eq) {
+                char *v = eq + 1;
+                while (*v == ' ') v++;
+                v[strcspn(v, "\r\n")] = 0;
+                snprintf(base, base_n, "%s/..", v);
+            }
+        }
+        fclose(f);
+        if (venv) snprintf(venv, venv_n, "%s/..", dir);
+    } else {
+        char real[4096];
+        if (realpath(exe, real)) {
+            char *slash = strrchr(real, '/');
+            if (slash) *slash = 0;
+            snprintf(base, base_n, "%s/..", real);
+        }
+    }
+    return base[0] != 0;
+}
+
+/* The site-packages of the first virtual environment of Python 3.X on PATH (where numpy is). */
+static void venv_site(const char *version, char *site, size_t n) {
+    const char *path = getenv("PATH");
+    char dirs[8192], base[4200], venv[4700];
+    site[0] = 0;
+    if (!path) return;
+    snprintf(dirs, sizeof dirs, "%s", path);
+    for (char *save = NULL, *dir = strtok_r(dirs, ":", &save); dir; dir = strtok_r(NULL, ":", &save)) {
+        if (installation(dir, version, base, sizeof base, venv, sizeof venv) && venv[0]) {
+            snprintf(site, n, "%s/lib/python%s/site-packages", venv, version);
+            return;
+        }
+    }
+}
+
+/* The runtime beside python3.X on PATH (a virtual environment's: its base installation's). */
+static void *python_on_path(const char *version, const char *soname, char *list, size_t n,
+                            const fmi2CallbackFunctions *cb, fmi2String instance, int log, char *lib_out, size_t lib_n) {
+    const char *path = getenv("PATH");
+    char dirs[8192], base[4200], candidate[4400], what[4700];
+    if (!path) return NULL;
+    snprintf(dirs, sizeof dirs, "%s", path);
+    for (char *save = NULL, *dir = strtok_r(dirs, ":", &save); dir; dir = strtok_r(NULL, ":", &save)) {
+        if (!installation(dir, version, base, sizeof base, NULL, 0)) continue;
+        const char *libdirs[] = {"lib", "lib/x86_64-linux-gnu", "lib64"};
+        snprintf(what, sizeof what, "beside %s/python%s on PATH:", dir, version);
+        int any = 0;
+        for (size_t i = 0; i < sizeof libdirs / sizeof *libdirs; i++) {
+            snprintf(candidate, sizeof candidate, "%s/%s/%s", base, libdirs[i], soname);
+            if (access(candidate, R_OK) != 0) continue;
+            any = 1;
+            void *py = open_python(candidate, list, n, cb, instance, log, what);
+            if (py) {
+                snprintf(lib_out, lib_n, "%s", candidate);
+                return py;
+            }
+        }
+        if (!any) tried(list, n, cb, instance, log, what, base, "no runtime in its lib/");
+    }
+    tried(list, n, cb, instance, log, "PATH:", path, strlen(list) ? "searched" : "no python in it");
+    return NULL;
+}
+
+/* The Python runtime, in this order: $FLAPFSI_LIBPYTHON; the one the build recorded; the build's
+ * libpython3.X.so.1.0 by the system's loader path, then in the usual prefixes; the one beside
+ * python3.X on PATH. PYTHONHOME (unless set) is the recorded home for the recorded runtime, else
+ * the installation the runtime was found in; $FLAPFSI_PYTHONPATH (unless set) the recorded
+ * environment's folders that exist and the site-packages of a virtual environment on PATH. */
+static int load_runtime(fmi2String instance, fmi2String resourceLocation, const fmi2CallbackFunctions *cb, int log) {
     if (real_lib) return 1;
     char resources[4096] = "";
     if (resourceLocation) uri_to_path(resourceLocation, resources, sizeof resources);
     if (!dlsym(RTLD_DEFAULT, "Py_IsInitialized")) {
-        char libpython[4096] = "";
+        char list[16384] = "", recorded[4096] = "", lib[4600] = "", full[64] = "", version[32] = "", soname[96];
+        char site[4800] = "";
+        read_setting(resources, "python_version", full, sizeof full);
+        char *dot = strchr(full, '.');
+        char *dot2 = dot ? strchr(dot + 1, '.') : NULL;
+        snprintf(version, sizeof version, "%.*s", dot2 ? (int)(dot2 - full) : (int)strlen(full), full);
+        if (!version[0]) snprintf(version, sizeof version, "3");
+        snprintf(soname, sizeof soname, "libpython%s.so.1.0", version);
+        read_setting(resources, "libpython", recorded, sizeof recorded);
+        void *py = NULL;
         const char *env = getenv("FLAPFSI_LIBPYTHON");
-        if (env && *env) snprintf(libpython, sizeof libpython, "%s", env);
-        else if (!read_setting(resources, "libpython", libpython, sizeof libpython)) {
-            report(cb, instance, "flapfsi: no Python runtime: set FLAPFSI_LIBPYTHON to a libpython3.so "
-                   "(%s/flapfsi_runtime.txt has none)%s", resources, "");
+        int from_record = 0;
+        if (env && *env) {
+            py = open_python(env, list, sizeof list, cb, instance, log, "$FLAPFSI_LIBPYTHON");
+            if (py) snprintf(lib, sizeof lib, "%s", env);
+        } else {
+            if (recorded[0] && (py = open_python(recorded, list, sizeof list, cb, instance, log, "recorded at build:")))
+                snprintf(lib, sizeof lib, "%s", recorded), from_record = 1;
+            if (!py && (py = open_python(soname, list, sizeof list, cb, instance, log, "the system's loader path:"))) {
+                Dl_info where;
+                void *sym = dlsym(py, "Py_InitializeEx");
+                snprintf(lib, sizeof lib, "%s", sym && dladdr(sym, &where) && where.dli_fname ? where.dli_fname : soname);
+            }
+            const char *prefixes[] = {"/usr/lib/x86_64-linux-gnu", "/usr/lib64", "/usr/lib", "/usr/local/lib", "/opt/python/lib"};
+            for (size_t i = 0; !py && i < sizeof prefixes / sizeof *prefixes; i++) {
+                char candidate[4600];
+                snprintf(candidate, sizeof candidate, "%s/%s", prefixes[i], soname);
+                if (access(candidate, R_OK) != 0) continue;
+                if ((py = open_python(candidate, list, sizeof list, cb, instance, log, "usual prefix:")))
+                    snprintf(lib, sizeof lib, "%s", candidate);
+            }
+            if (!py) {
+                char searched[1024] = "";
+                for (size_t i = 0; i < sizeof prefixes / sizeof *prefixes; i++)
+                    snprintf(searched + strlen(searched), sizeof searched - strlen(searched), "%s%s", i ? ", " : "", prefixes[i]);
+                tried(list, sizeof list, cb, instance, log, "the usual prefixes:", searched, "none loads it");
+            }
+            if (!py)
+                py = python_on_path(version, soname, list, sizeof list, cb, instance, log, lib, sizeof lib);
+        }
+        if (!py) {
+            char text[16384 + 512];
+            snprintf(text, sizeof text, "flapfsi: no Python %s runtime (%s) found: tried %s. Install Python %s with numpy, "
+                     "or set FLAPFSI_LIBPYTHON to its libpython and FLAPFSI_PYTHONPATH to the folder with numpy",
+                     version, soname, list[0] ? list : "nothing", version);
+            report(cb, instance, "%s%s", text, "");
             return 0;
         }
-        /* the interpreter would otherwise look for its standard library next to whatever
-         * "python3" is on PATH, which may be another installation */
-        char home[4096];
-        if (!getenv("PYTHONHOME") && read_setting(resources, "pythonhome", home, sizeof home) && *home)
-            setenv("PYTHONHOME", home, 1);
-        void *py = dlopen(libpython, RTLD_NOW | RTLD_GLOBAL);
-        if (!py) {
-            report(cb, instance, "flapfsi: cannot load the Python runtime %s: %s (set FLAPFSI_LIBPYTHON)",
-                   libpython, dlerror());
-            return 0;
+        char home[4096] = "";
+        if (!getenv("PYTHONHOME")) {
+            if (from_record && read_setting(resources, "pythonhome", home, sizeof home) && *home) {
+                char probe[4200];
+                snprintf(probe, sizeof probe, "%s/lib/python%s/os.py", home, version);
+                if (access(probe, R_OK) != 0) home[0] = 0;
+            } else {
+                home[0] = 0;
+            }
+            if (!home[0]) home_of(lib, version, home, sizeof home);
+            if (home[0]) setenv("PYTHONHOME", home, 1);
+        }
+        if (!getenv("FLAPFSI_PYTHONPATH")) {
+            char recorded_path[8192] = "", paths[16384] = "";
+            read_setting(resources, "pythonpath", recorded_path, sizeof recorded_path);
+            for (char *save = NULL, *d = strtok_r(recorded_path, ":", &save); d; d = strtok_r(NULL, ":", &save)) {
+                if (access(d, R_OK) == 0 && strlen(paths) + strlen(d) + 2 < sizeof paths) {
+                    if (paths[0]) strcat(paths, ":");
+                    strcat(paths, d);
+                }
+            }
+            venv_site(version, site, sizeof site);
+            if (site[0] && access(site, R_OK) == 0 && strlen(paths) + strlen(site) + 2 < sizeof paths) {
+                if (paths[0]) strcat(paths, ":");
+                strcat(paths, site);
+            }
+            setenv("FLAPFSI_PYTHONPATH", paths[0] ? paths : ":", 1);
         }
         setenv("FLAPFSI_EMBEDDED_PYTHON", "1", 1);
         /* Start the interpreter here, and release its lock, so that pythonfmu finds it running and
@@ -151,7 +343,7 @@ static int load_runtime(fmi2String instance, fmi2String resourceLocation, const 
         void (*init)(int) = (void (*)(int))dlsym(py, "Py_InitializeEx");
         void *(*save)(void) = (void *(*)(void))dlsym(py, "PyEval_SaveThread");
         if (!is_init || !init || !save) {
-            report(cb, instance, "flapfsi: %s is not a Python runtime%s", libpython, "");
+            report(cb, instance, "flapfsi: %s is not a Python runtime%s", lib, "");
             return 0;
         }
         if (!is_init()) {
@@ -189,7 +381,7 @@ FMI2_Export const char *fmi2GetVersion(void) { return fmi2Version; }
 FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                                           fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                                           fmi2Boolean visible, fmi2Boolean loggingOn) {
-    if (!load_runtime(instanceName, fmuResourceLocation, functions)) return NULL;
+    if (!load_runtime(instanceName, fmuResourceLocation, functions, loggingOn)) return NULL;
     fmi2InstantiateTYPE *inst = REAL(fmi2Instantiate);
     if (!inst) return NULL;
     Shim *s = (Shim *)calloc(1, sizeof(Shim));
