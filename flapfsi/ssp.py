@@ -420,6 +420,15 @@ def _text_value(kind: str, value) -> str:
     return str(value)
 
 
+def contents(ssp: Path) -> tuple[int, int, int]:
+    """(components, connections, parameter values) of an archive as written."""
+    with zipfile.ZipFile(ssp) as z:
+        system = ET.fromstring(z.read("SystemStructure.ssd")).find("ssd:System", NS)
+        values = ET.fromstring(z.read(PARAMETERS)).findall("ssv:Parameters/ssv:Parameter", NS)
+    return (len(system.findall("ssd:Elements/ssd:Component", NS)),
+            len(system.findall("ssd:Connections/ssd:Connection", NS)), len(values))
+
+
 def schema_errors(ssp: Path) -> list[str]:
     """The SSP 1.0 schema violations of the archive's SystemStructure.ssd and .ssv files
     (schemas from FMPy's package); empty when valid."""

@@ -5,15 +5,16 @@ from pathlib import Path
 
 import flapfsi.api
 from flapfsi.cli.common import add_wing_option, output, say, scenario
-from flapfsi.ssp import MASTERS
+from flapfsi.ssp import MASTERS, contents
 
 
 def cmd_export(args) -> int:
     sc = scenario(args)
     path = flapfsi.api.export_ssp(sc, output(args, args.scenario, ".ssp"), master=args.master,
                                   on_note=lambda text: say(f"flapfsi: note: {text}"))
-    print(f"{path}: SSP 1.0 ({len(sc.fmus)} FMUs, {sum(len(c.source_vars) for c in sc.connections)} connections, "
-          f"{sum(len(v) for v in sc.parameters.values())} parameter values); validated against the SSP 1.0 schemas")
+    fmus, connections, values = contents(path)
+    print(f"{path}: SSP 1.0 ({fmus} FMUs, {connections} connections, {values} parameter values"
+          f"{'' if args.master == 'flapfsi' else ', for ' + args.master}); validated against the SSP 1.0 schemas")
     return 0
 
 
