@@ -28,7 +28,7 @@ from flapfsi.library import FlapFsiLibrary  # noqa: E402
 from flapfsi.orchestrator.scenario import load_scenario  # noqa: E402
 from flapfsi.orchestrator.sweep import load_sweep, run_sweep  # noqa: E402
 from flapfsi.studies.report import map_stability  # noqa: E402
-from flapfsi.sweeps import wing_metrics  # noqa: E402
+from flapfsi.sweeps import WingMetrics  # noqa: E402
 
 LHS = """base = "{base}"
 
@@ -51,7 +51,7 @@ def timed_sweep(path: Path, library, workers: int, compare: bool = True) -> tupl
         sweep.compare = None
     with tempfile.TemporaryDirectory() as out:
         t0 = time.perf_counter()
-        counts = run_sweep(sweep, Path(out), library, workers=workers, case_metrics=wing_metrics)
+        counts = run_sweep(sweep, Path(out), library, workers=workers, case_metrics=WingMetrics({}))
         wall = time.perf_counter() - t0
     if counts["done"] != sweep.case_count:
         raise SystemExit(f"{path}: {counts}")

@@ -19,7 +19,7 @@ sys.path.insert(0, str(REPO))
 
 from flapfsi.library import FlapFsiLibrary  # noqa: E402
 from flapfsi.orchestrator.sweep import load_sweep, run_sweep  # noqa: E402
-from flapfsi.sweeps import wing_metrics  # noqa: E402
+from flapfsi.sweeps import WingMetrics  # noqa: E402
 
 
 def main() -> int:
@@ -34,7 +34,7 @@ def main() -> int:
             sweep.compare = None
         with tempfile.TemporaryDirectory() as out:
             t0 = time.perf_counter()
-            counts = run_sweep(sweep, Path(out), library, workers=workers, case_metrics=wing_metrics)
+            counts = run_sweep(sweep, Path(out), library, workers=workers, case_metrics=WingMetrics({}))
             times[workers] = time.perf_counter() - t0
         assert counts["done"] == sweep.case_count, counts
     n = sweep.case_count
