@@ -171,3 +171,4 @@ class ImplicitSettings:
     filter: float = 1e-2                # iqn-ils: QR filter (a typical preCICE limit)
     accelerated: list[str] | None = None   # "instance.variable"; default: every fed-back output
     on_divergence: str = "warn"         # warn | stop
+    predictor: str = "quadratic"        # first iterate of a step: constant | linear | quadratic in the past steps

@@ -47,6 +47,7 @@ ARRAY_KEY = re.compile(r"^(?P<base>.+)\[\d+\]\Z")
 CONNECTION = re.compile(r"^\s*(?P<src>[^\s\->]+)\s*->\s*(?P<dst>[^\s\->]+)\s*\Z")
 SCHEMES = ("gauss-seidel", "jacobi", "implicit")   # orchestrator.schemes
 ACCELERATIONS = ("constant", "aitken", "iqn-ils")
+PREDICTORS = ("constant", "linear", "quadratic")   # [coupling.implicit] predictor: the past steps extrapolated
 ANGLE = re.compile(r"^\s*(?P<value>[-+0-9.eE]+)\s*deg\s*\Z")
 INT32 = (-2 ** 31, 2 ** 31 - 1)
 MAX_STEPS = 10 ** 8          # a run of more steps would take hours and its results gigabytes
@@ -695,6 +696,10 @@ def _implicit_settings(file, table: dict, fmus: dict[str, LoadedFmu], connection
             setattr(st, name, value)
     if st.relaxation > 1:
         raise ScenarioError(file, f"{key} relaxation", f"expected 0 < relaxation <= 1, got {st.relaxation!r}")
+    predictor = table.get("predictor", st.predictor)
+    if predictor not in PREDICTORS:
+        raise ScenarioError(file, f"{key} predictor", f"expected one of {', '.join(PREDICTORS)}, got {predictor!r}")
+    st.predictor = predictor
     on = table.get("on_divergence", st.on_divergence)
     if on not in ("warn", "stop"):
         raise ScenarioError(file, f"{key} on_divergence", f"expected \"warn\" or \"stop\", got {on!r}")

@@ -91,7 +91,8 @@ def check(file, value, spec, key: str = "", section: str = "") -> None:
 
 IMPLICIT = Table({"acceleration": TEXT, "relaxation": NUMBER, "max_iterations": INTEGER,
                   "relative_tolerance": NUMBER, "absolute_tolerance": NUMBER, "reuse": INTEGER,
-                  "filter": NUMBER, "accelerated": ListOf(TEXT), "on_divergence": TEXT})
+                  "filter": NUMBER, "accelerated": ListOf(TEXT), "on_divergence": TEXT,
+                  "predictor": TEXT})
 
 SCENARIO = Table({
     "title": TEXT,

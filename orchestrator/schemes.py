@@ -197,7 +197,7 @@ class Implicit(Scheme):
             start += len(items)
         accel = make_acceleration(self.settings.acceleration, self.settings.relaxation,
                                   int(self.settings.reuse), self.settings.filter)
-        return entries, groups, accel
+        return entries, groups, accel, []
 
     def step(self, t, h):
         ports = self.ports
@@ -210,10 +210,10 @@ class Implicit(Scheme):
                 ports.read(unit)
 
     def _iterate(self, loop: list[str], t: float, h: float) -> None:
-        entries, groups, accel = self.plans[tuple(loop)]
+        entries, groups, accel, past = self.plans[tuple(loop)]
         inst = [self.instances[n] for n in loop]
         saved = [i.get_state() for i in inst]
-        x = np.array([r.values[j] for r, j in entries])
+        x = self._predicted(np.array([r.values[j] for r, j in entries]), past)
         converged, worst, k = False, np.inf, 0
         try:
             for k in range(1, int(self.settings.max_iterations) + 1):
@@ -237,12 +237,26 @@ class Implicit(Scheme):
             for i, s in zip(inst, saved):
                 i.free_state(s)
         accel.end_step()
+        past.append(hx)                      # the step's converged coupling data, for the next predictor
+        del past[:-3]
         self.stats.add(k, worst, converged, t + h)
         self.last = (k, worst)
         if not converged and self.settings.on_divergence == "stop":
             raise CouplingDiverged(f"implicit coupling of {', '.join(loop)} did not converge in the step "
                                    f"to t = {t + h:.9g} s: relative residual {worst:.3g} after {k} iterations "
                                    f"(relative_tolerance {self.settings.relative_tolerance:g})")
+
+    def _predicted(self, now: np.ndarray, past: list) -> np.ndarray:
+        """The first iterate of the step: the coupling data extrapolated in time from the last
+        steps' converged values (``now``, the last of them, and ``past``), by a polynomial of the
+        predictor's degree. A better first guess saves quasi-Newton iterations; the converged
+        solution is the same, to the tolerance."""
+        degree = min({"constant": 0, "linear": 1, "quadratic": 2}[self.settings.predictor], len(past) - 1)
+        if degree == 2:
+            return 3.0 * now - 3.0 * past[-2] + past[-3]
+        if degree == 1:
+            return 2.0 * now - past[-2]
+        return now
 
     def record(self) -> tuple:
         return self.last
