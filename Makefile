@@ -1,4 +1,5 @@
-# flapfsi: make run (hover scenario) and make test (whole suite) on a fresh machine with Python 3.11+.
+# flapfsi: make run (hover scenario) and make test (whole suite, its tests spread over the cores) on a
+# fresh machine with Python 3.11+.
 # The first interpreter that runs and is 3.11 or newer (pyenv shims may exist yet not run).
 PYTHON ?= $(shell for p in python3 python3.13 python3.12 python3.11; do $$p -c 'import sys; sys.exit(sys.version_info < (3, 11))' >/dev/null 2>&1 && { echo $$p; break; }; done)
 VENV   := .venv
@@ -15,7 +16,7 @@ run: fmus
 test: fmus
 	$(BIN)/ruff check .
 	$(BIN)/python -m tests.layers
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n auto --durations=10
 
 fmus: $(STAMP)
 	$(BIN)/flapfsi build
