@@ -177,9 +177,13 @@ def export_ssp(sc: Scenario, out: Path, master: str = "flapfsi", on_note=None) -
             written = set()
             for inst, path in sc.fmu_files.items():
                 entry = f"resources/{names[inst]}"
-                if entry not in written:
-                    z.writestr(entry, packed[inst]) if inst in packed else z.write(path, entry)
-                    written.add(entry)
+                if entry in written:
+                    continue
+                if inst in packed:
+                    z.writestr(entry, packed[inst])
+                else:
+                    z.write(path, entry)
+                written.add(entry)
             for path, entry in files.items():
                 z.write(path, entry)
         part.replace(out)

@@ -275,8 +275,10 @@ static int load_runtime(fmi2String instance, fmi2String resourceLocation, const 
             py = open_python(env, list, sizeof list, cb, instance, log, "$FLAPFSI_LIBPYTHON");
             if (py) snprintf(lib, sizeof lib, "%s", env);
         } else {
-            if (recorded[0] && (py = open_python(recorded, list, sizeof list, cb, instance, log, "recorded at build:")))
-                snprintf(lib, sizeof lib, "%s", recorded), from_record = 1;
+            if (recorded[0] && (py = open_python(recorded, list, sizeof list, cb, instance, log, "recorded at build:"))) {
+                snprintf(lib, sizeof lib, "%s", recorded);
+                from_record = 1;
+            }
             if (!py && (py = open_python(soname, list, sizeof list, cb, instance, log, "the system's loader path:"))) {
                 Dl_info where;
                 void *sym = dlsym(py, "Py_InitializeEx");
