@@ -11,6 +11,7 @@ line; nothing here prints or exits.
 from __future__ import annotations
 
 import copy
+import functools
 import shutil
 import tempfile
 from pathlib import Path
@@ -414,10 +415,7 @@ def stability_warnings(scenario: Scenario) -> list[str]:
     list of str
         One line per mode that is not stable; none for a stable or a not one-way scenario.
     """
-    import hashlib
-    here = Path(__file__).parent
-    code = hashlib.sha256(b"".join((here / f).read_bytes() for f in _ANALYSIS_SOURCES)).hexdigest()[:16]
-    key = f"{scenario.identity}:{scenario.step!r}:{code}"
+    key = f"{scenario.identity}:{scenario.step!r}:{_analysis_digest()}"
     if key not in _STABILITY:
         stored = _stability_file(scenario, key)
         verdicts = _read_verdicts(stored, key)
@@ -428,6 +426,14 @@ def stability_warnings(scenario: Scenario) -> list[str]:
             _STABILITY.clear()
         _STABILITY[key] = verdicts
     return list(_STABILITY[key])
+
+
+@functools.cache
+def _analysis_digest() -> str:
+    """The analysis' source, read once per process (a loop of runs reads no file for it)."""
+    import hashlib
+    here = Path(__file__).parent
+    return hashlib.sha256(b"".join((here / f).read_bytes() for f in _ANALYSIS_SOURCES)).hexdigest()[:16]
 
 
 def _floquet_verdicts(scenario) -> list[str]:
