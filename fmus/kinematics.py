@@ -137,8 +137,7 @@ class TableKinematics:
 
     def angles(self, t, xp=math) -> tuple[tuple, ...]:
         s = np.mod(np.asarray(t, dtype=float) * self.f, 1.0)
-        value = self.spline(s)
-        d1, d2 = self.spline.derivatives(s)
+        value, d1, d2 = self.spline.evaluate(s)
         rate, accel = d1 * self.f, d2 * (self.f * self.f)
         if xp is math:
             return tuple(map(float, value)), tuple(map(float, rate)), tuple(map(float, accel))
