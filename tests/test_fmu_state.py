@@ -101,6 +101,27 @@ def test_save_step_restore_is_bit_identical(hawkmoth_fmus, unzipped, role, befor
     b.free()
 
 
+@pytest.mark.parametrize("role, name, value", [("bet", "rho", 0.4), ("kinematics", "f", 31.0)])
+def test_a_parameter_set_after_the_save_is_restored_with_the_state(hawkmoth_fmus, unzipped, role, name, value):
+    """An instance restores a state it saved without setting its parameters again only while they
+    have not been set since; a tunable one changed in between comes back with the state."""
+    a = Instance(hawkmoth_fmus[role], unzipped[role], "a")
+    a.start()
+    a.run(0, 5)
+    state = a.slave.getFMUstate()
+    first = a.run(5, 10)
+    a.slave.setFMUstate(state)
+    a.slave.setReal([a.vr[name]], [value])
+    changed = a.run(5, 10)
+    a.slave.setFMUstate(state)
+    assert a.slave.getReal([a.vr[name]]) != [value]
+    again = a.run(5, 10)
+    a.slave.setFMUstate(state)                    # and once more, nothing set in between
+    assert a.run(5, 10) == again == first != changed
+    a.slave.freeFMUstate(state)
+    a.free()
+
+
 BAD = [
     ("kinematics", {"f": -25.0}, "f = -25.0 Hz: outside 0.01 .. 1000 Hz"),
     ("kinematics", {"beta0": float("nan")}, "beta0 = nan is not finite"),

@@ -18,7 +18,7 @@ from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variabil
 from pythonfmu.fmi2slave import Fmi2Slave
 from pythonfmu.variables import Boolean, Integer, Real, String
 
-from ._state import INVALID, InvalidState, StateError, check_values, decode, encode
+from ._state import INVALID, InvalidState, OwnState, StateError, check_values, decode, encode
 
 CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
              "output": Fmi2Causality.output}
@@ -110,6 +110,9 @@ class FlapFsiSlave(Fmi2Slave):
         self.failure: str | None = None   # why initialisation failed; every step then fails
         self.initialized = False          # set once initialize() succeeded
         self.parameters_changed = True    # set by every parameter setter; physics rebuilds on it
+        self._parameter_edits = 0         # counts them (and restores): an own state of the same count has these parameters
+        self._parameter_fields: set = set()
+        self._dynamic_fields = None       # the STATE fields that are not parameters
         self.inputs_changed = False       # set by every input setter; see refresh()
         self.stepping = False             # after fmi2ExitInitializationMode: fixed parameters stay
         self._ranges_dirty = True
@@ -133,6 +136,8 @@ class FlapFsiSlave(Fmi2Slave):
         if var.causality in (Fmi2Causality.parameter, Fmi2Causality.input) and var.setter is not None:
             setter = var.setter
             flag = "parameters_changed" if var.causality == Fmi2Causality.parameter else "inputs_changed"
+            if flag == "parameters_changed":
+                self._parameter_fields.add(var.name.split("[")[0])
             fixed = var.variability == Fmi2Variability.fixed and var.causality == Fmi2Causality.parameter
 
             def mark_and_set(v, setter=setter, flag=flag, fixed=fixed, name=var.name):
@@ -143,6 +148,7 @@ class FlapFsiSlave(Fmi2Slave):
                 setattr(self, flag, True)
                 if flag == "parameters_changed":
                     self._ranges_dirty = True
+                    self._parameter_edits += 1
             var.setter = mark_and_set
         self.register_variable(var)
         if isinstance(var, Real):
@@ -278,19 +284,18 @@ class FlapFsiSlave(Fmi2Slave):
     def get_real(self, vrs):
         # Runs of array elements are read with one tolist() each (a master reads the same
         # references every step, so the plan is made once).
-        if not self._derived_fresh and self._derived_vrs:
-            key = tuple(vrs)
-            wants = self._wants_derived.get(key)
-            if wants is None:
-                wants = self._wants_derived[key] = not self._derived_vrs.isdisjoint(key)
-            if wants and self.initialized:
-                self._guard("fmi2GetReal", self._derived_compute)
-                self._derived_fresh = True
         try:
-            if self.inputs_changed:
+            if self.inputs_changed:        # first: the derived outputs follow what refresh() worked out
                 self.refresh()
                 self.inputs_changed = False
             key = tuple(vrs)
+            if not self._derived_fresh and self._derived_vrs:
+                wants = self._wants_derived.get(key)
+                if wants is None:
+                    wants = self._wants_derived[key] = not self._derived_vrs.isdisjoint(key)
+                if wants and self.initialized:
+                    self._guard("fmi2GetReal", self._derived_compute)
+                    self._derived_fresh = True
             plan = self._get_plans.get(key)
             if plan is None:
                 plan = self._plan(key, inputs_only=False)
@@ -387,9 +392,17 @@ class FlapFsiSlave(Fmi2Slave):
         """The value of state field ``name``; subclasses add their hidden fields."""
         return getattr(self, name)
 
-    def restore_part(self, values: dict) -> None:
-        """Set the fields of ``STATE``; subclasses handle their hidden fields first."""
-        for name in self.STATE:
+    def restore_part(self, values: dict, trusted: bool = False) -> None:
+        """Set the fields of ``STATE``; subclasses handle their hidden fields first. ``trusted``:
+        a state this instance saved, its parameters unchanged since: they are not set again, and
+        subclasses need not check the hidden fields' shapes."""
+        if trusted:
+            if self._dynamic_fields is None:
+                self._dynamic_fields = tuple(n for n in self.STATE if "." not in n and n not in self._parameter_fields)
+            names = self._dynamic_fields
+        else:
+            names = self.STATE
+        for name in names:
             if "." in name:
                 continue
             current, value = getattr(self, name, None), values[name]
@@ -404,11 +417,16 @@ class FlapFsiSlave(Fmi2Slave):
     def restored(self) -> None:
         """Rebuild what initialisation derives from the restored parameters."""
         self.parameters_changed = True
+        self._parameter_edits += 1
+        self.rewound()
+
+    def rewound(self) -> None:
+        """After a trusted restore (the parameters as they were): only what follows the state."""
         self._derived_fresh = False
 
     def _get_fmu_state(self):
         try:
-            return self._state_values()
+            return OwnState(self, self._state_values(), self._parameter_edits)
         except Exception as exc:  # noqa: BLE001 - see the module docstring
             self.log(f"{self.instance_name}: fmi2GetFMUstate: {exc}", Fmi2Status.error)
             return InvalidState(str(exc))
@@ -417,13 +435,24 @@ class FlapFsiSlave(Fmi2Slave):
         if isinstance(state, InvalidState):
             self.log(f"{self.instance_name}: fmi2SetFMUstate: refused: {state.reason}", Fmi2Status.error)
             return
-        saved = self._state_values()
+        # A state this instance saved fits it (an implicit master restores one every iteration);
+        # one read from a blob may not, so the instance is kept to go back to. Saved with the
+        # parameters it has now, only the state moves: nothing derived from them is rebuilt.
+        own = type(state) is OwnState and state.owner is self
+        trusted = own and state.edits == self._parameter_edits
+        saved = None if own else self._state_values()
         try:
-            self.restore_part(state)
-            self.restored()
+            self.restore_part(state, trusted)
+            if trusted:
+                self.rewound()
+            else:
+                self.restored()
         except Exception as exc:  # noqa: BLE001 - a bad state leaves the instance as it was
-            self.restore_part(saved)
-            self.restored()
+            if saved is None:
+                self.failure = f"fmi2SetFMUstate of its own saved state failed: {exc}"
+            else:
+                self.restore_part(saved)
+                self.restored()
             self.log(f"{self.instance_name}: fmi2SetFMUstate: refused: {exc}", Fmi2Status.error)
 
     @classmethod

@@ -161,3 +161,15 @@ def check_values(values: dict, limits: dict) -> None:
         value = values.get(name)
         if value is not None and not np.all((np.asarray(value) >= lo) & (np.asarray(value) <= hi)):
             raise StateError(f"field {name!r}: {value!r} outside {lo} .. {hi}")
+
+
+class OwnState(dict):
+    """A state as ``fmi2GetFMUstate`` of one instance made it, in memory: field name -> value,
+    the instance that made it (which can restore it without checking it again) and how many
+    parameter edits it had had then."""
+
+    __slots__ = ("owner", "edits")
+
+    def __init__(self, owner, values: dict, edits: int = 0):
+        super().__init__(values)
+        self.owner, self.edits = owner, edits

@@ -157,10 +157,11 @@ class BetLoad(FlapFsiSlave):
             return np.array(getattr(self.history, name.split(".", 1)[1]), dtype=float)
         return super().state_part(name)
 
-    def restore_part(self, values: dict) -> None:
-        super().restore_part(values)
+    def restore_part(self, values: dict, trusted: bool = False) -> None:
+        super().restore_part(values, trusted)
         times, rows = values["history.times"], values["history.rows"]
-        if times.ndim != 1 or rows.shape != (times.size, self.history.rows.shape[1]) or times.size > 3:
+        if not trusted and (times.ndim != 1 or rows.shape != (times.size, self.history.rows.shape[1])
+                            or times.size > 3):
             raise ValueError("fields 'history.times', 'history.rows': inconsistent shapes")
         self.history.times = [float(x) for x in times]
         self.history.rows = np.array(rows, dtype=float)

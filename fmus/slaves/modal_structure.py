@@ -128,12 +128,20 @@ class ModalStructure(FlapFsiSlave):
         value = getattr(self.integrator, sub)
         return np.array(value, dtype=float) if sub == "sample_t" else value
 
-    def restore_part(self, values: dict) -> None:
-        super().restore_part(values)
+    def restore_part(self, values: dict, trusted: bool = False) -> None:
+        super().restore_part(values, trusted)
         if values["integrator.t"] is None:
             self.integrator = None
             return
         hidden = {k.split(".", 1)[1]: v for k, v in values.items() if k.startswith("integrator.")}
+        if not (trusted and self.integrator is not None):
+            self._check_hidden(hidden)
+            if self.integrator is None or self._integrator_config != self._config():
+                self.integrator = self._make_integrator()   # else reused: an implicit master restores every iteration
+        self.integrator.set_state(hidden)
+
+    def _check_hidden(self, hidden: dict) -> None:
+        """The integrator's fields of a state from elsewhere fit this wing and these settings."""
         n = self.wing.n_modes
         for k in ("q", "dq", "ddq", "Q_inertial"):
             if hidden[k] is None or hidden[k].shape != (n,):
@@ -145,9 +153,6 @@ class ModalStructure(FlapFsiSlave):
         if self.Q_step_mean and (any(c is None for c in cells) or cells[1].shape[1:] != (n,)
                                  or cells[2].shape != (n,) or cells[0].size != cells[1].shape[0] + 1):
             raise ValueError("fields 'integrator.Q_means.*': missing or inconsistent shapes")
-        if self.integrator is None or self._integrator_config != self._config():
-            self.integrator = self._make_integrator()       # else reused: an implicit master restores every iteration
-        self.integrator.set_state(hidden)
 
     def _config(self) -> tuple:
         return (self.f_n.tobytes(), self.zeta.tobytes(), self.input_order, self.substeps,
