@@ -79,6 +79,11 @@ class BladeElements:
         return np.hstack([basis, total])
 
     @cached_property
+    def _ones_and_r(self) -> np.ndarray:
+        """(n_strips, 2): a column of ones and the strips' ``r`` (sums and first moments)."""
+        return np.stack((np.ones(self.n_strips), self.r), axis=1)
+
+    @cached_property
     def _constants(self) -> dict:
         return {}
 
@@ -240,23 +245,32 @@ def strip_loads(el: BladeElements, coef: AeroCoefficients, Omega, dOmega, elasti
     forward flight ``V_inf`` is the air's velocity relative to the hinge in the wing frame; its
     spanwise part is ignored (strip theory)."""
     k = el.constants(coef)
-    rows = np.stack(np.broadcast_arrays(*Omega, *dOmega, *(V_inf if V_inf is not None else (0.0, 0.0, 0.0))),
-                    axis=-1).astype(float)
+    values = (*Omega, *dOmega, *(V_inf if V_inf is not None else (0.0, 0.0, 0.0)))
+    if all(type(v) is float or type(v) is np.float64 for v in values):     # one instant: the common call
+        rows = np.array(values, dtype=float)
+    else:
+        rows = np.stack(np.broadcast_arrays(*values), axis=-1).astype(float)
     per_strip = rows.ndim > 1 and rows.shape[-2] == el.n_strips and el.n_strips > 1
     if rows.ndim > 1 and not per_strip and rows.shape[-2] == 1:
         rows = rows[..., 0, :]                  # instants as a column against the strips
     Vx, Vz, dF_AM = _strip_motion(el, k, rows, elastic, per_strip)
     A, V2, sin_A, dF_N = _normal_force(k, Vx, Vz, elastic)
+    s_front, s_cp = _centre(A, Vx)
+    reversal, at_rest = _reversal(el.r, Vx, V2, Omega, V_inf)
+    if reversal.any():
+        s_cp = np.where(reversal, 0.5, s_cp)
+    return _loads(el, coef, k, A, V2, sin_A, dF_N, dF_AM, s_front, s_cp, reversal, at_rest)
+
+
+def _loads(el, coef, k, A, V2, sin_A, dF_N, dF_AM, s_front, s_cp, reversal, at_rest) -> StripLoads:
+    """The lift, drag and axial force of Eqs. 19-21 and 23 on top of the normal force and centre
+    of pressure (shared by ``strip_loads`` and the step mean's latest instant)."""
     cos_A = np.cos(A)
     C_L = coef.CLmax * (2.0 * sin_A * cos_A)                                    # Eq. 20
     C_D = coef.CD0 + (coef.CDmax - coef.CD0) * (sin_A * sin_A)                  # Eq. 21
     q = k.half_q * V2                                                           # Eq. 19
     dL, dD = C_L * q, C_D * q
     dF_A = dD * cos_A - dL * sin_A                                              # Eq. 23
-    s_front, s_cp = _centre(A, Vx)
-    reversal, at_rest = _reversal(el.r, Vx, V2, Omega, V_inf)
-    if reversal.any():
-        s_cp = np.where(reversal, 0.5, s_cp)
     return StripLoads(A=A, V2=V2, dL=dL, dD=dD, dF_N=dF_N, dF_A=dF_A, dF_AM=dF_AM,
                       s_cp=s_cp, x_cp=el.x_le + s_cp * el.c, s_front=s_front, reversal=reversal, at_rest=at_rest)
 
@@ -325,17 +339,18 @@ def wing_loads(el: BladeElements, loads: StripLoads, Omega, V_inf=None, dq=None)
     strip force ``f_i = (dF_A, 0, dF_N + dF_AM)`` at its load point ``p_i = (x_cp, r, 0)``,
     ``M_w = sum p_i x f_i``, ``P_aero = -sum f_i . u_i`` with ``u_i = Omega x p_i - V_inf`` (plus
     the elastic normal velocity at ``p_i`` from the modal velocities ``dq``, two-way)."""
-    fa, fn = loads.dF_A, loads.dF_N + loads.dF_AM
-    x, r = loads.x_cp, el.r
-    F_w = np.array([fa.sum(), 0.0, fn.sum()])
-    M_w = np.array([r @ fn, -(x @ fn), -(r @ fa)])
+    fn = loads.dF_N + loads.dF_AM
+    # Every sum is one of sum(fa), sum(fn), r.fa, r.fn, x.fn: one product for the first four.
+    (sa, ra), (sn, rn) = (np.stack((loads.dF_A, fn)) @ el._ones_and_r).tolist()
+    xn = float(loads.x_cp @ fn)
     Ox, Oy, Oz = (float(v) for v in Omega)
-    ux, uz = -Oz * r, Ox * r - Oy * x                  # Omega x p, its x and z (y carries no force)
+    # u = Omega x p - V_inf, its x and z (y carries no force): u_x = -Oz r - V_x, u_z = Ox r - Oy x - V_z
+    power = -(-Oz * ra + Ox * rn - Oy * xn)
     if V_inf is not None:
-        ux, uz = ux - float(V_inf[0]), uz - float(V_inf[2])
+        power += float(V_inf[0]) * sa + float(V_inf[2]) * sn
     if dq is not None:
-        uz = uz + el.load_shapes(loads) @ np.asarray(dq, dtype=float)
-    return F_w, M_w, float(-(fa @ ux + fn @ uz))
+        power -= float(fn @ (el.load_shapes(loads) @ np.asarray(dq, dtype=float)))
+    return np.array([sa, 0.0, sn]), np.array([rn, -xn, -ra]), power
 
 
 def spanwise_force_centre(r, dF_N) -> float | None:
@@ -368,10 +383,13 @@ def _root_in_step(f0, fm, f1, tol0, tol1):
     return tau
 
 
-def step_mean_forces(el: BladeElements, coef: AeroCoefficients, inputs, two_way: bool = False, now: float | None = None):
+def step_mean_forces(el: BladeElements, coef: AeroCoefficients, inputs, two_way: bool = False, now: float | None = None,
+                     instant: bool = False):
     """Mean over one communication step of Eq. 16's ``Q`` and of ``F_N``; with ``now`` (the
     fraction of the step the latest inputs belong to: 1 or 0) also ``Q`` and ``F_N`` at that
-    instant, from the same vectorised evaluation: ``(Q_mean, F_N_mean[, Q, F_N])``.
+    instant, from the same vectorised evaluation: ``(Q_mean, F_N_mean[, Q, F_N])``; with
+    ``instant`` too, a last item ``loads_now()`` that returns that instant's ``StripLoads`` (for
+    the forces, moment and power of ``wing_loads``; worked out only when called).
 
     ``inputs(fractions)``: the FMU's inputs ``(Omega, dOmega, V_inf[, q, dq, ddq])`` as rows at
     those fractions of the step (the polynomial through its samples, exact at them). A strip whose
@@ -406,17 +424,11 @@ def step_mean_forces(el: BladeElements, coef: AeroCoefficients, inputs, two_way:
     else:
         weights = _QUARTERS_AND_LAST
         rows, Vx, Vz, dF_AM = rows[3:], Vx[3:], Vz[3:], dF_AM[3:]
-    elastic = None
-    if two_way:
-        m = el.phi_coeffs.shape[2]
-        slope, mid = el._twist_and_mid
-        q, dq, ddq = (rows[..., 9 + i * m:9 + (i + 1) * m] for i in range(3))
-        elastic = (_per_strip(q, slope), _per_strip(dq, mid), _per_strip(ddq, mid))
-        Vz = Vz - elastic[1]
-        dF_AM = dF_AM - k.am * elastic[2]
-    A, V2, _, dF_N = _normal_force(k, Vx, Vz, elastic)
+    elastic, Vz, dF_AM = _elastic_rows(el, k, rows, Vz, dF_AM) if two_way else (None, Vz, dF_AM)
+    A, V2, sin_A, dF_N = _normal_force(k, Vx, Vz, elastic)
     dF = dF_N + dF_AM
     s_front, s_cp = _centre(A, Vx)
+    reversal = None
     # A strip at stroke reversal needs |V_x| within REVERSAL of its speed scale, below
     # REVERSAL (3 r_max + 3) max|input| at most: only then are the masks worked out.
     bound = _greatest(np.abs(rows[..., 0:9])) * (3.0 * r[-1] + 3.0)
@@ -440,7 +452,23 @@ def step_mean_forces(el: BladeElements, coef: AeroCoefficients, inputs, two_way:
     F_N_mean, F_N = out[:, -1].tolist()
     if now is None:
         return Q_mean, F_N_mean
-    return Q_mean, F_N_mean, Q, F_N
+    if not instant:
+        return Q_mean, F_N_mean, Q, F_N
+
+    def loads_now() -> StripLoads:         # the last of the five instants is ``now``
+        masks = (reversal[-1], at_rest[-1]) if reversal is not None else (np.zeros(n, bool),) * 2
+        return _loads(el, coef, k, A[-1], V2[-1], sin_A[-1], dF_N[-1], dF_AM[-1], s_front[-1], s_cp[-1], *masks)
+    return Q_mean, F_N_mean, Q, F_N, loads_now
+
+
+def _elastic_rows(el: BladeElements, k: StripConstants, rows, Vz, dF_AM):
+    """Two-way: the elastic motion per strip from the rows' ``q, dq, ddq`` (``elastic_motion``
+    at every instant), with ``V_z`` and the added mass it changes."""
+    m = el.phi_coeffs.shape[2]
+    slope, mid = el._twist_and_mid
+    q, dq, ddq = (rows[..., 9 + i * m:9 + (i + 1) * m] for i in range(3))
+    elastic = (_per_strip(q, slope), _per_strip(dq, mid), _per_strip(ddq, mid))
+    return elastic, Vz - elastic[1], dF_AM - k.am * elastic[2]
 
 
 def _per_strip(modal, shapes):

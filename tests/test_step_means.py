@@ -81,3 +81,38 @@ def test_the_bet_step_mean_across_a_centre_of_pressure_jump():
                 for u in (inputs_at(t0 + h * g) for g in GAUSS_FRACTIONS))
     assert np.abs(plain - ref).max() > 100 * np.abs(Q_mean - ref).max()   # 3.8e-3 against 1.6e-6
     assert math.isfinite(F_mean)
+
+
+@pytest.mark.parametrize("now", [0.0, 1.0])
+@pytest.mark.parametrize("J, two_way", [(0.0, False), (0.25, False), (0.25, True)],
+                         ids=["hover", "forward-split", "forward-two-way"])
+def test_the_step_means_latest_instant_is_strip_loads_at_that_instant(now, J, two_way):
+    """The BET FMU's F_w, M_w, P_aero come from the step mean's own evaluation at ``now``: every
+    strip quantity equals strip_loads of the inputs at that instant (hover; forward flight in a
+    step where outer strips' V_x changes sign; two-way with elastic motion)."""
+    wing = WingModel.load(REPO / "scenarios" / "wings" / "hawkmoth.npz")
+    el, coef, kin = blade_elements(wing, 20), AeroCoefficients(), HarmonicKinematics()
+    U = np.array([5.4 * J, 0.0, 0.0])
+    qs = [np.array([1e-4, -2e-5]), np.array([0.3, 0.1]), np.array([400.0, -90.0])]
+
+    def inputs_at(t):
+        angles, Omega, dOmega = kin.state(t)
+        elastic = [v * math.cos(700.0 * t) for v in qs] if two_way else []
+        return np.concatenate([Omega, dOmega, air_velocity(angles, U), *elastic])
+
+    h = 4e-4
+    t0 = next(t for t in np.arange(0.0, 0.04, h)
+              if J == 0.0 or np.any(np.sign(el.r * inputs_at(t)[2] + inputs_at(t)[6])
+                                    != np.sign(el.r * inputs_at(t + h)[2] + inputs_at(t + h)[6])))
+    exact = lambda f: np.array([inputs_at(t0 + h * x) for x in np.ravel(f)])   # noqa: E731
+    *_, Q, F_N, loads_now = step_mean_forces(el, coef, exact, two_way, now=now, instant=True)
+    u = inputs_at(t0 + h * now)
+    elastic = el.elastic_motion(*(u[9 + 2 * i:11 + 2 * i] for i in range(3))) if two_way else None
+    ref = strip_loads(el, coef, u[0:3], u[3:6], elastic, u[6:9])
+    got = loads_now()
+    for name in ("A", "V2", "dL", "dD", "dF_N", "dF_A", "dF_AM", "s_cp", "x_cp", "s_front"):
+        np.testing.assert_allclose(getattr(got, name), getattr(ref, name), rtol=1e-12, atol=1e-15, err_msg=name)
+    np.testing.assert_array_equal(got.reversal, ref.reversal)
+    Q_ref, F_ref = modal_forces(el, ref)
+    np.testing.assert_allclose(Q, Q_ref, rtol=1e-12)
+    assert F_N == pytest.approx(F_ref, rel=1e-12)

@@ -43,6 +43,7 @@ class BetLoad(FlapFsiSlave):
         self.F_N = 0.0
         self.inputs_at_step_end = False
         self._elements = None
+        self._loads_now = None        # () -> the strip loads of the instant Q belongs to
         # the input samples, for the step mean: Omega, dOmega, V_inf, q, dq, ddq
         self.history = SampleHistory(2, 9 + 3 * n)
 
@@ -105,14 +106,19 @@ class BetLoad(FlapFsiSlave):
             loads = strip_loads(self._elements, self._coef, self.Omega, self.dOmega, elastic, self.V_inf)
             Q, self.F_N = modal_forces(self._elements, loads)
         self.Q[:] = Q
+        self._loads_now = lambda: loads
         self.outputs_changed()
 
     def _physical(self) -> None:
-        """F_w, M_w, P_aero of the instant Q belongs to (the inputs last set)."""
+        """F_w, M_w, P_aero of the instant Q belongs to (the inputs last set), from the strip
+        loads Q was worked out from (after a restored state, from those inputs again)."""
         el = self._elements
-        elastic = el.elastic_motion(self.q, self.dq, self.ddq) if self.two_way else None
         with np.errstate(all="ignore"):
-            loads = strip_loads(el, self._coef, self.Omega, self.dOmega, elastic, self.V_inf)
+            if self._loads_now is None:
+                elastic = el.elastic_motion(self.q, self.dq, self.ddq) if self.two_way else None
+                loads = strip_loads(el, self._coef, self.Omega, self.dOmega, elastic, self.V_inf)
+            else:
+                loads = self._loads_now()
             F_w, M_w, self.P_aero = wing_loads(el, loads, self.Omega, self.V_inf, self.dq if self.two_way else None)
         self.F_w[:], self.M_w[:] = F_w, M_w
 
@@ -124,6 +130,10 @@ class BetLoad(FlapFsiSlave):
         # then reads Q gets the load of that Omega, without a step.
         if self._elements is not None and self.failure is None:
             self._evaluate()
+
+    def rewound(self) -> None:
+        super().rewound()
+        self._loads_now = None
 
     def restored(self) -> None:
         super().restored()
@@ -146,8 +156,9 @@ class BetLoad(FlapFsiSlave):
         self._sample(t + h if self.inputs_at_step_end else t)
         history = self.history
         with np.errstate(all="ignore"):     # an overflow is refused by check_outputs, with its inputs
-            Q_mean, _, Q, self.F_N = step_mean_forces(self._elements, self._coef, lambda f: history.at(t, h, f),
-                                                     self.two_way, now=1.0 if self.inputs_at_step_end else 0.0)
+            Q_mean, _, Q, self.F_N, self._loads_now = step_mean_forces(
+                self._elements, self._coef, lambda f: history.at(t, h, f), self.two_way,
+                now=1.0 if self.inputs_at_step_end else 0.0, instant=True)
         self.Q[:] = Q
         self.Q_mean[:] = Q_mean
         self.outputs_changed()
