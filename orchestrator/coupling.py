@@ -89,7 +89,9 @@ class IQNILS(Acceleration):
     columns V of residual differences and W of output differences, from this step's iterations
     and the last ``reuse`` steps; a QR1-type filter drops each column nearly in the span of the
     newer ones (``|R_ii| < filter * |V_i|``), then ``c = argmin |V c + r_k|`` and
-    ``x_{k+1} = H(x_k) + W c``. Without columns, constant relaxation."""
+    ``x_{k+1} = H(x_k) + W c``. Without columns, constant relaxation. The least squares comes
+    out of the filter's own Gram-Schmidt: ``r_k`` rides along as one more column (never kept), so
+    ``V_kept = B R`` and ``B^T r_k`` are there, and ``c = -R^-1 B^T r_k`` is a back-substitution."""
 
     relaxation: float = 0.5
     reuse: int = 8
@@ -102,52 +104,98 @@ class IQNILS(Acceleration):
     def start_step(self, scale):
         super().start_step(scale)
         self.prev = None
-        self.V, self.W = [], []
+        # Columns, newest first, in buffers made once a step: [free | this step's | kept steps' | r],
+        # V scaled (the least squares' space), W as is; this step's V also unscaled, for history.
+        old_V = [V for V, _ in reversed(self.history)]
+        self._n_old = sum(V.shape[1] for V in old_V)
+        self._make_buffers(scale.size, 8)
+        if old_V:
+            self._V[:, self._cap:-1] = np.concatenate(old_V, axis=1) * scale[:, None]
+            self._W[:, self._cap:] = np.concatenate([W for _, W in reversed(self.history)], axis=1)
+        self._k = 0
+
+    def _make_buffers(self, m: int, cap: int) -> None:
+        self._cap = cap
+        self._V = np.empty((m, cap + self._n_old + 1))     # the last column: the scaled residual
+        self._W = np.empty((m, cap + self._n_old))
+        self._raw = np.empty((m, cap))
+
+    def _add_column(self, v_raw, w) -> None:
+        k, cap = self._k, self._cap
+        if k == cap:                       # a long step: twice the room, the columns kept in place
+            V, W, raw = self._V, self._W, self._raw
+            self._make_buffers(raw.shape[0], 2 * cap)
+            self._V[:, cap:-1], self._W[:, cap:], self._raw[:, cap:] = V[:, :-1], W, raw
+            cap = self._cap
+        pos = cap - 1 - k
+        self._raw[:, pos] = v_raw
+        self._V[:, pos] = v_raw * self.scale
+        self._W[:, pos] = w
+        self._k = k + 1
 
     def end_step(self):
-        if self.V:
-            self.history.append((np.column_stack(self.V), np.column_stack(self.W)))
+        if self._k:
+            cap = self._cap
+            self.history.append((self._raw[:, cap - self._k:].copy(), self._W[:, cap - self._k:cap].copy()))
         self.history = self.history[-self.reuse:] if self.reuse > 0 else []
 
     def next(self, x, h):
         r = h - x
         if self.prev is not None:
             r_prev, h_prev = self.prev
-            self.V.insert(0, r - r_prev)
-            self.W.insert(0, h - h_prev)
+            self._add_column(r - r_prev, h - h_prev)
         self.prev = (r, h)
-        if not self.V and not self.history:
+        first = self._cap - self._k
+        if first == self._W.shape[1]:          # no columns yet
             return x + self.relaxation * r
-        # this step's columns (newest first), then the kept steps', newest step first
-        V = np.concatenate(([np.column_stack(self.V)] if self.V else []) + [V for V, _ in reversed(self.history)],
-                           axis=1) * self.scale[:, None]
-        W = np.concatenate(([np.column_stack(self.W)] if self.W else []) + [W for _, W in reversed(self.history)],
-                           axis=1)
-        keep = self._filtered(V)
-        V, W = V[:, keep], W[:, keep]
-        if V.shape[1] == 0:
+        np.multiply(r, self.scale, out=self._V[:, -1])
+        keep, C = self._filtered(self._V[:, first:])
+        if not keep:
             return x + self.relaxation * r
-        c, *_ = np.linalg.lstsq(V, -(r * self.scale), rcond=None)
-        step = h + W @ c
+        # back-substitution R c = -B^T r, R = C[:, keep] upper triangular (k <= rows, a few)
+        k = len(keep)
+        R, z = C[:k, keep].tolist(), C[:k, -1].tolist()
+        c = [0.0] * k
+        for i in range(k - 1, -1, -1):
+            row = R[i]
+            c[i] = (-z[i] - sum(row[j] * c[j] for j in range(i + 1, k))) / row[i]
+        step = h + self._W[:, first:][:, keep] @ np.array(c)
         return step if np.all(np.isfinite(step)) else x + self.relaxation * r
 
-    def _filtered(self, V: np.ndarray) -> list[int]:
-        """QR1 filter by modified Gram-Schmidt, newest column first: a column whose part outside
-        the span of the kept ones is below ``filter`` times its norm is dropped; at most as many
-        columns as rows are kept."""
-        R = V.copy()
-        norms = np.linalg.norm(V, axis=0)
+    def _filtered(self, V: np.ndarray):
+        """QR1 filter, newest column first, on ``V``'s columns but the last (the residual, carried
+        along): a column whose part outside the span of the kept ones is below ``filter`` times
+        its norm is dropped; at most as many columns as rows are kept. Returns the kept columns
+        and ``C``, row i ``b_i . V`` for the i-th orthonormal direction ``b_i``: Gram-Schmidt's
+        decisions on the Gram matrix, each kept column updating the rest of every later column at
+        once, so the loop runs once per kept column, not once per column."""
+        m, n = V.shape[0], V.shape[1] - 1
+        G = V.T @ V
+        rest2 = np.diagonal(G).copy()
+        limit = (self.filter * self.filter) * rest2
+        limit[limit <= 0.0] = np.inf            # a zero column is never kept
+        limit[n] = np.inf
+        C = np.empty((min(m, n), n + 1))
         keep = []
-        for j in range(V.shape[1]):
-            column = R[:, j]
-            rest = math.sqrt(column @ column)          # np.linalg.norm of a vector, without its wrapper
-            if norms[j] > 0 and rest >= self.filter * norms[j]:
-                keep.append(j)
-                if len(keep) == V.shape[0]:
-                    break
-                b = R[:, j] / rest
-                R[:, j + 1:] -= b[:, None] * (b @ R[:, j + 1:])
-        return keep
+        j = 0
+        while j < n and len(keep) < m:
+            ok = rest2[j:n] >= limit[j:n]
+            off = int(ok.argmax())
+            if not ok[off]:
+                break
+            j += off
+            k = len(keep)
+            row = C[k]
+            if k:
+                np.subtract(G[j], C[:k, j] @ C[:k], out=row)
+            else:
+                row[:] = G[j]
+            row *= 1.0 / math.sqrt(rest2[j])
+            row[:j] = 0.0
+            rest2 -= row * row
+            keep.append(j)
+            j += 1
+        return keep, C
 
 
 def make_acceleration(kind: str, relaxation: float, reuse: int, filter: float) -> Acceleration:

@@ -1,0 +1,81 @@
+"""IQN-ILS (orchestrator.coupling.IQNILS) against an independent least squares, and its secant
+property on linear problems."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flapfsi.orchestrator.coupling import IQNILS
+
+
+def reference_update(x, h, rs, hs, history, scale, filter_, relaxation):
+    """IQN-ILS written out: columns newest first (this step's differences, then the kept steps'),
+    V scaled, QR1 filter by classical Gram-Schmidt column by column, numpy's lstsq."""
+    r = h - x
+    V = [rs[i] - rs[i - 1] for i in range(len(rs) - 1, 0, -1)]
+    W = [hs[i] - hs[i - 1] for i in range(len(hs) - 1, 0, -1)]
+    for old_V, old_W in reversed(history):
+        V += old_V
+        W += old_W
+    if not V:
+        return x + relaxation * r
+    basis, kept = [], []
+    for i, v in enumerate(V):
+        v = v * scale
+        rest = v - sum((b @ v) * b for b in basis)
+        if np.linalg.norm(v) > 0 and np.linalg.norm(rest) >= filter_ * np.linalg.norm(v) and len(basis) < x.size:
+            basis.append(rest / np.linalg.norm(rest))
+            kept.append(i)
+    if not kept:
+        return x + relaxation * r
+    Vk = np.column_stack([V[i] * scale for i in kept])
+    c = np.linalg.lstsq(Vk, -(r * scale), rcond=None)[0]
+    return h + np.column_stack([W[i] for i in kept]) @ c
+
+
+@pytest.mark.parametrize("m, reuse, filter_", [(6, 8, 1e-2), (3, 2, 1e-1), (12, 8, 1e-3), (6, 0, 1e-2)])
+def test_every_update_is_the_least_squares_one(m, reuse, filter_):
+    """Steps of 1 to 7 iterations of a mildly nonlinear map, each update against the reference."""
+    rng = np.random.default_rng(m + reuse)
+    acc = IQNILS(relaxation=0.5, reuse=reuse, filter=filter_)
+    A = rng.normal(size=(m, m)) * 0.4 / np.sqrt(m)
+    history = []
+    for step in range(14):
+        b = rng.normal(size=m)
+        scale = 1 / (1 + np.abs(rng.normal(size=m)))
+        acc.start_step(scale)
+        x = np.linalg.solve(np.eye(m) - A, b) + 0.05 * rng.normal(size=m)
+        rs, hs = [], []
+        for _ in range(1 + step % 7):
+            h = A @ x + b + 0.05 * np.sin(3 * x)
+            rs.append(h - x)
+            hs.append(h)
+            expected = reference_update(x, h, rs, hs, history, scale, filter_, 0.5)
+            x = acc.next(x, h)
+            # the filter works on the Gram matrix: round-off grows with the square of the
+            # conditioning it allows, 1 / filter per kept column
+            np.testing.assert_allclose(x, expected, rtol=1e-12 / filter_**2, atol=1e-12)
+        acc.end_step()
+        if len(rs) > 1:
+            history.append(([rs[i] - rs[i - 1] for i in range(len(rs) - 1, 0, -1)],
+                            [hs[i] - hs[i - 1] for i in range(len(hs) - 1, 0, -1)]))
+        history = history[-reuse:] if reuse else []
+
+
+def test_a_linear_problem_converges_in_its_dimension_and_then_at_once():
+    """H(x) = A x + b: the secant columns span the Jacobian after m + 1 evaluations, so the
+    first step reaches the fixed point (I - A)^-1 b by then; the next step, with a new b and
+    the columns reused, in two evaluations."""
+    m = 5
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(m, m)) * 0.5
+    acc = IQNILS(relaxation=0.5, reuse=4, filter=1e-6)
+    for evaluations in (m + 2, 2):
+        b = rng.normal(size=m)
+        exact = np.linalg.solve(np.eye(m) - A, b)
+        acc.start_step(np.ones(m))
+        x = np.zeros(m)
+        for _ in range(evaluations):
+            x = acc.next(x, A @ x + b)
+        acc.end_step()
+        np.testing.assert_allclose(x, exact, rtol=1e-10, atol=1e-12)
