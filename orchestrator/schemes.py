@@ -22,7 +22,7 @@ from fmpy.fmi2 import fmi2Real
 from .coupling import ConvergenceMeasure, make_acceleration
 from .fmi import FmuInstance, RealPort
 from .graph import stepping_order, strongly_connected_components
-from .scenario import Scenario
+from .scenario import PREDICTORS, Scenario
 
 
 class CouplingDiverged(RuntimeError):
@@ -34,20 +34,29 @@ class Ports:
     inputs (instance -> port, with where each input value comes from)."""
 
     def __init__(self, sc: Scenario, order: list[str], instances: dict[str, FmuInstance]):
-        wanted = {n: [] for n in order}
+        connected = {n: set() for n in order}
+        recorded = {n: set() for n in order}
         for c in sc.connections:
-            wanted[c.source] += [v.vr for v in c.source_vars]
+            connected[c.source] |= {v.vr for v in c.source_vars}
         for inst, var in sc.record:
             if var.type == "Real":
-                wanted[inst].append(var.vr)
-        wanted = {n: sorted(set(vrs)) for n, vrs in wanted.items() if vrs}
+                recorded[inst].add(var.vr)
+        # An instance's connected outputs first, then those only recorded: an implicit loop's
+        # sweeps read the first part alone (``connected``), the rest once the step converged.
+        wanted = {n: sorted(connected[n]) + sorted(recorded[n] - connected[n]) for n in order}
+        wanted = {n: vrs for n, vrs in wanted.items() if vrs}
         # Every output read lives in one array: ``outputs`` (a results row is one gather from it).
         self._whole = (fmi2Real * max(1, sum(map(len, wanted.values()))))()
         self.outputs = np.frombuffer(self._whole, dtype=np.float64)
         self.readers, self.offsets, offset = {}, {}, 0
+        self.connected, self.rest = {}, {}
         for n, vrs in wanted.items():
             self.readers[n] = RealPort(instances[n], vrs, share=(self._whole, offset))
             self.offsets[n] = offset
+            k = len(connected[n])
+            if 0 < k < len(vrs):
+                self.connected[n] = RealPort(instances[n], vrs[:k], share=(self._whole, offset))
+                self.rest[n] = RealPort(instances[n], vrs[k:], share=(self._whole, offset + k))
             offset += len(vrs)
         self.inputs = {}
         for n in order:
@@ -191,13 +200,16 @@ class Implicit(Scheme):
             by_group.setdefault((inst, var.name.split("[")[0]), []).append((inst, var))
         for items in by_group.values():
             for inst, var in items:
-                r = self.ports.readers[inst]
-                entries.append((r, r.index[var.vr]))
+                entries.append(self.ports.offsets[inst] + self.ports.readers[inst].index[var.vr])
             groups.append(slice(start, start + len(items)))
             start += len(items)
         accel = make_acceleration(self.settings.acceleration, self.settings.relaxation,
                                   int(self.settings.reuse), self.settings.filter)
-        return entries, groups, accel, []
+        ports = self.ports
+        # per member: its inputs, its step, its connected outputs (each sweep) and the rest (once)
+        members = [(self.instances[n], ports.inputs.get(n), ports.connected.get(n, ports.readers.get(n)),
+                    ports.rest.get(n)) for n in loop]
+        return np.array(entries, dtype=np.intp), groups, accel, [], members
 
     def step(self, t, h):
         ports = self.ports
@@ -210,23 +222,25 @@ class Implicit(Scheme):
                 ports.read(unit)
 
     def _iterate(self, loop: list[str], t: float, h: float) -> None:
-        entries, groups, accel, past = self.plans[tuple(loop)]
-        inst = [self.instances[n] for n in loop]
+        entries, groups, accel, past, members = self.plans[tuple(loop)]
+        outputs = self.ports.outputs
+        inst = [m[0] for m in members]
         saved = [i.get_state() for i in inst]
-        x = self._predicted(np.array([r.values[j] for r, j in entries]), past)
+        x = self._predicted(outputs[entries], past)
         converged, worst, k = False, np.inf, 0
         try:
             for k in range(1, int(self.settings.max_iterations) + 1):
                 if k > 1:
                     for i, s in zip(inst, saved):
                         i.set_state(s)
-                for (r, j), v in zip(entries, x):
-                    r.values[j] = v
-                for i, n in zip(inst, loop):
-                    self.ports.set_inputs(n)
+                outputs[entries] = x
+                for i, inputs, reader, _ in members:
+                    if inputs is not None:
+                        write_inputs(inputs)
                     i.do_step(t, h)
-                    self.ports.read(n)
-                hx = np.array([r.values[j] for r, j in entries])
+                    if reader is not None:
+                        reader.read()
+                hx = outputs[entries]
                 if k == 1:
                     accel.start_step(_group_scale(hx, groups))
                 converged, worst = self.measure.check(hx - x, hx, groups)
@@ -236,6 +250,9 @@ class Implicit(Scheme):
         finally:
             for i, s in zip(inst, saved):
                 i.free_state(s)
+        for *_, rest in members:
+            if rest is not None:
+                rest.read()
         accel.end_step()
         past.append(hx)                      # the step's converged coupling data, for the next predictor
         del past[:-3]
@@ -251,7 +268,7 @@ class Implicit(Scheme):
         steps' converged values (``now``, the last of them, and ``past``), by a polynomial of the
         predictor's degree. A better first guess saves quasi-Newton iterations; the converged
         solution is the same, to the tolerance."""
-        degree = min({"constant": 0, "linear": 1, "quadratic": 2}[self.settings.predictor], len(past) - 1)
+        degree = min(PREDICTORS.index(self.settings.predictor), len(past) - 1)   # constant, linear, quadratic
         if degree == 2:
             return 3.0 * now - 3.0 * past[-2] + past[-3]
         if degree == 1:
