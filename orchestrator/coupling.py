@@ -23,7 +23,7 @@ class ConvergenceMeasure:
     """Met when, for every group, ``|r_g| <= absolute`` or ``|r_g| <= relative * |H(x)_g|``
     (2-norms): preCICE's absolute and relative convergence measures, all groups required."""
 
-    relative: float = 1e-8
+    relative: float = 1e-6
     absolute: float = 0.0
 
     def check(self, r: np.ndarray, h: np.ndarray, groups: list[slice]) -> tuple[bool, float]:
@@ -213,7 +213,7 @@ class ImplicitSettings:
     acceleration: str = "iqn-ils"       # constant | aitken | iqn-ils
     relaxation: float = 0.5             # constant; first iteration of aitken and iqn-ils
     max_iterations: int = 50
-    relative_tolerance: float = 1e-8
+    relative_tolerance: float = 1e-6    # below the step's own error (docs/coupling.md)
     absolute_tolerance: float = 0.0
     reuse: int = 8                      # iqn-ils: steps whose columns are kept
     filter: float = 1e-2                # iqn-ils: QR filter (a typical preCICE limit)

@@ -204,10 +204,14 @@ def test_a_runaway_is_stopped_before_it_overflows(tmp_path, build, capsys):
 def test_implicit_non_convergence_is_said_on_the_console(tmp_path, build, capsys):
     text = (SCEN / "hover_bilateral.toml").read_text().replace("wings/", str(SCEN / "wings") + "/")
     text = text.replace("wingbeats = 25", "wingbeats = 2").replace("max_iterations = 100", "max_iterations = 3")
+    # three sweeps reach 1e-6 on some steps (the predictor is that good), never 1e-9
+    text = text.replace("relative_tolerance = 1e-6 ", "relative_tolerance = 1e-9 ")
+    assert "relative_tolerance = 1e-9 " in text
     (tmp_path / "nc.toml").write_text(text)
     code, _, err = run_cli(build, capsys, "run", tmp_path / "nc.toml", "--out", tmp_path / "run")
     assert code == 0
     assert "warning: implicit coupling did not converge in 200 of 200 steps" in err
+    assert "tolerance 1e-09, max_iterations 3" in err
 
 
 # --- the command line ----------------------------------------------------------------------
