@@ -3,19 +3,23 @@
 No FMI and no communication step: the reference that co-simulated responses are checked against.
 What it keeps independent on purpose is everything co-simulation adds to the physics: no FMUs,
 no sampled inputs or step means, no coupling scheme, and its own integrator (DOP853 at tight
-tolerances instead of the structure's RK4 on interpolated samples); the two-way added mass is
-solved for exactly instead of iterated. The physics itself — the BET's strips and Eq. 16
+tolerances instead of the structure's RK4 on interpolated samples, restarted at every instant
+where the strip loads change branch); the two-way added mass is solved for exactly instead of
+iterated. The physics itself — the BET's strips and Eq. 16
 (fmus.bet), Eq. 18's stiffness and inertial forcing (fmus.modal), the kinematics and V_inf
 (fmus.kinematics) — is the FMUs' own code, each formula written once; those functions are
 checked on their own against closed forms and strips by hand (tests/test_bet.py and others).
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.integrate import solve_ivp
+from scipy.optimize import minimize_scalar
 
-from flapfsi.fmus.bet import AeroCoefficients, blade_elements, modal_forces, strip_loads
-from flapfsi.fmus.kinematics import air_velocity
+from flapfsi.fmus.bet import AeroCoefficients, BladeElements, blade_elements, modal_forces, strip_loads
+from flapfsi.fmus.kinematics import TableKinematics, air_velocity
 from flapfsi.fmus.modal import ModalParameters, inertial_forces, modal_acceleration
 from flapfsi.fmus.wing import WingModel
 
@@ -53,19 +57,30 @@ def solve_one_way(wing: WingModel, kinematics, coef: AeroCoefficients,
         Q, F_N = modal_forces(elements, loads)
         return Omega, dOmega, ddq, Q, F_N
 
-    def rhs(t, x):
-        return np.concatenate([x[n:], evaluate(t, x[:n], x[n:])[2]])
+    t_eval = np.asarray(t_eval, dtype=float)
+    t0, t1 = float(t_eval[0]), float(t_eval[-1])
+    bounds = [t0, *branch_switches(elements, coef, kinematics, U, t0, t1, t_eval.size), t1] if t1 > t0 else []
+    x = np.concatenate([np.zeros(n) if q0 is None else np.asarray(q0, float),
+                        np.zeros(n) if dq0 is None else np.asarray(dq0, float)])
+    q, dq = np.empty((t_eval.size, n)), np.empty((t_eval.size, n))
+    q[0], dq[0] = x[:n], x[n:]
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        # [a, b) is one branch and b the next one's first instant: the stage at b sees its left limit
+        last = math.nextafter(b, -math.inf)
 
-    x0 = np.concatenate([np.zeros(n) if q0 is None else np.asarray(q0, float),
-                         np.zeros(n) if dq0 is None else np.asarray(dq0, float)])
-    sol = solve_ivp(rhs, (float(t_eval[0]), float(t_eval[-1])), x0, method="DOP853",
-                    t_eval=t_eval, rtol=rtol, atol=atol)
-    if not sol.success:
-        raise RuntimeError(f"monolithic solve failed: {sol.message}")
-    q, dq = sol.y[:n].T, sol.y[n:].T
-    out = {"time": sol.t, "q": q, "dq": dq, "Q": [], "F_N": [], "Q_inertial": [], "ddq": [],
+        def rhs(t, x, last=last):
+            return np.concatenate([x[n:], evaluate(min(t, last), x[:n], x[n:])[2]])
+
+        idx = np.nonzero((t_eval > a) & (t_eval <= b))[0]
+        grid = t_eval[idx] if idx.size and t_eval[idx[-1]] == b else np.append(t_eval[idx], b)
+        sol = solve_ivp(rhs, (a, b), x, method="DOP853", t_eval=grid, rtol=rtol, atol=atol)
+        if not sol.success:
+            raise RuntimeError(f"monolithic solve failed at t = {a:.6g} s: {sol.message}")
+        q[idx], dq[idx] = sol.y[:n, :idx.size].T, sol.y[n:, :idx.size].T
+        x = sol.y[:, -1]
+    out = {"time": t_eval, "q": q, "dq": dq, "Q": [], "F_N": [], "Q_inertial": [], "ddq": [],
            "angles": [], "Omega": [], "dOmega": [], "V_inf": []}
-    for t, qi, dqi in zip(sol.t, q, dq):
+    for t, qi, dqi in zip(t_eval, q, dq):
         Omega, dOmega, ddq, Q, F_N = evaluate(t, qi, dqi)
         out["Q"].append(Q)
         out["F_N"].append(F_N)
@@ -84,3 +99,80 @@ def solve_model(m, t_eval: np.ndarray, q0=None, dq0=None) -> dict[str, np.ndarra
     return solve_one_way(m.wing, m.kinematics, m.coef, t_eval, m.n_strips, zeta=m.zeta, f_n=m.f_n,
                          q0=m.q0 if q0 is None else q0, dq0=m.dq0 if dq0 is None else dq0,
                          two_way=m.two_way, U=m.U)
+
+
+SAMPLES_PER_WINGBEAT = 400     # to find where a strip's V_x changes sign or comes close to zero
+NEAR_ZERO = 1e-2               # a sampled local minimum of |cos A| this small may touch V_x = 0 between samples
+CHUNK = 20_000                 # sampled instants per vectorised strip-load evaluation
+
+
+def branch_switches(elements: BladeElements, coef: AeroCoefficients, kinematics, U, t0: float, t1: float,
+                    n_eval: int = 0) -> list[float]:
+    """The instants in (t0, t1) where the strip loads change branch, each to the float: the first
+    instant of the new branch. They depend on the kinematics alone: a strip's centre of pressure
+    (Eq. 26) sits near the leading edge while the air meets it there (V_x > 0), near the trailing
+    edge for V_x < 0, and at mid-chord inside the stroke-reversal band (docs/conventions.md), all
+    of which the rigid strip loads' ``s_cp`` shows (V_x has no elastic part). Where V_x touches
+    zero without changing sign the band lasts about sqrt(REVERSAL) of the stroke's time scale (4e-7
+    s at 25 Hz), long enough to matter and too short for an error estimate to find. A kinematics
+    table's knots are switches too (its second derivatives have kinks there). Integrating from one
+    switch to the next gives DOP853 a smooth right-hand side: 2-5 times fewer evaluations, and the
+    mid-chord pulses integrated instead of stepped over."""
+    def rigid(t):
+        angles, Omega, dOmega = kinematics.state(t)
+        return strip_loads(elements, coef, Omega, dOmega, None, None if U is None else air_velocity(angles, U))
+
+    def side(t):
+        return np.sign(rigid(t).s_cp - 0.5)         # -1 leading edge, 0 mid-chord (reversal), 1 trailing
+
+    found = []
+
+    def bisect(lo, side_lo, hi, side_hi):
+        """Every switch in (lo, hi], each strip switching at most once in it."""
+        pending = [(lo, side_lo, hi, side_hi)]
+        while pending:
+            lo, side_lo, hi, side_hi = pending.pop()
+            if np.array_equal(side_lo, side_hi):
+                continue
+            mid = 0.5 * (lo + hi)
+            if mid <= lo or mid >= hi:              # adjacent floats
+                found.append(hi)
+                continue
+            side_mid = side(mid)
+            pending += [(lo, side_lo, mid, side_mid), (mid, side_mid, hi, side_hi)]
+
+    f = float(getattr(kinematics, "f", 0.0))
+    ts = np.linspace(t0, t1, max(101, 4 * n_eval, math.ceil(SAMPLES_PER_WINGBEAT * f * (t1 - t0)) + 1))
+    sides, near = [], []
+    for chunk in np.array_split(ts, math.ceil(ts.size / CHUNK)):
+        angles, Omega, dOmega = kinematics.state(chunk, xp=np)
+
+        def column(v, shape=chunk.shape):           # instants as a column against the strips
+            return tuple(np.broadcast_to(np.asarray(x, dtype=float), shape)[:, None] for x in v)
+        V_inf = None if U is None else column(np.array([air_velocity(a, U) for a in zip(*angles)]).T)
+        loads = strip_loads(elements, coef, column(Omega), column(dOmega), None, V_inf)
+        sides.append(np.sign(loads.s_cp - 0.5))
+        near.append(np.abs(np.cos(loads.A)))
+    sides, near = np.concatenate(sides), np.concatenate(near)
+    for i in range(ts.size - 1):
+        bisect(ts[i], sides[i], ts[i + 1], sides[i + 1])
+    # V_x down to zero and back between samples: find the closest approach, and the band around it
+    touches = (near[1:-1] <= near[:-2]) & (near[1:-1] < near[2:]) & (near[1:-1] < NEAR_ZERO) & (sides[1:-1] != 0)
+    for i in np.unique(np.nonzero(touches)[0]) + 1:
+        inside = []
+        for j in np.nonzero(touches[i - 1])[0]:
+            if any(s[j] == 0 for s in inside):
+                continue                            # found with another strip's band
+            u = minimize_scalar(lambda u, t=ts[i], j=j: abs(math.cos(rigid(t + u).A[j])), method="bounded",
+                                bounds=(ts[i - 1] - ts[i], ts[i + 1] - ts[i]), options={"xatol": 1e-15}).x
+            side_m = side(ts[i] + u)
+            if side_m[j] == 0:
+                inside.append(side_m)
+                bisect(ts[i - 1], sides[i - 1], ts[i] + u, side_m)
+                bisect(ts[i] + u, side_m, ts[i + 1], sides[i + 1])
+    if isinstance(kinematics, TableKinematics):
+        knots = np.asarray(kinematics.spline.x[:-1], dtype=float) / kinematics.f
+        period = 1.0 / kinematics.f
+        for k in range(math.floor(t0 / period), math.ceil(t1 / period) + 1):
+            found.extend((k * period + knots).tolist())
+    return sorted({t for t in found if t0 < t < t1})

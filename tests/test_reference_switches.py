@@ -1,0 +1,110 @@
+"""The monolithic reference integrates from one branch switch of the strip loads to the next
+(flapfsi.studies.monolithic.branch_switches): the switches against closed forms and dense sampling,
+and the mid-chord pulse of a stroke reversal against an integration that resolves it by brute force."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from flapfsi.fmus import bet
+from flapfsi.fmus.bet import AeroCoefficients, blade_elements, modal_forces, strip_loads
+from flapfsi.fmus.kinematics import HarmonicKinematics, TableKinematics, air_velocity
+from flapfsi.fmus.modal import ModalParameters, modal_acceleration
+from flapfsi.fmus.spline import PeriodicCubicSpline
+from flapfsi.fmus.wing import WingModel
+from flapfsi.library import DEFAULT_WING
+from flapfsi.studies.monolithic import branch_switches, solve_one_way
+from tests.support import second_wing
+
+HOVER = HarmonicKinematics()            # Table 3: alpha0 60 deg, beta0 45 deg, phi_beta 90 deg, 25 Hz
+
+
+@pytest.fixture(params=["hawkmoth", "tapered"])
+def wing(request, tmp_path):
+    return WingModel.load(DEFAULT_WING if request.param == "hawkmoth" else second_wing(tmp_path))
+
+
+def side(elements, kinematics, t, U=None):
+    angles, Omega, dOmega = kinematics.state(t)
+    V_inf = None if U is None else air_velocity(angles, U)
+    return np.sign(strip_loads(elements, AeroCoefficients(), Omega, dOmega, None, V_inf).s_cp - 0.5)
+
+
+def test_hover_reversals_are_bands_around_the_closed_form_instants(wing):
+    """Hover (gamma = 0): Omega_z = dalpha sin(beta) touches zero at omega t = pi/2 + k pi without
+    changing sign, and Omega_y = dbeta = -+beta0 omega there. V_x = r Omega_z and the speed scale
+    r |Omega|, so every strip is in the reversal band while alpha0 beta0 omega^3 dt^2 <= REVERSAL
+    beta0 omega: dt = sqrt(REVERSAL / alpha0) / omega (1.97e-7 s), to relative O((omega dt)^2)."""
+    elements = blade_elements(wing, 20)
+    omega = 2 * math.pi * HOVER.f
+    half = math.sqrt(bet.REVERSAL / HOVER.alpha0) / omega
+    found = branch_switches(elements, AeroCoefficients(), HOVER, None, 0.0, 2 / HOVER.f)
+    centres = [(math.pi / 2 + k * math.pi) / omega for k in range(4)]
+    expected = sorted([c - half for c in centres] + [c + half for c in centres])
+    assert len(found) == 8
+    assert np.abs(np.array(found) - expected).max() < 1e-6 * half
+    for t in found:            # the first instant of the new branch, to the float
+        assert not np.array_equal(side(elements, HOVER, t), side(elements, HOVER, math.nextafter(t, 0.0)))
+
+
+def test_forward_flight_switches_are_every_change_of_side(wing):
+    """J = 0.25 with U_X > 0: each strip's V_x changes sign at its own instant. Every change of a
+    strip's side on a grid 25 times finer than the search's has a switch between those grid points,
+    and no switch lies where nothing changes."""
+    elements = blade_elements(wing, 12)
+    U = (1.35, 0.0, 0.0)
+    t1 = 1 / HOVER.f
+    found = np.array(branch_switches(elements, AeroCoefficients(), HOVER, U, 0.0, t1))
+    grid = np.linspace(0.0, t1, 10_001)
+    sides = np.array([side(elements, HOVER, t, U) for t in grid])
+    changed = np.nonzero((sides[1:] != sides[:-1]).any(axis=1))[0]
+    assert changed.size > 2 * elements.n_strips           # the outer strips, both ways, and their bands
+    for i in changed:
+        assert ((found > grid[i]) & (found <= grid[i + 1])).any(), grid[i]
+    for t in found:
+        assert not np.array_equal(side(elements, HOVER, t, U), side(elements, HOVER, math.nextafter(t, 0.0), U))
+
+
+def test_a_kinematics_tables_knots_are_switches():
+    s = np.linspace(0.0, 1.0, 9)
+    angles = np.column_stack([np.sin(2 * np.pi * s), 0.5 * np.cos(2 * np.pi * s), 0.0 * s])
+    kinematics = TableKinematics(f=20.0, spline=PeriodicCubicSpline(s, angles))
+    elements = blade_elements(WingModel.load(DEFAULT_WING), 10)
+    found = branch_switches(elements, AeroCoefficients(), kinematics, None, 0.0, 0.1)
+    knots = [k / 8 / 20.0 for k in range(1, 16)]             # two wingbeats of 8 intervals
+    assert all(np.isclose(found, k, rtol=0, atol=1e-15).any() for k in knots)
+
+
+def test_the_reversal_pulse_is_integrated_not_stepped_over(wing):
+    """Across one reversal band (0.39 us) the reference agrees with DOP853 whose steps are limited
+    to a twentieth of the band (so no stage can miss it), started from the same state; the band's
+    effect is far larger than that agreement, so a reference that stepped over it would fail."""
+    coef, params = AeroCoefficients(), ModalParameters.from_wing(wing)
+    elements, n = blade_elements(wing, 20), params.n_modes
+    omega = 2 * math.pi * HOVER.f
+    centre, half = (math.pi / 2) / omega, math.sqrt(bet.REVERSAL / HOVER.alpha0) / omega
+    before = solve_one_way(wing, HOVER, coef, np.array([0.0, centre - 1e-5]))
+    q0, dq0 = before["q"][-1], before["dq"][-1]
+    window = np.array([centre - 1e-5, centre + 1e-5])
+    across = solve_one_way(wing, HOVER, coef, window, q0=q0, dq0=dq0)
+
+    def rhs(t, x):
+        _, Omega, dOmega = HOVER.state(t)
+        Q, _ = modal_forces(elements, strip_loads(elements, coef, Omega, dOmega))
+        return np.concatenate([x[n:], modal_acceleration(params, x[:n], x[n:], Omega, dOmega, Q)])
+
+    x0 = np.concatenate([q0, dq0])
+    brute = solve_ivp(rhs, tuple(window), x0, method="DOP853", rtol=1e-12, atol=1e-16, max_step=half / 10).y[:, -1]
+    got = np.concatenate([across["q"][-1], across["dq"][-1]])
+    reversal, bet.REVERSAL = bet.REVERSAL, 0.0
+    try:
+        no_band = solve_one_way(wing, HOVER, coef, window, q0=q0, dq0=dq0)
+    finally:
+        bet.REVERSAL = reversal
+    without = np.concatenate([no_band["q"][-1], no_band["dq"][-1]])
+    scale = np.abs(got - x0)
+    assert np.all(np.abs(got - brute) <= 1e-7 * scale + 1e-15)
+    assert np.abs(without - got).max() > 1e3 * np.abs(got - brute).max()
