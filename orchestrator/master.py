@@ -133,15 +133,16 @@ class Master:
         at the end); ``on_progress(steps_done, steps)`` about 200 times a run, between steps."""
         sc, t0 = self.sc, clock.perf_counter()
         columns = recorded_columns(sc)
-        with interrupts.handled():
+        # From the results file's opening on, a signal is noted and stops the run between steps:
+        # an Interrupted from here would leave an open .part and no summary.
+        with interrupts.handled(), interrupts.deferred():
             rec = new_recorder(sc, out_dir, columns, f"run of {sc.file}",
                                kept=[c for section in self.sections for c in section.columns])
             rec.open()
-        rec.warnings[:0] = sc.warnings
-        for text in rec.warnings if on_warning else ():
-            on_warning(text)
-        done, error, unexpected = -1, None, None
-        with interrupts.handled(), interrupts.deferred():
+            rec.warnings[:0] = sc.warnings
+            for text in rec.warnings if on_warning else ():
+                on_warning(text)
+            done, error, unexpected = -1, None, None
             try:
                 done = self._step_all(rec, on_progress)
             except (FmuError, CouplingDiverged, OutputError) as exc:

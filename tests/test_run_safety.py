@@ -340,3 +340,33 @@ def test_reference_and_accuracy_stop_cleanly(tmp_path, build, command, signum, c
     else:
         table = (out / "accuracy.md").read_text()
         assert "(interrupted)" in table and "| 100 | 2 |" in table and "| 3200 |" not in table
+
+
+@pytest.mark.parametrize("what", ["run", "reference"])
+def test_a_signal_just_after_the_results_file_opened_is_an_interrupted_run(tmp_path, build, monkeypatch, what):
+    """The results file exists (a watcher may have seen it) and the stepping has not begun: a
+    signal there is noted like one between steps, so the run (or the monolithic reference) stops
+    at its first chance with whole files and RunInterrupted, never an Interrupted from set-up
+    that leaves a .part behind."""
+    from flapfsi.orchestrator.master import RunInterrupted
+    from flapfsi.studies.reference import reference_run
+    opened = Recorder.open
+
+    def open_then_signal(self):
+        opened(self)
+        os.kill(os.getpid(), signal.SIGINT)
+
+    monkeypatch.setattr(Recorder, "open", open_then_signal)
+    sc = load_scenario(hover_copy(tmp_path, 2), FlapFsiLibrary(build))
+    out = tmp_path / "run"
+    caught = None
+    try:
+        Master(sc).run(out) if what == "run" else reference_run(sc, out)
+    except BaseException as exc:  # noqa: BLE001 - an Interrupted (a KeyboardInterrupt) would end pytest itself
+        caught = exc
+    assert isinstance(caught, RunInterrupted) and "interrupted by SIGINT" in str(caught), repr(caught)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and summary["interrupted_by"] == "SIGINT"
+    columns, data = read_results(out)
+    assert data.shape == (summary["time"]["steps_done"] + 1, len(columns)) and np.isfinite(data).all()
+    assert not (out / "results.csv.part").exists() and not (out / "summary.json.part").exists()

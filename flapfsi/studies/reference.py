@@ -101,11 +101,10 @@ def reference_run(sc: Scenario, out_dir: Path, on_progress=None) -> RunResult:
     cols = _columns(sc, m)
     sc.record = [(i, v) for i, v in sc.record if f"{i}.{v.name}" in {c for c, _, _ in cols}]
     rec = new_recorder(sc, out_dir, [c for c, _, _ in cols], f"reference of {sc.file}")
-    with interrupts.handled():
-        rec.open()
     chunk = int(round(sc.period / sc.step)) if sc.period else 100
     q, dq, k, signum = m.q0, m.dq0, 0, None
-    with interrupts.handled(), interrupts.deferred():
+    with interrupts.handled(), interrupts.deferred():   # from the opening on: noted, stopped between wingbeats
+        rec.open()
         while k < sc.n_steps and signum is None:
             n = min(chunk, sc.n_steps - k)
             times = sc.start + sc.step * np.arange(k, k + n + 1)
