@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 
-from flapfsi.orchestrator.harmonics import last_period_window
 from flapfsi.orchestrator.outputs import save_figure
 from flapfsi.orchestrator.scenario import angle
 from flapfsi.plotting import pyplot
@@ -32,16 +31,17 @@ class WingMetrics:
     def __init__(self, flight_table: dict | None = None):
         self.flight_table = dict(flight_table or {})
 
-    def __call__(self, result, sc) -> dict:
+    def sections(self, sc) -> list:
+        """The summary section the case's run computes from its last wingbeat in memory (the
+        run then needs no results file)."""
         from flapfsi.physical import Flight, for_scenario
         section = for_scenario(sc, Flight.from_table(self.flight_table))
-        if section is None or not sc.period:
+        return [] if section is None or not sc.period else [section]
+
+    def __call__(self, result, sc) -> dict:
+        ph = result.summary.get("physical")     # none: no wing, no period, or the section failed (a warning)
+        if ph is None:
             return {}
-        t = result.time
-        window = last_period_window(t, sc.period)
-        if window is None:
-            return {}
-        ph = section(t[window], {c: result.column(c)[window] for c in section.columns if c in result.columns})
         out = {f"force_mean_{axis}_N": v for axis, v in zip("XYZ", ph.get("force", {}).get("mean_N", ()))}
         for key, (group, name) in self.KEYS.items():
             if name in ph.get(group, {}):

@@ -76,10 +76,10 @@ def recorded_columns(sc: Scenario) -> list[str]:
     return [f"{inst}.{var.name}" for inst, var in sc.record if var.type == "Real"] + list(SCHEMES[sc.scheme].columns)
 
 
-def new_recorder(sc: Scenario, out_dir: Path, columns: list[str], what: str, kept=()) -> Recorder:
+def new_recorder(sc: Scenario, out_dir: Path, columns: list[str], what: str, kept=(), keep_rows: bool = True) -> Recorder:
     return Recorder(Path(out_dir), columns, sc.n_steps + 1, what,
                     harmonic_columns=[f"{i}.{v.name}" for i, v in sc.harmonics],
-                    period=sc.period, step=sc.step, kept_columns=kept)
+                    period=sc.period, step=sc.step, kept_columns=kept, keep_rows=keep_rows)
 
 
 class SummarySection(Protocol):
@@ -109,13 +109,15 @@ def add_sections(summary: dict, rec: Recorder, sections) -> list[str]:
 class Master:
     """Runs one scenario; ``run`` may be called once."""
 
-    def __init__(self, scenario: Scenario, pool: InstancePool | None = None, sections=()):
+    def __init__(self, scenario: Scenario, pool: InstancePool | None = None, sections=(), keep_rows: bool = True):
         """``pool``: take the FMU instances from it and give them back after the run (a sweep's
         worker: see ``InstancePool``); without one, each run instantiates and frees its own.
-        ``sections``: SummarySection objects that add to summary.json."""
+        ``sections``: SummarySection objects that add to summary.json. ``keep_rows=False``: no
+        results.csv, only summary.json (a sweep case: its table row comes from the summary)."""
         self.sc = scenario
         self.pool = pool
         self.sections = list(sections)
+        self.keep_rows = keep_rows
         nodes = list(scenario.fmus)
         edges = {(c.source, c.target) for c in scenario.connections}
         self.order = stepping_order(nodes, edges)
@@ -137,7 +139,7 @@ class Master:
         # an Interrupted from here would leave an open .part and no summary.
         with interrupts.handled(), interrupts.deferred():
             rec = new_recorder(sc, out_dir, columns, f"run of {sc.file}",
-                               kept=[c for section in self.sections for c in section.columns])
+                               kept=[c for section in self.sections for c in section.columns], keep_rows=self.keep_rows)
             rec.open()
             rec.warnings[:0] = sc.warnings
             for text in rec.warnings if on_warning else ():
@@ -276,7 +278,8 @@ class RunEnding:
     def raise_if_stopped(self) -> None:
         sc, out, done = self.sc, self.rec.folder, max(self.done, 0)
         written = max(self.rec.rows_written - 1, 0)        # rows in the file, less the initial one
-        kept = (f"the {written} steps computed before are in {self.rec.results}" if written > 0
+        kept = ("a run that keeps no rows" if not self.rec.keep_rows
+                else f"the {written} steps computed before are in {self.rec.results}" if written > 0
                 else "nothing had been computed yet" if self.done <= 0
                 else f"none of the {self.done} steps computed could be written to {self.rec.results}")
         if self.error is not None:

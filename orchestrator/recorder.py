@@ -49,10 +49,12 @@ class Recorder:
 
     def __init__(self, folder: Path, columns: list[str], n_rows: int, what: str,
                  harmonic_columns: list[str] = (), period: float | None = None, step: float | None = None,
-                 kept_columns: list[str] = ()):
+                 kept_columns: list[str] = (), keep_rows: bool = True):
         """The last two periods of the harmonic columns and of ``kept_columns`` stay in memory
-        (``harmonics``, ``growth``, ``last_period``)."""
+        (``harmonics``, ``growth``, ``last_period``). ``keep_rows=False``: no results.csv (only
+        what is kept in memory, and summary.json)."""
         self.folder, self.columns, self.n_rows, self.what = Path(folder), list(columns), int(n_rows), what
+        self.keep_rows = keep_rows
         self.harmonic_columns = [c for c in harmonic_columns if c in self.columns]
         self.kept_columns = list(dict.fromkeys(self.harmonic_columns + [c for c in kept_columns if c in self.columns]))
         self._kept_index = np.array([self.columns.index(c) for c in self.kept_columns], dtype=int)
@@ -81,7 +83,7 @@ class Recorder:
         make_folder(self.folder)
         self._lock.acquire()
         try:
-            need = estimated_bytes(self.n_rows, len(self.columns))
+            need = estimated_bytes(self.n_rows, len(self.columns)) if self.keep_rows else 0
             free = free_bytes(self.folder)
             if free >= 0 and need > free:
                 raise OutputError(f"{self.results}: the results need about {human_bytes(need)} "
@@ -96,6 +98,8 @@ class Recorder:
                     raise OutputError(f"{path} is a folder: the run could not put its results there; "
                                       f"remove it or choose another --out")
             reserve(self._summary_part, SUMMARY_RESERVE + 512 * len(self.harmonic_columns))
+            if not self.keep_rows:
+                return
             try:
                 self._fh = open(self._results_part, "w")
             except OSError as exc:
@@ -147,6 +151,9 @@ class Recorder:
             self.flush()
 
     def flush(self) -> None:
+        if not self.keep_rows:
+            self._in_block = 0
+            return
         if self._in_block == 0 or self._fh is None:
             return
         rows = self._block[:self._in_block].tolist()
@@ -231,7 +238,8 @@ class Recorder:
                 os.ftruncate(self._fh.fileno(), self._good_size)      # the reserved blocks beyond the rows
                 self._fh.close()
                 self._fh = None
-            os.replace(self._results_part, self.results)
+            if self.keep_rows:
+                os.replace(self._results_part, self.results)
         except OSError as exc:
             error = error or OutputError(f"cannot write {self.results}: {exc.strerror or exc}")
         try:

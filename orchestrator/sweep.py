@@ -276,7 +276,8 @@ def _pool():
 def run_case(package: dict, case_id: str, case_metrics=None) -> dict:
     """On a worker: write the files, run the scenario, return the harmonics of its summary
     (``<variable>|<n>w|mag`` and ``|phase``), what ``case_metrics(result, scenario)`` adds, and
-    the wall time."""
+    the case's stepping and wall time. ``case_metrics.sections(scenario)``, where it exists, gives
+    the summary sections the run computes (``result.summary``); the run writes no results.csv."""
     from .master import Master
     t0 = time.perf_counter()
     out = {}
@@ -291,13 +292,17 @@ def run_case(package: dict, case_id: str, case_metrics=None) -> dict:
             (tmp / name).write_bytes(data)
         (tmp / "case.toml").write_text(package["toml"])
         sc = load_scenario(tmp / "case.toml")
-        result = Master(sc, pool=_pool()).run(tmp / "run")
+        # The case keeps its summary, not its rows: what the table gets is worked out from the
+        # last wingbeat in memory (summary sections), so no results file is written.
+        sections = case_metrics.sections(sc) if hasattr(case_metrics, "sections") else ()
+        result = Master(sc, pool=_pool(), sections=sections, keep_rows=False).run(tmp / "run")
         for var, h in result.summary["harmonics"].items():
             for n, z in h["orders"].items():
                 out[f"{var}|{n}w|mag"] = z["magnitude"]
                 out[f"{var}|{n}w|phase"] = z["phase"]
         if case_metrics is not None:
             out.update(case_metrics(result, sc))
+        out["stepping_s"] = result.summary["wall_time"]["stepping_s"]
     out["wall_time_s"] = time.perf_counter() - t0
     return out
 
@@ -426,7 +431,8 @@ def run_sweep(sweep: Sweep, out: Path, library, workers: int | None = None, sche
     """Run every case not yet finished in ``out`` (and, with ``retry_failed``, every case that
     failed before); returns counts. ``announce(text)`` hears the case count and the estimated
     time before anything is submitted. ``case_metrics(result, scenario) -> dict`` adds columns
-    of the application's own (it runs on the workers: a module-level function). ``stop_after``
+    of the application's own from ``result.summary`` (it runs on the workers: picklable; its
+    ``sections(scenario)``, if any, are computed by the run; a case keeps no time series). ``stop_after``
     interrupts (as Ctrl-C would) after that many cases, for tests. SIGINT/SIGTERM keep every finished case (counts["interrupted"])."""
     from .outputs import FolderLock, make_folder
     out = Path(out)

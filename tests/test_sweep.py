@@ -357,6 +357,22 @@ def test_a_worker_reuses_its_fmu_instances_and_each_case_equals_a_fresh_run(tmp_
                 assert case[f"{var}|{n}w|phase"] == pytest.approx(z["phase"], rel=1e-12, abs=1e-12)
 
 
+def test_a_case_keeps_its_summary_not_its_rows(tmp_path, library):
+    """Issue 29: a sweep case wrote all its rows (formatting ~36 values a step) into a folder it
+    then deleted, and read them back for its physical results. It now writes summary.json only;
+    the harmonics and physical results, from the last wingbeat in memory, equal a normal run's."""
+    from flapfsi.physical import for_scenario
+    small_sweep(tmp_path)
+    sc = load_scenario(tmp_path / "base.toml", library)
+    kept = Master(sc, sections=[for_scenario(sc)]).run(tmp_path / "kept").summary
+    lean = Master(sc, sections=[for_scenario(sc)], keep_rows=False).run(tmp_path / "lean").summary
+    assert (tmp_path / "kept" / "results.csv").is_file()
+    assert sorted(p.name for p in (tmp_path / "lean").iterdir() if p.name != ".flapfsi.lock") == ["summary.json"]
+    assert json.loads((tmp_path / "lean" / "summary.json").read_text())["status"] == "completed"
+    assert lean["harmonics"] == kept["harmonics"] and lean["physical"] == kept["physical"]
+    assert kept["physical"]["lift"]["mean_N"] > 1e-3
+
+
 def test_a_pooled_instance_of_a_failed_run_is_freed_not_reused(hawkmoth_fmus):
     from flapfsi.orchestrator.fmi import InstancePool, load_fmu
     pool = InstancePool()
