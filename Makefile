@@ -28,13 +28,15 @@ docs: fmus
 	$(BIN)/sphinx-build -W --keep-going -E -q -b html docs build/docs
 	@echo "  documentation: build/docs/index.html"
 
-# Timings for docs/benchmarks.md (several minutes; the 1,000-case sweep takes most of them).
+# Timings for docs/benchmarks.md (about 40 minutes: the 1,000-case sweep and make test on a fresh
+# clone take most of it); the last table is issue 29's five figures against their targets.
 bench: fmus
 	$(BIN)/python benchmarks/whole_process.py
 	$(BIN)/python benchmarks/hover_speed.py
 	$(BIN)/python benchmarks/limit.py
 	$(BIN)/python benchmarks/scaling.py
-	$(BIN)/python benchmarks/studies.py
+	$(BIN)/python benchmarks/studies.py --skip-lhs
+	$(BIN)/python benchmarks/targets.py
 
 $(STAMP): pyproject.toml
 	@test -n "$(PYTHON)" || { echo "flapfsi needs Python 3.11 or newer: run make PYTHON=/path/to/python3.11"; exit 1; }

@@ -34,33 +34,42 @@ from flapfsi.studies.direct import modal_loads, solve_direct  # noqa: E402
 from flapfsi.studies.reference import one_way_model  # noqa: E402
 
 
+def measure(scenario: str, library, repeat: int) -> dict:
+    """Medians of ``repeat`` (taken in turn, so drift slows each alike): the co-simulation's
+    stepping as recorded and recording q and dq only, the direct solution and its loads part."""
+    sc = load_scenario(scenario, library)
+    m = one_way_model(sc)
+    # The same run recording only what the direct solution returns (q and dq of the structure):
+    # formatting each results row costs about 0.5 us per value.
+    text = Path(scenario).read_text().replace('"wings/', f'"{Path(scenario).parent / "wings"}/')
+    head, _, _ = text.partition("[output]")
+    cosim, cosim_lean, direct, loads = [], [], [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        lean = Path(tmp) / "lean.toml"
+        lean.write_text(head + '[output]\nrecord = ["structure.q", "structure.dq"]\nharmonics = ["structure.q"]\n')
+        for _ in range(repeat):
+            cosim.append(stepping_time(Path(scenario), library)[0])
+            cosim_lean.append(stepping_time(lean, library)[0])
+            t0 = time.perf_counter()
+            sol = solve_direct(m, sc.start, sc.step, sc.n_steps)
+            direct.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            modal_loads(m, sc.start + sc.step * np.arange(2 * sc.n_steps))
+            loads.append(time.perf_counter() - t0)
+    return {"scenario": sc, "model": m, "solution": sol, "cosim": statistics.median(cosim),
+            "cosim_lean": statistics.median(cosim_lean), "direct": statistics.median(direct),
+            "loads": statistics.median(loads)}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scenario", nargs="?", default=str(REPO / "scenarios" / "hover.toml"))
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
     library = FlapFsiLibrary(REPO / "build" / "fmus")
-    sc = load_scenario(args.scenario, library)
-    m = one_way_model(sc)
-    cosim = [stepping_time(Path(args.scenario), library)[0] for _ in range(args.repeat)]
-    # The same run recording only what the direct solution returns (q and dq of the structure):
-    # formatting each results row costs about 0.5 us per value.
-    text = Path(args.scenario).read_text().replace('"wings/', f'"{Path(args.scenario).parent / "wings"}/')
-    head, _, _ = text.partition("[output]")
-    with tempfile.TemporaryDirectory() as tmp:
-        lean = Path(tmp) / "lean.toml"
-        lean.write_text(head + '[output]\nrecord = ["structure.q", "structure.dq"]\nharmonics = ["structure.q"]\n')
-        cosim_lean = [stepping_time(lean, library)[0] for _ in range(args.repeat)]
-    direct, loads = [], []
-    for _ in range(args.repeat):
-        t0 = time.perf_counter()
-        sol = solve_direct(m, sc.start, sc.step, sc.n_steps)
-        direct.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        modal_loads(m, sc.start + sc.step * np.arange(2 * sc.n_steps))
-        loads.append(time.perf_counter() - t0)
-    c, d, lo = statistics.median(cosim), statistics.median(direct), statistics.median(loads)
-    c_lean = statistics.median(cosim_lean)
+    got = measure(args.scenario, library, args.repeat)
+    sc, m, sol = got["scenario"], got["model"], got["solution"]
+    c, d, lo, c_lean = got["cosim"], got["direct"], got["loads"], got["cosim_lean"]
     columns = len(sc.record)
     n = sc.n_steps
     print(f"{Path(args.scenario).name}: {n} steps; {platform.processor() or platform.machine()}, "

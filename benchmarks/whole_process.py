@@ -22,6 +22,23 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 
+def measure(command: Path, scenario: str, repeat: int) -> tuple[list[float], list[float]]:
+    """Whole-process wall times and the runs' own stepping times, ``repeat`` runs after a warm one."""
+    cwd = command.parents[2]                              # the checkout whose .venv/bin it is
+    walls, stepping = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        subprocess.run([str(command), "run", scenario, "--out", f"{tmp}/warm"], cwd=cwd, check=True,
+                       capture_output=True)               # FMUs built, files in the page cache
+        for k in range(repeat):
+            out = Path(tmp) / f"run{k}"
+            t0 = time.perf_counter()
+            subprocess.run([str(command), "run", scenario, "--out", str(out)], cwd=cwd, check=True,
+                           capture_output=True)
+            walls.append(time.perf_counter() - t0)
+            stepping.append(json.loads((out / "summary.json").read_text())["wall_time"]["stepping_s"])
+    return walls, stepping
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scenario", nargs="?", default="scenarios/hover.toml")
@@ -30,18 +47,7 @@ def main() -> int:
                     help="the flapfsi command to time (default this checkout's)")
     args = ap.parse_args()
     command = Path(args.flapfsi)
-    cwd = command.parents[2]                              # the checkout whose .venv/bin it is
-    walls, stepping = [], []
-    with tempfile.TemporaryDirectory() as tmp:
-        subprocess.run([str(command), "run", args.scenario, "--out", f"{tmp}/warm"], cwd=cwd, check=True,
-                       capture_output=True)               # FMUs built, files in the page cache
-        for k in range(args.repeat):
-            out = Path(tmp) / f"run{k}"
-            t0 = time.perf_counter()
-            subprocess.run([str(command), "run", args.scenario, "--out", str(out)], cwd=cwd, check=True,
-                           capture_output=True)
-            walls.append(time.perf_counter() - t0)
-            stepping.append(json.loads((out / "summary.json").read_text())["wall_time"]["stepping_s"])
+    walls, stepping = measure(command, args.scenario, args.repeat)
     wall, step = statistics.median(walls), statistics.median(stepping)
     print(f"{platform.node()}, {platform.processor() or platform.machine()}, Python {platform.python_version()}, "
           f"{command}")
