@@ -238,12 +238,14 @@ def speed_scale(r, Omega, V_inf=None):
     return V_ref
 
 
-def strip_loads(el: BladeElements, coef: AeroCoefficients, Omega, dOmega, elastic=None, V_inf=None) -> StripLoads:
+def strip_loads(el: BladeElements, coef: AeroCoefficients, Omega, dOmega, elastic=None, V_inf=None,
+                quadrant=None) -> StripLoads:
     """Eqs. 19-26 for every strip with angular velocity ``Omega``, ``dOmega``: of the rigid wing
     (one-way), or with ``elastic = (theta, Wd, Wdd)`` per strip from ``el.elastic_motion``
     (two-way BET of docs/conventions.md: twist, normal velocity and elastic added mass). In
     forward flight ``V_inf`` is the air's velocity relative to the hinge in the wing frame; its
-    spanwise part is ignored (strip theory)."""
+    spanwise part is ignored (strip theory). ``quadrant``: see ``angle_quadrant``; each strip's
+    Eq. 26 held on that quadrant's branch (equal to the plain one inside it)."""
     k = el.constants(coef)
     values = (*Omega, *dOmega, *(V_inf if V_inf is not None else (0.0, 0.0, 0.0)))
     if all(type(v) is float or type(v) is np.float64 for v in values):     # one instant: the common call
@@ -255,7 +257,7 @@ def strip_loads(el: BladeElements, coef: AeroCoefficients, Omega, dOmega, elasti
         rows = rows[..., 0, :]                  # instants as a column against the strips
     Vx, Vz, dF_AM = _strip_motion(el, k, rows, elastic, per_strip)
     A, V2, sin_A, dF_N = _normal_force(k, Vx, Vz, elastic)
-    s_front, s_cp = _centre(A, Vx)
+    s_front, s_cp = _centre(A, Vx, quadrant)
     reversal, at_rest = _reversal(el.r, Vx, V2, Omega, V_inf)
     if reversal.any():
         s_cp = np.where(reversal, 0.5, s_cp)
@@ -309,12 +311,41 @@ def _normal_force(k: StripConstants, Vx, Vz, elastic):
     return A, V2, sin_A, V2 * sin_A * (k.sin1 + k.sin3 * (sin_A * sin_A))
 
 
-def _centre(A, Vx):
+def _centre(A, Vx, quadrant=None):
     """Eq. 26: ``Ahat/4`` from the edge the air meets first, and that as a fraction from the
-    leading edge."""
-    A_hat = np.abs(A)
-    s_front = 0.25 * np.minimum(A_hat, math.pi - A_hat)
+    leading edge. ``Ahat = min(|A|, pi - |A|)`` is linear in ``A`` on each quadrant, with a kink
+    between them; with ``quadrant`` each strip keeps its quadrant's line (continued beyond it)."""
+    if quadrant is None:
+        A_hat = np.abs(A)
+        s_front = 0.25 * np.minimum(A_hat, math.pi - A_hat)
+    else:
+        centre = QUADRANT_CENTRES[quadrant]
+        s_front = 0.25 * (_QUADRANT_SLOPE[quadrant] * (centre + _wrapped(A - centre)) + _QUADRANT_OFFSET[quadrant])
     return s_front, np.where(Vx >= 0.0, s_front, 1.0 - s_front)
+
+
+# Quadrants of the angle of attack, counterclockwise: [-pi, -pi/2), [-pi/2, 0), [0, pi/2), [pi/2, pi);
+# Ahat = slope A + offset on each.
+QUADRANT_CENTRES = np.array([-0.75, -0.25, 0.25, 0.75]) * math.pi
+_QUADRANT_SLOPE = np.array([1.0, -1.0, 1.0, -1.0])
+_QUADRANT_OFFSET = np.array([math.pi, 0.0, 0.0, math.pi])
+
+
+def _wrapped(a):
+    """``a`` in [-pi, pi)."""
+    return np.remainder(a + math.pi, 2.0 * math.pi) - math.pi
+
+
+def angle_quadrant(A) -> np.ndarray:
+    """Which quadrant of ``QUADRANT_CENTRES`` each angle of attack is in (0..3): between them
+    Eq. 26's centre of pressure has a kink, which an ODE solver integrating the loads must not
+    step across."""
+    return np.clip(np.floor((np.asarray(A, dtype=float) + math.pi) / (0.5 * math.pi)), 0, 3).astype(int)
+
+
+def quadrant_margin(A, quadrant) -> np.ndarray:
+    """How far (rad) each angle is inside its ``quadrant``; negative once it has left it."""
+    return 0.25 * math.pi - np.abs(_wrapped(np.asarray(A, dtype=float) - QUADRANT_CENTRES[quadrant]))
 
 
 def _reversal(r, Vx, V2, Omega, V_inf):

@@ -1,6 +1,9 @@
 """The monolithic reference integrates from one branch switch of the strip loads to the next
 (flapfsi.studies.monolithic.branch_switches): the switches against closed forms and dense sampling,
-and the mid-chord pulse of a stroke reversal against an integration that resolves it by brute force."""
+and the mid-chord pulse of a stroke reversal against an integration that resolves it by brute force.
+Two-way, where the elastic twist decides when a strip's angle of attack crosses a kink of Eq. 26,
+each strip is held on its quadrant's branch between crossings located by events: the held branch
+against the plain formula, and the reference against brute force across crossings."""
 from __future__ import annotations
 
 import math
@@ -108,3 +111,70 @@ def test_the_reversal_pulse_is_integrated_not_stepped_over(wing):
     scale = np.abs(got - x0)
     assert np.all(np.abs(got - brute) <= 1e-7 * scale + 1e-15)
     assert np.abs(without - got).max() > 1e3 * np.abs(got - brute).max()
+
+
+
+def test_a_held_quadrant_is_the_plain_centre_inside_it_and_its_line_beyond():
+    """Eq. 26's Ahat = min(|A|, pi - |A|) is linear on each quadrant of A: held on its quadrant,
+    the centre of pressure equals the plain one inside it and continues that line beyond either
+    edge (mirrored about the edge, where the plain one turns back), across A = +-pi too."""
+    A = np.linspace(-math.pi, math.pi, 4001)[:-1]
+    Vx = np.where(np.abs(A) < math.pi / 2, 1.0, -1.0)
+    quadrant = bet.angle_quadrant(A)
+    np.testing.assert_array_equal(np.bincount(quadrant), [1000] * 4)
+    np.testing.assert_allclose(bet._centre(A, Vx, quadrant)[0], bet._centre(A, Vx)[0], rtol=0, atol=1e-15)
+    assert (bet.quadrant_margin(A, quadrant) >= 0).all()
+
+    def s_front(a, k=None):
+        return bet._centre(np.array([a]), np.ones(1), None if k is None else np.array([k]))[0][0]
+
+    d = 0.1
+    for k in range(4):
+        lo = -math.pi + k * math.pi / 2
+        for edge, outside in ((lo, lo - d), (lo + math.pi / 2, lo + math.pi / 2 + d)):
+            outside = (outside + math.pi) % (2 * math.pi) - math.pi
+            assert bet.quadrant_margin(np.array([outside]), np.array([k]))[0] == pytest.approx(-d, rel=1e-12)
+            assert s_front(outside, k) == pytest.approx(2 * s_front(edge) - s_front(outside), rel=1e-12, abs=1e-15)
+            assert s_front(outside, k) != pytest.approx(s_front(outside))
+
+
+def test_the_two_way_reference_across_quadrant_edges_agrees_with_brute_force(wing):
+    """Two-way hover: the elastic twist moves each strip's angle of attack across a quadrant's edge
+    (Eq. 26's kink) at instants that depend on the state. The reference holds each strip on its
+    quadrant and restarts at each crossing, located by an event; across a stretch of 0.2 ms where
+    strips cross, it agrees with DOP853 on the plain loads whose steps are limited to 1e-7
+    s (no kink inside a step goes unresolved), started from the same state."""
+    coef, params = AeroCoefficients(), ModalParameters.from_wing(wing)
+    elements, n = blade_elements(wing, 20), params.n_modes
+    t = np.linspace(0.0, 0.4 / HOVER.f, 401)
+    ref = solve_one_way(wing, HOVER, coef, t, two_way=True)
+
+    def angles(ti, q, dq):
+        _, Omega, dOmega = HOVER.state(ti)
+        return strip_loads(elements, coef, Omega, dOmega, elements.elastic_motion(q, dq, np.zeros(n))).A
+
+    quadrants = np.array([bet.angle_quadrant(angles(*v)) for v in zip(t, ref["q"], ref["dq"])])
+    changes = np.nonzero((quadrants[1:] != quadrants[:-1]).any(axis=1))[0]
+    first = int(changes[changes > 100][0])           # after the start from rest
+    i0, i1 = first - 1, first + 4                        # 0.2 ms from just before the first crossing
+    crossings = int((quadrants[i0 + 1:i1 + 1] != quadrants[i0:i1]).sum())
+    assert crossings >= 2
+    window = t[[i0, i1]]
+    assert not branch_switches(elements, coef, HOVER, None, *window)      # no rigid switch in it
+    x0 = np.concatenate([ref["q"][i0], ref["dq"][i0]])
+    across = solve_one_way(wing, HOVER, coef, window, q0=x0[:n], dq0=x0[n:], two_way=True)
+
+    def rhs(ti, x):
+        q, dq = x[:n], x[n:]
+        _, Omega, dOmega = HOVER.state(ti)
+        loads = strip_loads(elements, coef, Omega, dOmega, elements.elastic_motion(q, dq, np.zeros(n)))
+        Q0, _ = modal_forces(elements, loads)
+        Ma = elements.added_mass_matrix(coef, loads)
+        ddq = np.linalg.solve(np.eye(n) + Ma, modal_acceleration(params, q, dq, Omega, dOmega, Q0))
+        return np.concatenate([dq, ddq])
+
+    brute = solve_ivp(rhs, tuple(window), x0, method="DOP853", rtol=1e-12, atol=1e-16, max_step=1e-7).y[:, -1]
+    got = np.concatenate([across["q"][-1], across["dq"][-1]])
+    # measured 9e-11 (hawkmoth) and 1.6e-9 (tapered) of the change over the window; a strip held
+    # on the wrong side's branch after its crossing, 1e-3 to 0.3
+    assert np.all(np.abs(got - brute) <= 3e-9 * np.abs(got - x0))

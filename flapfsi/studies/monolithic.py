@@ -4,8 +4,9 @@ No FMI and no communication step: the reference that co-simulated responses are 
 What it keeps independent on purpose is everything co-simulation adds to the physics: no FMUs,
 no sampled inputs or step means, no coupling scheme, and its own integrator (DOP853 at tight
 tolerances instead of the structure's RK4 on interpolated samples, restarted at every instant
-where the strip loads change branch); the two-way added mass is solved for exactly instead of
-iterated. The physics itself — the BET's strips and Eq. 16
+where the strip loads change branch: from the kinematics beforehand, and two-way, where the
+elastic twist moves an angle of attack across a kink of Eq. 26, by events); the two-way added
+mass is solved for exactly instead of iterated. The physics itself — the BET's strips and Eq. 16
 (fmus.bet), Eq. 18's stiffness and inertial forcing (fmus.modal), the kinematics and V_inf
 (fmus.kinematics) — is the FMUs' own code, each formula written once; those functions are
 checked on their own against closed forms and strips by hand (tests/test_bet.py and others).
@@ -18,7 +19,16 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import minimize_scalar
 
-from flapfsi.fmus.bet import AeroCoefficients, BladeElements, blade_elements, modal_forces, strip_loads
+from flapfsi.fmus.bet import (
+    QUADRANT_CENTRES,
+    AeroCoefficients,
+    BladeElements,
+    angle_quadrant,
+    blade_elements,
+    modal_forces,
+    quadrant_margin,
+    strip_loads,
+)
 from flapfsi.fmus.kinematics import TableKinematics, air_velocity
 from flapfsi.fmus.modal import ModalParameters, inertial_forces, modal_acceleration
 from flapfsi.fmus.wing import WingModel
@@ -42,20 +52,28 @@ def solve_one_way(wing: WingModel, kinematics, coef: AeroCoefficients,
 
     U = None if U is None or not np.any(U) else np.asarray(U, dtype=float)
 
-    def evaluate(t, q, dq):
-        """Omega, dOmega, ddq, and the Q and F_N that go with that ddq."""
+    def evaluate(t, q, dq, quadrant=None):
+        """Omega, dOmega, ddq, and the Q and F_N that go with that ddq (two-way: each strip's
+        centre of pressure held on ``quadrant``'s branch, if given)."""
         angles, Omega, dOmega = kinematics.state(t)
         V_inf = None if U is None else air_velocity(angles, U)
         if not two_way:
             Q, F_N = modal_forces(elements, strip_loads(elements, coef, Omega, dOmega, None, V_inf))
             return Omega, dOmega, modal_acceleration(params, q, dq, Omega, dOmega, Q), Q, F_N
-        loads = strip_loads(elements, coef, Omega, dOmega, elements.elastic_motion(q, dq, np.zeros(n)), V_inf)
+        loads = strip_loads(elements, coef, Omega, dOmega, elements.elastic_motion(q, dq, np.zeros(n)), V_inf, quadrant)
         Q0, _ = modal_forces(elements, loads)
         Ma = elements.added_mass_matrix(coef, loads)
         ddq = np.linalg.solve(np.eye(n) + Ma, modal_acceleration(params, q, dq, Omega, dOmega, Q0))
-        loads = strip_loads(elements, coef, Omega, dOmega, elements.elastic_motion(q, dq, ddq), V_inf)
+        loads = strip_loads(elements, coef, Omega, dOmega, elements.elastic_motion(q, dq, ddq), V_inf, quadrant)
         Q, F_N = modal_forces(elements, loads)
         return Omega, dOmega, ddq, Q, F_N
+
+    def angles_of_attack(t, x):
+        """Each strip's A (two-way: with its elastic twist and normal velocity; ddq plays no part)."""
+        angles, Omega, dOmega = kinematics.state(t)
+        V_inf = None if U is None else air_velocity(angles, U)
+        elastic = elements.elastic_motion(x[:n], x[n:], np.zeros(n))
+        return strip_loads(elements, coef, Omega, dOmega, elastic, V_inf).A
 
     t_eval = np.asarray(t_eval, dtype=float)
     t0, t1 = float(t_eval[0]), float(t_eval[-1])
@@ -67,17 +85,22 @@ def solve_one_way(wing: WingModel, kinematics, coef: AeroCoefficients,
     for a, b in zip(bounds[:-1], bounds[1:]):
         # [a, b) is one branch and b the next one's first instant: the stage at b sees its left limit
         last = math.nextafter(b, -math.inf)
-
-        def rhs(t, x, last=last):
-            return np.concatenate([x[n:], evaluate(min(t, last), x[:n], x[n:])[2]])
-
         idx = np.nonzero((t_eval > a) & (t_eval <= b))[0]
         grid = t_eval[idx] if idx.size and t_eval[idx[-1]] == b else np.append(t_eval[idx], b)
-        sol = solve_ivp(rhs, (a, b), x, method="DOP853", t_eval=grid, rtol=rtol, atol=atol)
-        if not sol.success:
-            raise RuntimeError(f"monolithic solve failed at t = {a:.6g} s: {sol.message}")
-        q[idx], dq[idx] = sol.y[:n, :idx.size].T, sol.y[n:, :idx.size].T
-        x = sol.y[:, -1]
+
+        def rhs(t, x, quadrant=None, last=last):
+            return np.concatenate([x[n:], evaluate(min(t, last), x[:n], x[n:], quadrant)[2]])
+
+        if two_way:
+            states = _held_quadrants(rhs, lambda t, x, last=last: angles_of_attack(min(t, last), x),
+                                     a, b, x, grid, rtol, atol)
+        else:
+            sol = solve_ivp(rhs, (a, b), x, method="DOP853", t_eval=grid, rtol=rtol, atol=atol)
+            if not sol.success:
+                raise RuntimeError(f"monolithic solve failed at t = {a:.6g} s: {sol.message}")
+            states = sol.y.T
+        q[idx], dq[idx] = states[:idx.size, :n], states[:idx.size, n:]
+        x = states[-1]
     out = {"time": t_eval, "q": q, "dq": dq, "Q": [], "F_N": [], "Q_inertial": [], "ddq": [],
            "angles": [], "Omega": [], "dOmega": [], "V_inf": []}
     for t, qi, dqi in zip(t_eval, q, dq):
@@ -99,6 +122,53 @@ def solve_model(m, t_eval: np.ndarray, q0=None, dq0=None) -> dict[str, np.ndarra
     return solve_one_way(m.wing, m.kinematics, m.coef, t_eval, m.n_strips, zeta=m.zeta, f_n=m.f_n,
                          q0=m.q0 if q0 is None else q0, dq0=m.dq0 if dq0 is None else dq0,
                          two_way=m.two_way, U=m.U)
+
+
+# rad: a strip's quadrant counts this far beyond its edges. An event's instant is found to about
+# 1e-15 s, where a fast-turning angle can still be short of the edge (3.5e-11 rad, a root strip
+# just after stroke reversal): the strip moved on starts inside its new quadrant. It moves the
+# centre of pressure by less than 1e-9 chords, for an instant (1e-11 and 1e-13 give the same states).
+HYSTERESIS = 1e-9
+STALLED = 50       # restarts at one instant: the angle chatters on a quadrant's edge, and the solve stops
+
+
+def _held_quadrants(rhs, angles_of_attack, a: float, b: float, x, grid, rtol: float, atol: float) -> np.ndarray:
+    """The states at ``grid`` (ending at b) of DOP853 from ``x`` at ``a``, with each strip's centre
+    of pressure held on its angle of attack's quadrant (``rhs(t, x, quadrant)``) and the solve
+    restarted where an angle leaves its quadrant: there Eq. 26 has a kink, and where it depends on
+    the elastic twist (two-way) no list made beforehand can know the instant. An event locates
+    it; the strip moves on to the quadrant it entered and the solve goes on from there."""
+    quadrant = angle_quadrant(angles_of_attack(a, x))
+    memo = {}
+
+    def margin(t, x):              # > 0 while every strip is inside its quadrant (or HYSTERESIS beyond)
+        key = (t, x.tobytes())
+        if key not in memo:
+            memo.clear()
+            memo[key] = float(quadrant_margin(angles_of_attack(t, x), quadrant).min()) + HYSTERESIS
+        return memo[key]
+    margin.terminal, margin.direction = True, -1
+    done, t0, stalled = [], a, 0
+    while True:
+        sol = solve_ivp(lambda t, x, quadrant=quadrant: rhs(t, x, quadrant), (t0, b), x, method="DOP853",
+                        t_eval=grid[len(done):], events=margin, rtol=rtol, atol=atol)
+        if not sol.success:
+            raise RuntimeError(f"monolithic solve failed at t = {t0:.6g} s: {sol.message}")
+        done.extend(np.reshape(sol.y, (len(x), -1)).T)      # no grid point before the event: sol.y is []
+        if sol.status == 0:
+            return np.array(done)
+        te, x = float(sol.t_events[0][0]), sol.y_events[0][0]
+        stalled = stalled + 1 if te == t0 else 0
+        if stalled >= STALLED:
+            raise RuntimeError(f"monolithic solve: an angle of attack chatters on a quadrant's edge at t = {te:.9g} s")
+        t0 = te
+        A = angles_of_attack(t0, x)
+        inside = quadrant_margin(A, quadrant)
+        left = inside < 0.5 * HYSTERESIS                 # the strip that met the event, and any at the edge with it
+        left[np.argmin(inside)] = True
+        side = np.sign(np.remainder(A - QUADRANT_CENTRES[quadrant] + math.pi, 2 * math.pi) - math.pi)   # +1: counterclockwise
+        quadrant = np.where(left, (quadrant + side.astype(int)) % 4, quadrant)
+        memo.clear()
 
 
 SAMPLES_PER_WINGBEAT = 400     # to find where a strip's V_x changes sign or comes close to zero
