@@ -164,17 +164,42 @@ def test_the_two_way_reference_across_quadrant_edges_agrees_with_brute_force(win
     x0 = np.concatenate([ref["q"][i0], ref["dq"][i0]])
     across = solve_one_way(wing, HOVER, coef, window, q0=x0[:n], dq0=x0[n:], two_way=True)
 
-    def rhs(ti, x):
+    brute = solve_ivp(two_way_rhs(elements, coef, params), tuple(window), x0, method="DOP853", rtol=1e-12,
+                      atol=1e-16, max_step=1e-7).y[:, -1]
+    got = np.concatenate([across["q"][-1], across["dq"][-1]])
+    # measured 9e-11 (hawkmoth) and 1.6e-9 (tapered) of the change over the window; a strip held
+    # on the wrong side's branch after its crossing, 1e-3 to 0.3
+    assert np.all(np.abs(got - brute) <= 3e-9 * np.abs(got - x0))
+
+
+def two_way_rhs(elements, coef, params):
+    """Eq. 18 with the two-way BET on the plain loads, its added mass solved for (hover)."""
+    n = params.n_modes
+
+    def rhs(t, x):
         q, dq = x[:n], x[n:]
-        _, Omega, dOmega = HOVER.state(ti)
+        _, Omega, dOmega = HOVER.state(t)
         loads = strip_loads(elements, coef, Omega, dOmega, elements.elastic_motion(q, dq, np.zeros(n)))
         Q0, _ = modal_forces(elements, loads)
         Ma = elements.added_mass_matrix(coef, loads)
         ddq = np.linalg.solve(np.eye(n) + Ma, modal_acceleration(params, q, dq, Omega, dOmega, Q0))
         return np.concatenate([dq, ddq])
+    return rhs
 
-    brute = solve_ivp(rhs, tuple(window), x0, method="DOP853", rtol=1e-12, atol=1e-16, max_step=1e-7).y[:, -1]
-    got = np.concatenate([across["q"][-1], across["dq"][-1]])
-    # measured 9e-11 (hawkmoth) and 1.6e-9 (tapered) of the change over the window; a strip held
-    # on the wrong side's branch after its crossing, 1e-3 to 0.3
-    assert np.all(np.abs(got - brute) <= 3e-9 * np.abs(got - x0))
+
+def test_a_two_way_reference_from_rest_at_a_stroke_reversal(wing):
+    """From rest exactly at a stroke reversal no twist moves the angles of attack off the quadrant
+    edge they touch there (round-off picks their side): the reference integrates the plain loads
+    across that moment instead of chattering between the quadrants, and agrees with brute force
+    over the next 0.1 ms."""
+    coef, params = AeroCoefficients(), ModalParameters.from_wing(wing)
+    elements, n = blade_elements(wing, 20), params.n_modes
+    t0 = 0.25 / HOVER.f
+    window = np.array([t0, t0 + 1e-4])
+    got = solve_one_way(wing, HOVER, coef, window, two_way=True)
+    got = np.concatenate([got["q"][-1], got["dq"][-1]])
+    brute = solve_ivp(two_way_rhs(elements, coef, params), tuple(window), np.zeros(2 * n), method="DOP853",
+                      rtol=1e-12, atol=1e-20, max_step=1e-7).y[:, -1]
+    assert np.all(np.abs(got) > 0)
+    # measured up to 1.1e-8 of |q_2| on the tapered wing, 1.3e-17 in absolute terms (atol 1e-14 of the reference)
+    assert np.all(np.abs(got - brute) <= 3e-8 * np.abs(got) + 1e-16), np.abs(got - brute) / np.abs(got)

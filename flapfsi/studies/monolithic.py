@@ -129,7 +129,8 @@ def solve_model(m, t_eval: np.ndarray, q0=None, dq0=None) -> dict[str, np.ndarra
 # just after stroke reversal): the strip moved on starts inside its new quadrant. It moves the
 # centre of pressure by less than 1e-9 chords, for an instant (1e-11 and 1e-13 give the same states).
 HYSTERESIS = 1e-9
-STALLED = 50       # restarts at one instant: the angle chatters on a quadrant's edge, and the solve stops
+STALLED = 5        # events at one instant: an angle sits on a quadrant's edge, round-off picking its side
+ON_THE_EDGE = 1e-6     # s: then the plain loads are integrated this long (the edge's kink inside a step)
 
 
 def _held_quadrants(rhs, angles_of_attack, a: float, b: float, x, grid, rtol: float, atol: float) -> np.ndarray:
@@ -159,9 +160,14 @@ def _held_quadrants(rhs, angles_of_attack, a: float, b: float, x, grid, rtol: fl
             return np.array(done)
         te, x = float(sol.t_events[0][0]), sol.y_events[0][0]
         stalled = stalled + 1 if te == t0 else 0
-        if stalled >= STALLED:
-            raise RuntimeError(f"monolithic solve: an angle of attack chatters on a quadrant's edge at t = {te:.9g} s")
         t0 = te
+        if stalled >= STALLED:        # e.g. from rest at a stroke reversal: no twist moves A off the edge
+            t0, x = _plain_stretch(rhs, t0, min(t0 + ON_THE_EDGE, b), x, grid, done, rtol, atol)
+            if t0 == b:
+                return np.array(done)
+            quadrant, stalled = angle_quadrant(angles_of_attack(t0, x)), 0
+            memo.clear()
+            continue
         A = angles_of_attack(t0, x)
         inside = quadrant_margin(A, quadrant)
         left = inside < 0.5 * HYSTERESIS                 # the strip that met the event, and any at the edge with it
@@ -169,6 +175,19 @@ def _held_quadrants(rhs, angles_of_attack, a: float, b: float, x, grid, rtol: fl
         side = np.sign(np.remainder(A - QUADRANT_CENTRES[quadrant] + math.pi, 2 * math.pi) - math.pi)   # +1: counterclockwise
         quadrant = np.where(left, (quadrant + side.astype(int)) % 4, quadrant)
         memo.clear()
+
+
+
+def _plain_stretch(rhs, a: float, b: float, x, grid, done: list, rtol: float, atol: float):
+    """DOP853 on the plain loads from ``a`` to ``b``: the grid points in (a, b] join ``done``;
+    returns ``(b, state at b)``."""
+    sol = solve_ivp(lambda t, x: rhs(t, x, None), (a, b), x, method="DOP853", dense_output=True, rtol=rtol, atol=atol)
+    if not sol.success:
+        raise RuntimeError(f"monolithic solve failed at t = {a:.6g} s: {sol.message}")
+    points = grid[len(done):]
+    points = points[points <= b]
+    done.extend(sol.sol(points).T if points.size else ())
+    return b, sol.y[:, -1]
 
 
 SAMPLES_PER_WINGBEAT = 400     # to find where a strip's V_x changes sign or comes close to zero
