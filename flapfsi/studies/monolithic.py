@@ -129,7 +129,7 @@ def solve_model(m, t_eval: np.ndarray, q0=None, dq0=None) -> dict[str, np.ndarra
 # just after stroke reversal): the strip moved on starts inside its new quadrant. It moves the
 # centre of pressure by less than 1e-9 chords, for an instant (1e-11 and 1e-13 give the same states).
 HYSTERESIS = 1e-9
-STALLED = 5        # events at one instant: an angle sits on a quadrant's edge, round-off picking its side
+STALLED = 5        # events in a row at one instant: an angle sits on a quadrant's edge, round-off picking its side
 ON_THE_EDGE = 1e-6     # s: then the plain loads are integrated this long (the edge's kink inside a step)
 
 
@@ -159,7 +159,7 @@ def _held_quadrants(rhs, angles_of_attack, a: float, b: float, x, grid, rtol: fl
         if sol.status == 0:
             return np.array(done)
         te, x = float(sol.t_events[0][0]), sol.y_events[0][0]
-        stalled = stalled + 1 if te == t0 else 0
+        stalled = stalled + 1 if te - t0 <= 1e-12 * abs(te) else 0     # no progress (round-off apart)
         t0 = te
         if stalled >= STALLED:        # e.g. from rest at a stroke reversal: no twist moves A off the edge
             t0, x = _plain_stretch(rhs, t0, min(t0 + ON_THE_EDGE, b), x, grid, done, rtol, atol)
