@@ -305,7 +305,7 @@ def _normal_force(k: StripConstants, Vx, Vz, elastic):
     sin A and the normal force of Eqs. 19-21 and 24."""
     A = np.arctan2(Vz, Vx)
     if elastic is not None:
-        A = np.remainder(A - elastic[0] + math.pi, 2.0 * math.pi) - math.pi
+        A = _wrapped(A - elastic[0])
     V2 = Vx * Vx + Vz * Vz
     sin_A = np.sin(A)
     return A, V2, sin_A, V2 * sin_A * (k.sin1 + k.sin3 * (sin_A * sin_A))
@@ -341,6 +341,13 @@ def angle_quadrant(A) -> np.ndarray:
     Eq. 26's centre of pressure has a kink, which an ODE solver integrating the loads must not
     step across."""
     return np.clip(np.floor((np.asarray(A, dtype=float) + math.pi) / (0.5 * math.pi)), 0, 3).astype(int)
+
+
+def quadrant_toward(A, quadrant) -> np.ndarray:
+    """The quadrant next to ``quadrant`` on the side of its centre where ``A`` lies (where an angle
+    that has just left ``quadrant`` went)."""
+    side = np.sign(_wrapped(np.asarray(A, dtype=float) - QUADRANT_CENTRES[quadrant])).astype(int)
+    return (quadrant + side) % 4
 
 
 def quadrant_margin(A, quadrant) -> np.ndarray:

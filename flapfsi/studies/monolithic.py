@@ -20,13 +20,13 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import minimize_scalar
 
 from flapfsi.fmus.bet import (
-    QUADRANT_CENTRES,
     AeroCoefficients,
     BladeElements,
     angle_quadrant,
     blade_elements,
     modal_forces,
     quadrant_margin,
+    quadrant_toward,
     strip_loads,
 )
 from flapfsi.fmus.kinematics import TableKinematics, air_velocity
@@ -172,8 +172,7 @@ def _held_quadrants(rhs, angles_of_attack, a: float, b: float, x, grid, rtol: fl
         inside = quadrant_margin(A, quadrant)
         left = inside < 0.5 * HYSTERESIS                 # the strip that met the event, and any at the edge with it
         left[np.argmin(inside)] = True
-        side = np.sign(np.remainder(A - QUADRANT_CENTRES[quadrant] + math.pi, 2 * math.pi) - math.pi)   # +1: counterclockwise
-        quadrant = np.where(left, (quadrant + side.astype(int)) % 4, quadrant)
+        quadrant = np.where(left, quadrant_toward(A, quadrant), quadrant)
         memo.clear()
 
 
