@@ -55,12 +55,12 @@ def solve_one_way(wing: WingModel, kinematics, coef: AeroCoefficients,
     def evaluate(t, q, dq, quadrant=None):
         """Omega, dOmega, ddq, and the Q and F_N that go with that ddq (two-way: each strip's
         centre of pressure held on ``quadrant``'s branch, if given)."""
-        angles, Omega, dOmega = kinematics.state(t)
-        V_inf = None if U is None else air_velocity(angles, U)
         if not two_way:
-            Q, F_N = modal_forces(elements, strip_loads(elements, coef, Omega, dOmega, None, V_inf))
+            Omega, dOmega, _, loads = loads_at(elements, coef, kinematics, U, t)
+            Q, F_N = modal_forces(elements, loads)
             return Omega, dOmega, modal_acceleration(params, q, dq, Omega, dOmega, Q), Q, F_N
-        loads = strip_loads(elements, coef, Omega, dOmega, elements.elastic_motion(q, dq, np.zeros(n)), V_inf, quadrant)
+        Omega, dOmega, V_inf, loads = loads_at(elements, coef, kinematics, U, t,
+                                               elements.elastic_motion(q, dq, np.zeros(n)), quadrant)
         Q0, _ = modal_forces(elements, loads)
         Ma = elements.added_mass_matrix(coef, loads)
         ddq = np.linalg.solve(np.eye(n) + Ma, modal_acceleration(params, q, dq, Omega, dOmega, Q0))
@@ -70,10 +70,7 @@ def solve_one_way(wing: WingModel, kinematics, coef: AeroCoefficients,
 
     def angles_of_attack(t, x):
         """Each strip's A (two-way: with its elastic twist and normal velocity; ddq plays no part)."""
-        angles, Omega, dOmega = kinematics.state(t)
-        V_inf = None if U is None else air_velocity(angles, U)
-        elastic = elements.elastic_motion(x[:n], x[n:], np.zeros(n))
-        return strip_loads(elements, coef, Omega, dOmega, elastic, V_inf).A
+        return loads_at(elements, coef, kinematics, U, t, elements.elastic_motion(x[:n], x[n:], np.zeros(n)))[3].A
 
     t_eval = np.asarray(t_eval, dtype=float)
     t0, t1 = float(t_eval[0]), float(t_eval[-1])
@@ -95,10 +92,7 @@ def solve_one_way(wing: WingModel, kinematics, coef: AeroCoefficients,
             states = _held_quadrants(rhs, lambda t, x, last=last: angles_of_attack(min(t, last), x),
                                      a, b, x, grid, rtol, atol)
         else:
-            sol = solve_ivp(rhs, (a, b), x, method="DOP853", t_eval=grid, rtol=rtol, atol=atol)
-            if not sol.success:
-                raise RuntimeError(f"monolithic solve failed at t = {a:.6g} s: {sol.message}")
-            states = sol.y.T
+            states = _dop853(rhs, a, b, x, rtol, atol, t_eval=grid).y.T
         q[idx], dq[idx] = states[:idx.size, :n], states[:idx.size, n:]
         x = states[-1]
     out = {"time": t_eval, "q": q, "dq": dq, "Q": [], "F_N": [], "Q_inertial": [], "ddq": [],
@@ -114,6 +108,14 @@ def solve_one_way(wing: WingModel, kinematics, coef: AeroCoefficients,
         out["Omega"].append(Omega)
         out["dOmega"].append(dOmega)
     return {k: np.asarray(v) for k, v in out.items()}
+
+
+def loads_at(elements: BladeElements, coef: AeroCoefficients, kinematics, U, t: float, elastic=None, quadrant=None):
+    """``(Omega, dOmega, V_inf, strip_loads)`` at ``t``: the kinematics, the air's velocity from the
+    hinge's ``U`` (None: hover) and Eqs. 19-26 (``strip_loads``' ``elastic`` and ``quadrant``)."""
+    angles, Omega, dOmega = kinematics.state(t)
+    V_inf = None if U is None else air_velocity(angles, U)
+    return Omega, dOmega, V_inf, strip_loads(elements, coef, Omega, dOmega, elastic, V_inf, quadrant)
 
 
 def solve_model(m, t_eval: np.ndarray, q0=None, dq0=None) -> dict[str, np.ndarray]:
@@ -151,10 +153,8 @@ def _held_quadrants(rhs, angles_of_attack, a: float, b: float, x, grid, rtol: fl
     margin.terminal, margin.direction = True, -1
     done, t0, stalled = [], a, 0
     while True:
-        sol = solve_ivp(lambda t, x, quadrant=quadrant: rhs(t, x, quadrant), (t0, b), x, method="DOP853",
-                        t_eval=grid[len(done):], events=margin, rtol=rtol, atol=atol)
-        if not sol.success:
-            raise RuntimeError(f"monolithic solve failed at t = {t0:.6g} s: {sol.message}")
+        sol = _dop853(lambda t, x, quadrant=quadrant: rhs(t, x, quadrant), t0, b, x, rtol, atol,
+                      t_eval=grid[len(done):], events=margin)
         done.extend(np.reshape(sol.y, (len(x), -1)).T)      # no grid point before the event: sol.y is []
         if sol.status == 0:
             return np.array(done)
@@ -177,12 +177,18 @@ def _held_quadrants(rhs, angles_of_attack, a: float, b: float, x, grid, rtol: fl
 
 
 
+def _dop853(fun, a: float, b: float, x, rtol: float, atol: float, **options):
+    """``solve_ivp`` with DOP853 from ``a`` to ``b``; a failure raises, naming where it started."""
+    sol = solve_ivp(fun, (a, b), x, method="DOP853", rtol=rtol, atol=atol, **options)
+    if not sol.success:
+        raise RuntimeError(f"monolithic solve failed at t = {a:.6g} s: {sol.message}")
+    return sol
+
+
 def _plain_stretch(rhs, a: float, b: float, x, grid, done: list, rtol: float, atol: float):
     """DOP853 on the plain loads from ``a`` to ``b``: the grid points in (a, b] join ``done``;
     returns ``(b, state at b)``."""
-    sol = solve_ivp(lambda t, x: rhs(t, x, None), (a, b), x, method="DOP853", dense_output=True, rtol=rtol, atol=atol)
-    if not sol.success:
-        raise RuntimeError(f"monolithic solve failed at t = {a:.6g} s: {sol.message}")
+    sol = _dop853(lambda t, x: rhs(t, x, None), a, b, x, rtol, atol, dense_output=True)
     points = grid[len(done):]
     points = points[points <= b]
     done.extend(sol.sol(points).T if points.size else ())
@@ -207,8 +213,7 @@ def branch_switches(elements: BladeElements, coef: AeroCoefficients, kinematics,
     switch to the next gives DOP853 a smooth right-hand side: 2-5 times fewer evaluations, and the
     mid-chord pulses integrated instead of stepped over."""
     def rigid(t):
-        angles, Omega, dOmega = kinematics.state(t)
-        return strip_loads(elements, coef, Omega, dOmega, None, None if U is None else air_velocity(angles, U))
+        return loads_at(elements, coef, kinematics, U, t)[3]
 
     def side(t):
         return np.sign(rigid(t).s_cp - 0.5)         # -1 leading edge, 0 mid-chord (reversal), 1 trailing
