@@ -188,13 +188,20 @@ class Master:
         self.scheme = scheme = SCHEMES[sc.scheme](sc, self.order, self.loops, self.instances, ports)
         sample = Sampler(sc, ports, rec, scheme)
         sample(0)
+        # Keeping no rows, a run needs only the last ones its summary reads: before those, the
+        # steps read what the FMUs pass on and no more (a sweep case: ~20 % of its time).
+        first_row = 1 if rec.keep_rows else max(1, rec.n_rows - rec.window_rows)
         t_step0, k = clock.perf_counter(), 0
         every = max(1, sc.n_steps // 200) if on_progress is not None else sc.n_steps + 1
         for k in range(sc.n_steps):
             if interrupts.pending():
                 break
+            ports.recording = k + 1 >= first_row
             scheme.step(sc.start + k * sc.step, sc.step)
-            sample(k + 1)
+            if ports.recording:
+                sample(k + 1)
+            else:
+                rec.skip(sc.start + (k + 1) * sc.step)
             if (k + 1) % every == 0:
                 on_progress(k + 1, sc.n_steps)
         else:

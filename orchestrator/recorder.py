@@ -150,6 +150,17 @@ class Recorder:
         if self._in_block == self._block.shape[0] or clock.monotonic() - self._flushed_at > FLUSH_SECONDS:
             self.flush()
 
+    @property
+    def window_rows(self) -> int:
+        """How many of the last rows a recorder that keeps none (``keep_rows=False``) needs: the
+        two periods its summary reads; rows before those may be ``skip``ped."""
+        return self._ring_t.size
+
+    def skip(self, t: float) -> None:
+        """A row at time ``t`` that a recorder keeping no rows will not need (before its window)."""
+        self.rows_added += 1
+        self.last_time = t
+
     def flush(self) -> None:
         if not self.keep_rows:
             self._in_block = 0

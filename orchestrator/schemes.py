@@ -50,6 +50,7 @@ class Ports:
         self.outputs = np.frombuffer(self._whole, dtype=np.float64)
         self.readers, self.offsets, offset = {}, {}, 0
         self.connected, self.rest = {}, {}
+        self.coupling_readers = {}        # instance -> port of its connected outputs alone, where it has any
         for n, vrs in wanted.items():
             self.readers[n] = RealPort(instances[n], vrs, share=(self._whole, offset))
             self.offsets[n] = offset
@@ -57,7 +58,12 @@ class Ports:
             if 0 < k < len(vrs):
                 self.connected[n] = RealPort(instances[n], vrs[:k], share=(self._whole, offset))
                 self.rest[n] = RealPort(instances[n], vrs[k:], share=(self._whole, offset + k))
+            if k:
+                self.coupling_readers[n] = self.connected.get(n, self.readers[n])
             offset += len(vrs)
+        # False: steps read only what the FMUs pass on (a sweep case between its start and the
+        # last wingbeats its summary comes from); the outputs only recorded keep older values.
+        self.recording = True
         self.inputs = {}
         for n in order:
             conns = [c for c in sc.connections if c.target == n]
@@ -79,9 +85,12 @@ class Ports:
             write_inputs(entry)
 
     def read(self, name: str) -> None:
-        reader = self.readers.get(name)
+        reader = (self.readers if self.recording else self.coupling_readers).get(name)
         if reader is not None:
             reader.read()
+
+    def active_readers(self) -> dict[str, RealPort]:
+        return self.readers if self.recording else self.coupling_readers
 
 
 def write_inputs(entry) -> None:
@@ -116,10 +125,11 @@ class Scheme:
 class GaussSeidel(Scheme):
     def __init__(self, sc, order, loops, instances, ports):
         super().__init__(sc, order, loops, instances, ports)
-        self.plan = [(instances[n], ports.inputs.get(n), ports.readers.get(n)) for n in order]
+        self.plans = {recording: [(instances[n], ports.inputs.get(n), readers.get(n)) for n in order]
+                      for recording, readers in ((True, ports.readers), (False, ports.coupling_readers))}
 
     def step(self, t, h):
-        for inst, inputs, reader in self.plan:
+        for inst, inputs, reader in self.plans[self.ports.recording]:
             if inputs is not None:
                 write_inputs(inputs)
             inst.do_step(t, h)
@@ -134,7 +144,7 @@ class Jacobi(Scheme):
             ports.set_inputs(name)
         for inst, _ in self.steps:
             inst.do_step(t, h)
-        for reader in ports.readers.values():
+        for reader in ports.active_readers().values():
             reader.read()
 
 
@@ -250,7 +260,7 @@ class Implicit(Scheme):
         finally:
             for i, s in zip(inst, saved):
                 i.free_state(s)
-        for *_, rest in members:
+        for *_, rest in members if self.ports.recording else ():
             if rest is not None:
                 rest.read()
         accel.end_step()

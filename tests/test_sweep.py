@@ -373,6 +373,43 @@ def test_a_case_keeps_its_summary_not_its_rows(tmp_path, library):
     assert kept["physical"]["lift"]["mean_N"] > 1e-3
 
 
+@pytest.mark.parametrize("name, scheme", [("hover", "gauss-seidel"), ("hover", "jacobi"),
+                                          ("hover_bilateral", "implicit")])
+def test_a_case_reads_what_it_only_records_over_its_summarys_wingbeats(tmp_path, library, monkeypatch, name, scheme):
+    """Issue 29: a sweep case read every recorded output after every step (the BET working out
+    F_w, M_w and P_aero each time), though its summary comes from its last two wingbeats. Before
+    those it now reads only what the FMUs pass on to each other; its summary is a full run's,
+    bit for bit."""
+    from flapfsi.orchestrator import fmi
+    from flapfsi.physical import for_scenario
+    from tests.support import scenario_copy
+    path = scenario_copy(tmp_path, name, **{"wingbeats = 25": "wingbeats = 4"})
+    if scheme == "jacobi":
+        path.write_text(path.read_text().replace('scheme = "gauss-seidel"', 'scheme = "jacobi"'))
+    read = []
+    original = fmi.RealPort.read
+    monkeypatch.setattr(fmi.RealPort, "read", lambda port: (read.append(port.n), original(port))[1])
+    summaries = {}
+    for keep_rows in (True, False):
+        read.clear()
+        sc = load_scenario(path, library)
+        assert sc.scheme == scheme
+        summaries[keep_rows] = Master(sc, sections=[for_scenario(sc)], keep_rows=keep_rows).run(
+            tmp_path / f"out_{keep_rows}").summary
+        summaries[keep_rows]["values_read"] = sum(read)
+    full, lean = summaries[True], summaries[False]
+    for key in ("status", "harmonics", "physical", "implicit", "warnings"):
+        assert lean.get(key) == full.get(key), key
+    assert full["status"] == "completed" and full["harmonics"] and full["physical"]["lift"]["mean_N"] > 1e-3
+    # per step before the window, exactly the values only recorded (not an input of another FMU) go unread
+    sources = {(c.source, v.vr) for c in sc.connections for v in c.source_vars}
+    only_recorded = len({(i, v.vr) for i, v in sc.record if v.type == "Real"} - sources)
+    per_period = round(sc.period / sc.step)
+    quiet_steps = sc.n_steps - 2 * per_period - 1
+    assert only_recorded >= 20 and quiet_steps == 199
+    assert full["values_read"] - lean["values_read"] == quiet_steps * only_recorded
+
+
 def test_a_pooled_instance_of_a_failed_run_is_freed_not_reused(hawkmoth_fmus):
     from flapfsi.orchestrator.fmi import InstancePool, load_fmu
     pool = InstancePool()
