@@ -16,7 +16,7 @@ run: fmus
 test: fmus
 	$(BIN)/ruff check .
 	$(BIN)/python -m tests.layers
-	$(BIN)/python -m pytest -n auto --durations=10
+	$(BIN)/python -m pytest -n auto --dist loadgroup --durations=10
 
 fmus: $(STAMP)
 	$(BIN)/flapfsi build

@@ -94,10 +94,13 @@ def test_c_host_matches_fmpy(hawkmoth_fmus, c_host, tmp_path, role):
     assert np.abs(ref[:, 1:]).max() > 0
 
 
-def other_python_venv(tmp_path) -> Path:
+@pytest.fixture(scope="session")
+def other_python_venv(tmp_path_factory) -> Path:
     """A virtual environment with numpy and fmpy (nothing of this project) on another installation
     of the build's Python minor version where the machine has one (Debian's /usr/bin/python3.X
-    here), else on the build's own; the FMUs must find it without being told."""
+    here), else on the build's own; the FMUs must find it without being told. Made once (its tests
+    share an xdist group): only read by them."""
+    tmp_path = tmp_path_factory.mktemp("other-machine")
     minor = f"python{sys.version_info.major}.{sys.version_info.minor}"
     others = [p for p in (Path("/usr/bin") / minor, Path("/usr/local/bin") / minor)
               if p.is_file() and Path(p).resolve().parent.parent != Path(sys.base_prefix).resolve()]
@@ -130,13 +133,14 @@ def moved_away(fmu: Path, folder: Path, version: str | None = None) -> Path:
     return out
 
 
+@pytest.mark.xdist_group("other_python_venv")
 @pytest.mark.parametrize("role", ["bet", "structure"])
-def test_the_fmus_run_on_another_machine_with_its_own_python(hawkmoth_fmus, c_host, tmp_path, role):
+def test_the_fmus_run_on_another_machine_with_its_own_python(hawkmoth_fmus, c_host, other_python_venv, tmp_path, role):
     """Issue 28: the FMUs recorded the build machine's paths and stopped without them. Now, with
     those gone and no environment variable set, a C host's FMU finds libpython3.X by the
     system's loader path (or the usual prefixes, or the interpreter on PATH) and numpy in that
     interpreter's own site-packages; a Python host (fmpy) of that installation runs it as well."""
-    venv = other_python_venv(tmp_path)
+    venv = other_python_venv
     fmu = moved_away(hawkmoth_fmus[role], tmp_path / "elsewhere")
     done = run_c_host(c_host, fmu, tmp_path, env={"PATH": f"{venv / 'bin'}:/usr/bin:/bin"})
     assert done.returncode == 0, done.stderr[-3000:]

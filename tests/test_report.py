@@ -40,10 +40,18 @@ class Page(HTMLParser):
             self.external.append(("text", data))
 
 
+@pytest.fixture(scope="module")
+def report(tmp_path_factory, hawkmoth_fmus):
+    """``flapfsi report`` once (its runs are the expensive part): the folder it made."""
+    out = tmp_path_factory.mktemp("report")
+    assert main(["--build-dir", str(hawkmoth_fmus["bet"].parent), "report", "--out", str(out / "rep")]) == 0
+    return out
+
+
 @pytest.mark.slow
-def test_the_report(tmp_path, hawkmoth_fmus, capsys):
-    build = str(hawkmoth_fmus["bet"].parent)
-    assert main(["--build-dir", build, "report", "--out", str(tmp_path / "rep")]) == 0
+@pytest.mark.xdist_group("report")
+def test_the_report(report, hawkmoth_fmus):
+    build, tmp_path = str(hawkmoth_fmus["bet"].parent), report
     page = Page()
     page.feed((tmp_path / "rep" / "report.html").read_text())
     assert len(page.images) >= 12 and all(src.startswith("data:image/png;base64,") and len(src) > 1000
@@ -96,9 +104,14 @@ def test_the_report(tmp_path, hawkmoth_fmus, capsys):
 
 
 @pytest.mark.slow
-def test_the_report_with_a_sweep_shows_fig_9(tmp_path, hawkmoth_fmus):
+@pytest.mark.xdist_group("report")
+def test_the_report_with_a_sweep_shows_fig_9(tmp_path, report, hawkmoth_fmus):
+    """The report's own runs are the first report's (reused, as an unchanged scenario's are)."""
+    import shutil
+
     from tests.support import scenario_copy
     build = str(hawkmoth_fmus["bet"].parent)
+    shutil.copytree(report / "rep" / "runs", tmp_path / "rep" / "runs")
     for name in ("hover", "hover_bilateral_explicit"):
         scenario_copy(tmp_path, name, **{"wingbeats = 25": "wingbeats = 2"}).rename(tmp_path / f"{name}.toml")
     (tmp_path / "s.toml").write_text('base = "hover.toml"\ncompare = "hover_bilateral_explicit.toml"\n'

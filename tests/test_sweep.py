@@ -157,7 +157,7 @@ def test_ctrl_c_keeps_the_finished_cases(tmp_path, hawkmoth_fmus, signame, code)
     half-written case, no unpacked FMU left in the temporary folder (issue 25: 4 of 5 tries left
     the running cases'), and the same command then runs only what is missing."""
     import signal
-    small_sweep(tmp_path, values=('"50 deg"', '"55 deg"', '"65 deg"', '"70 deg"'))
+    small_sweep(tmp_path)                  # four cases of 25 wingbeats: interrupted while the second runs
     (tmp_path / "base.toml").write_text((tmp_path / "base.toml").read_text().replace("wingbeats = 4", "wingbeats = 25"))
     cmd = [sys.executable, "-m", "flapfsi.cli", "--build-dir", str(hawkmoth_fmus["bet"].parent),
            "sweep", str(tmp_path / "sweep.toml"), "--out", str(tmp_path / "out"), "--workers", "1"]
@@ -175,12 +175,12 @@ def test_ctrl_c_keeps_the_finished_cases(tmp_path, hawkmoth_fmus, signame, code)
     assert p.returncode == code and "sweep interrupted; the finished cases are kept" in err, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err      # the workers stay quiet
     kept = len(list(cases.glob("*.json")))
-    assert 1 <= kept < 8 and not list(cases.glob("*.part"))
+    assert 1 <= kept < 4 and not list(cases.glob("*.part"))
     assert not (tmp_path / "out" / ".work").exists()              # the workers' folders are gone
     assert not [q for q in scratch.iterdir() if q.name.startswith("flapfsi")]
     done = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, timeout=300)
-    assert done.returncode == 0 and f"({kept} already done), {8 - kept} run, 0 failed" in done.stdout
-    assert len(list(cases.glob("*.json"))) == 8
+    assert done.returncode == 0 and f"({kept} already done), {4 - kept} run, 0 failed" in done.stdout
+    assert len(list(cases.glob("*.json"))) == 4
 
 
 def test_a_sweep_leaves_no_temporary_folders(tmp_path, library, monkeypatch):
