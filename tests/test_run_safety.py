@@ -316,15 +316,15 @@ def test_three_concurrent_first_builds_of_a_new_wing(tmp_path, hawkmoth_wing):
 
 @pytest.mark.parametrize("command, signum, code", [("reference", signal.SIGINT, 130), ("accuracy", signal.SIGTERM, 143)])
 def test_reference_and_accuracy_stop_cleanly(tmp_path, build, command, signum, code):
-    scenario = hover_copy(tmp_path, 400 if command == "reference" else 25)
+    scenario = hover_copy(tmp_path, 400 if command == "reference" else 10)
     out, tmpdir = tmp_path / command, tmp_path / "tmp"
     tmpdir.mkdir()
     extra = ["--steps", "25,50,100,3200", "--orders", "2"] if command == "accuracy" else []
     p = flapfsi(build, command, scenario, "--out", out, *extra, tmpdir=tmpdir)
     if command == "reference":
         wait_for(lambda: rows_in(out / "results.csv.part") > 300, what="solved rows")
-    else:                                                   # the 3200-step refinement is under way
-        wait_for(lambda: any(rows_in(f) > 20000 for f in tmpdir.glob("*/results.csv.part")),
+    else:              # the 3200-step refinement is under way (the 100-step one has 1,001 rows)
+        wait_for(lambda: any(rows_in(f) > 5000 for f in tmpdir.glob("*/results.csv.part")),
                  what="the last refinement's rows")
     p.send_signal(signum)
     _, err = p.communicate(timeout=180)
