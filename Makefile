@@ -41,10 +41,10 @@ bench: fmus
 $(STAMP): pyproject.toml
 	@test -n "$(PYTHON)" || { echo "flapfsi needs Python 3.11 or newer: run make PYTHON=/path/to/python3.11"; exit 1; }
 	$(PYTHON) -m venv $(VENV)
-	@# uv (from PyPI) installs the same packages as pip in a fifth of the time (9-12 s here against
-	@# 56 s: parallel downloads, no bytecode compiled up front); pip where uv cannot be had.
+	@# uv (from PyPI) installs the same packages as pip in under half the time (22 s here against
+	@# 56 s: downloads and bytecode compilation in parallel); pip where uv cannot be had.
 	if $(BIN)/python -m pip install --quiet --disable-pip-version-check uv; then \
-	  $(BIN)/python -m uv pip install --quiet --python $(BIN)/python -e ".[test]"; \
+	  $(BIN)/python -m uv pip install --quiet --compile-bytecode --python $(BIN)/python -e ".[test]"; \
 	else \
 	  $(BIN)/python -m pip install --quiet --upgrade pip && $(BIN)/python -m pip install --quiet -e ".[test]"; \
 	fi
