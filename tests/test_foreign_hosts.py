@@ -107,10 +107,20 @@ def other_python_venv(tmp_path_factory) -> Path:
     base = str(others[0]) if others else sys.executable
     venv = tmp_path / "other-python"
     subprocess.run([base, "-m", "venv", str(venv)], check=True)
-    pip = subprocess.run([str(venv / "bin" / "python"), "-m", "pip", "install", "--quiet", "numpy", "fmpy"],
-                         capture_output=True, text=True)
-    assert pip.returncode == 0, pip.stderr
+    install_into(venv / "bin" / "python", "numpy", "fmpy")
     return venv
+
+
+def install_into(python: Path, *packages: str) -> None:
+    """``packages`` from PyPI into the environment of ``python``: by uv where make installed it (a
+    few seconds), else by that environment's pip."""
+    import importlib.util
+    if importlib.util.find_spec("uv") is not None:
+        cmd = [sys.executable, "-m", "uv", "pip", "install", "--quiet", "--python", str(python), *packages]
+    else:
+        cmd = [str(python), "-m", "pip", "install", "--quiet", *packages]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
 
 
 def moved_away(fmu: Path, folder: Path, version: str | None = None) -> Path:
@@ -184,9 +194,7 @@ def test_runs_in_a_fresh_environment_without_this_project(hawkmoth_fmus, tmp_pat
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
     py = venv / "bin" / "python"
-    pip = subprocess.run([str(py), "-m", "pip", "install", "--quiet", "fmpy", "numpy"],
-                         capture_output=True, text=True)
-    assert pip.returncode == 0, pip.stderr
+    install_into(py, "fmpy", "numpy")
     alone = tmp_path / "alone"
     alone.mkdir()
     script = ["import fmpy, numpy as np, sys"]
