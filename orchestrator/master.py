@@ -189,7 +189,7 @@ class Master:
         sample = Sampler(sc, ports, rec, scheme)
         sample(0)
         # Keeping no rows, a run needs only the last ones its summary reads: before those, the
-        # steps read what the FMUs pass on and no more (a sweep case: ~20 % of its time).
+        # steps read what the FMUs pass on and no more (a sweep case's step: about 30 % less).
         first_row = 1 if rec.keep_rows else max(1, rec.n_rows - rec.window_rows)
         t_step0, k = clock.perf_counter(), 0
         every = max(1, sc.n_steps // 200) if on_progress is not None else sc.n_steps + 1

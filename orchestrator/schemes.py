@@ -85,11 +85,12 @@ class Ports:
             write_inputs(entry)
 
     def read(self, name: str) -> None:
-        reader = (self.readers if self.recording else self.coupling_readers).get(name)
+        reader = self.active_readers().get(name)
         if reader is not None:
             reader.read()
 
     def active_readers(self) -> dict[str, RealPort]:
+        """Instance -> the port a step reads: everything wanted, or (not ``recording``) what it passes on."""
         return self.readers if self.recording else self.coupling_readers
 
 
