@@ -360,10 +360,14 @@ class SchedulerError(RuntimeError):
 
 def check_scheduler(address: str, timeout: float = 10.0) -> None:
     """Ask ``address`` who it is, within ``timeout`` seconds; SchedulerError unless it answers as
-    a Dask scheduler (a plain TCP server would otherwise make the client wait for ever)."""
+    a Dask scheduler (a plain TCP server would otherwise make the client wait for ever). A TCP
+    port nothing listens on is refused at once (Dask's connect would retry it for ``timeout``)."""
     import asyncio
 
     from distributed.comm import connect
+    unreachable = _unreachable(address)
+    if unreachable:
+        raise SchedulerError(f"--scheduler {address}: {unreachable}")
 
     async def identity():
         comm = await asyncio.wait_for(connect(address, timeout=timeout), timeout)
@@ -381,6 +385,28 @@ def check_scheduler(address: str, timeout: float = 10.0) -> None:
         raise SchedulerError(f"--scheduler {address}: not a Dask scheduler ({reason})") from None
     if not isinstance(answer, dict) or answer.get("type") != "Scheduler":
         raise SchedulerError(f"--scheduler {address}: answered, but not as a Dask scheduler")
+
+
+def _unreachable(address: str) -> str | None:
+    """Why a plain TCP address cannot be reached (its port refuses), found at once; None when
+    something accepts the connection, and for other transports or errors (Dask's connect decides)."""
+    import socket
+
+    from distributed.comm.addressing import parse_address, parse_host_port
+    try:
+        scheme, location = parse_address(address)
+        host, port = parse_host_port(location) if scheme == "tcp" else (None, None)
+    except ValueError:
+        return None
+    if host is None:
+        return None
+    try:
+        with socket.create_connection((host, port), timeout=1.0):
+            return None
+    except ConnectionRefusedError:
+        return "connection refused: nothing listens there (start the Dask scheduler first, or check the port)"
+    except OSError:
+        return None
 
 
 def estimate_case_seconds(sweep: Sweep, library) -> float:

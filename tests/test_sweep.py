@@ -250,6 +250,8 @@ def test_a_scheduler_address_that_is_no_scheduler_fails_quickly(tmp_path, librar
     err = capsys.readouterr().err
     assert code == 1 and took < 30 and "Traceback" not in err
     assert f"--scheduler tcp://127.0.0.1:{port}:" in err and ("Dask scheduler" in err), err
+    if server == "closed":           # said as it is, at once (Dask's connect retried it for 10 s)
+        assert "connection refused: nothing listens there" in err, err
     if server != "closed":
         srv.close()
 
