@@ -51,14 +51,14 @@ def report(tmp_path_factory, hawkmoth_fmus):
 @pytest.mark.slow
 @pytest.mark.xdist_group("report")
 def test_the_report(report, hawkmoth_fmus):
-    build, tmp_path = str(hawkmoth_fmus["bet"].parent), report
+    build = str(hawkmoth_fmus["bet"].parent)
     page = Page()
-    page.feed((tmp_path / "rep" / "report.html").read_text())
+    page.feed((report / "rep" / "report.html").read_text())
     assert len(page.images) >= 12 and all(src.startswith("data:image/png;base64,") and len(src) > 1000
                                           for src in page.images)
     assert page.external == []
-    rows = {r["quantity"]: r for r in json.loads((tmp_path / "rep" / "report.json").read_text())["rows"]}
-    runs = tmp_path / "rep" / "runs"
+    rows = {r["quantity"]: r for r in json.loads((report / "rep" / "report.json").read_text())["rows"]}
+    runs = report / "rep" / "runs"
     summary = {n: json.loads((runs / n / "summary.json").read_text())["harmonics"]
                for n in ("hover", "hover_vacuum", "hover_cfd_table")}
     X = lambda run, var: as_complex(summary[run][var])                                       # noqa: E731
@@ -71,7 +71,7 @@ def test_the_report(report, hawkmoth_fmus):
         abs(X("hover", "structure.q[1]")[1]) / abs(X("hover_vacuum", "structure.q[1]")[1]), rel=1e-12)
     wing = WingModel.load(REPO / "scenarios" / "wings" / "hawkmoth.npz")
     assert rows["mass [mg]"]["ours"] == pytest.approx(1e6 * wing.mass, rel=1e-12)
-    spanwise = read_table(tmp_path / "rep" / "figures" / "spanwise" / "spanwise.csv")
+    spanwise = read_table(report / "rep" / "figures" / "spanwise" / "spanwise.csv")
     assert rows["spanwise force centre r_F [cm], BET"]["ours"] == pytest.approx(
         100 * spanwise["r_F [m] (time-averaged)"][0], rel=1e-12)
     # a difference only where one means something: percentage points between two percentages
@@ -82,11 +82,11 @@ def test_the_report(report, hawkmoth_fmus):
     assert rows["q_2 in air: |3w| over |w| (paper: 3w dominates)"]["difference"] == ""
     # no plotted line for a quantity a run does not have: the CFD table and vacuum have no F_N
     for folder, without in (("bet_cfd", "hover in air (CFD table)"), ("air_vacuum", "hover in vacuum")):
-        curves = read_table(tmp_path / "rep" / "figures" / folder / "normal_force.csv")
+        curves = read_table(report / "rep" / "figures" / folder / "normal_force.csv")
         assert curves and not any(name.startswith(without + ":") for name in curves), folder
         assert any(name.startswith("hover in air (BET):") for name in curves), folder
     # issue 26: what the wing does, in air, in vacuum and two-way, as the runs' summaries say
-    physical = {r["quantity"]: r for r in json.loads((tmp_path / "rep" / "report.json").read_text())["physical"]}
+    physical = {r["quantity"]: r for r in json.loads((report / "rep" / "report.json").read_text())["physical"]}
     ph = {k: json.loads((runs / n / "summary.json").read_text())["physical"]
           for k, n in (("air", "hover"), ("vacuum", "hover_vacuum"), ("two_way", "hover_bilateral"))}
     for key in ("air", "vacuum", "two_way"):
@@ -95,11 +95,11 @@ def test_the_report(report, hawkmoth_fmus):
         assert physical["energy balance: relative difference [%]"][key] < 1.0
     assert physical["weight support, two wings [%]"]["vacuum"] == 0.0
     assert 50 < physical["weight support, two wings [%]"]["air"] < 200
-    assert "What the wing does" in (tmp_path / "rep" / "report.html").read_text()
+    assert "What the wing does" in (report / "rep" / "report.html").read_text()
     # captions in words, not file stems
     assert len(page.captions) == len(page.images) and set(page.captions) <= set(CAPTIONS.values()), page.captions
     before = (runs / "hover" / "results.csv").stat().st_mtime_ns      # a second report reuses completed runs
-    assert main(["--build-dir", build, "report", "--out", str(tmp_path / "rep")]) == 0
+    assert main(["--build-dir", build, "report", "--out", str(report / "rep")]) == 0
     assert (runs / "hover" / "results.csv").stat().st_mtime_ns == before
 
 
