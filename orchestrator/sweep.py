@@ -395,10 +395,10 @@ def _unreachable(address: str) -> str | None:
     from distributed.comm.addressing import parse_address, parse_host_port
     try:
         scheme, location = parse_address(address)
-        host, port = parse_host_port(location) if scheme == "tcp" else (None, None)
+        if scheme != "tcp":
+            return None
+        host, port = parse_host_port(location)
     except ValueError:
-        return None
-    if host is None:
         return None
     try:
         with socket.create_connection((host, port), timeout=1.0):
