@@ -113,7 +113,8 @@ class Master:
         """``pool``: take the FMU instances from it and give them back after the run (a sweep's
         worker: see ``InstancePool``); without one, each run instantiates and frees its own.
         ``sections``: SummarySection objects that add to summary.json. ``keep_rows=False``: no
-        results.csv, only summary.json (a sweep case: its table row comes from the summary)."""
+        results.csv, only summary.json (a sweep case: its table row comes from the summary), and
+        the outputs only recorded are read over the last two periods alone, the ones it reads."""
         self.sc = scenario
         self.pool = pool
         self.sections = list(sections)
