@@ -42,24 +42,24 @@ class Ports:
             if var.type == "Real":
                 recorded[inst].add(var.vr)
         # An instance's connected outputs first, then those only recorded: an implicit loop's
-        # sweeps read the first part alone (``connected``), the rest once the step converged.
+        # sweeps read the first part alone (``coupling_readers``), the rest once the step converged.
         wanted = {n: sorted(connected[n]) + sorted(recorded[n] - connected[n]) for n in order}
         wanted = {n: vrs for n, vrs in wanted.items() if vrs}
         # Every output read lives in one array: ``outputs`` (a results row is one gather from it).
         self._whole = (fmi2Real * max(1, sum(map(len, wanted.values()))))()
         self.outputs = np.frombuffer(self._whole, dtype=np.float64)
         self.readers, self.offsets, offset = {}, {}, 0
-        self.connected, self.rest = {}, {}
-        self.coupling_readers = {}        # instance -> port of its connected outputs alone, where it has any
+        # instance -> port of its connected outputs alone (where it has any), and of the rest
+        self.coupling_readers, self.rest = {}, {}
         for n, vrs in wanted.items():
             self.readers[n] = RealPort(instances[n], vrs, share=(self._whole, offset))
             self.offsets[n] = offset
             k = len(connected[n])
             if 0 < k < len(vrs):
-                self.connected[n] = RealPort(instances[n], vrs[:k], share=(self._whole, offset))
+                self.coupling_readers[n] = RealPort(instances[n], vrs[:k], share=(self._whole, offset))
                 self.rest[n] = RealPort(instances[n], vrs[k:], share=(self._whole, offset + k))
-            if k:
-                self.coupling_readers[n] = self.connected.get(n, self.readers[n])
+            elif k:
+                self.coupling_readers[n] = self.readers[n]
             offset += len(vrs)
         # False: steps read only what the FMUs pass on (a sweep case between its start and the
         # last wingbeats its summary comes from); the outputs only recorded keep older values.
@@ -218,8 +218,8 @@ class Implicit(Scheme):
                                   int(self.settings.reuse), self.settings.filter)
         ports = self.ports
         # per member: its inputs, its step, its connected outputs (each sweep) and the rest (once)
-        members = [(self.instances[n], ports.inputs.get(n), ports.connected.get(n, ports.readers.get(n)),
-                    ports.rest.get(n)) for n in loop]
+        members = [(self.instances[n], ports.inputs.get(n), ports.coupling_readers.get(n), ports.rest.get(n))
+                   for n in loop]
         return np.array(entries, dtype=np.intp), groups, accel, [], members
 
     def step(self, t, h):

@@ -176,7 +176,6 @@ def _held_quadrants(rhs, angles_of_attack, a: float, b: float, x, grid, rtol: fl
         memo.clear()
 
 
-
 def _dop853(fun, a: float, b: float, x, rtol: float, atol: float, **options):
     """``solve_ivp`` with DOP853 from ``a`` to ``b``; a failure raises, naming where it started."""
     sol = solve_ivp(fun, (a, b), x, method="DOP853", rtol=rtol, atol=atol, **options)
