@@ -11,7 +11,7 @@ import zipfile
 from pathlib import Path
 
 from flapfsi.fmus.build import ROLES, build_key, built_fmus, built_or_build
-from flapfsi.fmus.wing import WingFileError, WingModel
+from flapfsi.fmus.wing import ZIP_READ_ERRORS, WingFileError, WingModel
 from flapfsi.orchestrator.filecache import FileCache
 
 REPO = Path(__file__).resolve().parents[1]
@@ -101,7 +101,7 @@ def fmu_wing_digest(path: Path) -> str | None:
         try:
             with zipfile.ZipFile(p) as z:
                 data = z.read("resources/wing.npz") if "resources/wing.npz" in z.namelist() else None
-        except (OSError, zipfile.BadZipFile):
+        except ZIP_READ_ERRORS:
             data = None
         return None if data is None else hashlib.sha256(data).hexdigest()
     return _WING_DIGESTS(path, digest)

@@ -18,7 +18,7 @@ import numpy as np
 
 from flapfsi.fmus.kinematics import rotation
 from flapfsi.fmus.modal import ModalParameters, modal_energies
-from flapfsi.fmus.wing import DEFAULT_PROBE_SPAN, WingModel, elastic_twist, inertial_power
+from flapfsi.fmus.wing import DEFAULT_PROBE_SPAN, ZIP_READ_ERRORS, WingModel, elastic_twist, inertial_power
 from flapfsi.orchestrator.harmonics import harmonics
 from flapfsi.orchestrator.scenario import parameter_values
 
@@ -239,7 +239,7 @@ def carried_wing(sc, inst: str) -> WingModel | None:
     try:
         with zipfile.ZipFile(sc.fmu_files[inst]) as z:
             data = z.read("resources/wing.npz") if "resources/wing.npz" in z.namelist() else None
-    except (OSError, zipfile.BadZipFile):
+    except ZIP_READ_ERRORS:
         return None
     if data is None:
         return None

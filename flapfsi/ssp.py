@@ -19,12 +19,12 @@ import re
 import shutil
 import tomllib
 import zipfile
-import zlib
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
 import tomli_w
 
+from flapfsi.fmus.wing import ZIP_READ_ERRORS
 from flapfsi.orchestrator.outputs import OutputError, write_atomic
 from flapfsi.orchestrator.scenario import Scenario, read_toml
 
@@ -77,7 +77,7 @@ class Archive:
         try:
             self.zip = zipfile.ZipFile(self.ssp)
             infos = self.zip.infolist()
-        except (OSError, zipfile.BadZipFile, ValueError, EOFError) as exc:
+        except ZIP_READ_ERRORS as exc:
             raise SspError(self.ssp, "(file)", f"not an SSP archive ({getattr(exc, 'strerror', None) or exc})") from None
         if len(infos) > MAX_SSP_ENTRIES:
             raise SspError(self.ssp, "(file)", f"{len(infos)} entries: an SSP may hold at most {MAX_SSP_ENTRIES}")
@@ -117,7 +117,7 @@ class Archive:
         try:
             with self.zip.open(info) as fh:
                 data = fh.read(limit + 1)
-        except (zipfile.BadZipFile, zlib.error, EOFError, OSError, NotImplementedError, RuntimeError) as exc:
+        except ZIP_READ_ERRORS as exc:
             raise SspError(self.ssp, f"entry {name!r}", f"damaged ({exc})") from None
         if len(data) != info.file_size:
             raise SspError(self.ssp, f"entry {name!r}", f"holds {len(data)} bytes where the archive says "

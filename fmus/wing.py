@@ -35,6 +35,12 @@ ZETA_RANGE = (0.0, 10.0)       # modal damping ratio: 0 undamped, 1 critical
 MAX_NODES = 4000               # the thin-plate spline's dense system: 128 MiB, a few seconds
 MAX_MODES = 64
 KERNEL_ELEMENTS = 2 ** 21      # points x nodes of the interpolation kernel held at once (16 MiB)
+# What reading a damaged or foreign zip archive (an .npz, an FMU, an SSP) can raise besides
+# BadZipFile: NotImplementedError for a zip version or compression zipfile lacks, RuntimeError for
+# an encrypted entry, zlib.error and EOFError for damaged data, ValueError and KeyError from numpy's
+# reading of an .npz.
+ZIP_READ_ERRORS = (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error, NotImplementedError,
+                   RuntimeError)
 
 
 class WingFileError(ValueError):
@@ -297,7 +303,7 @@ class WingModel:
             raise WingFileError(str(path), ["file not found"]) from None
         except IsADirectoryError:
             raise WingFileError(str(path), ["is a folder, not a wing .npz file"]) from None
-        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:
+        except ZIP_READ_ERRORS as exc:
             reason = str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__
             raise WingFileError(str(path), [f"not a readable .npz archive ({reason}); truncated or corrupt?"]) from None
         return cls.from_arrays(arrays, origin=str(path))

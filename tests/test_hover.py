@@ -112,6 +112,23 @@ def test_bad_wing_file_is_refused(tmp_path, capsys):
     assert "[wing] file" in err and "phi: missing" in err and "Traceback" not in err
 
 
+def test_a_wing_archive_of_a_zip_version_no_reader_has_is_refused(tmp_path, capsys):
+    """A wing file whose central directory asks for zip 6.4 (found by the fuzzed wing bytes of
+    tests/test_bad_values.py) ended in 'flapfsi: internal error' (NotImplementedError)."""
+    import struct
+    import zipfile
+    bad = tmp_path / "v64.npz"
+    data = bytearray((REPO / "scenarios" / "wings" / "hawkmoth.npz").read_bytes())
+    with zipfile.ZipFile(REPO / "scenarios" / "wings" / "hawkmoth.npz") as z:
+        struct.pack_into("<H", data, z.start_dir + 6, 64)        # the first entry's version needed to extract
+    bad.write_bytes(bytes(data))
+    assert main(["run", str(REPO / "scenarios" / "hover.toml"), "--wing", str(bad),
+                 "--out", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}: not a readable .npz archive (zip file version 6.4)" in err and "internal error" not in err, err
+    assert not (tmp_path / "run").exists()
+
+
 @pytest.mark.parametrize("old, new, message", [
     ("rho = 1.2", "rho = -1.0", "rho = -1.0 kg/m3: outside 0 .. 2000 kg/m3"),
     ("n_strips = 20", "n_strips = 0", "n_strips = 0: outside 1 .. 2000"),

@@ -258,6 +258,8 @@ def _archive_cases(tmp_path, ssp):
         "a size that lies": (_central_field(stored("size.ssp"), entry, 24, "<I", size + 1000), "damaged"),
         "encrypted": (_central_field(stored("encrypted.ssp"), entry, 8, "<H", 0x1), "encrypted"),
         "LZMA compression": (_variant(ssp, tmp_path / "lzma.ssp", compress=zipfile.ZIP_LZMA), "compression method 14"),
+        "a zip version no reader has": (_central_field(stored("version.ssp"), entry, 6, "<H", 64),
+                                        "not an SSP archive (zip file version 6.4)"),
         "a component without a name": (_variant(ssp, tmp_path / "noname.ssp", {entry: ssd.replace(
             b'name="kinematics" type=', b'type=', 1)}), "a component needs a name"),
         "a step that is no number": (_variant(ssp, tmp_path / "fast.ssp", {entry: _no_annotation(ssd).replace(
