@@ -31,9 +31,13 @@ def wing(request, tmp_path):
 
 
 def side(elements, kinematics, t, U=None):
+    """Each strip's piece of Eq. 26: its side (s_cp against mid-chord: -1, 0 in the reversal band,
+    1) and, off the band, the sign of A, where Ahat = min(|A|, pi - |A|) has its kinks."""
     angles, Omega, dOmega = kinematics.state(t)
     V_inf = None if U is None else air_velocity(angles, U)
-    return np.sign(strip_loads(elements, AeroCoefficients(), Omega, dOmega, None, V_inf).s_cp - 0.5)
+    loads = strip_loads(elements, AeroCoefficients(), Omega, dOmega, None, V_inf)
+    s = np.sign(loads.s_cp - 0.5)
+    return np.where(s == 0, 0, 3 * s + np.sign(loads.A))
 
 
 def test_hover_reversals_are_bands_around_the_closed_form_instants(wing):
@@ -54,9 +58,10 @@ def test_hover_reversals_are_bands_around_the_closed_form_instants(wing):
 
 
 def test_forward_flight_switches_are_every_change_of_side(wing):
-    """J = 0.25 with U_X > 0: each strip's V_x changes sign at its own instant. Every change of a
-    strip's side on a grid 25 times finer than the search's has a switch between those grid points,
-    and no switch lies where nothing changes."""
+    """J = 0.25 with U_X > 0: each strip's V_x changes sign at its own instant, and so does its V_z
+    (A through 0 or pi). Every change of a strip's side or of the sign of its A on a grid 25 times
+    finer than the search's has a switch between those grid points, and no switch lies where
+    nothing changes."""
     elements = blade_elements(wing, 12)
     U = (1.35, 0.0, 0.0)
     t1 = 1 / HOVER.f
@@ -69,6 +74,18 @@ def test_forward_flight_switches_are_every_change_of_side(wing):
         assert ((found > grid[i]) & (found <= grid[i + 1])).any(), grid[i]
     for t in found:
         assert not np.array_equal(side(elements, HOVER, t, U), side(elements, HOVER, math.nextafter(t, 0.0), U))
+
+
+def test_the_forward_flight_reference_converges_across_the_kinks_of_its_angles(wing):
+    """Forward flight: each strip's V_z changes sign (A through 0 or pi, a kink of Ahat) at its own
+    instant, apart from V_x. Integrated across those kinks, the reference at rtol = 1e-10 was
+    2.3e-9 (hawkmoth) and 2.6e-9 (tapered) of the largest |q_k| from its own solution at 1e-12
+    over three wingbeats; restarted at them, as at the other switches, 4.8e-11 and 5e-10 (the
+    tapered wing's error in proportion to rtol: 4.6e-11 at 1e-11)."""
+    t = np.linspace(0.0, 3 / HOVER.f, 301)
+    U = (-1.35, 0.0, -0.5)
+    coarse, fine = (solve_one_way(wing, HOVER, AeroCoefficients(), t, U=U, rtol=rtol)["q"] for rtol in (1e-10, 1e-12))
+    assert np.abs(coarse - fine).max() < 1e-9 * np.abs(fine).max()
 
 
 def test_a_kinematics_tables_knots_are_switches():

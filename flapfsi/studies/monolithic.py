@@ -199,13 +199,24 @@ NEAR_ZERO = 1e-2               # a sampled local minimum of |cos A| this small m
 CHUNK = 20_000                 # sampled instants per vectorised strip-load evaluation
 
 
+def branch_of(loads) -> np.ndarray:
+    """Per strip, which piece of Eq. 26 its centre of pressure is on: the side (leading edge,
+    mid-chord band, trailing edge) and, off the band, the sign of V_z (sin A): Ahat has its kink
+    at A = 0 and pi. (V_z can change sign inside the band only where all of V is as small as the
+    band: there the loads are of the band's size squared and the kink is lost in round-off.)"""
+    side = np.sign(loads.s_cp - 0.5)
+    return 3 * side + np.where(side == 0, 0.0, np.sign(np.sin(loads.A)))
+
+
 def branch_switches(elements: BladeElements, coef: AeroCoefficients, kinematics, U, t0: float, t1: float,
                     n_eval: int = 0) -> list[float]:
     """The instants in (t0, t1) where the strip loads change branch, each to the float: the first
     instant of the new branch. They depend on the kinematics alone: a strip's centre of pressure
     (Eq. 26) sits near the leading edge while the air meets it there (V_x > 0), near the trailing
     edge for V_x < 0, and at mid-chord inside the stroke-reversal band (docs/conventions.md), all
-    of which the rigid strip loads' ``s_cp`` shows (V_x has no elastic part). Where V_x touches
+    of which the rigid strip loads' ``s_cp`` shows (V_x has no elastic part); off the band it has a
+    kink where V_z changes sign (``branch_of``: A through 0 or pi; in hover with V_x, in forward
+    flight at instants of its own, where DOP853 stepping across them was 2.8e-9 off). Where V_x touches
     zero without changing sign the band lasts about sqrt(REVERSAL) of the stroke's time scale (4e-7
     s at 25 Hz), long enough to matter and too short for an error estimate to find. A kinematics
     table's knots are switches too (its second derivatives have kinks there). Integrating from one
@@ -214,40 +225,69 @@ def branch_switches(elements: BladeElements, coef: AeroCoefficients, kinematics,
     def rigid(t):
         return loads_at(elements, coef, kinematics, U, t)[3]
 
-    def side(t):
-        return np.sign(rigid(t).s_cp - 0.5)         # -1 leading edge, 0 mid-chord (reversal), 1 trailing
+    def sampled(ts):
+        """Each strip's side (-1 leading edge, 0 mid-chord band, 1 trailing), ``branch_of`` and
+        |cos A| at the instants ``ts``: one vectorised evaluation per CHUNK of them."""
+        out = [], [], []
+        for chunk in np.array_split(ts, max(1, math.ceil(ts.size / CHUNK))):
+            angles, Omega, dOmega = kinematics.state(chunk, xp=np)
+
+            def column(v, shape=chunk.shape):       # instants as a column against the strips
+                return tuple(np.broadcast_to(np.asarray(x, dtype=float), shape)[:, None] for x in v)
+            V_inf = None if U is None else column(np.array([air_velocity(a, U) for a in zip(*angles)]).T)
+            loads = strip_loads(elements, coef, column(Omega), column(dOmega), None, V_inf)
+            for o, v in zip(out, (np.sign(loads.s_cp - 0.5), branch_of(loads), np.abs(np.cos(loads.A)))):
+                o.append(v)
+        return tuple(np.concatenate(o) for o in out)
 
     found = []
 
-    def bisect(lo, side_lo, hi, side_hi):
-        """Every switch in (lo, hi], each strip switching at most once in it."""
-        pending = [(lo, side_lo, hi, side_hi)]
+    def bisect_one(lo, branch_lo, hi, branch_hi):
+        """Every switch in (lo, hi], each strip switching at most once in it, with the loads of one
+        instant (those the solve evaluates)."""
+        pending = [(lo, branch_lo, hi, branch_hi)]
         while pending:
-            lo, side_lo, hi, side_hi = pending.pop()
-            if np.array_equal(side_lo, side_hi):
+            lo, branch_lo, hi, branch_hi = pending.pop()
+            if np.array_equal(branch_lo, branch_hi):
                 continue
             mid = 0.5 * (lo + hi)
             if mid <= lo or mid >= hi:              # adjacent floats
                 found.append(hi)
                 continue
-            side_mid = side(mid)
-            pending += [(lo, side_lo, mid, side_mid), (mid, side_mid, hi, side_hi)]
+            branch_mid = branch_of(rigid(mid))
+            pending += [(lo, branch_lo, mid, branch_mid), (mid, branch_mid, hi, branch_hi)]
+
+    def bisect(lo, branch_lo, hi, branch_hi):
+        """``bisect_one`` of every bracket at once: each level of halving one vectorised
+        evaluation, down to adjacent floats; each switch so found is checked with the loads of
+        one instant, and sought with those alone wherever they differ by round-off."""
+        origin = np.arange(lo.size)
+        start = lo, branch_lo, hi, branch_hi
+        while lo.size:
+            changes = (branch_lo != branch_hi).any(axis=1)
+            lo, branch_lo, hi, branch_hi, origin = (a[changes] for a in (lo, branch_lo, hi, branch_hi, origin))
+            mid = 0.5 * (lo + hi)
+            adjacent = (mid <= lo) | (mid >= hi)
+            for i in np.nonzero(adjacent)[0]:
+                if (np.array_equal(branch_of(rigid(lo[i])), branch_lo[i])
+                        and np.array_equal(branch_of(rigid(hi[i])), branch_hi[i])):
+                    found.append(float(hi[i]))
+                else:
+                    k = origin[i]
+                    bisect_one(start[0][k], branch_of(rigid(start[0][k])), start[2][k], branch_of(rigid(start[2][k])))
+            halve = ~adjacent
+            lo, branch_lo, hi, branch_hi, origin, mid = (a[halve] for a in (lo, branch_lo, hi, branch_hi, origin, mid))
+            if not mid.size:
+                return
+            branch_mid = sampled(mid)[1]
+            lo, hi = np.concatenate([lo, mid]), np.concatenate([mid, hi])
+            branch_lo, branch_hi = np.concatenate([branch_lo, branch_mid]), np.concatenate([branch_mid, branch_hi])
+            origin = np.concatenate([origin, origin])
 
     f = float(getattr(kinematics, "f", 0.0))
     ts = np.linspace(t0, t1, max(101, 4 * n_eval, math.ceil(SAMPLES_PER_WINGBEAT * f * (t1 - t0)) + 1))
-    sides, near = [], []
-    for chunk in np.array_split(ts, math.ceil(ts.size / CHUNK)):
-        angles, Omega, dOmega = kinematics.state(chunk, xp=np)
-
-        def column(v, shape=chunk.shape):           # instants as a column against the strips
-            return tuple(np.broadcast_to(np.asarray(x, dtype=float), shape)[:, None] for x in v)
-        V_inf = None if U is None else column(np.array([air_velocity(a, U) for a in zip(*angles)]).T)
-        loads = strip_loads(elements, coef, column(Omega), column(dOmega), None, V_inf)
-        sides.append(np.sign(loads.s_cp - 0.5))
-        near.append(np.abs(np.cos(loads.A)))
-    sides, near = np.concatenate(sides), np.concatenate(near)
-    for i in range(ts.size - 1):
-        bisect(ts[i], sides[i], ts[i + 1], sides[i + 1])
+    sides, branches, near = sampled(ts)
+    brackets = [(ts[:-1], branches[:-1], ts[1:], branches[1:])]
     # V_x down to zero and back between samples: find the closest approach, and the band around it
     touches = (near[1:-1] <= near[:-2]) & (near[1:-1] < near[2:]) & (near[1:-1] < NEAR_ZERO) & (sides[1:-1] != 0)
     for i in np.unique(np.nonzero(touches)[0]) + 1:
@@ -257,11 +297,13 @@ def branch_switches(elements: BladeElements, coef: AeroCoefficients, kinematics,
                 continue                            # found with another strip's band
             u = minimize_scalar(lambda u, t=ts[i], j=j: abs(math.cos(rigid(t + u).A[j])), method="bounded",
                                 bounds=(ts[i - 1] - ts[i], ts[i + 1] - ts[i]), options={"xatol": 1e-15}).x
-            side_m = side(ts[i] + u)
-            if side_m[j] == 0:
-                inside.append(side_m)
-                bisect(ts[i - 1], sides[i - 1], ts[i] + u, side_m)
-                bisect(ts[i] + u, side_m, ts[i + 1], sides[i + 1])
+            at = rigid(ts[i] + u)
+            if np.sign(at.s_cp[j] - 0.5) == 0:
+                inside.append(np.sign(at.s_cp - 0.5))
+                b = branch_of(at)[None, :]
+                brackets += [(ts[i - 1:i], branches[i - 1:i], np.array([ts[i] + u]), b),
+                             (np.array([ts[i] + u]), b, ts[i + 1:i + 2], branches[i + 1:i + 2])]
+    bisect(*(np.concatenate(a) for a in zip(*brackets)))
     if isinstance(kinematics, TableKinematics):
         knots = np.asarray(kinematics.spline.x[:-1], dtype=float) / kinematics.f
         period = 1.0 / kinematics.f
