@@ -52,9 +52,10 @@ def solve_one_way(wing: WingModel, kinematics, coef: AeroCoefficients,
 
     U = None if U is None or not np.any(U) else np.asarray(U, dtype=float)
 
-    def evaluate(t, q, dq, quadrant=None):
+    def evaluate(t, q, dq, quadrant=None, loads_too=True):
         """Omega, dOmega, ddq, and the Q and F_N that go with that ddq (two-way: each strip's
-        centre of pressure held on ``quadrant``'s branch, if given)."""
+        centre of pressure held on ``quadrant``'s branch, if given; without ``loads_too``, which
+        the ODE's right-hand side does not need, Q and F_N None)."""
         if not two_way:
             Omega, dOmega, _, loads = loads_at(elements, coef, kinematics, U, t)
             Q, F_N = modal_forces(elements, loads)
@@ -64,6 +65,8 @@ def solve_one_way(wing: WingModel, kinematics, coef: AeroCoefficients,
         Q0, _ = modal_forces(elements, loads)
         Ma = elements.added_mass_matrix(coef, loads)
         ddq = np.linalg.solve(np.eye(n) + Ma, modal_acceleration(params, q, dq, Omega, dOmega, Q0))
+        if not loads_too:
+            return Omega, dOmega, ddq, None, None
         loads = strip_loads(elements, coef, Omega, dOmega, elements.elastic_motion(q, dq, ddq), V_inf, quadrant)
         Q, F_N = modal_forces(elements, loads)
         return Omega, dOmega, ddq, Q, F_N
@@ -86,7 +89,7 @@ def solve_one_way(wing: WingModel, kinematics, coef: AeroCoefficients,
         grid = t_eval[idx] if idx.size and t_eval[idx[-1]] == b else np.append(t_eval[idx], b)
 
         def rhs(t, x, quadrant=None, last=last):
-            return np.concatenate([x[n:], evaluate(min(t, last), x[:n], x[n:], quadrant)[2]])
+            return np.concatenate([x[n:], evaluate(min(t, last), x[:n], x[n:], quadrant, loads_too=False)[2]])
 
         if two_way:
             states = _held_quadrants(rhs, lambda t, x, last=last: angles_of_attack(min(t, last), x),
