@@ -229,63 +229,7 @@ def branch_switches(elements: BladeElements, coef: AeroCoefficients, kinematics,
         return loads_at(elements, coef, kinematics, U, t)[3]
 
     def sampled(ts):
-        """Each strip's side (-1 leading edge, 0 mid-chord band, 1 trailing), ``branch_of`` and
-        |cos A| at the instants ``ts``: one vectorised evaluation per CHUNK of them."""
-        out = [], [], []
-        for chunk in np.array_split(ts, max(1, math.ceil(ts.size / CHUNK))):
-            angles, Omega, dOmega = kinematics.state(chunk, xp=np)
-
-            def column(v, shape=chunk.shape):       # instants as a column against the strips
-                return tuple(np.broadcast_to(np.asarray(x, dtype=float), shape)[:, None] for x in v)
-            V_inf = None if U is None else column(np.array([air_velocity(a, U) for a in zip(*angles)]).T)
-            loads = strip_loads(elements, coef, column(Omega), column(dOmega), None, V_inf)
-            for o, v in zip(out, (np.sign(loads.s_cp - 0.5), branch_of(loads), np.abs(np.cos(loads.A)))):
-                o.append(v)
-        return tuple(np.concatenate(o) for o in out)
-
-    found = []
-
-    def bisect_one(lo, branch_lo, hi, branch_hi):
-        """Every switch in (lo, hi], each strip switching at most once in it, with the loads of one
-        instant (those the solve evaluates)."""
-        pending = [(lo, branch_lo, hi, branch_hi)]
-        while pending:
-            lo, branch_lo, hi, branch_hi = pending.pop()
-            if np.array_equal(branch_lo, branch_hi):
-                continue
-            mid = 0.5 * (lo + hi)
-            if mid <= lo or mid >= hi:              # adjacent floats
-                found.append(hi)
-                continue
-            branch_mid = branch_of(rigid(mid))
-            pending += [(lo, branch_lo, mid, branch_mid), (mid, branch_mid, hi, branch_hi)]
-
-    def bisect(lo, branch_lo, hi, branch_hi):
-        """``bisect_one`` of every bracket at once: each level of halving one vectorised
-        evaluation, down to adjacent floats; each switch so found is checked with the loads of
-        one instant, and sought with those alone wherever they differ by round-off."""
-        origin = np.arange(lo.size)
-        start = lo, branch_lo, hi, branch_hi
-        while lo.size:
-            changes = (branch_lo != branch_hi).any(axis=1)
-            lo, branch_lo, hi, branch_hi, origin = (a[changes] for a in (lo, branch_lo, hi, branch_hi, origin))
-            mid = 0.5 * (lo + hi)
-            adjacent = (mid <= lo) | (mid >= hi)
-            for i in np.nonzero(adjacent)[0]:
-                if (np.array_equal(branch_of(rigid(lo[i])), branch_lo[i])
-                        and np.array_equal(branch_of(rigid(hi[i])), branch_hi[i])):
-                    found.append(float(hi[i]))
-                else:
-                    k = origin[i]
-                    bisect_one(start[0][k], branch_of(rigid(start[0][k])), start[2][k], branch_of(rigid(start[2][k])))
-            halve = ~adjacent
-            lo, branch_lo, hi, branch_hi, origin, mid = (a[halve] for a in (lo, branch_lo, hi, branch_hi, origin, mid))
-            if not mid.size:
-                return
-            branch_mid = sampled(mid)[1]
-            lo, hi = np.concatenate([lo, mid]), np.concatenate([mid, hi])
-            branch_lo, branch_hi = np.concatenate([branch_lo, branch_mid]), np.concatenate([branch_mid, branch_hi])
-            origin = np.concatenate([origin, origin])
+        return _sampled_branches(elements, coef, kinematics, U, ts)
 
     f = float(getattr(kinematics, "f", 0.0))
     ts = np.linspace(t0, t1, max(101, 4 * n_eval, math.ceil(SAMPLES_PER_WINGBEAT * f * (t1 - t0)) + 1))
@@ -306,10 +250,71 @@ def branch_switches(elements: BladeElements, coef: AeroCoefficients, kinematics,
                 b = branch_of(at)[None, :]
                 brackets += [(ts[i - 1:i], branches[i - 1:i], np.array([ts[i] + u]), b),
                              (np.array([ts[i] + u]), b, ts[i + 1:i + 2], branches[i + 1:i + 2])]
-    bisect(*(np.concatenate(a) for a in zip(*brackets)))
+    found = _bisected(rigid, sampled, *(np.concatenate(a) for a in zip(*brackets)))
     if isinstance(kinematics, TableKinematics):
         knots = np.asarray(kinematics.spline.x[:-1], dtype=float) / kinematics.f
         period = 1.0 / kinematics.f
         for k in range(math.floor(t0 / period), math.ceil(t1 / period) + 1):
             found.extend((k * period + knots).tolist())
     return sorted({t for t in found if t0 < t < t1})
+
+
+def _sampled_branches(elements, coef, kinematics, U, ts):
+    """Each strip's side (-1 leading edge, 0 mid-chord band, 1 trailing), ``branch_of`` and
+    |cos A| at the instants ``ts`` (rigid loads): one vectorised evaluation per CHUNK of them."""
+    out = [], [], []
+    for chunk in np.array_split(ts, max(1, math.ceil(ts.size / CHUNK))):
+        angles, Omega, dOmega = kinematics.state(chunk, xp=np)
+
+        def column(v, shape=chunk.shape):           # instants as a column against the strips
+            return tuple(np.broadcast_to(np.asarray(x, dtype=float), shape)[:, None] for x in v)
+        V_inf = None if U is None else column(np.array([air_velocity(a, U) for a in zip(*angles)]).T)
+        loads = strip_loads(elements, coef, column(Omega), column(dOmega), None, V_inf)
+        for o, v in zip(out, (np.sign(loads.s_cp - 0.5), branch_of(loads), np.abs(np.cos(loads.A)))):
+            o.append(v)
+    return tuple(np.concatenate(o) for o in out)
+
+
+def _bisected(rigid, sampled, lo, branch_lo, hi, branch_hi) -> list[float]:
+    """Every switch in the brackets (lo, hi], each strip switching at most once in one: all halved
+    at once, each level one vectorised evaluation (``sampled``), down to adjacent floats. Each
+    switch so found is checked with the loads of one instant (``rigid``: those the solve
+    evaluates), and sought with those alone wherever they differ by round-off."""
+    found = []
+
+    def bisect_one(lo, branch_lo, hi, branch_hi):
+        pending = [(lo, branch_lo, hi, branch_hi)]
+        while pending:
+            lo, branch_lo, hi, branch_hi = pending.pop()
+            if np.array_equal(branch_lo, branch_hi):
+                continue
+            mid = 0.5 * (lo + hi)
+            if mid <= lo or mid >= hi:              # adjacent floats
+                found.append(hi)
+                continue
+            branch_mid = branch_of(rigid(mid))
+            pending += [(lo, branch_lo, mid, branch_mid), (mid, branch_mid, hi, branch_hi)]
+
+    origin = np.arange(lo.size)
+    start_lo, start_hi = lo, hi
+    while lo.size:
+        changes = (branch_lo != branch_hi).any(axis=1)
+        lo, branch_lo, hi, branch_hi, origin = (a[changes] for a in (lo, branch_lo, hi, branch_hi, origin))
+        mid = 0.5 * (lo + hi)
+        adjacent = (mid <= lo) | (mid >= hi)
+        for i in np.nonzero(adjacent)[0]:
+            if (np.array_equal(branch_of(rigid(lo[i])), branch_lo[i])
+                    and np.array_equal(branch_of(rigid(hi[i])), branch_hi[i])):
+                found.append(float(hi[i]))
+            else:
+                a, b = start_lo[origin[i]], start_hi[origin[i]]
+                bisect_one(a, branch_of(rigid(a)), b, branch_of(rigid(b)))
+        halve = ~adjacent
+        lo, branch_lo, hi, branch_hi, origin, mid = (a[halve] for a in (lo, branch_lo, hi, branch_hi, origin, mid))
+        if not mid.size:
+            break
+        branch_mid = sampled(mid)[1]
+        lo, hi = np.concatenate([lo, mid]), np.concatenate([mid, hi])
+        branch_lo, branch_hi = np.concatenate([branch_lo, branch_mid]), np.concatenate([branch_mid, branch_hi])
+        origin = np.concatenate([origin, origin])
+    return found
