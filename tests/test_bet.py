@@ -1,5 +1,6 @@
 """BET (Eqs. 19-26) and Eq. 16 through the BET FMU, against strips computed by hand."""
 import math
+from pathlib import Path
 
 import fmpy
 import numpy as np
@@ -122,3 +123,42 @@ def test_force_moment_and_power_of_one_strip_by_hand(rect_wing, fmus_for, V_inf)
     np.testing.assert_allclose(M_w, M_hand, rtol=1e-12, atol=1e-20)
     assert res["P_aero"] == pytest.approx(P_hand, rel=1e-12)
     assert res["P_aero"] == pytest.approx(-np.dot(Omega, M_w) + np.dot(F_w, V_inf), rel=1e-12)
+
+
+def test_a_reset_bet_reads_its_wing_again_only_where_the_file_changed(tmp_path, hawkmoth_fmus):
+    """fmi2Reset makes pythonfmu's slave anew; what the BET makes of its wing (the wing read, its
+    blade elements) is kept per process while resources/wing.npz is unchanged. A reset instance
+    gives the same loads bit for bit; a wing file replaced in the FMU's folder is read again."""
+    import os
+
+    from flapfsi.fmus.bet import modal_forces
+    from flapfsi.fmus.wing import WingModel
+    from tests.support import logging_slave, second_wing
+    fmu = hawkmoth_fmus["bet"]
+    folder = fmpy.extract(str(fmu), str(tmp_path / "bet"))
+    s, log, vr = logging_slave(fmu, folder)
+    Omega, dOmega = (50.0, -20.0, 150.0), (3000.0, 1000.0, -2000.0)
+    inputs = [vr[f"{name}[{i + 1}]"] for name in ("Omega", "dOmega") for i in range(3)]
+    Q_vrs = [vr["Q[1]"], vr["Q[2]"]]
+
+    def loads_after_reset():
+        s.reset()
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        s.exitInitializationMode()
+        s.setReal(inputs, [*Omega, *dOmega])
+        return s.getReal(Q_vrs)
+
+    s.setReal(inputs, [*Omega, *dOmega])
+    first = s.getReal(Q_vrs)
+    assert loads_after_reset() == first
+    wing_file = Path(folder) / "resources" / "wing.npz"
+    wing_file.write_bytes(second_wing(tmp_path).read_bytes())
+    os.utime(wing_file, ns=(wing_file.stat().st_atime_ns, wing_file.stat().st_mtime_ns + 10 ** 9))
+    tapered = WingModel.load(wing_file)
+    elements = blade_elements(tapered, 20)
+    expected, _ = modal_forces(elements, strip_loads(elements, AeroCoefficients(), Omega, dOmega))
+    got = loads_after_reset()
+    assert got != first and np.allclose(got, expected, rtol=1e-12, atol=0), (got, expected)
+    s.terminate()
+    s.freeInstance()

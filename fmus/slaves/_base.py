@@ -18,7 +18,10 @@ from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variabil
 from pythonfmu.fmi2slave import Fmi2Slave
 from pythonfmu.variables import Boolean, Integer, Real, String
 
+from ..wing import WingModel
 from ._state import INVALID, InvalidState, OwnState, StateError, check_values, decode, encode
+
+_MADE: dict[tuple, object] = {}     # FlapFsiSlave.from_resource: (file, size, mtime, what) -> made
 
 CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
              "output": Fmi2Causality.output}
@@ -480,6 +483,26 @@ class FlapFsiSlave(Fmi2Slave):
     # --- resources -----------------------------------------------------------------------
     def resource(self, name: str) -> Path:
         return Path(self.resources) / name
+
+    def carried_wing(self) -> WingModel:
+        """The wing the FMU carries (resources/wing.npz), read once per process (``from_resource``)."""
+        return self.from_resource("wing.npz", ("wing",), lambda: WingModel.load(self.resource("wing.npz")))
+
+    def from_resource(self, name: str, what: tuple, make):
+        """``make()``, what the slave makes of resource ``name`` (``what`` names it: the wing
+        read, its blade elements for n strips), once per process while the file is unchanged.
+        pythonfmu's fmi2Reset makes the slave object anew, and each case of a sweep is a reset:
+        reading the wing and its thin-plate spline again cost a case 20 ms. What is made is shared
+        between instances, so nothing may change it."""
+        path = self.resource(name)
+        stat = path.stat()
+        key = (str(path), stat.st_size, stat.st_mtime_ns, what)
+        made = _MADE.get(key)
+        if made is None:
+            if len(_MADE) >= 64:
+                _MADE.clear()
+            made = _MADE[key] = make()
+        return made
 
     # --- FMI callbacks -------------------------------------------------------------------
     def _guard(self, what: str, fn, *args) -> bool:

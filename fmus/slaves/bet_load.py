@@ -6,7 +6,6 @@ from pythonfmu.default_experiment import DefaultExperiment
 
 from ..bet import AeroCoefficients, blade_elements, modal_forces, step_mean_forces, strip_loads, wing_loads
 from ..sampled import SampleHistory
-from ..wing import WingModel
 from ._base import FlapFsiSlave, all_finite, require, require_finite
 
 DEFAULTS = AeroCoefficients()
@@ -27,7 +26,7 @@ class BetLoad(FlapFsiSlave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.wing = WingModel.load(self.resource("wing.npz"))
+        self.wing = self.carried_wing()
         self.n_strips = 20
         self.rho, self.CLmax, self.CDmax, self.CD0 = (DEFAULTS.rho, DEFAULTS.CLmax,
                                                       DEFAULTS.CDmax, DEFAULTS.CD0)
@@ -140,11 +139,15 @@ class BetLoad(FlapFsiSlave):
         if not self.initialized:
             self._elements = None
         elif self._elements is None or self._elements.n_strips != self.n_strips:
-            self._elements = blade_elements(self.wing, self.n_strips)
+            self._elements = self._blade_elements()
+
+    def _blade_elements(self):
+        n = self.n_strips
+        return self.from_resource("wing.npz", ("blade_elements", n), lambda: blade_elements(self.wing, n))
 
     def initialize(self) -> None:
         require(self.n_strips >= 1, f"n_strips = {self.n_strips!r}: needs at least one strip")
-        self._elements = blade_elements(self.wing, self.n_strips)
+        self._elements = self._blade_elements()
         self._evaluate()
         self.history.clear()
         self._sample(self.start_time)

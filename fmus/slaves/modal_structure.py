@@ -6,7 +6,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
 from ..modal import MAX_SUBSTEPS, SAMPLES_PER_PERIOD, ModalIntegrator, ModalParameters
-from ..wing import F_N_RANGE, ZETA_RANGE, WingModel
+from ..wing import F_N_RANGE, ZETA_RANGE
 from ._base import FlapFsiSlave, all_finite, require, require_finite
 
 DEFLECTION_LIMIT = 1000.0   # spans: an elastic deflection no linear plate model describes (hover: 0.7 span)
@@ -28,7 +28,7 @@ class ModalStructure(FlapFsiSlave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.wing = WingModel.load(self.resource("wing.npz"))
+        self.wing = self.carried_wing()
         n = self.wing.n_modes
         self.f_n = self.wing.f_n.copy()
         self.zeta = self.wing.zeta.copy()

@@ -6,7 +6,6 @@ from pythonfmu.default_experiment import DefaultExperiment
 
 from ..aero_table import read_table
 from ..sampled import GAUSS_FRACTIONS, GAUSS_WEIGHTS
-from ..wing import WingModel
 from ._base import FlapFsiSlave, require, require_finite
 
 
@@ -20,7 +19,7 @@ class TableLoad(FlapFsiSlave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.wing = WingModel.load(self.resource("wing.npz"))
+        self.wing = self.carried_wing()
         self.table = ""
         self.f = 25.0
         self.phase = 0.0
