@@ -217,6 +217,18 @@ def test_forward_flight_runs_in_the_free_stream_minus_U(tmp_path):
 
 
 @pytest.mark.slow
+def test_without_ptera_software_the_command_says_what_to_install(tmp_path, hawkmoth_fmus, capsys, monkeypatch):
+    import importlib.util
+
+    from flapfsi.cli import main
+    find_spec = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "pterasoftware" else find_spec(name, *a))
+    code = main(["--build-dir", str(hawkmoth_fmus["bet"].parent), "table", "from-uvlm", str(SCENARIOS / "hover.toml"),
+                 "--out", str(tmp_path / "t.csv")])
+    assert code == 2 and "needs Ptera Software: pip install 'flapfsi[uvlm]'" in capsys.readouterr().err
+    assert not (tmp_path / "t.csv").exists()
+
+
 def test_small_hover_table_replays_through_the_table_fmu(tmp_path, hawkmoth_fmus):
     """flapfsi table from-uvlm on hover (coarse: 4 x 8 panels, 3 wingbeats of 24 steps), then
     scenarios/hover_uvlm.toml with that table: the structure FMU, unchanged, runs on it; the table
@@ -229,8 +241,12 @@ def test_small_hover_table_replays_through_the_table_fmu(tmp_path, hawkmoth_fmus
     first = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert first.returncode == 0, first.stderr
     assert "solved in" in first.stdout and "r_F" in first.stdout
-    second = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    # from the cache without importing Ptera Software (2.4 s of a 2.6 s call)
+    second = subprocess.run([sys.executable, "-c", "import sys; from flapfsi.cli import main; code = main(sys.argv[1:]); "
+                             "print('imported pterasoftware:', 'pterasoftware' in sys.modules); sys.exit(code)",
+                             *cmd[3:]], capture_output=True, text=True, timeout=300)
     assert second.returncode == 0 and "from the cache" in second.stdout, second.stdout + second.stderr
+    assert "imported pterasoftware: False" in second.stdout
     text = table.read_text()
     assert "# source: Ptera Software" in text and "# free stream: hover approximated" in text
     assert "# panels: 4 chordwise x 8 spanwise" in text

@@ -5,14 +5,16 @@ from pathlib import Path
 
 from flapfsi.cli.common import add_wing_option, count, fail, panels, positive, say, scenario
 
+NEEDS_PTERA = "table from-uvlm needs Ptera Software: pip install 'flapfsi[uvlm]' (pterasoftware>=5.1,<6)"
+
 
 def cmd_from_uvlm(args) -> int:
-    try:
-        import pterasoftware  # noqa: F401
+    import importlib.util
 
-        from flapfsi.uvlm import UvlmSettings, case_from_scenario, make_table
-    except ImportError:
-        return fail("table from-uvlm needs Ptera Software: pip install 'flapfsi[uvlm]' (pterasoftware>=5.1,<6)")
+    # Found, not imported: importing it takes 2.4 s, which a table from the cache does not need.
+    if importlib.util.find_spec("pterasoftware") is None:
+        return fail(NEEDS_PTERA)
+    from flapfsi.uvlm import UvlmSettings, case_from_scenario, make_table
     sc = scenario(args)
     nc, ns = args.panels
     settings = UvlmSettings(chordwise=nc, spanwise=ns, wingbeats=args.wingbeats, steps_per_wingbeat=args.steps,
@@ -20,9 +22,12 @@ def cmd_from_uvlm(args) -> int:
                             free_wake=not args.prescribed_wake, tolerance=args.tolerance).check()
     case = case_from_scenario(sc)
     cache = None if args.no_cache else Path(args.build_dir).parent / "uvlm-cache"
-    made = make_table(case, settings, Path(args.out), cache, allow_long=args.allow_long,
-                      on_estimate=lambda s: print(f"  solving: about {s:.3g} s on a machine like docs/benchmarks.md's",
-                                                  flush=True))
+    try:
+        made = make_table(case, settings, Path(args.out), cache, allow_long=args.allow_long,
+                          on_estimate=lambda s: print(f"  solving: about {s:.3g} s on a machine like "
+                                                      "docs/benchmarks.md's", flush=True))
+    except ImportError as exc:           # installed, but it does not import
+        return fail(f"{NEEDS_PTERA}; importing it failed: {exc}")
     print(f"{made.path}: distributed table, {ns * nc} panels x {settings.steps_per_wingbeat} instants "
           f"({'from the cache' if made.cached else f'solved in {made.seconds:.1f} s'})")
     print(f"  {made.note}")
