@@ -11,7 +11,6 @@ line; nothing here prints or exits.
 from __future__ import annotations
 
 import copy
-import functools
 import shutil
 import tempfile
 from pathlib import Path
@@ -395,7 +394,7 @@ def _in_folder(out, work) -> Run:
 
 
 _STABILITY: dict[str, list[str]] = {}      # scenario identity -> its verdicts (the Floquet analysis, once)
-_ANALYSIS_SOURCES = ("studies/analysis.py", "studies/model.py", "studies/reference.py")
+_ANALYSIS_SOURCES = ("analysis.py", "model.py", "reference.py")      # in flapfsi/studies/
 
 
 def stability_warnings(scenario: Scenario) -> list[str]:
@@ -415,7 +414,8 @@ def stability_warnings(scenario: Scenario) -> list[str]:
     list of str
         One line per mode that is not stable; none for a stable or a not one-way scenario.
     """
-    key = f"{scenario.identity}:{scenario.step!r}:{_analysis_digest()}"
+    from flapfsi.studies import source_digest
+    key = f"{scenario.identity}:{scenario.step!r}:{source_digest(*_ANALYSIS_SOURCES)}"
     if key not in _STABILITY:
         stored = _stability_file(scenario, key)
         verdicts = _read_verdicts(stored, key)
@@ -426,14 +426,6 @@ def stability_warnings(scenario: Scenario) -> list[str]:
             _STABILITY.clear()
         _STABILITY[key] = verdicts
     return list(_STABILITY[key])
-
-
-@functools.cache
-def _analysis_digest() -> str:
-    """The analysis' source, read once per process (a loop of runs reads no file for it)."""
-    import hashlib
-    here = Path(__file__).parent
-    return hashlib.sha256(b"".join((here / f).read_bytes() for f in _ANALYSIS_SOURCES)).hexdigest()[:16]
 
 
 def _floquet_verdicts(scenario) -> list[str]:

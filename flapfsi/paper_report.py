@@ -5,7 +5,8 @@ hover scenarios — BET in air, vacuum, the paper's CFD table, BET with the span
 tabulates, each with the paper's value and the difference: Table 1 (span, area, mass), the
 inertial force centres a_1, a_2, Table 4 (BET and CFD), the spanwise force centre, inertial
 against aerodynamic modal force per mode at w, the air/vacuum response ratios of Sec. 3.4, and the
-harmonic balance against the time domain (Fig. 12). Figures are embedded as data URIs; the page
+harmonic balance against the time domain (Fig. 12; the analysis is reused as the runs are,
+``runs/hover_analysis.json``). Figures are embedded as data URIs; the page
 references nothing outside itself. ``report.json`` beside it holds the table.
 """
 from __future__ import annotations
@@ -57,6 +58,32 @@ def scenario_run(name: str, out: Path, library, reuse: bool, scenarios: Path = R
         shutil.rmtree(folder)          # a run of another scenario, or one that did not finish
     result = Master(sc, sections=[section] if section else []).run(folder)
     return folder, result.summary
+
+
+# What the analysis of a scenario depends on besides the scenario's identity (its FMUs' physics):
+ANALYSIS_SOURCES = ("report.py", "analysis.py", "model.py", "reference.py", "accuracy.py", "monolithic.py")
+
+
+def hover_analysis(out: Path, library, reuse: bool, scenarios: Path = REPO / "scenarios") -> dict:
+    """``analyze`` of the shipped hover scenario (harmonic balance, Floquet and the monolithic
+    reference: 4 s): the one kept in the report's folder while the scenario's identity and the
+    analysis' code are unchanged, as its runs are reused; else worked out and kept."""
+    from flapfsi.studies import source_digest
+    sc = load_scenario(Path(scenarios) / "hover.toml", library)
+    key = f"{sc.identity}:{source_digest(*ANALYSIS_SOURCES)}"
+    path = out / "runs" / "hover_analysis.json"
+    if reuse:
+        try:
+            kept = json.loads(path.read_text())
+        except (OSError, ValueError):
+            kept = None
+        if isinstance(kept, dict) and kept.get("key") == key and isinstance(kept.get("analysis"), dict):
+            return kept["analysis"]
+    from flapfsi.studies.report import analyze
+    analysis = analyze(sc)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_atomic(path, json.dumps({"key": key, "analysis": analysis}, indent=1) + "\n")
+    return analysis
 
 
 def completed_summary(folder: Path) -> dict | None:
@@ -192,8 +219,7 @@ def build_report(out: Path, library, reuse: bool = True, on_progress=None, sweep
     spanwise = plot_spanwise(folders["spanwise"], figures / "spanwise")
     from flapfsi.figures import read_table
     summaries["spanwise_r_F_cm"] = 100 * float(read_table(figures / "spanwise" / "spanwise.csv")["r_F [m] (time-averaged)"][0])
-    from flapfsi.studies.report import analyze
-    analysis = analyze(load_scenario(REPO / "scenarios" / "hover.toml", library))
+    analysis = hover_analysis(out, library, reuse)
     if on_progress is not None:
         on_progress(len(SCENARIOS) + 1, len(SCENARIOS) + 1)
     wing = WingModel.load(REPO / "scenarios" / "wings" / "hawkmoth.npz")

@@ -98,9 +98,12 @@ def test_the_report(report, hawkmoth_fmus):
     assert "What the wing does" in (report / "rep" / "report.html").read_text()
     # captions in words, not file stems
     assert len(page.captions) == len(page.images) and set(page.captions) <= set(CAPTIONS.values()), page.captions
-    before = (runs / "hover" / "results.csv").stat().st_mtime_ns      # a second report reuses completed runs
+    # a second report reuses completed runs and their analysis, and says the same
+    before = [(runs / f).stat().st_mtime_ns for f in ("hover/results.csv", "hover_analysis.json")]
+    table = (report / "rep" / "report.json").read_text()
     assert main(["--build-dir", build, "report", "--out", str(report / "rep")]) == 0
-    assert (runs / "hover" / "results.csv").stat().st_mtime_ns == before
+    assert [(runs / f).stat().st_mtime_ns for f in ("hover/results.csv", "hover_analysis.json")] == before
+    assert (report / "rep" / "report.json").read_text() == table
 
 
 @pytest.mark.slow
@@ -144,3 +147,23 @@ def test_a_changed_scenario_is_run_again_not_reused(tmp_path, hawkmoth_fmus):
     Q = lambda s: s["harmonics"]["aero.Q[1]"]["orders"]["1"]["magnitude"]   # noqa: E731
     assert changed["identity"] != first["identity"]
     assert Q(changed) == pytest.approx(Q(first) / 2, rel=1e-9)             # one-way loads scale with rho
+
+
+def test_the_reports_analysis_is_reused_only_for_the_same_scenario(tmp_path, hawkmoth_fmus):
+    """The report's harmonic balance, Floquet and reference of hover are kept beside its runs and
+    reused while the scenario's identity is unchanged: with rho changed they are worked out anew."""
+    from flapfsi.library import FlapFsiLibrary
+    from flapfsi.paper_report import hover_analysis
+    from tests.support import scenario_copy
+    library = FlapFsiLibrary(hawkmoth_fmus["bet"].parent)
+    scenario_copy(tmp_path, "hover", **{"wingbeats = 25": "wingbeats = 3"}).rename(tmp_path / "hover.toml")
+    first = hover_analysis(tmp_path / "rep", library, True, tmp_path)
+    kept = tmp_path / "rep" / "runs" / "hover_analysis.json"
+    stamp = kept.stat().st_mtime_ns
+    assert hover_analysis(tmp_path / "rep", library, True, tmp_path) == first and kept.stat().st_mtime_ns == stamp
+    (tmp_path / "hover.toml").write_text((tmp_path / "hover.toml").read_text().replace("rho = 1.2", "rho = 0.6"))
+    changed = hover_analysis(tmp_path / "rep", library, True, tmp_path)
+    td = lambda a: a["modes"]["1"]["time_domain"]["1"]["magnitude"]           # noqa: E731
+    assert td(changed) != td(first) and kept.stat().st_mtime_ns != stamp
+    kept.write_text("{not json")                                             # a damaged file: worked out again
+    assert hover_analysis(tmp_path / "rep", library, True, tmp_path) == changed
