@@ -224,10 +224,13 @@ def test_failed_cases_are_retried_on_resume(tmp_path, library):
 
 
 @pytest.mark.parametrize("server", ["silent", "chatty", "closed"])
-def test_a_scheduler_address_that_is_no_scheduler_fails_quickly(tmp_path, library, server, capsys, hawkmoth_fmus):
+def test_a_scheduler_address_that_is_no_scheduler_fails_quickly(tmp_path, library, server, capsys, hawkmoth_fmus,
+                                                                monkeypatch):
     import threading
 
+    import flapfsi.orchestrator.sweep as sweep_module
     from flapfsi.cli import main
+    monkeypatch.setattr(sweep_module, "SCHEDULER_ANSWER_TIMEOUT", 1.5)      # 10 s: the silent server waits it out
     srv = socket.socket()
     srv.bind(("127.0.0.1", 0))
     srv.listen(5)
@@ -252,6 +255,8 @@ def test_a_scheduler_address_that_is_no_scheduler_fails_quickly(tmp_path, librar
     assert f"--scheduler tcp://127.0.0.1:{port}:" in err and ("Dask scheduler" in err), err
     if server == "closed":           # said as it is, at once (Dask's connect retried it for 10 s)
         assert "connection refused: nothing listens there" in err, err
+    if server == "silent":
+        assert "no answer as a Dask scheduler within 1.5 s" in err, err
     if server != "closed":
         srv.close()
 
