@@ -220,3 +220,30 @@ def test_a_two_way_reference_from_rest_at_a_stroke_reversal(wing):
     assert np.all(np.abs(got) > 0)
     # measured up to 1.1e-8 of |q_2| on the tapered wing, 1.3e-17 in absolute terms (atol 1e-14 of the reference)
     assert np.all(np.abs(got - brute) <= 3e-8 * np.abs(got) + 1e-16), np.abs(got - brute) / np.abs(got)
+
+
+def test_switches_bisected_at_once_are_those_of_the_loads_the_solve_evaluates(wing):
+    """The brackets are halved all at once with vectorised loads, then each switch is checked with
+    the loads of one instant, which the solve evaluates. Should the two ever differ by round-off
+    (here: vectorised loads made to lag by 3 ulps), the switch is sought with the latter alone,
+    and comes out where it does without the lag."""
+    from flapfsi.studies.monolithic import _bisected, _sampled_branches, loads_at
+    elements = blade_elements(wing, 12)
+    U = (1.35, 0.0, 0.0)
+    coef = AeroCoefficients()
+
+    def rigid(t):
+        return loads_at(elements, coef, HOVER, np.asarray(U), t)[3]
+
+    def honest(ts):
+        return _sampled_branches(elements, coef, HOVER, np.asarray(U), ts)
+
+    def lagging(ts):
+        for _ in range(3):
+            ts = np.nextafter(ts, -np.inf)
+        return honest(ts)
+
+    ts = np.linspace(0.0, 1 / HOVER.f, 401)
+    b = honest(ts)[1]
+    expected, found = (set(_bisected(rigid, sampled, ts[:-1], b[:-1], ts[1:], b[1:])) for sampled in (honest, lagging))
+    assert len(expected) > 2 * elements.n_strips and found == expected

@@ -296,7 +296,7 @@ def _bisected(rigid, sampled, lo, branch_lo, hi, branch_hi) -> list[float]:
             pending += [(lo, branch_lo, mid, branch_mid), (mid, branch_mid, hi, branch_hi)]
 
     origin = np.arange(lo.size)
-    start_lo, start_hi = lo, hi
+    start_lo, start_hi, sought = lo, hi, set()
     while lo.size:
         changes = (branch_lo != branch_hi).any(axis=1)
         lo, branch_lo, hi, branch_hi, origin = (a[changes] for a in (lo, branch_lo, hi, branch_hi, origin))
@@ -306,7 +306,8 @@ def _bisected(rigid, sampled, lo, branch_lo, hi, branch_hi) -> list[float]:
             if (np.array_equal(branch_of(rigid(lo[i])), branch_lo[i])
                     and np.array_equal(branch_of(rigid(hi[i])), branch_hi[i])):
                 found.append(float(hi[i]))
-            else:
+            elif origin[i] not in sought:           # the whole starting bracket, once
+                sought.add(origin[i])
                 a, b = start_lo[origin[i]], start_hi[origin[i]]
                 bisect_one(a, branch_of(rigid(a)), b, branch_of(rigid(b)))
         halve = ~adjacent
