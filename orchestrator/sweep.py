@@ -361,15 +361,14 @@ class SchedulerError(RuntimeError):
 SCHEDULER_ANSWER_TIMEOUT = 10.0     # s: a scheduler's reply to "identity", even over a slow link
 
 
-def check_scheduler(address: str, timeout: float | None = None) -> None:
-    """Ask ``address`` who it is, within ``timeout`` seconds (SCHEDULER_ANSWER_TIMEOUT); SchedulerError
-    unless it answers as a Dask scheduler (a plain TCP server would otherwise make the client wait
-    for ever). A TCP port nothing listens on is refused at once (Dask's connect would retry it)."""
+def check_scheduler(address: str) -> None:
+    """Ask ``address`` who it is, within SCHEDULER_ANSWER_TIMEOUT seconds; SchedulerError unless it
+    answers as a Dask scheduler (a plain TCP server would otherwise make the client wait for ever).
+    A TCP port nothing listens on is refused at once (Dask's connect would retry it)."""
     import asyncio
 
-    timeout = SCHEDULER_ANSWER_TIMEOUT if timeout is None else timeout
-
     from distributed.comm import connect
+    timeout = SCHEDULER_ANSWER_TIMEOUT
     unreachable = _unreachable(address)
     if unreachable:
         raise SchedulerError(f"--scheduler {address}: {unreachable}")
