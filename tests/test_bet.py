@@ -1,14 +1,16 @@
 """BET (Eqs. 19-26) and Eq. 16 through the BET FMU, against strips computed by hand."""
 import math
+import os
 from pathlib import Path
 
 import fmpy
 import numpy as np
 import pytest
 
-from flapfsi.fmus.bet import AeroCoefficients, blade_elements, strip_loads
+from flapfsi.fmus.bet import AeroCoefficients, blade_elements, modal_forces, strip_loads
 from flapfsi.fmus.kinematics import HarmonicKinematics
-from tests.support import CDMAX, RHO, hand_strip, linear_modes, plate_wing
+from flapfsi.fmus.wing import WingModel
+from tests.support import CDMAX, RHO, hand_strip, linear_modes, logging_slave, plate_wing, second_wing
 
 
 def fmu_outputs(fmu, n_modes, Omega, dOmega, **params):
@@ -129,11 +131,6 @@ def test_a_reset_bet_reads_its_wing_again_only_where_the_file_changed(tmp_path, 
     """fmi2Reset makes pythonfmu's slave anew; what the BET makes of its wing (the wing read, its
     blade elements) is kept per process while resources/wing.npz is unchanged. A reset instance
     gives the same loads bit for bit; a wing file replaced in the FMU's folder is read again."""
-    import os
-
-    from flapfsi.fmus.bet import modal_forces
-    from flapfsi.fmus.wing import WingModel
-    from tests.support import logging_slave, second_wing
     fmu = hawkmoth_fmus["bet"]
     folder = fmpy.extract(str(fmu), str(tmp_path / "bet"))
     s, log, vr = logging_slave(fmu, folder)
