@@ -19,6 +19,9 @@ test: fmus
 	$(BIN)/python -m pytest -n auto --dist loadgroup --durations=10
 
 fmus: $(STAMP)
+	@# The project's own modules compiled here as uv compiles the packages': where Python writes no
+	@# bytecode (PYTHONDONTWRITEBYTECODE, a read-only clone) every command compiled them again (~0.1 s).
+	$(BIN)/python -m compileall -q -j 0 flapfsi fmus orchestrator
 	$(BIN)/flapfsi build
 
 # The documentation site (Sphinx: the API from its docstrings, docs/*.md, the examples' gallery run

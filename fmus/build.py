@@ -13,8 +13,10 @@ import contextlib
 import fcntl
 import hashlib
 import importlib
+import importlib.util
 import json
 import os
+import py_compile
 import shutil
 import subprocess
 import sys
@@ -179,8 +181,31 @@ def install_shim(fmu: Path, model: str, shim: Path | None, feedthrough: dict | N
                 dst.write(shim, f"binaries/linux64/{model}.so")
             else:
                 dst.writestr(item, data)
+            if item.filename.startswith("resources/") and item.filename.endswith(".py"):
+                dst.writestr(bytecode_path(item.filename), bytecode(data, item.filename))
         dst.writestr("resources/flapfsi_runtime.txt", runtime_settings())
     tmp.replace(fmu)
+
+
+def bytecode_path(source: str) -> str:
+    """Where this Python looks for the compiled ``source`` (``x/__pycache__/y.cpython-311.pyc``)."""
+    return importlib.util.cache_from_source(source)
+
+
+def bytecode(source: bytes, name: str) -> bytes:
+    """``source`` compiled for this Python, checked against the source's hash when imported.
+
+    A host unpacks an FMU into a new folder for each run, where no module has been compiled yet
+    (and where PYTHONDONTWRITEBYTECODE or a read-only folder keeps it so): without this, every
+    process compiled the FMUs' modules again (about 80 ms for hover's three). A hash, not a
+    timestamp, because unpacking does not keep the files' times; another Python version ignores
+    it and compiles the source."""
+    with tempfile.TemporaryDirectory(prefix="flapfsi_pyc_") as tmp:
+        py, pyc = Path(tmp) / "source.py", Path(tmp) / "source.pyc"
+        py.write_bytes(source)
+        py_compile.compile(str(py), str(pyc), dfile=name, doraise=True,
+                           invalidation_mode=py_compile.PycInvalidationMode.CHECKED_HASH)
+        return pyc.read_bytes()
 
 
 @contextlib.contextmanager

@@ -1,4 +1,10 @@
 """Built FMUs: valid model descriptions, unique module names, reuse in one process."""
+import importlib.util
+import json
+import marshal
+import os
+import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
@@ -26,7 +32,7 @@ def test_each_fmu_ships_its_modules_under_its_own_name(hawkmoth_fmus):
         tops[name] = {n.split("/")[1] for n in names if n.startswith("resources/") and n.count("/") >= 2}
         assert f"flapfsi_{name}_{digest}_lib" in tops[name]
         assert ("resources/wing.npz" in names) == ROLES[name].needs_wing
-    own = [t - {"pythonfmu"} for t in tops.values()]
+    own = [t - {"pythonfmu", "__pycache__"} for t in tops.values()]
     assert not set.intersection(*own)                 # no shared package name between FMUs
 
 
@@ -83,6 +89,42 @@ print("ok", res["alpha"][-1])
 """
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0 and done.stdout.startswith("ok"), done.stderr[-3000:]
+
+
+def test_each_module_ships_its_bytecode_checked_against_its_source(hawkmoth_fmus):
+    """Hash-based (PEP 552, checked): valid however the unpacking sets the files' times."""
+    for fmu in hawkmoth_fmus.values():
+        with zipfile.ZipFile(fmu) as z:
+            sources = [n for n in z.namelist() if n.startswith("resources/") and n.endswith(".py")]
+            assert len(sources) > 10
+            for name in sources:
+                source, pyc = z.read(name), z.read(importlib.util.cache_from_source(name))
+                assert pyc[:4] == importlib.util.MAGIC_NUMBER
+                assert int.from_bytes(pyc[4:8], "little") == 0b11, name      # hash-based, checked
+                assert pyc[8:16] == importlib.util.source_hash(source), name
+                assert marshal.loads(pyc[16:]) == compile(source, name, "exec", dont_inherit=True), name
+
+
+def test_a_host_compiles_none_of_an_fmus_modules(hawkmoth_fmus, tmp_path):
+    """Every run unpacks the FMUs into a new folder; PYTHONDONTWRITEBYTECODE as on this machine."""
+    script = tmp_path / "compiled.py"
+    script.write_text(f"""
+import importlib._bootstrap_external as bootstrap, json, sys
+import fmpy
+compiled, original = [], bootstrap.SourceLoader.source_to_code
+def source_to_code(self, data, path, *args, **kwargs):
+    compiled.append(str(path))
+    return original(self, data, path, *args, **kwargs)
+bootstrap.SourceLoader.source_to_code = source_to_code
+for fmu in {sorted(map(str, hawkmoth_fmus.values()))!r}:
+    fmpy.simulate_fmu(fmu, stop_time=2e-3, step_size=1e-3)
+print(json.dumps(compiled))
+""")
+    env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1"}
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env, check=True)
+    compiled = json.loads(out.stdout.splitlines()[-1])
+    assert [p for p in compiled if "/resources/" in p] == []
+    assert "flapfsi_" not in " ".join(compiled)
 
 
 def test_only_the_platform_built_and_tested_is_shipped(hawkmoth_fmus):
