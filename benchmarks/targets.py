@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import resource
 import statistics
 import subprocess
 import sys
@@ -57,18 +58,24 @@ def two_way_ratio(library, repeat: int) -> tuple[float, float, float]:
     return min(two) / min(one), sweeps, min(one)
 
 
-def make_test_minutes() -> tuple[float, int]:
-    """Minutes of ``make test`` on a fresh clone of HEAD, and its exit status."""
+def make_test_minutes() -> tuple[float, float, str, int]:
+    """Minutes of ``make test`` on a fresh clone of HEAD, the CPU minutes of it and its children
+    (the machine's speed drifts by half from one hour to the next; the CPU time shows it), pytest's
+    last line and the exit status."""
     with tempfile.TemporaryDirectory() as tmp:
         clone = Path(tmp) / "flapfsi"
         subprocess.run(["git", "clone", "--quiet", str(REPO), str(clone)], check=True)
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         done = subprocess.run(["make", "test"], cwd=clone, capture_output=True, text=True,
                               env={**os.environ, "CI": "true"})
         minutes = (time.perf_counter() - t0) / 60
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime) / 60
+    ends = [line.strip("= ") for line in done.stdout.splitlines() if " passed" in line and " in " in line]
     if done.returncode:
         print(done.stdout[-3000:], done.stderr[-3000:], sep="\n", file=sys.stderr)
-    return minutes, done.returncode
+    return minutes, cpu, ends[-1] if ends else "", done.returncode
 
 
 def main() -> int:
@@ -114,10 +121,10 @@ def main() -> int:
                  "<= 6", direct <= 6))
 
     if not args.skip_make_test:
-        minutes, rc = make_test_minutes()
+        minutes, cpu, tests, rc = make_test_minutes()
         rows.append(("`make test` on a fresh clone", "6 min 55 s (334 tests)",
-                     f"{minutes:.1f} min" + ("" if rc == 0 else f" (FAILED, exit {rc})"), "<= 4 min",
-                     minutes <= 4 and rc == 0))
+                     f"{int(minutes)} min {60 * minutes % 60:.0f} s ({cpu:.1f} CPU-min; {tests})" +
+                     ("" if rc == 0 else f" (FAILED, exit {rc})"), "<= 4 min", minutes <= 4 and rc == 0))
 
     print(f"## Issue 29's figures ({platform.node()}: {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}; "
