@@ -116,9 +116,10 @@ def test_real_scheduler_and_worker_on_loopback(tmp_path, library):
         for cid in a:
             assert a[cid]["structure.q[1]|1w|mag"] == b[cid]["structure.q[1]|1w|mag"]
     finally:
+        # The worker first: one whose scheduler has gone waits for it to come back (8 s here).
         worker.terminate()
-        sched.terminate()
         worker.wait(30)
+        sched.terminate()
         sched.wait(30)
 
 
