@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import functools
 import hashlib
 import importlib
 import importlib.util
@@ -200,10 +201,17 @@ def bytecode(source: bytes, name: str) -> bytes:
     process compiled the FMUs' modules again (about 80 ms for hover's three). A hash, not a
     timestamp, because unpacking does not keep the files' times; another Python version ignores
     it and compiles the source."""
+    return _compiled(source, Path(name).name)
+
+
+@functools.lru_cache(maxsize=256)
+def _compiled(source: bytes, file_name: str) -> bytes:
+    # Once per source for all FMUs of a build: each ships the same modules under its own package
+    # name, and the file name a module's code carries is set to its real path when it is imported.
     with tempfile.TemporaryDirectory(prefix="flapfsi_pyc_") as tmp:
         py, pyc = Path(tmp) / "source.py", Path(tmp) / "source.pyc"
         py.write_bytes(source)
-        py_compile.compile(str(py), str(pyc), dfile=name, doraise=True,
+        py_compile.compile(str(py), str(pyc), dfile=file_name, doraise=True,
                            invalidation_mode=py_compile.PycInvalidationMode.CHECKED_HASH)
         return pyc.read_bytes()
 
