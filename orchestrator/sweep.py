@@ -581,7 +581,7 @@ def _run(sweep, out, library, counts, workers, scheduler, progress, stop_after, 
 def _quiet_cluster(n_workers: int, work_dir: Path):
     """A local cluster whose processes ignore SIGINT and SIGHUP: Ctrl-C or a closed terminal
     reaches the whole process group, and the workers would each print a traceback; this process
-    handles it."""
+    handles it. Its workers leave out dask's heartbeat-race message at shutdown (worker_logs)."""
     import signal
 
     import dask
@@ -596,9 +596,11 @@ def _quiet_cluster(n_workers: int, work_dir: Path):
         # of worker memory in a long sweep (10^4 cases: 98 -> 455 MB a worker); its logs keep
         # 10^3-10^4 entries per kind and the system monitor an hour of samples (~2.7 kB a case
         # more, 23 Python objects). Sweeps need none of them: each case's record is its JSON file.
+        preload = list(dask.config.get("distributed.worker.preload", None) or []) + [f"{__package__}.worker_logs"]
         with dask.config.set({"distributed.worker.profile.enabled": False,
                               "distributed.admin.log-length": 100, "distributed.admin.low-level-log-length": 100,
-                              "distributed.admin.system-monitor.log-length": 120}):
+                              "distributed.admin.system-monitor.log-length": 120,
+                              "distributed.worker.preload": preload}):
             return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
                                 dashboard_address=":0", silence_logs=40,        # no fixed port
                                 local_directory=str(work_dir),                 # removed at the end

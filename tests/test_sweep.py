@@ -184,6 +184,42 @@ def test_ctrl_c_keeps_the_finished_cases(tmp_path, hawkmoth_fmus, signame, code)
     assert len(list(cases.glob("*.json"))) == 4
 
 
+QUIET_WORKERS = """
+import logging, sys
+from pathlib import Path
+from distributed import Client
+from flapfsi.orchestrator.sweep import _quiet_cluster
+
+def log_in_worker():
+    log = logging.getLogger("distributed.worker")
+    try:
+        raise OSError("Stream is closed")
+    except OSError:
+        log.exception("Failed to communicate with scheduler during heartbeat.")
+        log.exception("Some other worker failure.")
+    return True
+
+if __name__ == "__main__":
+    cluster = _quiet_cluster(1, Path(sys.argv[1]))
+    with Client(cluster) as client:
+        assert all(client.run(log_in_worker).values())
+    cluster.close()
+"""
+
+
+def test_a_sweeps_workers_drop_only_the_heartbeat_race_at_shutdown(tmp_path):
+    """dask/distributed#7891: a worker's heartbeat on the wire as the cluster closes logged a
+    traceback, which failed the SIGHUP case of the Ctrl-C test once. The workers' other errors pass."""
+    script = tmp_path / "quiet.py"
+    script.write_text(QUIET_WORKERS)
+    done = subprocess.run([sys.executable, str(script), str(tmp_path / "work")], capture_output=True, text=True,
+                          timeout=120, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert "Some other worker failure." in done.stderr and "OSError: Stream is closed" in done.stderr
+    assert "during heartbeat" not in done.stderr
+    assert done.stderr.count("Traceback") == 1
+
+
 def test_a_sweep_leaves_no_temporary_folders(tmp_path, library, monkeypatch):
     import tempfile
     scratch = tmp_path / "scratch"
