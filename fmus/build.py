@@ -183,31 +183,21 @@ def install_shim(fmu: Path, model: str, shim: Path | None, feedthrough: dict | N
             else:
                 dst.writestr(item, data)
             if item.filename.startswith("resources/") and item.filename.endswith(".py"):
-                dst.writestr(bytecode_path(item.filename), bytecode(data, item.filename))
+                dst.writestr(importlib.util.cache_from_source(item.filename), bytecode(data, Path(item.filename).name))
         dst.writestr("resources/flapfsi_runtime.txt", runtime_settings())
     tmp.replace(fmu)
 
 
-def bytecode_path(source: str) -> str:
-    """Where this Python looks for the compiled ``source`` (``x/__pycache__/y.cpython-311.pyc``)."""
-    return importlib.util.cache_from_source(source)
-
-
-def bytecode(source: bytes, name: str) -> bytes:
+@functools.lru_cache(maxsize=256)
+def bytecode(source: bytes, file_name: str) -> bytes:
     """``source`` compiled for this Python, checked against the source's hash when imported.
 
     A host unpacks an FMU into a new folder for each run, where no module has been compiled yet
     (and where PYTHONDONTWRITEBYTECODE or a read-only folder keeps it so): without this, every
     process compiled the FMUs' modules again (about 80 ms for hover's three). A hash, not a
     timestamp, because unpacking does not keep the files' times; another Python version ignores
-    it and compiles the source."""
-    return _compiled(source, Path(name).name)
-
-
-@functools.lru_cache(maxsize=256)
-def _compiled(source: bytes, file_name: str) -> bytes:
-    # Once per source for all FMUs of a build: each ships the same modules under its own package
-    # name, and the file name a module's code carries is set to its real path when it is imported.
+    it and compiles the source. Cached: the FMUs of a build ship the same modules under their own
+    package names, and a module's code gets its real path as its file name when it is imported."""
     with tempfile.TemporaryDirectory(prefix="flapfsi_pyc_") as tmp:
         py, pyc = Path(tmp) / "source.py", Path(tmp) / "source.pyc"
         py.write_bytes(source)
