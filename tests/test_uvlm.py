@@ -9,7 +9,6 @@ import subprocess
 import sys
 
 import numpy as np
-import pterasoftware as ps
 import pytest
 
 from flapfsi.fmus.aero_table import read_table
@@ -30,6 +29,11 @@ from flapfsi.uvlm import (
 
 from .support import SCENARIOS, plate_wing
 
+# On one pytest-xdist worker: Ptera Software takes 2-3 s to import, and in a new environment numba
+# compiles its kernels in the first process that calls them (about 16 s); each worker did both.
+# Imported where a test needs it, not at collection, which every worker does.
+pytestmark = pytest.mark.xdist_group("ptera_software")
+
 HAWKMOTH = WingModel.load(SCENARIOS / "wings" / "hawkmoth.npz")
 
 
@@ -44,6 +48,7 @@ def tapered_plate():
 def panels_of(wing, nc, ns):
     """Centroids, areas and corners of the Ptera panels flapfsi builds for ``wing`` (wing frame = geometry axes
     at rest)."""
+    import pterasoftware as ps
     plane = _airplane(ps, wing, UvlmSettings(chordwise=nc, spanwise=ns))
     panels = plane.wings[0].panels.ravel()
     corners = np.array([[p.Frpp_G_Cg, p.Flpp_G_Cg, p.Blpp_G_Cg, p.Brpp_G_Cg] for p in panels])
@@ -116,6 +121,8 @@ def test_general_kinematics_about_the_hinge():
                            "gamma_mean": 0.05, "gamma0": 0.1, "phi_gamma": -0.7})
     case = _case(wing, kinematics=k)
     c, _, _ = panels_of(wing, 3, 6)
+    import pterasoftware as ps
+
     from flapfsi.uvlm import _airplane, _base_and_amplitude, _movement
     eta0, _ = _base_and_amplitude(case)
     plane = _airplane(ps, wing, UvlmSettings(chordwise=3, spanwise=6), np.degrees(eta0))
@@ -137,6 +144,7 @@ def test_steady_lift_slope_of_a_rectangular_plate():
     a rectangular flat plate of aspect ratio 6 has a lift slope within 7 % of Helmbold's
     2 pi A / (2 + sqrt(A^2 + 4)) = 4.53 per rad, below it (a lifting surface of rectangular planform
     lies under the elliptic-loading formula: Katz and Plotkin's vortex lattice gives about 4.3)."""
+    import pterasoftware as ps
     chord, A = 0.01, 6.0
     wing = plate_wing(0.0, A * chord, [0.0, 0.0], [chord, chord], [lambda x, y: y ** 2, lambda x, y: x * y])
     slopes = []
