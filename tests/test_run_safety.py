@@ -55,10 +55,19 @@ def wait_for(predicate, timeout=120.0, what="condition"):
 
 
 def rows_in(path: Path) -> int:
+    """Rows written so far (less the header). The recorder reserves the file's whole size up front
+    (posix_fallocate: zeros), so the rows end at the first NUL; the rest is never read."""
+    newlines = 0
     try:
-        return max(path.read_text().count("\n") - 1, 0)
+        with open(path, "rb") as fh:
+            while chunk := fh.read(1 << 20):
+                end = chunk.find(b"\0")
+                newlines += chunk.count(b"\n", 0, len(chunk) if end < 0 else end)
+                if end >= 0:
+                    break
     except OSError:
         return 0
+    return max(newlines - 1, 0)
 
 
 @pytest.fixture(scope="module")
