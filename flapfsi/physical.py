@@ -232,8 +232,14 @@ class PhysicalResults:
         return out
 
 
+_CARRIED: dict[str, WingModel] = {}     # sha256 of a carried wing.npz -> the wing read from it
+
+
 def carried_wing(sc, inst: str) -> WingModel | None:
-    """The wing an instance's FMU carries (its resources/wing.npz: what the run used), or None."""
+    """The wing an instance's FMU carries (its resources/wing.npz: what the run used), or None.
+    Kept by the digest of those bytes: a sweep's cases run the same FMU files unpacked anew, and
+    reading the wing and building its thin-plate spline cost each case about 11 ms."""
+    import hashlib
     import io
     import zipfile
     try:
@@ -243,8 +249,15 @@ def carried_wing(sc, inst: str) -> WingModel | None:
         return None
     if data is None:
         return None
-    with np.load(io.BytesIO(data), allow_pickle=False) as npz:
-        return WingModel.from_arrays({k: npz[k] for k in npz.files}, origin=f"{sc.fmu_files[inst]}:resources/wing.npz")
+    key = hashlib.sha256(data).hexdigest()
+    wing = _CARRIED.get(key)
+    if wing is None:
+        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+            wing = WingModel.from_arrays({k: npz[k] for k in npz.files}, origin=f"{sc.fmu_files[inst]}:resources/wing.npz")
+        if len(_CARRIED) >= 16:
+            _CARRIED.clear()
+        _CARRIED[key] = wing
+    return wing
 
 
 def for_scenario(sc, flight: Flight | None = None) -> PhysicalResults | None:

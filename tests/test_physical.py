@@ -191,3 +191,43 @@ def test_a_sweep_case_reports_the_physical_results_of_its_run(tmp_path, hawkmoth
     assert row["weight_support"] == pytest.approx(ph["lift"]["weight_support"], rel=1e-12)
     assert row["tip_peak_mm"] == pytest.approx(ph["deformation"]["tip_peak_deflection_mm"], rel=1e-12)
     assert row["force_mean_X_N"] == pytest.approx(ph["force"]["mean_N"][0], rel=1e-12)
+
+
+def test_the_wing_an_fmu_carries_is_read_once_per_content(tmp_path, hawkmoth_fmus):
+    """Each case of a sweep runs FMU files unpacked anew; reading the carried wing and building
+    its thin-plate spline again was a third of a case's cost beyond its stepping (11 of 34 ms).
+    The wing is kept by the digest of its wing.npz: the same bytes anywhere give the same wing,
+    other bytes (another wing in an FMU of the same name) their own."""
+    import dataclasses
+    import shutil
+    import types
+    import zipfile
+
+    from flapfsi.fmus.wing import WingModel
+    from flapfsi.library import DEFAULT_WING
+    from flapfsi.physical import carried_wing
+
+    fmu = hawkmoth_fmus["structure"]
+    first, second = tmp_path / "a" / fmu.name, tmp_path / "b" / fmu.name
+    for path in (first, second):
+        path.parent.mkdir()
+        shutil.copy(fmu, path)
+    other_wing = WingModel.load(DEFAULT_WING)
+    other_wing = dataclasses.replace(other_wing, f_n=1.25 * other_wing.f_n)
+    other = tmp_path / "c" / fmu.name
+    other.parent.mkdir()
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(other, "w", zipfile.ZIP_DEFLATED) as dst:
+        for item in src.infolist():
+            data = other_wing.to_bytes() if item.filename == "resources/wing.npz" else src.read(item)
+            dst.writestr(item.filename, data)
+
+    def wing_of(path):
+        return carried_wing(types.SimpleNamespace(fmu_files={"structure": path}), "structure")
+
+    a, b, c = wing_of(first), wing_of(second), wing_of(other)
+    assert b is a and c is not a
+    shipped = WingModel.load(DEFAULT_WING)
+    np.testing.assert_array_equal(a.f_n, shipped.f_n)
+    np.testing.assert_array_equal(a.phi, shipped.phi)
+    np.testing.assert_array_equal(c.f_n, 1.25 * shipped.f_n)
+    np.testing.assert_array_equal(c.phi, shipped.phi)
