@@ -92,7 +92,8 @@ def test_the_stability_check_is_worked_out_once_per_scenario(tmp_path, hawkmoth_
     real = analysis.floquet
     monkeypatch.setattr(analysis, "floquet", lambda model: calls.append(1) or real(model))
     build = hawkmoth_fmus["bet"].parent
-    shutil.rmtree(build.parent / "stability", ignore_errors=True)     # what another test stored
+    shutil.rmtree(build.parent / "stability", ignore_errors=True)     # what another test stored,
+    monkeypatch.setattr(flapfsi.api, "_STABILITY", {})               # on disk and in this process
     sc = flapfsi.load_scenario(hover_tables(), base_dir=tmp_path, build_dir=build)
     first = flapfsi.api.stability_warnings(sc)
     assert flapfsi.api.stability_warnings(sc) == first == [] and len(calls) == 1    # hover is stable
