@@ -48,11 +48,12 @@ class FlapFsiLibrary:
                 return [(key, "unknown key; expected file")]
         if "file" in table and not isinstance(table["file"], str):
             return [("file", f"expected a path to a wing .npz file, got {table['file']!r}")]
+        path = self.wing_path(table, base_dir)
         try:
-            WingModel.load(self.wing_path(table, base_dir))
-        except WingFileError as exc:
-            return [("file", str(exc))]
-        return []
+            problem = _WING_CHECKS(path, _wing_problem)   # once while the file is unchanged (sweeps)
+        except OSError:                                   # missing or unreadable: the loader says which
+            problem = _wing_problem(path)
+        return [("file", problem)] if problem else []
 
     @staticmethod
     def check_extra(name: str, table: dict) -> list[tuple[str, str]]:
@@ -93,6 +94,16 @@ class FlapFsiLibrary:
 
 
 _WING_DIGESTS = FileCache()
+_WING_CHECKS = FileCache()
+
+
+def _wing_problem(path: Path) -> str | None:
+    """Why the wing file cannot be used, or None."""
+    try:
+        WingModel.load(path)
+    except WingFileError as exc:
+        return str(exc)
+    return None
 
 
 def fmu_wing_digest(path: Path) -> str | None:

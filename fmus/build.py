@@ -88,13 +88,25 @@ def shipped_sources() -> list[Path]:
                   if p.name not in NOT_SHIPPED and "__pycache__" not in p.parts)
 
 
+_SOURCE_DIGEST: dict = {}      # the shipped files' (path, mtime, size) -> their digest, the last one
+
+
 def source_digest() -> str:
-    h = hashlib.sha256()
-    for p in shipped_sources() + [SHIM_SOURCE]:
-        h.update(p.relative_to(PACKAGE_DIR).as_posix().encode())
-        h.update(b"\0")
-        h.update(p.read_bytes())
-    return h.hexdigest()[:12]
+    """The shipped source's digest, kept while every file keeps its modification time and size
+    (a sweep checks each case's FMUs against it: reading the files twice a case cost 3 ms)."""
+    files = shipped_sources() + [SHIM_SOURCE]
+    key = tuple((str(p), st.st_mtime_ns, st.st_size) for p, st in ((p, p.stat()) for p in files))
+    digest = _SOURCE_DIGEST.get(key)
+    if digest is None:
+        h = hashlib.sha256()
+        for p in files:
+            h.update(p.relative_to(PACKAGE_DIR).as_posix().encode())
+            h.update(b"\0")
+            h.update(p.read_bytes())
+        digest = h.hexdigest()[:12]
+        _SOURCE_DIGEST.clear()
+        _SOURCE_DIGEST[key] = digest
+    return digest
 
 
 def file_digest(path: Path) -> str:

@@ -217,3 +217,41 @@ def test_each_output_declares_the_inputs_it_follows_directly(hawkmoth_fmus, role
             assert {"q[1]", "q[2]", "dq[1]", "dq[2]"} <= seen["Q[1]"], seen["Q[1]"]
     if role in ("structure", "table", "kinematics"):
         assert all(d == set() for d in declared.values())
+
+
+def test_the_source_digest_follows_every_change_of_a_shipped_file(tmp_path, monkeypatch):
+    """A sweep checks each case's FMUs against the source (build_key), which read and hashed the
+    ~20 shipped files twice a case (3 ms of the sweep's own process). The digest is kept while
+    every file keeps its modification time and size, and is worked out anew when one changes,
+    is added or is removed; it always equals the hash of the files as they are."""
+    import hashlib
+    import shutil
+
+    from flapfsi.fmus import build
+
+    package = tmp_path / "fmus"
+    shutil.copytree(build.PACKAGE_DIR, package, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(build, "PACKAGE_DIR", package)
+    monkeypatch.setattr(build, "SHIM_SOURCE", package / "native" / "flapfsi_shim.c")
+
+    def from_scratch() -> str:
+        h = hashlib.sha256()
+        for p in build.shipped_sources() + [build.SHIM_SOURCE]:
+            h.update(p.relative_to(package).as_posix().encode() + b"\0" + p.read_bytes())
+        return h.hexdigest()[:12]
+
+    reads = []
+    real_read = Path.read_bytes
+    monkeypatch.setattr(Path, "read_bytes", lambda self: reads.append(self) or real_read(self))
+    first = build.source_digest()
+    assert first == from_scratch()
+    reads.clear()
+    assert build.source_digest() == first and reads == []          # unchanged: nothing read again
+    (package / "bet.py").write_text((package / "bet.py").read_text() + "\n# changed\n")
+    changed = build.source_digest()
+    assert changed == from_scratch() != first
+    (package / "extra.py").write_text("X = 1\n")
+    added = build.source_digest()
+    assert added == from_scratch() not in (first, changed)
+    (package / "extra.py").unlink()
+    assert build.source_digest() == changed == from_scratch()

@@ -152,3 +152,29 @@ def test_import_with_probes_and_show_them(tmp_path, hawkmoth_wing, capsys):
     assert main(["wing", "import", str(csv), "--out", str(tmp_path / "bad.npz"), "--length-unit", "mm",
                  "--mass-unit", "mg", "--probes", str(probes)]) == 2
     assert "probe 1 at (0.04, 0.02) m is off the planform" in capsys.readouterr().err
+
+
+def test_the_scenarios_wing_is_checked_again_when_its_file_changes(tmp_path, monkeypatch):
+    """A sweep loads each case's scenario, whose [wing] check read and validated the wing file
+    every time (3.4 ms a case). The check is kept while the file keeps its modification time and
+    size: a file replaced by a broken one is refused at once, and a missing one named."""
+    import os
+
+    from flapfsi.library import DEFAULT_WING, FlapFsiLibrary
+
+    loads = []
+    real_load = WingModel.load.__func__
+    monkeypatch.setattr(WingModel, "load", classmethod(lambda cls, path: loads.append(path) or real_load(cls, path)))
+    library = FlapFsiLibrary(tmp_path / "build")
+    wing = tmp_path / "wing.npz"
+    wing.write_bytes(DEFAULT_WING.read_bytes())
+    assert library.check_section({"file": "wing.npz"}, tmp_path) == []
+    assert library.check_section({"file": "wing.npz"}, tmp_path) == [] and len(loads) == 1
+    stat = wing.stat()
+    wing.write_bytes(b"not a wing" + bytes(100))
+    os.utime(wing, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1))
+    (key, message), = library.check_section({"file": "wing.npz"}, tmp_path)
+    assert key == "file" and "not a readable .npz archive" in message
+    wing.unlink()
+    (key, message), = library.check_section({"file": "wing.npz"}, tmp_path)
+    assert key == "file" and "file not found" in message
