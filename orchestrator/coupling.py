@@ -172,27 +172,27 @@ class IQNILS(Acceleration):
         m, n = V.shape[0], V.shape[1] - 1
         G = V.T @ V
         rest2 = np.diagonal(G).copy()
-        limit = (self.filter * self.filter) * rest2
-        limit[limit <= 0.0] = np.inf            # a zero column is never kept
-        limit[n] = np.inf
+        f2 = self.filter * self.filter
+        limit = [x if x > 0.0 else math.inf for x in (f2 * rest2[:n]).tolist()]   # a zero column is never kept
         C = np.empty((min(m, n), n + 1))
         keep = []
         j = 0
-        while j < n and len(keep) < m:
-            ok = rest2[j:n] >= limit[j:n]
-            off = int(ok.argmax())
-            if not ok[off]:
+        left = rest2.tolist()       # the next kept column is picked in floats: a dozen columns, few numpy calls
+        while len(keep) < m:
+            while j < n and not left[j] >= limit[j]:
+                j += 1
+            if j == n:
                 break
-            j += off
             k = len(keep)
             row = C[k]
             if k:
                 np.subtract(G[j], C[:k, j] @ C[:k], out=row)
             else:
                 row[:] = G[j]
-            row *= 1.0 / math.sqrt(rest2[j])
+            row *= 1.0 / math.sqrt(left[j])
             row[:j] = 0.0
             rest2 -= row * row
+            left = rest2.tolist()
             keep.append(j)
             j += 1
         return keep, C
