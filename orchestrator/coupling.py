@@ -173,13 +173,13 @@ class IQNILS(Acceleration):
         G = V.T @ V
         rest2 = np.diagonal(G).copy()
         f2 = self.filter * self.filter
-        limit = [x if x > 0.0 else math.inf for x in (f2 * rest2[:n]).tolist()]   # a zero column is never kept
+        limit = [f2 * x if x > 0.0 else math.inf for x in rest2[:n].tolist()]     # a zero column is never kept
         C = np.empty((min(m, n), n + 1))
         keep = []
         j = 0
         left = rest2.tolist()       # the next kept column is picked in floats: a dozen columns, few numpy calls
         while len(keep) < m:
-            while j < n and not left[j] >= limit[j]:
+            while j < n and not (left[j] >= limit[j] and left[j] > 0.0):      # filter 0: any column not in the span
                 j += 1
             if j == n:
                 break

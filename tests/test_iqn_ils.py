@@ -79,3 +79,26 @@ def test_a_linear_problem_converges_in_its_dimension_and_then_at_once():
             x = acc.next(x, A @ x + b)
         acc.end_step()
         np.testing.assert_allclose(x, exact, rtol=1e-10, atol=1e-12)
+
+
+def test_a_filter_of_zero_keeps_every_independent_column():
+    """``filter = 0`` (which the scenario accepts) drops only columns with nothing outside the span
+    of the newer ones. It dropped every column, so IQN-ILS ran as constant relaxation: on the
+    linear problem above the first step was still far from the fixed point after m + 2
+    evaluations (-7.7 for -17.5), where the secant columns reach it."""
+    m = 5
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(m, m)) * 0.5
+    b = rng.normal(size=m)
+    exact = np.linalg.solve(np.eye(m) - A, b)
+    acc = IQNILS(relaxation=0.5, reuse=4, filter=0.0)
+    acc.start_step(np.ones(m))
+    x = np.zeros(m)
+    for _ in range(m + 2):
+        x = acc.next(x, A @ x + b)
+    np.testing.assert_allclose(x, exact, rtol=1e-10, atol=1e-12)
+    # a repeated evaluation adds a zero column, which is never kept (nor divided by)
+    h = A @ x + b
+    again = acc.next(x, h)
+    assert np.all(np.isfinite(again))
+    np.testing.assert_allclose(acc.next(x, h), exact, rtol=1e-10, atol=1e-12)
