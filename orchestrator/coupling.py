@@ -29,9 +29,9 @@ class ConvergenceMeasure:
     def check(self, r: np.ndarray, h: np.ndarray, groups: list[slice]) -> tuple[bool, float]:
         """(converged, worst relative residual over the groups)."""
         ok, worst = True, 0.0
+        rs, hs = r.tolist(), h.tolist()     # a few values a group: math.hypot beats two numpy dots
         for g in groups:
-            rg, hg = r[g], h[g]
-            nr, nh = math.sqrt(rg @ rg), math.sqrt(hg @ hg)
+            nr, nh = math.hypot(*rs[g]), math.hypot(*hs[g])
             rel = nr / nh if nh > 0 else (0.0 if nr == 0 else np.inf)
             worst = max(worst, rel)
             ok &= (nr <= self.absolute) or (rel <= self.relative)

@@ -102,3 +102,23 @@ def test_a_filter_of_zero_keeps_every_independent_column():
     again = acc.next(x, h)
     assert np.all(np.isfinite(again))
     np.testing.assert_allclose(acc.next(x, h), exact, rtol=1e-10, atol=1e-12)
+
+
+def test_the_convergence_measure_takes_each_group_by_its_own_norms():
+    """preCICE's measures per group, all groups required, against norms worked out here: a group
+    passes by its relative residual or by the absolute one; a group whose outputs are zero passes
+    only with a zero residual; the worst relative residual is reported."""
+    from flapfsi.orchestrator.coupling import ConvergenceMeasure
+    groups = [slice(0, 2), slice(2, 5), slice(5, 6)]
+    h = np.array([3.0, 4.0, 1e-3, 2e-3, 2e-3, 0.0])
+    r = np.array([3e-7, 4e-7, 1e-10, 2e-10, 2e-10, 0.0])
+    rel = [np.linalg.norm(r[g]) / np.linalg.norm(h[g]) if np.linalg.norm(h[g]) else 0.0 for g in groups]
+    assert rel[0] == pytest.approx(1e-7) and rel[1] == pytest.approx(1e-7)
+    ok, worst = ConvergenceMeasure(relative=2e-7).check(r, h, groups)
+    assert ok and worst == pytest.approx(max(rel), rel=1e-15)
+    assert not ConvergenceMeasure(relative=5e-8).check(r, h, groups)[0]
+    assert ConvergenceMeasure(relative=5e-8, absolute=6e-7).check(r, h, groups)[0]   # |r| = 5e-7, 3e-10
+    r[5] = 1e-12                                   # a residual where the outputs are zero
+    ok, worst = ConvergenceMeasure(relative=2e-7).check(r, h, groups)
+    assert not ok and worst == np.inf
+    assert ConvergenceMeasure(relative=2e-7, absolute=1e-12).check(r, h, groups)[0]
