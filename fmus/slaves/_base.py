@@ -402,10 +402,15 @@ class FlapFsiSlave(Fmi2Slave):
         if trusted:
             if self._dynamic_fields is None:
                 self._dynamic_fields = tuple(n for n in self.STATE if "." not in n and n not in self._parameter_fields)
-            names = self._dynamic_fields
-        else:
-            names = self.STATE
-        for name in names:
+            ndarray = np.ndarray
+            for name in self._dynamic_fields:     # saved by this instance as it is: the shapes fit
+                current = getattr(self, name, None)
+                if type(current) is ndarray:
+                    current[...] = values[name]
+                else:
+                    setattr(self, name, values[name])
+            return
+        for name in self.STATE:
             if "." in name:
                 continue
             current, value = getattr(self, name, None), values[name]

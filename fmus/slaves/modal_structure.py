@@ -25,6 +25,7 @@ class ModalStructure(FlapFsiSlave):
         "integrator.Q_inertial": "f8[]?", "integrator.sample_t": "f8[]?", "integrator.samples": "f8[,]?",
         "integrator.Q_means.ends": "f8[]?", "integrator.Q_means.means": "f8[,]?",
         "integrator.Q_means.start_value": "f8[]?"}
+    _HIDDEN = tuple((name, name.split(".", 1)[1]) for name in STATE if name.startswith("integrator."))
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -133,7 +134,7 @@ class ModalStructure(FlapFsiSlave):
         if values["integrator.t"] is None:
             self.integrator = None
             return
-        hidden = {k.split(".", 1)[1]: v for k, v in values.items() if k.startswith("integrator.")}
+        hidden = {short: values[name] for name, short in self._HIDDEN}
         if not (trusted and self.integrator is not None):
             self._check_hidden(hidden)
             if self.integrator is None or self._integrator_config != self._config():
