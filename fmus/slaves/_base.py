@@ -398,7 +398,7 @@ class FlapFsiSlave(Fmi2Slave):
     def restore_part(self, values: dict, trusted: bool = False) -> None:
         """Set the fields of ``STATE``; subclasses handle their hidden fields first. ``trusted``:
         a state this instance saved, its parameters unchanged since: they are not set again, and
-        subclasses need not check the hidden fields' shapes."""
+        no field's shape is checked (here or in subclasses' hidden fields)."""
         if trusted:
             if self._dynamic_fields is None:
                 self._dynamic_fields = tuple(n for n in self.STATE if "." not in n and n not in self._parameter_fields)
