@@ -106,13 +106,19 @@ def _wing_problem(path: Path) -> str | None:
     return None
 
 
+def fmu_wing_bytes(path: Path) -> bytes | None:
+    """The bytes of the wing an FMU carries (its resources/wing.npz), None if it carries none or
+    is no readable archive."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            return z.read("resources/wing.npz") if "resources/wing.npz" in z.namelist() else None
+    except ZIP_READ_ERRORS:
+        return None
+
+
 def fmu_wing_digest(path: Path) -> str | None:
     """sha256 of the wing an FMU carries (its resources/wing.npz), None if it carries none."""
     def digest(p: Path):
-        try:
-            with zipfile.ZipFile(p) as z:
-                data = z.read("resources/wing.npz") if "resources/wing.npz" in z.namelist() else None
-        except ZIP_READ_ERRORS:
-            data = None
+        data = fmu_wing_bytes(p)
         return None if data is None else hashlib.sha256(data).hexdigest()
     return _WING_DIGESTS(path, digest)

@@ -18,7 +18,7 @@ import numpy as np
 
 from flapfsi.fmus.kinematics import rotation
 from flapfsi.fmus.modal import ModalParameters, modal_energies
-from flapfsi.fmus.wing import DEFAULT_PROBE_SPAN, ZIP_READ_ERRORS, WingModel, elastic_twist, inertial_power
+from flapfsi.fmus.wing import DEFAULT_PROBE_SPAN, WingModel, elastic_twist, inertial_power
 from flapfsi.orchestrator.harmonics import harmonics
 from flapfsi.orchestrator.scenario import parameter_values
 
@@ -241,12 +241,9 @@ def carried_wing(sc, inst: str) -> WingModel | None:
     reading the wing and building its thin-plate spline cost each case about 11 ms."""
     import hashlib
     import io
-    import zipfile
-    try:
-        with zipfile.ZipFile(sc.fmu_files[inst]) as z:
-            data = z.read("resources/wing.npz") if "resources/wing.npz" in z.namelist() else None
-    except ZIP_READ_ERRORS:
-        return None
+
+    from flapfsi.library import fmu_wing_bytes
+    data = fmu_wing_bytes(sc.fmu_files[inst])
     if data is None:
         return None
     key = hashlib.sha256(data).hexdigest()
