@@ -13,10 +13,12 @@ run: fmus
 	@$(BIN)/flapfsi plot runs/hover > /dev/null && echo "  figures: runs/hover/figures/*.png (and .csv of their data); compare runs with" \
 	  "$(BIN)/flapfsi plot runs/hover runs/OTHER, spanwise loads with $(BIN)/flapfsi plot --spanwise RUN (docs/figures.md)"
 
+# The suite and the documentation write the bytecode of the extras they import into .venv once,
+# even where PYTHONDONTWRITEBYTECODE is set (their processes compiled it again each time).
 test: fmus
 	$(BIN)/ruff check .
 	$(BIN)/python -m tests.layers
-	$(BIN)/python -m pytest -n auto --dist loadgroup --durations=10
+	PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest -n auto --dist loadgroup --durations=10
 
 fmus: $(STAMP)
 	@# The project's own modules compiled here as uv compiles the packages': where Python writes no
@@ -28,7 +30,7 @@ fmus: $(STAMP)
 # as written, from scratch: about two minutes) in build/docs/index.html.
 docs: fmus
 	rm -rf docs/gallery build/docs
-	$(BIN)/sphinx-build -W --keep-going -E -q -b html docs build/docs
+	PYTHONDONTWRITEBYTECODE= $(BIN)/sphinx-build -W --keep-going -E -q -b html docs build/docs
 	@echo "  documentation: build/docs/index.html"
 
 # Timings for docs/benchmarks.md (about 40 minutes: the 1,000-case sweep and make test on a fresh
@@ -45,9 +47,13 @@ $(STAMP): pyproject.toml
 	@test -n "$(PYTHON)" || { echo "flapfsi needs Python 3.11 or newer: run make PYTHON=/path/to/python3.11"; exit 1; }
 	$(PYTHON) -m venv $(VENV)
 	@# uv (from PyPI) installs the same packages as pip in under half the time (22 s here against
-	@# 56 s: downloads and bytecode compilation in parallel); pip where uv cannot be had.
+	@# 56 s: downloads and bytecode compilation in parallel); pip where uv cannot be had. What the
+	@# commands import is compiled to bytecode here (--compile-bytecode compiles the whole
+	@# environment); the test and documentation extras (pterasoftware's vtk, OpenGL, pandas, numba:
+	@# 5,700 more files, of which the suite imports a fifth) are compiled as they are first imported.
 	if $(BIN)/python -m pip install --quiet --disable-pip-version-check uv; then \
-	  $(BIN)/python -m uv pip install --quiet --compile-bytecode --python $(BIN)/python -e ".[test]"; \
+	  $(BIN)/python -m uv pip install --quiet --compile-bytecode --python $(BIN)/python -e . && \
+	  $(BIN)/python -m uv pip install --quiet --python $(BIN)/python -e ".[test]"; \
 	else \
 	  $(BIN)/python -m pip install --quiet --upgrade pip && $(BIN)/python -m pip install --quiet -e ".[test]"; \
 	fi
