@@ -50,7 +50,7 @@ $(STAMP): pyproject.toml
 	@# 56 s: downloads and bytecode compilation in parallel); pip where uv cannot be had. What the
 	@# commands import is compiled to bytecode here (--compile-bytecode compiles the whole
 	@# environment); the test and documentation extras (pterasoftware's vtk, OpenGL, pandas, numba:
-	@# 5,700 more files, of which the suite imports a fifth) are compiled as they are first imported.
+	@# 5,700 more files, of which the suite imports a quarter) as they are first imported: 6 s less here.
 	if $(BIN)/python -m pip install --quiet --disable-pip-version-check uv; then \
 	  $(BIN)/python -m uv pip install --quiet --compile-bytecode --python $(BIN)/python -e . && \
 	  $(BIN)/python -m uv pip install --quiet --python $(BIN)/python -e ".[test]"; \
