@@ -597,7 +597,10 @@ def _quiet_cluster(n_workers: int, work_dir: Path):
         # 10^3-10^4 entries per kind and the system monitor an hour of samples (~2.7 kB a case
         # more, 23 Python objects). Sweeps need none of them: each case's record is its JSON file.
         preload = list(dask.config.get("distributed.worker.preload", None) or []) + [f"{__package__}.worker_logs"]
-        with dask.config.set({"distributed.worker.profile.enabled": False,
+        # temporary-directory: the scheduler's and nannies' scratch space (else dask-scratch-space
+        # and its lock files, left in the system's temporary folder) goes into work_dir too.
+        with dask.config.set({"temporary-directory": str(work_dir),
+                              "distributed.worker.profile.enabled": False,
                               "distributed.admin.log-length": 100, "distributed.admin.low-level-log-length": 100,
                               "distributed.admin.system-monitor.log-length": 120,
                               "distributed.worker.preload": preload}):

@@ -12,8 +12,8 @@ from tests.support import REPO
 EXAMPLES = sorted((REPO / "docs" / "examples").glob("plot_*.py"))
 
 
-def run_example(path, cwd):
-    env = {**os.environ, "FLAPFSI_QUICK": "1", "MPLBACKEND": "Agg"}
+def run_example(path, cwd, tmpdir=None):
+    env = {**os.environ, "FLAPFSI_QUICK": "1", "MPLBACKEND": "Agg"} | ({"TMPDIR": str(tmpdir)} if tmpdir else {})
     return subprocess.run([sys.executable, str(path)], cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
 
 
@@ -27,9 +27,14 @@ def test_there_are_the_examples_the_docs_promise():
 @pytest.mark.slow
 @pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.stem)
 def test_every_example_runs(path, tmp_path):
-    done = run_example(path, tmp_path)
+    """Each example runs as a reader would run it, and leaves nothing in the temporary folder
+    (the FMUs another master unpacked, a sweep's folder and Dask's scratch space stayed there)."""
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    done = run_example(path, tmp_path, scratch)
     assert done.returncode == 0, done.stderr[-3000:]
     assert "Traceback" not in done.stderr and "Warning" not in done.stderr, done.stderr[-3000:]
+    assert sorted(p.name for p in scratch.iterdir()) == []
     if path.stem.endswith("other_master"):        # a master of 25 lines on FMPy is flapfsi.run, bit for bit
         assert done.stdout.count("largest difference 0 of") == 2, done.stdout
     if path.stem.endswith("two_way"):             # co-simulation and the monolithic solution of the same equations

@@ -17,7 +17,8 @@ import flapfsi
 # %%
 # A sweep file names its base scenario and the values of its parameters (docs/sweeps.md).
 if __name__ == "__main__":                  # Dask starts worker processes, which import this script
-    folder = Path(tempfile.mkdtemp(prefix="flapfsi_sweep_"))
+    scratch = tempfile.TemporaryDirectory(prefix="flapfsi_sweep_")     # removed when the script ends
+    folder = Path(scratch.name)
     (folder / "alpha0.toml").write_text(f'''
 base = "{flapfsi.SCENARIOS / "hover.toml"}"
 [sweep]

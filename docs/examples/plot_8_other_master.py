@@ -9,6 +9,7 @@ C++ host runs — stepping the FMUs that ``make fmus`` built, with the hover sce
 BET to end-of-step inputs and the step-mean modal force). It reproduces ``flapfsi.run``.
 """
 import os
+import tempfile
 
 import fmpy
 import matplotlib.pyplot as plt
@@ -20,11 +21,12 @@ import flapfsi
 wingbeats = 4 if os.environ.get("FLAPFSI_QUICK") else 25       # make test runs the examples quick
 f, steps = 25.0, 100                                            # flap frequency [Hz], steps per wingbeat
 h = 1 / (f * steps)
+unpacked = tempfile.TemporaryDirectory()                        # the FMUs' files, removed when the script ends
 
 
 def instance(name, path):
     md = fmpy.read_model_description(str(path))
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(str(path)),
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(str(path), os.path.join(unpacked.name, name)),
                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
     fmu.instantiate()
     fmu.setupExperiment(startTime=0.0)
