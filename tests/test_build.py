@@ -157,12 +157,13 @@ def test_an_instance_says_which_python_and_numpy_it_runs_on(hawkmoth_fmus):
     assert Path(m.group(4), "__init__.py").exists(), line
 
 
-def observed_feedthrough(path: Path, two_way: bool = False) -> dict[str, set[str]]:
+def observed_feedthrough(path: Path, folder: Path, two_way: bool = False) -> dict[str, set[str]]:
     """What each Real output follows at once: after three steps, each input changed alone (and
-    set back); an output whose value moves with it depends on it directly."""
+    set back); an output whose value moves with it depends on it directly. ``folder``: where
+    the FMU is unpacked."""
     from fmpy.fmi2 import FMU2Slave
     md = fmpy.read_model_description(str(path))
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(str(path)), modelIdentifier=md.coSimulation.modelIdentifier,
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(str(path), str(folder)), modelIdentifier=md.coSimulation.modelIdentifier,
                     instanceName="probe")
     fmu.instantiate()
     fmu.setupExperiment(startTime=0.0)
@@ -198,14 +199,14 @@ def declared_dependencies(path: Path) -> dict[str, set[str]]:
 
 @pytest.mark.parametrize("role, two_way", [("bet", False), ("bet", True), ("bet_spanwise", True), ("structure", False),
                                            ("table", False), ("kinematics", False)])
-def test_each_output_declares_the_inputs_it_follows_directly(hawkmoth_fmus, role, two_way):
+def test_each_output_declares_the_inputs_it_follows_directly(hawkmoth_fmus, tmp_path, role, two_way):
     """Issue 28: no dependencies declared reads as "every output depends on every input", so a
     master that honours it (OMSimulator) re-read the BET's Q after setting the new Omega. Each
     output now lists exactly the inputs that move it at once: every dependency seen is declared,
     and what declares none follows none; fmpy validates the result."""
     path = hawkmoth_fmus[role]
     assert validate_fmu(str(path)) == []
-    declared, seen = declared_dependencies(path), observed_feedthrough(path, two_way)
+    declared, seen = declared_dependencies(path), observed_feedthrough(path, tmp_path / "fmu", two_way)
     assert set(declared) == set(seen)
     for name, inputs in seen.items():
         assert inputs <= declared[name], (name, inputs - declared[name])

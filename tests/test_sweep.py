@@ -88,7 +88,8 @@ def free_port():
 def test_real_scheduler_and_worker_on_loopback(tmp_path, library):
     port = free_port()
     dask = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    (tmp_path / "tmp").mkdir()             # the scheduler's scratch space, not the system's temporary folder
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"} | {"TMPDIR": str(tmp_path / "tmp")}
     sched = subprocess.Popen(dask + ["--host", "127.0.0.1", "--port", str(port), "--dashboard-address", "127.0.0.1:0"],
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", f"tcp://127.0.0.1:{port}",
