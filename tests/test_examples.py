@@ -12,8 +12,8 @@ from tests.support import REPO
 EXAMPLES = sorted((REPO / "docs" / "examples").glob("plot_*.py"))
 
 
-def run_example(path, cwd, tmpdir=None):
-    env = {**os.environ, "FLAPFSI_QUICK": "1", "MPLBACKEND": "Agg"} | ({"TMPDIR": str(tmpdir)} if tmpdir else {})
+def run_example(path, cwd, tmpdir):
+    env = {**os.environ, "FLAPFSI_QUICK": "1", "MPLBACKEND": "Agg", "TMPDIR": str(tmpdir)}
     return subprocess.run([sys.executable, str(path)], cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
 
 

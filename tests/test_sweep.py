@@ -179,7 +179,7 @@ def test_ctrl_c_keeps_the_finished_cases(tmp_path, hawkmoth_fmus, signame, code)
     kept = len(list(cases.glob("*.json")))
     assert 1 <= kept < 4 and not list(cases.glob("*.part"))
     assert not (tmp_path / "out" / ".work").exists()              # the workers' folders are gone
-    assert not [q for q in scratch.iterdir() if q.name.startswith("flapfsi")]
+    assert sorted(q.name for q in scratch.iterdir()) == []       # nor Dask's scratch space
     done = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, timeout=300)
     assert done.returncode == 0 and f"({kept} already done), {4 - kept} run, 0 failed" in done.stdout
     assert len(list(cases.glob("*.json"))) == 4
