@@ -239,16 +239,20 @@ def carried_wing(sc, inst: str) -> WingModel | None:
     """The wing an instance's FMU carries (its resources/wing.npz: what the run used), or None.
     Kept by the digest of those bytes: a sweep's cases run the same FMU files unpacked anew, and
     reading the wing and building its thin-plate spline cost each case about 11 ms."""
-    import hashlib
     import io
 
-    from flapfsi.library import fmu_wing_bytes
-    data = fmu_wing_bytes(sc.fmu_files[inst])
-    if data is None:
+    from flapfsi.library import fmu_wing_bytes, fmu_wing_digest
+    try:
+        key = fmu_wing_digest(sc.fmu_files[inst])
+    except OSError:                # no FMU file there (any more): no carried wing, as unreadable ones
         return None
-    key = hashlib.sha256(data).hexdigest()
+    if key is None:
+        return None
     wing = _CARRIED.get(key)
     if wing is None:
+        data = fmu_wing_bytes(sc.fmu_files[inst])
+        if data is None:           # replaced since its digest was taken
+            return None
         with np.load(io.BytesIO(data), allow_pickle=False) as npz:
             wing = WingModel.from_arrays({k: npz[k] for k in npz.files}, origin=f"{sc.fmu_files[inst]}:resources/wing.npz")
         if len(_CARRIED) >= 16:
