@@ -8,7 +8,8 @@
 3. two-way implicit (hover_bilateral.toml) per step against one-way (hover.toml) (<= 5x): the two
    run in turn in one process, best of ``--repeat`` each, so the machine's drift slows both alike;
 4. the co-simulation against the direct solution of the same equations, recording what the
-   direct solution returns (<= 6; benchmarks/limit.py);
+   direct solution returns (<= 6; benchmarks/limit.py), with the same ratio for the FMUs' physics
+   called per step without FMI (the bound a co-simulation step cannot beat);
 5. ``make test`` on a fresh clone of this repository's HEAD (<= 4 min): a new virtual environment
    from the package registries, the FMU build, ruff, the layer check and the whole suite.
 
@@ -117,7 +118,8 @@ def main() -> int:
     got = limit.measure(str(SCENARIOS / "hover.toml"), library, args.repeat)
     direct = got["cosim_lean"] / got["direct"]
     rows.append(("co-simulation / direct solution, the same outputs (benchmarks/limit.py)", "8.1-8.3",
-                 f"{direct:.1f} ({1e6 * got['cosim_lean'] / 2500:.0f} / {1e6 * got['direct'] / 2500:.1f} us a step)",
+                 f"{direct:.1f} ({1e6 * got['cosim_lean'] / 2500:.0f} / {1e6 * got['direct'] / 2500:.1f} us a step; "
+                 f"the FMUs' physics alone, without FMI: {got['physics'] / got['direct']:.1f})",
                  "<= 6", direct <= 6))
 
     if not args.skip_make_test:
