@@ -2,6 +2,7 @@
 import json
 import re
 import shutil
+import tempfile
 import tomllib
 from pathlib import Path
 
@@ -103,10 +104,11 @@ def test_the_stability_check_is_worked_out_once_per_scenario(tmp_path, hawkmoth_
     one = flapfsi.load_scenario(hover_tables(wingbeats=1), base_dir=tmp_path, build_dir=build)
     run = flapfsi.run(one.with_parameters({"structure.f_n": [3.0, 75.0]}), check_stability=True)
     assert any("mode 1" in w and "Floquet" in w for w in run.summary["warnings"])
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))      # the kept folder, in the test's own
     with pytest.raises(flapfsi.RunError) as err:                 # two wingbeats: it grows without bound
         flapfsi.run(soft)
     kept = Path(re.search(r"(/\S+/results\.csv)", str(err.value)).group(1))
-    assert kept.is_file()                                        # an in-memory run's files, kept when it fails
+    assert kept.is_file() and kept.parent.parent == tmp_path     # an in-memory run's files, kept when it fails
 
 
 def test_the_stability_verdicts_are_kept_on_disk_as_data(tmp_path, hawkmoth_fmus, monkeypatch):

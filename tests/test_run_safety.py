@@ -140,7 +140,8 @@ def test_a_second_run_into_the_same_folder_is_refused(tmp_path, build):
 def test_lock_dies_with_its_process(tmp_path, build):
     """A killed run (SIGKILL: no clean-up at all) leaves no stale lock."""
     out = tmp_path / "run"
-    p = flapfsi(build, "run", hover_copy(tmp_path, 4000), "--out", out)
+    (tmp_path / "tmp").mkdir()         # what the killed process cannot remove stays in the test's folder
+    p = flapfsi(build, "run", hover_copy(tmp_path, 4000), "--out", out, tmpdir=tmp_path / "tmp")
     wait_for(lambda: rows_in(out / "results.csv.part") > 100, what="rows")
     p.kill()
     p.communicate(timeout=60)

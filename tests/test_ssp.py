@@ -2,6 +2,7 @@
 scenario -> SSP -> scenario, runs of the SSP equal to the scenario's, bad SSPs refused by name."""
 import shutil
 import zipfile
+from pathlib import Path
 from xml.etree import ElementTree as ET
 
 import numpy as np
@@ -158,11 +159,17 @@ print("RESULT " + json.dumps(obs.last_real_values(idx["structure"], [vr["q[1]"],
 JACOBI = {'scheme = "gauss-seidel"': 'scheme = "jacobi"', "wingbeats = 25": "wingbeats = 2"}
 
 
-def foreign_run(script, *args):
+def foreign_run(script, ssp, *args):
+    """``script ssp args...`` in a new Python; its temporary files (Ecos leaves its unpacked
+    archive) go into a folder beside the archive, in the test's own."""
     import json
+    import os
     import subprocess
     import sys
-    done = subprocess.run([sys.executable, "-c", script, *map(str, args)], capture_output=True, text=True, timeout=300)
+    tmp = Path(ssp).parent / f"{Path(ssp).stem}_tmp"
+    tmp.mkdir(exist_ok=True)
+    done = subprocess.run([sys.executable, "-c", script, str(ssp), *map(str, args)], capture_output=True, text=True,
+                          timeout=300, env={**os.environ, "TMPDIR": str(tmp)})
     assert done.returncode == 0, f"the master failed (exit {done.returncode}): {done.stderr[-1500:]}"
     line = next((x for x in done.stdout.splitlines() if x.startswith("RESULT ")), None)
     assert line is not None, f"the master printed no result: {done.stdout[-800:]} {done.stderr[-800:]}"
