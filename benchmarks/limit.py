@@ -81,7 +81,7 @@ def measure(scenario: str, library, repeat: int) -> dict:
     m = one_way_model(sc)
     # The same run recording only what the direct solution returns (q and dq of the structure):
     # formatting each results row costs about 0.5 us per value.
-    text = Path(scenario).read_text().replace('"wings/', f'"{Path(scenario).parent / "wings"}/')
+    text = Path(scenario).read_text().replace('"wings/', f'"{Path(scenario).resolve().parent / "wings"}/')
     head, _, _ = text.partition("[output]")
     cosim, cosim_lean, physics, direct, loads = [], [], [], [], []
     with tempfile.TemporaryDirectory() as tmp:
@@ -110,7 +110,11 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
     library = FlapFsiLibrary(REPO / "build" / "fmus")
-    got = measure(args.scenario, library, args.repeat)
+    try:
+        got = measure(args.scenario, library, args.repeat)
+    except ValueError as exc:          # not the one-way hover wiring the direct solution and the replay solve
+        print(f"limit.py: {exc}", file=sys.stderr)
+        return 2
     sc, m, sol = got["scenario"], got["model"], got["solution"]
     c, d, lo, c_lean, phys = got["cosim"], got["direct"], got["loads"], got["cosim_lean"], got["physics"]
     columns = len(sc.record)
