@@ -22,11 +22,13 @@ def test_each_benchmark_starts(script):
 
 
 @pytest.mark.parametrize("wing", ["hawkmoth", "tapered"])
-def test_the_limit_benchmarks_physics_alone_computes_what_the_co_simulation_does(tmp_path, hawkmoth_fmus, wing):
+def test_the_limit_benchmarks_physics_alone_computes_what_the_co_simulation_does(tmp_path, hawkmoth_fmus, monkeypatch,
+                                                                                 wing):
     """benchmarks/limit.py times the FMUs' physics called per step without FMI, as the floor
     of a co-simulation step: it is that floor only if it is the same computation, so its q at
     the end is the co-simulation's, bit for bit (a different input sample, order or Q would
     move it by far more than rounding)."""
+    monkeypatch.setattr(sys, "path", list(sys.path))   # the script puts benchmarks/ first: not for later tests
     spec = importlib.util.spec_from_file_location("limit_benchmark", REPO / "benchmarks" / "limit.py")
     limit = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(limit)
