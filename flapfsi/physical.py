@@ -239,6 +239,7 @@ def carried_wing(sc, inst: str) -> WingModel | None:
     """The wing an instance's FMU carries (its resources/wing.npz: what the run used), or None.
     Kept by the digest of those bytes: a sweep's cases run the same FMU files unpacked anew, and
     reading the wing and building its thin-plate spline cost each case about 11 ms."""
+    import hashlib
     import io
 
     from flapfsi.library import fmu_wing_bytes, fmu_wing_digest
@@ -253,6 +254,7 @@ def carried_wing(sc, inst: str) -> WingModel | None:
         data = fmu_wing_bytes(sc.fmu_files[inst])
         if data is None:           # replaced since its digest was taken
             return None
+        key = hashlib.sha256(data).hexdigest()     # of what is read: the file may be new since its digest
         with np.load(io.BytesIO(data), allow_pickle=False) as npz:
             wing = WingModel.from_arrays({k: npz[k] for k in npz.files}, origin=f"{sc.fmu_files[inst]}:resources/wing.npz")
         if len(_CARRIED) >= 16:

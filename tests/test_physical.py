@@ -231,3 +231,26 @@ def test_the_wing_an_fmu_carries_is_read_once_per_content(tmp_path, hawkmoth_fmu
     np.testing.assert_array_equal(a.phi, shipped.phi)
     np.testing.assert_array_equal(c.f_n, 1.25 * shipped.f_n)
     np.testing.assert_array_equal(c.phi, shipped.phi)
+
+
+def test_a_carried_wing_is_kept_by_the_digest_of_the_bytes_it_was_read_from(tmp_path, hawkmoth_fmus, monkeypatch):
+    """The digest of an FMU's wing is kept per unchanged file (mtime and size); an FMU rebuilt
+    in between with another wing in it, file size and mtime alike, must not leave that wing
+    under the old digest, where every later FMU carrying the old wing would find it."""
+    import dataclasses
+    import types
+
+    import flapfsi.library
+    import flapfsi.physical
+    from flapfsi.fmus.wing import WingModel
+    from flapfsi.library import DEFAULT_WING
+
+    monkeypatch.setattr(flapfsi.physical, "_CARRIED", {})
+    shipped = WingModel.load(DEFAULT_WING)
+    other = dataclasses.replace(shipped, f_n=1.25 * shipped.f_n).to_bytes()
+    fmu = hawkmoth_fmus["structure"]
+    sc = types.SimpleNamespace(fmu_files={"structure": fmu})
+    with monkeypatch.context() as m:              # the file's wing replaced after its digest was taken
+        m.setattr(flapfsi.library, "fmu_wing_bytes", lambda path: other)
+        np.testing.assert_array_equal(flapfsi.physical.carried_wing(sc, "structure").f_n, 1.25 * shipped.f_n)
+    np.testing.assert_array_equal(flapfsi.physical.carried_wing(sc, "structure").f_n, shipped.f_n)
