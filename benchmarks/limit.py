@@ -56,7 +56,7 @@ def physics_per_step(sc, m) -> tuple[float, np.ndarray]:
     history = SampleHistory(2, 9 + 3 * n)
     row = np.zeros(9 + 3 * n)                       # the BET's inputs: Omega, dOmega, V_inf, q, dq, ddq
     _, Omega, dOmega = m.kinematics.state(t0)
-    row[:6] = Omega + dOmega
+    row[0:3], row[3:6] = Omega, dOmega             # tuples from the kinematics
     history.add(t0, row)
     Q0, _ = modal_forces(el, strip_loads(el, m.coef, row[0:3], row[3:6], None, row[6:9]))
     integrator.start(t0, np.r_[row[:6], Q0])
@@ -64,7 +64,7 @@ def physics_per_step(sc, m) -> tuple[float, np.ndarray]:
     for k in range(sc.n_steps):
         t = t0 + k * h
         _, Omega, dOmega = m.kinematics.state(t + h)
-        row[:6] = Omega + dOmega
+        row[0:3], row[3:6] = Omega, dOmega
         history.add(t + h, row)
         with np.errstate(all="ignore"):
             Q_mean, _, _, _, _ = step_mean_forces(el, m.coef, lambda f, t=t: history.at(t, h, f), False, now=1.0,
