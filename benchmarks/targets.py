@@ -107,25 +107,26 @@ def main() -> int:
                      beyond <= 0.15))
         scaled = wall * 1000 / n
         rows.append((f"sweep: 1,000-case Latin hypercube on {args.workers} workers" +
-                     ("" if n == 1000 else f" (scaled from {n} cases)"), "359 s", f"{scaled:.0f} s", "<= 180 s",
+                     ("" if n == 1000 else f" (scaled from {n} cases)"), "359 s", f"{scaled:.1f} s", "<= 180 s",
                      scaled <= 180))
 
     ratio, sweeps, one = two_way_ratio(library, args.repeat)
     rows.append(("two-way implicit (IQN-ILS) per step / one-way", "11.2x (4.84 sweeps a step)",
-                 f"{ratio:.1f}x ({sweeps:.2f} sweeps a step; one-way {1e6 * one / 2500:.0f} us a step)", "<= 5x",
+                 f"{ratio:.2f}x ({sweeps:.2f} sweeps a step; one-way {1e6 * one / 2500:.0f} us a step)", "<= 5x",
                  ratio <= 5))
 
     got = limit.measure(str(SCENARIOS / "hover.toml"), library, args.repeat)
     direct = got["cosim_lean"] / got["direct"]
     rows.append(("co-simulation / direct solution, the same outputs (benchmarks/limit.py)", "8.1-8.3",
-                 f"{direct:.1f} ({1e6 * got['cosim_lean'] / 2500:.0f} / {1e6 * got['direct'] / 2500:.1f} us a step; "
+                 f"{direct:.2f} ({1e6 * got['cosim_lean'] / 2500:.0f} / {1e6 * got['direct'] / 2500:.1f} us a step; "
                  f"the FMUs' physics alone, without FMI: {got['physics'] / got['direct']:.1f})",
                  "<= 6", direct <= 6))
 
     if not args.skip_make_test:
         minutes, cpu, tests, rc = make_test_minutes()
+        whole_min, sec = divmod(round(60 * minutes), 60)     # never "3 min 60 s"
         rows.append(("`make test` on a fresh clone", "6 min 55 s (334 tests)",
-                     f"{int(minutes)} min {60 * minutes % 60:.0f} s ({cpu:.1f} CPU-min; {tests})" +
+                     f"{whole_min} min {sec} s ({cpu:.1f} CPU-min; {tests})" +
                      ("" if rc == 0 else f" (FAILED, exit {rc})"), "<= 4 min", minutes <= 4 and rc == 0))
 
     print(f"## Issue 29's figures ({platform.node()}: {platform.processor() or platform.machine()}, "
