@@ -89,7 +89,9 @@ class FlapFsiLibrary:
         wing = self.wing_path(table, base_dir)
         found = built_fmus(wing, self.build_root)
         if found is None:
-            found = built_or_build(wing, self.build_root / "cache" / build_key(wing), table=default_table(wing))
+            cache = self.build_root / "cache" / build_key(wing)
+            # the default table is read only for a build (reading it cost a look-up 2.5 ms)
+            found = built_fmus(wing, cache) or built_or_build(wing, cache, table=default_table(wing))
         return {n: found[n] for n in names}
 
 

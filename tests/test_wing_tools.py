@@ -178,3 +178,24 @@ def test_the_scenarios_wing_is_checked_again_when_its_file_changes(tmp_path, mon
     wing.unlink()
     (key, message), = library.check_section({"file": "wing.npz"}, tmp_path)
     assert key == "file" and "file not found" in message
+
+
+def test_a_cached_build_is_found_without_reading_the_default_table(tmp_path, hawkmoth_fmus, monkeypatch):
+    """The library's on-demand build for a wing other than build/fmus's (every scenario of a
+    user's own wing, every case of a sweep over one) read the paper's table and the wing to
+    choose the table FMU's default table on every look-up, found build or not (2.5 ms a
+    scenario). Only a build needs it."""
+    import shutil
+
+    import flapfsi.library
+    from flapfsi.fmus.build import build_key
+    from flapfsi.library import DEFAULT_WING, FlapFsiLibrary
+
+    library = FlapFsiLibrary(tmp_path / "build")
+    cache = tmp_path / "build" / "cache" / build_key(DEFAULT_WING)
+    shutil.copytree(hawkmoth_fmus["bet"].parent, cache)
+    read = []
+    monkeypatch.setattr(flapfsi.library, "default_table", lambda wing: read.append(wing))
+    found = library.resolve({}, tmp_path, {"bet", "structure"})
+    assert found == {"bet": cache / hawkmoth_fmus["bet"].name, "structure": cache / hawkmoth_fmus["structure"].name}
+    assert read == []
