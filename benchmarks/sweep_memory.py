@@ -45,7 +45,6 @@ def main() -> int:
                                                                                "steps_per_wingbeat = 25")
                         .replace("orders = [1, 3]", "orders = [1]"))
         package = package_scenario(base, {}, FlapFsiLibrary(REPO / "build" / "fmus"), base)
-        package = {"toml": package["toml"], "files": {k: v[0] for k, v in package["files"].items()}}
         cluster = _quiet_cluster(args.workers, Path(tmp) / ".work")
         client = Client(cluster)
         try:

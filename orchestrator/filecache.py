@@ -1,6 +1,7 @@
 """Work done once per file while the file is unchanged (path, modification time and size)."""
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
 MAX_ENTRIES = 64
@@ -23,3 +24,11 @@ class FileCache:
                 self._entries.clear()
             self._entries[key] = compute(p)
         return self._entries[key]
+
+
+_DIGESTS = FileCache()
+
+
+def file_digest(path) -> str:
+    """sha256 of a file's bytes (hex), worked out once while the file is unchanged."""
+    return _DIGESTS(path, lambda p: hashlib.sha256(p.read_bytes()).hexdigest())

@@ -10,7 +10,6 @@ from __future__ import annotations
 import atexit
 import copy
 import ctypes
-import hashlib
 import re
 import shutil
 import sys
@@ -31,7 +30,7 @@ from fmpy.fmi2 import (
     fmi2ValueReference,
 )
 
-from .filecache import MAX_ENTRIES, FileCache
+from .filecache import MAX_ENTRIES, file_digest
 from .outputs import OutputError
 
 STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
@@ -129,22 +128,16 @@ class LoadedFmu:
         return out
 
 
-_DIGESTS = FileCache()
 _LOADED: dict[str, LoadedFmu] = {}     # FMU content digest -> what reading it gave
 _UNPACKED: dict[str, str] = {}         # FMU content digest -> its folder, once per process
 _ROOT: list[str] = []
-
-
-def fmu_digest(path) -> str:
-    """SHA-256 of the FMU file, computed once while the file is unchanged."""
-    return _DIGESTS(path, lambda p: hashlib.sha256(p.read_bytes()).hexdigest())
 
 
 def load_fmu(path) -> LoadedFmu:
     """``LoadedFmu(path)``, its model description read once per file content: a sweep's cases
     each write the same FMUs into a folder of their own."""
     path = Path(path)
-    digest = fmu_digest(path)
+    digest = file_digest(path)
     loaded = _LOADED.get(digest)
     if loaded is None:
         if len(_LOADED) >= MAX_ENTRIES:
@@ -162,7 +155,7 @@ def unpacked(path: Path) -> str:
     sweep's work folder, which the sweep removes). A shared library once loaded stays mapped
     whatever dlclose says; extracting every instance anew mapped another copy of the FMU's
     binaries each time (0.84 MB a sweep case)."""
-    digest = fmu_digest(path)
+    digest = file_digest(path)
     folder = _UNPACKED.get(digest)
     if folder is None or not Path(folder).is_dir():
         if not _ROOT:

@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Protocol
 
 from .coupling import ImplicitSettings
-from .filecache import FileCache
+from .filecache import file_digest
 from .fmi import LoadedFmu, Variable, load_fmu
 from .graph import strongly_connected_components
 from .schema import SCENARIO, ScenarioError, with_section
@@ -430,14 +430,6 @@ def parameter_values(sc: Scenario, inst: str) -> dict:
             out[name] = convert.get(var.type, lambda v: v)(var.start)
     out.update({var.name: value for var, value in sc.parameters[inst]})
     return out
-
-
-_DIGESTS = FileCache()
-
-
-def file_digest(path) -> str:
-    """sha256 of a file's bytes, worked out once while the file is unchanged."""
-    return _DIGESTS(path, lambda p: hashlib.sha256(p.read_bytes()).hexdigest())
 
 
 def _canonical(data: dict) -> bytes:

@@ -29,6 +29,7 @@ import math
 import os
 import shutil
 import tempfile
+import threading
 import time
 import tomllib
 from dataclasses import dataclass
@@ -218,7 +219,8 @@ def _file_bytes(path) -> tuple[bytes, str]:
 
 
 def package_scenario(path: Path, overrides: dict, library, sweep_file: Path) -> dict:
-    """The case's scenario as TOML text with FMUs and files by name, and the bytes of those files."""
+    """The case's scenario as TOML text with FMUs and files by name, and the bytes and sha256 of
+    those files (``files``: name -> (bytes, digest); the name ends in the digest's start)."""
     import tomli_w
     data = read_toml(Path(path))
     section = getattr(library, "section", None)
@@ -237,15 +239,17 @@ def package_scenario(path: Path, overrides: dict, library, sweep_file: Path) -> 
         case_toml.write_text(tomli_w.dumps(data))
         sc = load_scenario(case_toml, library)
     files = {}
+
+    def add(stem: str, path) -> str:         # named by content too: a worker keeps it once
+        data, digest = _file_bytes(path)
+        name = f"{stem}-{digest[:16]}{Path(path).suffix}"
+        files[name] = (data, digest)
+        return name
     for inst in data["fmus"]:
-        key = f"fmu_{inst}.fmu"
-        files[key] = _file_bytes(sc.fmu_files[inst])
-        data["fmus"][inst]["fmu"] = key
+        data["fmus"][inst]["fmu"] = add(f"fmu_{inst}", sc.fmu_files[inst])
         for k, v in list(data["fmus"][inst].get("parameters", {}).items()):
             if isinstance(v, str) and Path(v).is_absolute() and Path(v).is_file():
-                fk = f"file_{inst}_{k}{Path(v).suffix}"
-                files[fk] = _file_bytes(v)
-                data["fmus"][inst]["parameters"][k] = fk
+                data["fmus"][inst]["parameters"][k] = add(f"file_{inst}_{k}", v)
     for name in (section, *getattr(library, "extra_sections", ())) if section else ():
         data.pop(name, None)                  # the workers get FMU files, not the library's tables
     return {"toml": tomli_w.dumps(data), "files": files}
@@ -263,6 +267,47 @@ def study_identity(sweep: Sweep, library) -> str:
 
 
 _POOL: list = []         # this process's InstancePool, made on its first case
+_FILES: list = []        # this process's folder of the cases' files
+_STORED: dict = {}       # file name in it -> (digest, (mtime_ns, size)) as this process wrote it
+_STORE_LOCK = threading.Lock()
+MAX_STORED = 64          # files kept; beyond, the least recently used go
+
+
+def case_files_folder(where=None) -> Path:
+    """The folder where this process keeps the files of the cases it runs, each once (made on
+    first use inside ``where``, a worker's own folder, or the temporary folder; removed at exit)."""
+    if not _FILES:
+        _FILES.append(Path(tempfile.mkdtemp(prefix="flapfsi_case_files_", dir=where)))
+        atexit.register(shutil.rmtree, _FILES[0], True)
+    return _FILES[0]
+
+
+def _store(folder: Path, files: dict) -> None:
+    """Each of a case's files in ``folder`` under its name, written only if this process has not
+    already written those bytes there (unchanged since): most cases of a sweep run the same FMUs,
+    and a file that stays put is digested and read once (FileCache). Bytes that are not those of
+    their digest are refused."""
+    for name, (data, digest) in files.items():
+        if Path(name).name != name or name.startswith("."):
+            raise ValueError(f"{name!r}: a case's file must have a plain name")
+        path = folder / name
+        known = _STORED.pop(name, None)
+        try:
+            st = path.stat()
+            unchanged = known == (digest, (st.st_mtime_ns, st.st_size))
+        except OSError:
+            unchanged = False
+        if not unchanged:
+            if hashlib.sha256(data).hexdigest() != digest:
+                raise ValueError(f"{name}: its bytes are not those of their digest {digest[:16]}...")
+            part = folder / f".{name}.part"
+            part.write_bytes(data)            # scratch space: no fsync; the rename keeps it whole
+            os.replace(part, path)
+            st = path.stat()
+        _STORED[name] = (digest, (st.st_mtime_ns, st.st_size))       # the most recent last
+    for old in [n for n in _STORED if n not in files][:max(len(_STORED) - MAX_STORED, 0)]:
+        del _STORED[old]
+        (folder / old).unlink(missing_ok=True)
 
 
 def _pool():
@@ -286,12 +331,19 @@ def run_case(package: dict, case_id: str, case_metrics=None) -> dict:
         where = get_worker().local_directory
     except (ImportError, ValueError):
         where = None
+    folder = case_files_folder(where)
     with tempfile.TemporaryDirectory(prefix=f"flapfsi_{case_id}_", dir=where) as tmp:
         tmp = Path(tmp)
-        for name, data in package["files"].items():
-            (tmp / name).write_bytes(data)
-        (tmp / "case.toml").write_text(package["toml"])
-        sc = load_scenario(tmp / "case.toml")
+        with _STORE_LOCK:
+            _store(folder, package["files"])
+        # beside its files, which it names by name (and may name nothing outside its folder)
+        fd, case_toml = tempfile.mkstemp(prefix=".case_", suffix=".toml", dir=folder)
+        try:
+            with os.fdopen(fd, "w") as fh:
+                fh.write(package["toml"])
+            sc = load_scenario(case_toml)
+        finally:
+            os.unlink(case_toml)
         # The case keeps its summary, not its rows: what the table gets is worked out from the
         # last wingbeat in memory (summary sections), so no results file is written.
         sections = case_metrics.sections(sc) if hasattr(case_metrics, "sections") else ()
@@ -545,7 +597,7 @@ def _run(sweep, out, library, counts, workers, scheduler, progress, stop_after, 
                     for name, (data, key) in list(model["files"].items()):
                         if key not in shared:
                             shared[key] = client.scatter(data, broadcast=True)
-                        model["files"][name] = shared[key]
+                        model["files"][name] = (shared[key], key)
                 fut = client.submit(_case_task, pk, case.id, case_metrics, key=case.id, pure=False)
                 futures[fut] = case
                 pending.add(fut)

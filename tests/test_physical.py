@@ -182,7 +182,6 @@ def test_a_sweep_case_reports_the_physical_results_of_its_run(tmp_path, hawkmoth
     library = FlapFsiLibrary(hawkmoth_fmus["bet"].parent)
     path = scenario_copy(tmp_path, "hover", wing, **{"wingbeats = 25": "wingbeats = 4"})
     package = package_scenario(path, {}, library, path)
-    package = {"toml": package["toml"], "files": {k: v[0] for k, v in package["files"].items()}}
     row = run_case(package, "case-0001", WingMetrics({"up": [-1.0, 0.0, 0.0], "body_mass": 0.002}))
     sc = load_scenario(path, library)
     ph = Master(sc, sections=[for_scenario(sc)]).run(tmp_path / "run").summary["physical"]

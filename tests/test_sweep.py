@@ -379,14 +379,13 @@ def test_a_worker_reuses_its_fmu_instances_and_each_case_equals_a_fresh_run(tmp_
     base.write_text(base.read_text().replace("wingbeats = 4", "wingbeats = 1")
                     .replace("steps_per_wingbeat = 100", "steps_per_wingbeat = 25").replace("orders = [1, 3]", "orders = [1]"))
     package = sweep.package_scenario(base, {"kinematics.alpha0": "60 deg"}, library, base)
-    package = {"toml": package["toml"], "files": {k: v[0] for k, v in package["files"].items()}}
     cases = [sweep.run_case(package, f"r{i}") for i in range(2)]
     created = sweep._pool().created
     cases += [sweep.run_case(package, f"r{i}") for i in range(2, 5)]
     assert sweep._pool().created == created            # no instance made after the first cases
     case_toml = tmp_path / "case.toml"
     case_toml.write_text(package["toml"].replace('"fmu_', f'"{tmp_path}/fmu_'))
-    for name, data in package["files"].items():
+    for name, (data, _) in package["files"].items():
         (tmp_path / name).write_bytes(data)
     sc = load_scenario(case_toml)
     fresh = Master(sc).run(tmp_path / "fresh").summary
@@ -400,6 +399,67 @@ def test_a_worker_reuses_its_fmu_instances_and_each_case_equals_a_fresh_run(tmp_
             for n, z in h["orders"].items():
                 assert case[f"{var}|{n}w|mag"] == pytest.approx(z["magnitude"], rel=1e-12, abs=1e-300)
                 assert case[f"{var}|{n}w|phase"] == pytest.approx(z["phase"], rel=1e-12, abs=1e-12)
+
+
+def test_a_workers_cases_share_their_files_written_and_digested_once(tmp_path, library, monkeypatch):
+    """Issue 29: every case wrote its FMUs (1.7 MB) into a folder of its own, where each was
+    digested twice anew and the carried wing read again from its archive before the run (about
+    5 ms of a 0.35 s case). A worker now keeps each distinct file once, named by its digest; a
+    file changed behind its back is written again, and bytes that are not what their digest
+    says are refused."""
+    from flapfsi.orchestrator import filecache, sweep
+    small_sweep(tmp_path)
+    base = tmp_path / "base.toml"
+    base.write_text(base.read_text().replace("wingbeats = 4", "wingbeats = 2"))
+    package = sweep.package_scenario(base, {"kinematics.alpha0": "60 deg"}, library, base)
+    timings = ("stepping_s", "wall_time_s")
+    first = sweep.run_case(package, "s0")
+    computed = []
+    compute_once = filecache.FileCache.__call__
+    monkeypatch.setattr(filecache.FileCache, "__call__", lambda self, path, compute: compute_once(
+        self, path, lambda p: computed.append(p.name) or compute(p)))
+    second = sweep.run_case(package, "s1")
+    assert computed == []                      # nothing digested, nor any FMU's wing read, again
+    assert {k: v for k, v in second.items() if k not in timings} == {k: v for k, v in first.items() if k not in timings}
+    assert first["aero.Q[1]|1w|mag"] > 0.0
+    store = sweep.case_files_folder()
+    name = next(n for n in package["files"] if n.startswith("fmu_structure-"))
+    data, digest = package["files"][name]
+    assert name == f"fmu_structure-{digest[:16]}.fmu" and (store / name).read_bytes() == data
+    assert set(package["files"]) <= {p.name for p in store.iterdir()} and not list(store.glob(".case_*"))
+    (store / name).write_bytes(b"changed by someone else")
+    third = sweep.run_case(package, "s2")
+    assert {k: v for k, v in third.items() if k not in timings} == {k: v for k, v in first.items() if k not in timings}
+    assert (store / name).read_bytes() == data
+    (store / name).unlink()
+    forged = {"toml": package["toml"], "files": {**package["files"], name: (data[:-1] + b"x", digest)}}
+    with pytest.raises(ValueError, match=f"{name}: its bytes are not those of their digest"):
+        sweep.run_case(forged, "s3")
+    assert not (store / name).exists()
+
+
+def test_a_workers_case_files_are_bounded_and_plainly_named(tmp_path, monkeypatch):
+    """The files a worker keeps for its cases: at most MAX_STORED, the least recently used
+    removed first, never one of the case at hand; a name with a folder in it is refused."""
+    import hashlib
+
+    from flapfsi.orchestrator import sweep
+    monkeypatch.setattr(sweep, "_STORED", {})
+    monkeypatch.setattr(sweep, "MAX_STORED", 2)
+
+    def files(*texts):
+        return {f"t{t}.csv": (t.encode(), hashlib.sha256(t.encode()).hexdigest()) for t in texts}
+    sweep._store(tmp_path, files("a"))
+    sweep._store(tmp_path, files("b"))
+    sweep._store(tmp_path, files("a"))            # used again: now b is the least recent
+    sweep._store(tmp_path, files("c"))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ta.csv", "tc.csv"]
+    sweep._store(tmp_path, files("d", "e", "f"))  # a case of more files than kept: all of its stay
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["td.csv", "te.csv", "tf.csv"]
+    for name in ("../x.csv", ".hidden"):
+        with pytest.raises(ValueError, match="plain name"):
+            sweep._store(tmp_path, {name: (b"x", hashlib.sha256(b"x").hexdigest())})
+    assert not (tmp_path.parent / "x.csv").exists()
 
 
 def test_a_case_keeps_its_summary_not_its_rows(tmp_path, library):
@@ -490,7 +550,6 @@ def rss_mb():
 
 base, build = Path(sys.argv[1]), Path(sys.argv[2])
 package = package_scenario(base, {}, FlapFsiLibrary(build), base)
-package = {"toml": package["toml"], "files": {k: v[0] for k, v in package["files"].items()}}
 for i in range(40):                                   # warm-up: caches, first imports
     run_case(package, f"w{i}")
 gc.collect()
