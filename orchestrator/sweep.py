@@ -17,7 +17,8 @@ base; factorial: every combination; latin-hypercube: ``samples`` points of the r
 
 Each case is an independent co-simulation on a worker. The FMU files and any file a scenario
 names (tables) travel with the tasks as bytes, so workers need not share this machine's disk;
-they need flapfsi's orchestrator, fmpy and numpy. Finished cases are written one by one,
+they need flapfsi's orchestrator, fmpy and numpy. A worker process writes each distinct file
+once, under a name that ends in its digest. Finished cases are written one by one,
 atomically, to ``<out>/cases/<id>.json``; running the sweep again skips them.
 """
 from __future__ import annotations
