@@ -269,7 +269,7 @@ def study_identity(sweep: Sweep, library) -> str:
 
 _POOL: list = []         # this process's InstancePool, made on its first case
 _FILES: list = []        # this process's folder of the cases' files
-_STORED: dict = {}       # file name in it -> (digest, (mtime_ns, size)) as this process wrote it
+_STORED: dict = {}       # file path -> (digest, (mtime_ns, size)) as this process wrote it
 _STORE_LOCK = threading.Lock()
 MAX_STORED = 64          # files kept; beyond, the least recently used go
 
@@ -292,7 +292,7 @@ def _store(folder: Path, files: dict) -> None:
         if Path(name).name != name or name.startswith("."):
             raise ValueError(f"{name!r}: a case's file must have a plain name")
         path = folder / name
-        known = _STORED.pop(name, None)
+        known = _STORED.pop(path, None)
         try:
             st = path.stat()
             unchanged = known == (digest, (st.st_mtime_ns, st.st_size))
@@ -305,10 +305,11 @@ def _store(folder: Path, files: dict) -> None:
             part.write_bytes(data)            # scratch space: no fsync; the rename keeps it whole
             os.replace(part, path)
             st = path.stat()
-        _STORED[name] = (digest, (st.st_mtime_ns, st.st_size))       # the most recent last
-    for old in [n for n in _STORED if n not in files][:max(len(_STORED) - MAX_STORED, 0)]:
+        _STORED[path] = (digest, (st.st_mtime_ns, st.st_size))       # the most recent last
+    current = {folder / name for name in files}
+    for old in [p for p in _STORED if p not in current][:max(len(_STORED) - MAX_STORED, 0)]:
         del _STORED[old]
-        (folder / old).unlink(missing_ok=True)
+        old.unlink(missing_ok=True)
 
 
 def _pool():
