@@ -308,22 +308,14 @@ def _overlay_uvlm(ax, path, fractions, r_bet, table, plt) -> None:
 
 
 def run_scenario(run: Run):
-    """The scenario a run was made of, loaded again; refused if it (or a file it names) changed
-    since (its identity is the run's)."""
+    """The scenario a run was made of, loaded again from the tables its summary keeps; refused
+    if a file it names changed since (its identity is the run's)."""
     from flapfsi.library import FlapFsiLibrary
-    from flapfsi.orchestrator.scenario import ScenarioError, load_scenario
-    path = run.summary.get("scenario")
-    if not isinstance(path, str) or not Path(path).is_file():
-        raise FigureError(f"{run.folder}: the physical results need the run's scenario, and {path!r} is not a file "
-                          f"(a run of an imported SSP: import it with flapfsi ssp import and run that; of a "
-                          f"scenario given as a dict: draw it with Run.plot of the run flapfsi.run returned)")
+    from flapfsi.orchestrator.scenario import ScenarioError, reload_scenario
     try:
-        sc = load_scenario(path, FlapFsiLibrary())
+        return reload_scenario(run.summary, FlapFsiLibrary())
     except ScenarioError as exc:
-        raise FigureError(f"{run.folder}: its scenario no longer loads: {exc}") from None
-    if sc.identity != run.summary.get("identity"):
-        raise FigureError(f"{run.folder}: {path} (or a file it names) changed since this run: run it again")
-    return sc
+        raise FigureError(f"{run.folder}: the physical results need the run's scenario: {exc}") from None
 
 
 def physical_series(run: Run, scenario=None):

@@ -97,13 +97,13 @@ def from_run(run_dir, out, form: str = "modal", library=None) -> FrozenTable:
     unless its ``Q`` equals the run's to FREEZE_TOLERANCE, nothing is written and TableError
     says why."""
     from flapfsi.library import FlapFsiLibrary
-    from flapfsi.orchestrator.scenario import load_scenario
+    from flapfsi.orchestrator.scenario import reload_scenario
     from flapfsi.studies.reference import one_way_model
     if form not in ("modal", "distributed"):
         raise ValueError(f"form {form!r}: expected modal or distributed")
     summary, data = _run_inputs(run_dir)
     results = Path(run_dir) / "results.csv"
-    sc = load_scenario(summary["scenario"], library or FlapFsiLibrary())
+    sc = reload_scenario(summary, library or FlapFsiLibrary())
     m = one_way_model(sc)
     aero = m.instances["bet"]
     t = np.atleast_1d(data["time"])

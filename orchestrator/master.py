@@ -306,6 +306,7 @@ def run_summary(sc: Scenario, rec: Recorder, wall: float, stepping, status: str,
     """What summary.json holds: the run, its timing, and the harmonics over the last wingbeat."""
     summary = {
         "scenario": str(Path(sc.file).resolve()), "identity": sc.identity, "title": sc.title, "kind": kind,
+        "tables": sc.source, "data_dirs": [str(Path(d).resolve()) for d in sc.loaded_with[1]],
         "status": status,
         "error": None if error is None else str(error),
         "interrupted_by": None if signum is None else interrupts.name(signum),

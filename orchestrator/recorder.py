@@ -286,6 +286,8 @@ def summary_text(summary: dict) -> str:
 def _json_default(x):
     if isinstance(x, (np.floating, np.integer)):
         return x.item()
+    if hasattr(x, "isoformat"):              # a TOML date or time in the scenario's tables
+        return x.isoformat()
     raise TypeError(type(x).__name__)
 
 

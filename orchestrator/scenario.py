@@ -362,8 +362,7 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
     and is where its relative paths start). First the structure (orchestrator.schema), then each
     section against the FMUs."""
     file = Path(path)
-    from_file = data is None
-    data = read_toml(file) if from_file else copy.deepcopy(data)
+    data = read_toml(file) if data is None else copy.deepcopy(data)
     source = copy.deepcopy(data)
     extra = tuple(getattr(library, "extra_sections", ()))
     schema = with_section(SCENARIO, library.section if library else None)
@@ -404,7 +403,7 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
                   fmu_refs={i: spec["fmu"] for i, spec in data["fmus"].items()}, fmus=fmus, parameters=parameters,
                   time=grid, scheme=scheme, connections=connections, record=record, harmonics=harm, orders=orders,
                   library_table=lib_table, sections=sections, implicit=implicit, auto_step=auto,
-                  identity=scenario_identity(file, data, library, None if from_file else _canonical(source)),
+                  identity=scenario_identity(file, source, library),
                   source=source, loaded_with=(library, tuple(data_dirs)),
                   warnings=_harmonic_checks(file, harm, orders, f_flap, step, grid.stop - grid.start))
     if auto is not None:
@@ -416,6 +415,28 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
         auto.on = auto.on or sorted(names)
     for key, msg in (library.check_scenario(sc) if hasattr(library, "check_scenario") else []):
         raise ScenarioError(file, key, msg)
+    return sc
+
+
+def reload_scenario(summary: dict, library) -> Scenario:
+    """The scenario a run's summary.json was made of, loaded again from the tables the summary
+    keeps (as the run had them: ``--wing`` and changes made in Python included; a run older than
+    that from its file). ScenarioError if it no longer loads, or if a file it names changed since
+    the run (its identity is then not the run's)."""
+    path = summary.get("scenario")
+    if not isinstance(path, str) or not path:
+        raise ScenarioError(Path("summary.json"), "scenario", "the run names no scenario")
+    tables, dirs = summary.get("tables"), summary.get("data_dirs") or []
+    if tables is not None and not isinstance(tables, dict):
+        raise ScenarioError(Path(path), "tables", "summary.json's tables are not a table")
+    if not isinstance(dirs, list) or not all(isinstance(d, str) for d in dirs):
+        raise ScenarioError(Path(path), "data_dirs", "summary.json's data_dirs are not a list of folders")
+    if tables is None and not Path(path).is_file():
+        raise ScenarioError(Path(path), "scenario", "no such file, and the run keeps no tables of it")
+    sc = load_scenario(path, library, data_dirs=dirs, data=tables)
+    if sc.identity != summary.get("identity"):
+        raise ScenarioError(Path(path), "identity", "a file it names (wing, table, FMU) or the built-in FMUs' "
+                            "source changed since this run: run the scenario again")
     return sc
 
 
@@ -433,17 +454,17 @@ def parameter_values(sc: Scenario, inst: str) -> dict:
 
 
 def _canonical(data: dict) -> bytes:
-    """A scenario given as a dict, as bytes that name its contents (its identity's start)."""
+    """A scenario's tables as bytes that name their contents, however they were given."""
     import json
     return json.dumps(data, sort_keys=True, default=str).encode()
 
 
-def scenario_identity(file, data: dict, library, text: bytes | None = None) -> str:
-    """What a run of the scenario depends on: the file (or ``text``, a scenario given as a dict),
-    every file it names (FMUs, tables, the library's section such as its wing) and, for built-in
-    FMUs, the library's build identity (their source and wing). Runs, sweeps and reports that
-    reuse results compare it."""
-    h = hashlib.sha256(Path(file).read_bytes() if text is None else text)
+def scenario_identity(file, data: dict, library) -> str:
+    """What a run of the scenario depends on: its tables as parsed (a file and a dict of the same
+    tables are one scenario; comments and layout do not count), every file it names (FMUs,
+    tables, the library's section such as its wing) and, for built-in FMUs, the library's build
+    identity (their source and wing). Runs, sweeps and reports that reuse results compare it."""
+    h = hashlib.sha256(_canonical(data))
     base = Path(file).parent
     named = []
     for spec in (data.get("fmus") or {}).values():

@@ -63,9 +63,9 @@ def test_a_run_folder_loads_into_the_same_object(tmp_path, hawkmoth_fmus):
     written = made.plot(tmp_path / "fig", physical=True)
     assert [w.name for w in written] == ["physical.png", "physical.csv"] and written[0].stat().st_size > 10_000
     assert any(w.name == "responses.png" for w in loaded.plot(tmp_path / "paper"))
-    from flapfsi.figures import FigureError
-    with pytest.raises(FigureError, match="Run.plot of the run flapfsi.run returned"):
-        loaded.plot(tmp_path / "fig2", physical=True)    # a dict's scenario is in no file to load again
+    again = loaded.plot(tmp_path / "fig2", physical=True)    # a dict's scenario: from the tables the run keeps
+    assert (tmp_path / "fig2" / "physical.csv").read_text() == (tmp_path / "fig" / "physical.csv").read_text()
+    assert [w.name for w in again] == ["physical.png", "physical.csv"]
     frame = loaded.to_pandas()
     assert list(frame.columns) == loaded.columns and frame.index[-1] == loaded.time[-1]
 

@@ -107,14 +107,23 @@ def test_an_implicit_run_without_the_bets_inputs_is_refused(hawkmoth_fmus, tmp_p
                  "--out", str(table)]) == 0
 
 
-def test_a_run_its_scenario_no_longer_gives_is_refused(hawkmoth_fmus, tmp_path, capsys):
-    """The scenario changed after the run (rho 1.2 -> 0.6): the recomputed loads are not the
-    run's, and the command says so instead of writing another run's table."""
+def test_a_run_whose_results_its_scenario_no_longer_gives_is_refused(hawkmoth_fmus, tmp_path, capsys):
+    """The run's modal forces edited after the run (1 % more): the loads recomputed from its
+    scenario are not the run's, and the command says so instead of writing another run's table.
+    A change to the scenario file since does not matter: the run keeps the tables it ran."""
     build = hawkmoth_fmus["bet"].parent
     scenario = scenario_copy(tmp_path, "forward_flight", **SHORT)
     run(build, scenario, tmp_path / "run")
     scenario.write_text(scenario.read_text().replace("rho = 1.2", "rho = 0.6"))
     table = tmp_path / "t.csv"
+    assert main(["--build-dir", str(build), "table", "from-run", str(tmp_path / "run"), "--form", "distributed",
+                 "--out", str(table)]) == 0
+    table.unlink()
+    results = tmp_path / "run" / "results.csv"
+    names = results.read_text().splitlines()[0].split(",")
+    data = np.loadtxt(results, delimiter=",", skiprows=1)
+    data[:, names.index("aero.Q[1]")] *= 1.01
+    np.savetxt(results, data, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
     assert main(["--build-dir", str(build), "table", "from-run", str(tmp_path / "run"), "--form", "distributed",
                  "--out", str(table)]) == 2
     assert "differ from the run's" in capsys.readouterr().err

@@ -125,7 +125,8 @@ def test_the_physical_figure_overlays_runs_and_holds_what_the_summary_says(air_a
                                rtol=1e-12)
 
 
-def test_a_figure_of_a_run_whose_scenario_changed_is_refused(air_and_vacuum, tmp_path):
+def test_a_figure_of_a_run_is_drawn_from_its_own_tables_and_refused_if_they_were_edited(air_and_vacuum, tmp_path):
+    import json
     import shutil
 
     from flapfsi.figures import FigureError, plot_physical
@@ -133,12 +134,18 @@ def test_a_figure_of_a_run_whose_scenario_changed_is_refused(air_and_vacuum, tmp
     copy = tmp_path / "copy"
     shutil.copytree(air.out_dir, copy)
     original = sc.file.read_text()
-    try:
+    try:                                  # the file changed after the run: the run keeps what it ran
         sc.file.write_text(original.replace("rho = 1.2", "rho = 0.6"))
-        with pytest.raises(FigureError, match="changed since this run"):
-            plot_physical([copy], tmp_path / "fig")
+        plot_physical([copy], tmp_path / "fig")
     finally:
         sc.file.write_text(original)
+    plot_physical([air.out_dir], tmp_path / "fig_air")
+    assert (tmp_path / "fig" / "physical.csv").read_text() == (tmp_path / "fig_air" / "physical.csv").read_text()
+    summary = json.loads((copy / "summary.json").read_text())
+    summary["tables"]["fmus"]["aero"]["parameters"]["rho"] = 0.6       # edited by hand: not what was run
+    (copy / "summary.json").write_text(json.dumps(summary))
+    with pytest.raises(FigureError, match="changed since this run"):
+        plot_physical([copy], tmp_path / "fig2")
 
 
 def test_the_animation_is_a_gif_whose_frames_show_the_wing_moving(air_and_vacuum, tmp_path):
