@@ -1,10 +1,12 @@
 """``flapfsi animate``: the deforming wing over a run's last wingbeat, in XYZ.
 
-The planform's surface is triangulated from the wing nodes (Delaunay triangles whose centre lies
-on the planform); each frame places it by the rigid rotation ``R`` of the recorded angles, true to
-scale, with the deflection ``W = phi q`` (Eq. 7) along the wing normal multiplied by a stated
-factor. GIF always (Pillow, which Matplotlib needs anyway); MP4 where an ffmpeg exists: on the
-PATH, or the one the ``imageio-ffmpeg`` package carries (``pip install flapfsi[video]``).
+Drawn with the scenario's vertical (``[flight] up``) upwards, an arrow marking it and gravity
+(without ``up``, Z is drawn upwards and the title says so). The planform's surface is
+triangulated from the wing nodes (Delaunay triangles whose centre lies on the planform); each
+frame places it by the rigid rotation ``R`` of the recorded angles, true to scale, with the
+deflection ``W = phi q`` (Eq. 7) along the wing normal multiplied by a stated factor. GIF always
+(Pillow, which Matplotlib needs anyway); MP4 where an ffmpeg exists: on the PATH, or the one the
+``imageio-ffmpeg`` package carries (``pip install flapfsi[video]``).
 """
 from __future__ import annotations
 
@@ -24,6 +26,23 @@ from flapfsi.plotting import pyplot
 
 FORMATS = (".gif", ".mp4")
 MAX_FRAMES = 400
+LINEAR_RANGE = 0.10     # tip deflection / span beyond which the linear modal model is stretched
+
+
+def display_frame(up) -> tuple[np.ndarray, tuple[str, str, str]]:
+    """Rows: the drawing's horizontal, depth and vertical axes in XYZ (the vertical ``up``, or Z
+    without one), and their labels: the XYZ axis each is closest to."""
+    names = ("X", "Y", "Z")
+    e3 = np.array([0.0, 0.0, 1.0]) if up is None else np.asarray(up, float) / np.linalg.norm(up)
+    order = np.argsort(np.abs(e3))                       # the XYZ axes least along the vertical first
+    e1 = np.eye(3)[order[0]] - np.eye(3)[order[0]] @ e3 * e3
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(e3, e1)
+
+    def label(e):
+        j = int(np.argmax(np.abs(e)))
+        return ("" if e[j] > 0 else "-") + names[j]
+    return np.vstack([e1, e2, e3]), (label(e1), label(e2), label(e3))
 
 
 def ffmpeg() -> str | None:
@@ -50,8 +69,9 @@ def surface(wing):
     return tri.triangles[~outside_planform(wing, cx, cy)]
 
 
-def animate(folder, out: Path, scale: float = 1.0, frames: int = 50, fps: int = 20) -> Path:
-    """Write the animation of a run (``out``: .gif or .mp4) and return its path."""
+def animate(folder, out: Path, scale: float = 1.0, frames: int = 50, fps: int = 20, on_warning=None) -> Path:
+    """Write the animation of a run (``out``: .gif or .mp4) and return its path; ``on_warning(text)``
+    hears of a deflection beyond the linear model's range (it is also in every frame's title)."""
     from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
 
     out = Path(out)
@@ -76,11 +96,23 @@ def animate(folder, out: Path, scale: float = 1.0, frames: int = 50, fps: int = 
     angles = np.column_stack([run.column(f"{k}.{a}")[rows] for a in ("alpha", "beta", "gamma")])[picks]
     q_cols = [f"{s}.q[{i}]" for i in range(1, wing.n_modes + 1)] if s else []
     if q_cols and all(c in run.names for c in q_cols):
-        W = np.column_stack([run.column(c)[rows] for c in q_cols])[picks] @ wing.phi.T
+        W_all = np.column_stack([run.column(c)[rows] for c in q_cols]) @ wing.phi.T
     else:
-        W = np.zeros((picks.size, wing.x.size))   # no structure recorded: the rigid wing
+        W_all = np.zeros((frac.size, wing.x.size))   # no structure recorded: the rigid wing
+    W = W_all[picks]
     triangles = surface(wing)
-    placed = [rotation(a) @ np.vstack([wing.x, wing.y, scale * w]) for a, w in zip(angles, W)]
+    up = sc.sections.get("flight", {}).get("up")
+    view, axis_names = display_frame(up)
+    placed = [view @ rotation(a) @ np.vstack([wing.x, wing.y, scale * w]) for a, w in zip(angles, W)]
+    stretch = float(np.abs(W_all).max()) / wing.span       # over the whole wingbeat, not only the frames
+    note = ""
+    if stretch > LINEAR_RANGE:
+        note = f"\n|W| up to {100 * stretch:.0f} % of the span: far beyond the linear model's small deflections"
+        if on_warning is not None:
+            on_warning(f"{run.folder}: the wing deflects up to {100 * stretch:.0f} % of its span "
+                       f"({1e3 * stretch * wing.span:.1f} mm): the linear modal model (Eq. 7) assumes small "
+                       f"deflections, so the drawn shape is far outside its range")
+    vertical = f"up = {axis_names[2]} ([flight] up)" if up is not None else "Z drawn up (no [flight] up)"
     low, high = np.min([P.min(axis=1) for P in placed], axis=0), np.max([P.max(axis=1) for P in placed], axis=0)
     centre, half = 0.5 * (low + high), 0.55 * float(np.max(high - low))   # one scale on the three axes
     outline = np.column_stack([np.r_[wing.planform_x_le, wing.planform_x_te[::-1], wing.planform_x_le[:1]],
@@ -92,18 +124,23 @@ def animate(folder, out: Path, scale: float = 1.0, frames: int = 50, fps: int = 
 
     def draw(j):
         ax.clear()
-        R, P = rotation(angles[j]), placed[j]
+        R, P = view @ rotation(angles[j]), placed[j]
         rigid = R @ np.vstack([outline[:, 0], outline[:, 1], np.zeros(len(outline))])
         ax.plot_trisurf(1e3 * P[0], 1e3 * P[1], 1e3 * P[2], triangles=triangles, color="tab:orange",
                         edgecolor="none", alpha=0.9, shade=True)
         ax.plot(1e3 * rigid[0], 1e3 * rigid[1], 1e3 * rigid[2], "k--", lw=0.8)
         ax.scatter([0], [0], [0], color="k", s=12)
         lo, hi = 1e3 * (centre - half), 1e3 * (centre + half)
-        ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), zlim=(lo[2], hi[2]), xlabel="X [mm]", ylabel="Y [mm]",
-               zlabel="Z [mm]")
+        arrow = 0.35 * (hi[2] - lo[2])
+        ax.quiver(lo[0], lo[1], lo[2], 0, 0, arrow, color="tab:blue", arrow_length_ratio=0.25)
+        ax.text(lo[0], lo[1], lo[2] + 1.05 * arrow, "up", color="tab:blue", fontsize=8)
+        ax.quiver(hi[0], lo[1], hi[2], 0, 0, -arrow, color="0.4", arrow_length_ratio=0.25)
+        ax.text(hi[0], lo[1], hi[2] - 1.15 * arrow, "g", color="0.4", fontsize=8)
+        ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), zlim=(lo[2], hi[2]), xlabel=f"{axis_names[0]} [mm]",
+               ylabel=f"{axis_names[1]} [mm]", zlabel=f"{axis_names[2]} [mm]")
         ax.set_box_aspect((1, 1, 1))
-        ax.set_title(f"{run.label}\nt/T = {frac[picks[j]]:.2f}; deformation x {scale:g}, rigid motion to scale "
-                     f"(dashed: rigid wing)", fontsize=9)
+        ax.set_title(f"{run.label}, t/T = {frac[picks[j]]:.2f}; {vertical}\ndeformation x {scale:g}, rigid motion "
+                     f"to scale (dashed: rigid wing){note}", fontsize=8)
 
     anim = FuncAnimation(fig, draw, frames=picks.size)
     part = out.with_name(out.name + ".part" + out.suffix)

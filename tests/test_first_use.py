@@ -59,3 +59,28 @@ def test_a_run_whose_wing_changed_since_is_refused_with_the_reason(hover_run, tm
     assert main(["--build-dir", build, "plot", "--physical", str(copy), "--out", str(tmp_path / "fig")]) == 2
     err = capsys.readouterr().err
     assert "gone.npz" in err and "Traceback" not in err
+
+
+def test_the_animation_draws_the_scenarios_vertical_upwards_and_says_when_the_wing_leaves_the_linear_range(
+        hover_run, tmp_path, capsys):
+    from flapfsi.animation import display_frame
+    for up, label in (([-1.0, 0.0, 0.0], "-X"), ([0.0, 0.0, 2.0], "Z"), ([0.0, 1.0, 1.0], "Y")):
+        view, names = display_frame(up)
+        np.testing.assert_allclose(view @ view.T, np.eye(3), atol=1e-15)      # a rotation
+        assert np.linalg.det(view) == pytest.approx(1.0)
+        np.testing.assert_allclose(view[2], np.asarray(up) / np.linalg.norm(up))      # up is drawn upwards
+        assert names[2] == label
+    np.testing.assert_array_equal(display_frame(None)[0][2], [0.0, 0.0, 1.0])
+    build, _, folder = hover_run
+    assert main(["--build-dir", build, "animate", str(folder), "--frames", "2", "--out", str(tmp_path / "w.gif")]) == 0
+    err = capsys.readouterr().err
+    assert "% of its span" in err and "linear modal model" in err
+    pct = float(err.split("deflects up to ")[1].split(" %")[0])
+    from flapfsi.fmus.wing import WingModel
+    from tests.support import SCENARIOS
+    wing = WingModel.load(SCENARIOS / "wings" / "hawkmoth.npz")
+    run = flapfsi.load_run(folder)
+    last = run.time >= run.time[-1] - 0.04 - 1e-12
+    W = run["structure.q"][last] @ wing.phi.T                # Eq. 7 at every node over the last wingbeat
+    assert pct == pytest.approx(100 * np.abs(W).max() / 0.054, abs=0.5)
+    assert pct > 40                                          # hover's 3rd wingbeat: 25 mm of a 54 mm span

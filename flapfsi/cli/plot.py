@@ -28,9 +28,11 @@ def cmd_plot(args) -> int:
 
 def cmd_animate(args) -> int:
     from flapfsi.animation import animate
+    from flapfsi.cli.common import warn
     from flapfsi.figures import FigureError
     try:
-        path = animate(args.run, output(args, args.run, "figures/wing.gif"), scale=args.scale, frames=args.frames)
+        path = animate(args.run, output(args, args.run, "figures/wing.gif"), scale=args.scale, frames=args.frames,
+                       on_warning=warn)
     except FigureError as exc:
         return fail(str(exc))
     print(f"  {path} (deformation x {args.scale:g}, rigid motion to scale)")
