@@ -335,7 +335,7 @@ def physical_series(run: Run, scenario=None):
 
 
 PHYSICAL_PANELS = (   # (series, second series drawn dashed, scale to the unit, y label, title)
-    ("tip", None, 1e3, "W [mm]", "tip deflection"),
+    ("tip", None, 1e3, "W [mm]", "tip deflection (the tip chord's point that deflects most)"),
     ("twist", None, 180.0 / np.pi, "theta [deg]", "elastic twist at 90 % span"),
     ("lift", "horizontal", 1e3, "force [mN]", "lift F . up (solid) and horizontal force (dashed), one wing"),
     ("P_aero", "P_inertial", 1e3, "power [mW]", "aerodynamic (solid) and inertial (dashed) power, one wing"),

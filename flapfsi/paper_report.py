@@ -178,15 +178,17 @@ def physical_rows(summaries: dict) -> list[dict]:
         ("|mean F| in XYZ [mN]", ("force", "magnitude_of_mean_N"), 1e3, "{:.3g}"),
         ("mean aerodynamic power [mW]", ("power", "aero_mean_W"), 1e3, "{:.3g}"),
         ("body-mass-specific aerodynamic power, two wings [W/kg]", ("power", "aero_specific_W_per_kg"), 1.0, "{:.3g}"),
-        ("peak inertial power [mW]", ("power", "inertial_peak_W"), 1e3, "{:.3g}"),
+        ("maximum inertial power [mW]", ("power", "inertial_max_W"), 1e3, "{:.3g}"),
         ("mean positive inertial power [mW]", ("power", "inertial_positive_mean_W"), 1e3, "{:.3g}"),
-        ("peak tip deflection [mm]", ("deformation", "tip_peak_deflection_mm"), 1.0, "{:.3g}"),
-        ("peak tip deflection [% of span]", ("deformation", "tip_peak_deflection_percent_span"), 1.0, "{:.3g}"),
-        ("peak elastic twist at 90 % span [deg]", ("deformation", "twist_peak_deg"), 1.0, "{:.3g}"),
+        ("maximum tip deflection over the tip chord [mm]", ("deformation", "tip_max_deflection_mm"), 1.0, "{:.3g}"),
+        ("minimum tip deflection over the tip chord [mm]", ("deformation", "tip_min_deflection_mm"), 1.0, "{:.3g}"),
+        ("largest |tip deflection| [% of span]", ("deformation", "tip_largest_percent_span"), 1.0, "{:.3g}"),
+        ("maximum elastic twist at 90 % span [deg]", ("deformation", "twist_max_deg"), 1.0, "{:.3g}"),
+        ("minimum elastic twist at 90 % span [deg]", ("deformation", "twist_min_deg"), 1.0, "{:.3g}"),
         ("peak of mean |W| over the nodes [mm] (paper Sec. 4: about 12)", ("deformation", "node_mean_abs_peak_mm"), 1.0, "{:.3g}"),
         ("energy balance: forcing into the modes [mW]", ("energy", "forcing_power_mean_W"), 1e3, "{:.4g}"),
         ("energy balance: dissipated [mW]", ("energy", "dissipation_mean_W"), 1e3, "{:.4g}"),
-        ("energy balance: relative difference [%]", ("energy", "relative_difference"), 100.0, "{:.2g}"),
+        ("energy balance: (forcing - dissipated) / dissipated [%]", ("energy", "relative_difference"), 100.0, "{:.2g}"),
     ]
     rows = []
     for label, path, scale, fmt in quantities:

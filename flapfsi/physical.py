@@ -96,29 +96,35 @@ def _modal_force_columns(sc, structure: str, n: int) -> list[str]:
     return []
 
 
-def _peak(x: np.ndarray) -> float:
-    """The value of largest magnitude, with its sign."""
-    return float(x[int(np.argmax(np.abs(x)))])
+TIP_POINTS = 11        # points along a tip chord that is not a row of nodes, leading to trailing edge
 
 
 class Deformation:
-    """The deflection ``W`` (Eq. 7) at the wing tip (its outermost node) and the elastic twist at
-    90 % of the span (the default probes' station), from the modal coordinates."""
+    """The deflection ``W`` (Eq. 7) along the tip chord (the outermost station's nodes from the
+    leading to the trailing edge, or ``TIP_POINTS`` points there) and the elastic twist at 90 % of the span (the
+    default probes' station), from the modal coordinates."""
 
     def __init__(self, wing: WingModel):
-        tip = int(np.argmax(wing.y + 1e-9 * wing.x))
-        self.tip = (float(wing.x[tip]), float(wing.y[tip]))
+        y_tip = wing.y_tip
+        row = np.flatnonzero(np.abs(wing.y - wing.y.max()) <= 1e-9 * wing.span)
+        if row.size >= 2 and abs(wing.y.max() - y_tip) <= 1e-9 * wing.span:     # the outermost row of nodes
+            x = np.sort(wing.x[row])
+        else:                                                # else points along the chord, interpolated
+            x = np.linspace(float(wing.x_le(y_tip)), float(wing.x_te(y_tip)), TIP_POINTS)
+        self.tip_chord = np.column_stack([x, np.full(x.size, y_tip)])      # (x, y) [m]
         y = wing.y_root + DEFAULT_PROBE_SPAN * wing.span
         self.twist_station = y
         self.chord = float(wing.chord(y))
-        self._phi = wing.modes_at([self.tip[0], float(wing.x_le(y)), float(wing.x_te(y))], [self.tip[1], y, y])
-
+        self._phi_tip = wing.modes_at(x, np.full(x.size, y_tip))
+        self._phi_twist = wing.modes_at([float(wing.x_le(y)), float(wing.x_te(y))], [y, y])
         self._phi_nodes = wing.phi
 
     def __call__(self, q) -> tuple[np.ndarray, np.ndarray]:
-        """(tip deflection [m], elastic twist [rad]) per row of ``q``."""
-        W = np.atleast_2d(q) @ self._phi.T          # (instants, tip / LE / TE at the twist station)
-        return W[:, 0], elastic_twist(W[:, 1], W[:, 2], self.chord)
+        """(deflection along the tip chord [m], (instants, points); elastic twist [rad]) per
+        row of ``q``."""
+        q = np.atleast_2d(q)
+        edges = q @ self._phi_twist.T                 # LE, TE at the twist station
+        return q @ self._phi_tip.T, elastic_twist(edges[:, 0], edges[:, 1], self.chord)
 
     def node_mean_abs(self, q) -> np.ndarray:
         """The mean of |W| over the wing's nodes, per row of ``q``: the paper's "average"
@@ -159,7 +165,8 @@ class PhysicalResults:
     def series(self, values: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Per instant, what the recorded ``values`` (column -> array) allow: ``F`` (n, 3) in XYZ,
         ``lift`` and ``horizontal`` (|F - lift up|) with ``up``, ``P_aero``, ``P_inertial``,
-        ``tip`` deflection [m] and ``twist`` [rad]; SI units."""
+        ``tip_chord`` deflection [m] along the tip chord (instants, points), ``tip`` at its point
+        that deflects most, ``twist`` [rad]; SI units."""
         def have(cols):
             return bool(cols) and all(c in values for c in cols)
 
@@ -176,7 +183,9 @@ class PhysicalResults:
         if have(self.Omega) and have(self.dOmega):
             out["P_inertial"] = inertial_power(self.wing.inertia_tensor, stack(self.Omega), stack(self.dOmega))
         if have(self.q):
-            out["tip"], out["twist"] = self.deformation(stack(self.q))
+            out["tip_chord"], out["twist"] = self.deformation(stack(self.q))
+            # the tip chord's point that deflects most over these instants
+            out["tip"] = out["tip_chord"][:, int(np.argmax(np.abs(out["tip_chord"]).max(axis=0)))]
             out["node_mean_abs"] = self.deformation.node_mean_abs(stack(self.q))
         if have(self.q) and have(self.dq) and have(self.Q_inertial) and have(self.Q) and have(self.Omega):
             q, dq, Om = stack(self.q), stack(self.dq), stack(self.Omega)
@@ -192,12 +201,14 @@ class PhysicalResults:
         if "F" in x:
             F = x["F"]
             means = [mean(t, F[:, j]) for j in range(3)]
-            out["force"] = {"mean_N": means, "peak_N": [_peak(F[:, j]) for j in range(3)],
+            out["force"] = {"mean_N": means, "max_N": [float(F[:, j].max()) for j in range(3)],
+                            "min_N": [float(F[:, j].min()) for j in range(3)],
                             "magnitude_of_mean_N": float(np.linalg.norm(means)),
                             "peak_magnitude_N": float(np.linalg.norm(F, axis=1).max()), "frame": "XYZ, one wing"}
         if "lift" in x:
             lift = x["lift"]
-            out["lift"] = {"up": self.flight.up.tolist(), "mean_N": mean(t, lift), "peak_N": _peak(lift),
+            out["lift"] = {"up": self.flight.up.tolist(), "mean_N": mean(t, lift), "max_N": float(lift.max()),
+                           "min_N": float(lift.min()),
                            "mean_horizontal_N": float(np.linalg.norm(
                                [mean(t, F[:, j] - lift * self.flight.up[j]) for j in range(3)]))}
             if self.flight.body_mass is not None:
@@ -207,28 +218,35 @@ class PhysicalResults:
                                    weight_support=2.0 * out["lift"]["mean_N"] / weight)
         power = {}
         if "P_aero" in x:
-            power.update(aero_mean_W=mean(t, x["P_aero"]), aero_peak_W=_peak(x["P_aero"]))
+            power.update(aero_mean_W=mean(t, x["P_aero"]), aero_max_W=float(x["P_aero"].max()),
+                         aero_min_W=float(x["P_aero"].min()))
             if self.flight.body_mass is not None:
                 power["aero_specific_W_per_kg"] = 2.0 * power["aero_mean_W"] / self.flight.body_mass
         if "P_inertial" in x:
             P_in = x["P_inertial"]
-            power.update(inertial_mean_W=mean(t, P_in), inertial_peak_W=_peak(P_in),
+            power.update(inertial_mean_W=mean(t, P_in), inertial_max_W=float(P_in.max()), inertial_min_W=float(P_in.min()),
                          inertial_positive_mean_W=mean(t, np.maximum(P_in, 0.0)))
         if power:
             out["power"] = {**power, "wings": "one wing; the specific power counts two"}
         if "tip" in x:
-            d, tip, twist = self.deformation, _peak(x["tip"]), _peak(x["twist"])
+            d, W, twist = self.deformation, x["tip_chord"], x["twist"]
+            at_max, at_min = np.unravel_index(np.argmax(W), W.shape)[1], np.unravel_index(np.argmin(W), W.shape)[1]
             out["deformation"] = {
-                "tip_point_m": list(d.tip), "tip_peak_deflection_mm": 1e3 * tip,
-                "tip_peak_deflection_percent_span": 100.0 * tip / self.wing.span,
-                "twist_station_m": d.twist_station, "twist_peak_deg": math.degrees(twist),
+                "tip_chord_m": [[float(v) for v in d.tip_chord[0]], [float(v) for v in d.tip_chord[-1]]],
+                "tip_max_deflection_mm": 1e3 * float(W.max()), "tip_min_deflection_mm": 1e3 * float(W.min()),
+                "tip_max_point_m": [float(v) for v in d.tip_chord[at_max]],
+                "tip_min_point_m": [float(v) for v in d.tip_chord[at_min]],
+                "tip_largest_percent_span": 100.0 * float(np.abs(W).max()) / self.wing.span,
+                "twist_station_m": d.twist_station, "twist_max_deg": math.degrees(float(twist.max())),
+                "twist_min_deg": math.degrees(float(twist.min())),
                 "node_mean_abs_peak_mm": 1e3 * float(x["node_mean_abs"].max())}
         if "forcing_power" in x:
             # Eq. 18 over a periodic wingbeat: the mean power of the forcing into the modes equals
             # the mean structural dissipation
             a, b = mean(t, x["forcing_power"]), mean(t, x["dissipation"])
+            # signed: (forcing - dissipated) / dissipated, negative when less goes in than is dissipated
             out["energy"] = {"forcing_power_mean_W": a, "dissipation_mean_W": b,
-                             "relative_difference": abs(a - b) / max(abs(a), abs(b), 1e-300)}
+                             "relative_difference": (a - b) / max(abs(b), 1e-300)}
         return out
 
 

@@ -24,8 +24,9 @@ class WingMetrics:
     it holds only data: the [flight] table."""
 
     KEYS = {"lift_mean_N": ("lift", "mean_N"), "weight_support": ("lift", "weight_support"),
-            "aero_power_mean_W": ("power", "aero_mean_W"), "tip_peak_mm": ("deformation", "tip_peak_deflection_mm"),
-            "twist_peak_deg": ("deformation", "twist_peak_deg"),
+            "aero_power_mean_W": ("power", "aero_mean_W"), "tip_max_deflection_mm": ("deformation", "tip_max_deflection_mm"),
+            "tip_min_deflection_mm": ("deformation", "tip_min_deflection_mm"),
+            "twist_max_deg": ("deformation", "twist_max_deg"), "twist_min_deg": ("deformation", "twist_min_deg"),
             "energy_relative_difference": ("energy", "relative_difference")}
 
     def __init__(self, flight_table: dict | None = None):

@@ -84,3 +84,32 @@ def test_the_animation_draws_the_scenarios_vertical_upwards_and_says_when_the_wi
     W = run["structure.q"][last] @ wing.phi.T                # Eq. 7 at every node over the last wingbeat
     assert pct == pytest.approx(100 * np.abs(W).max() / 0.054, abs=0.5)
     assert pct > 40                                          # hover's 3rd wingbeat: 25 mm of a 54 mm span
+
+
+def test_signed_peaks_are_reported_as_maximum_and_minimum_and_the_tip_over_its_whole_chord(hover_run):
+    """Hover's twist reaches +-29.26 deg (the sign of "the" peak flipped with run length or rho),
+    and the tip's leading-edge corner deflects more than the trailing-edge node once called "the
+    tip": the summary gives both extremes, over the whole tip chord, from Eq. 7 written here."""
+    from flapfsi.fmus.wing import WingModel
+    from tests.support import SCENARIOS
+    _, _, folder = hover_run
+    run = flapfsi.load_run(folder)
+    d = run.physical["deformation"]
+    wing = WingModel.load(SCENARIOS / "wings" / "hawkmoth.npz")
+    last = run.time >= run.time[-1] - 0.04 - 1e-12
+    q = run["structure.q"][last]
+    x = np.linspace(0.0, float(wing.x_te(0.054)), 101)                 # the tip chord, finely
+    W = q @ wing.modes_at(x, np.full(x.size, 0.054)).T
+    assert d["tip_max_deflection_mm"] == pytest.approx(1e3 * W.max(), rel=1e-3)
+    assert d["tip_min_deflection_mm"] == pytest.approx(1e3 * W.min(), rel=1e-3)
+    assert d["tip_max_deflection_mm"] > 0 > d["tip_min_deflection_mm"]
+    y = 0.9 * 0.054
+    edges = q @ wing.modes_at([float(wing.x_le(y)), float(wing.x_te(y))], [y, y]).T
+    twist = np.degrees(np.arctan((edges[:, 1] - edges[:, 0]) / float(wing.chord(y))))
+    assert d["twist_max_deg"] == pytest.approx(twist.max(), rel=1e-9)
+    assert d["twist_min_deg"] == pytest.approx(twist.min(), rel=1e-9)
+    assert d["twist_max_deg"] > 5 and d["twist_min_deg"] < -5          # both signs, of tens of degrees
+    for section, names in (("lift", ("max_N", "min_N")), ("power", ("aero_max_W", "aero_min_W"))):
+        assert all(name in run.physical[section] for name in names)
+    assert not any("peak" in key and "magnitude" not in key and "node_mean" not in key
+                   for section in run.physical.values() if isinstance(section, dict) for key in section)

@@ -34,7 +34,8 @@ def test_force_in_xyz_is_R_F_w_with_all_three_angles(tmp_path, hawkmoth_fmus):
     force = result.summary["physical"]["force"]
     for j in range(3):
         assert force["mean_N"][j] == pytest.approx(harmonics(t[w], F[:, j], sc.period, ())["mean"], rel=1e-12, abs=1e-15)
-        assert force["peak_N"][j] == pytest.approx(F[np.argmax(np.abs(F[:, j])), j], rel=1e-12)
+        assert force["max_N"][j] == pytest.approx(F[:, j].max(), rel=1e-12)
+        assert force["min_N"][j] == pytest.approx(F[:, j].min(), rel=1e-12)
     assert force["peak_magnitude_N"] == pytest.approx(np.linalg.norm(F, axis=1).max(), rel=1e-12)
 
 
@@ -66,7 +67,10 @@ def test_the_energy_balance_closes_to_the_integration_error(tmp_path, hawkmoth_f
                         **{"steps_per_wingbeat = 100": f"steps_per_wingbeat = {steps}"})
         e = result.summary["physical"]["energy"]
         assert e["dissipation_mean_W"] > 1e-3               # milliwatts: the balance is not 0 = 0
-        diffs.append(e["relative_difference"])
+        # signed: (forcing - dissipated) / dissipated
+        assert e["relative_difference"] == pytest.approx((e["forcing_power_mean_W"] - e["dissipation_mean_W"])
+                                                         / e["dissipation_mean_W"], rel=1e-12)
+        diffs.append(abs(e["relative_difference"]))
     assert diffs[0] < 0.01
     assert 1.8 < diffs[0] / diffs[1] < 4.5
 
@@ -93,12 +97,14 @@ def test_the_twist_of_a_pure_torsion_mode_is_its_chordwise_slope():
     A = wing.phi[i, 0] / ((wing.x[i] - x0) * (wing.y[i] - y0))
     d = Deformation(wing)
     q = np.array([[0.0], [1e-4], [-3e-4], [2e-3]])
-    tip, twist = d(q)
+    tip_chord, twist = d(q)
     y = d.twist_station
     assert y == pytest.approx(y0 + 0.9 * 0.05)
     np.testing.assert_allclose(twist, np.arctan(A * (y - y0) * q[:, 0]), rtol=1e-9, atol=1e-15)
     assert np.ptp(np.degrees(twist)) > 10                     # a real twist, not the small-angle limit
-    np.testing.assert_allclose(tip, A * (d.tip[0] - x0) * (d.tip[1] - y0) * q[:, 0], rtol=1e-9, atol=1e-15)
+    x_tip, y_tip = d.tip_chord[:, 0], d.tip_chord[:, 1]                 # leading to trailing edge at the tip
+    assert x_tip[0] == pytest.approx(0.0) and x_tip[-1] == pytest.approx(0.008) and np.all(y_tip == 0.052)
+    np.testing.assert_allclose(tip_chord, A * np.outer(q[:, 0], (x_tip - x0) * (y_tip - y0)), rtol=1e-9, atol=1e-15)
 
 
 @pytest.fixture(scope="module")
@@ -116,7 +122,8 @@ def test_the_physical_figure_overlays_runs_and_holds_what_the_summary_says(air_a
     assert written[0].stat().st_size > 20_000
     table = read_table(written[1])
     tip_air = table["hover in air (BET): tip [mm]"]
-    assert np.abs(tip_air).max() == pytest.approx(abs(air.summary["physical"]["deformation"]["tip_peak_deflection_mm"]),
+    d = air.summary["physical"]["deformation"]
+    assert np.abs(tip_air).max() == pytest.approx(max(d["tip_max_deflection_mm"], -d["tip_min_deflection_mm"]),
                                                   rel=1e-12)
     assert not np.any(table["hover in vacuum: lift [mN]"])                   # no air, no lift
     assert np.any(table["hover in vacuum: tip [mm]"])                         # but the wing still bends
@@ -195,7 +202,8 @@ def test_a_sweep_case_reports_the_physical_results_of_its_run(tmp_path, hawkmoth
     assert row["lift_mean_N"] == pytest.approx(ph["lift"]["mean_N"], rel=1e-12)
     assert row["lift_mean_N"] > 1e-3                                     # millinewtons, upwards
     assert row["weight_support"] == pytest.approx(ph["lift"]["weight_support"], rel=1e-12)
-    assert row["tip_peak_mm"] == pytest.approx(ph["deformation"]["tip_peak_deflection_mm"], rel=1e-12)
+    for key in ("tip_max_deflection_mm", "tip_min_deflection_mm", "twist_max_deg", "twist_min_deg"):
+        assert row[key] == pytest.approx(ph["deformation"][key], rel=1e-12)
     assert row["force_mean_X_N"] == pytest.approx(ph["force"]["mean_N"][0], rel=1e-12)
 
 

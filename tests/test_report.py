@@ -90,9 +90,11 @@ def test_the_report(report, hawkmoth_fmus):
     ph = {k: json.loads((runs / n / "summary.json").read_text())["physical"]
           for k, n in (("air", "hover"), ("vacuum", "hover_vacuum"), ("two_way", "hover_bilateral"))}
     for key in ("air", "vacuum", "two_way"):
-        assert physical["peak tip deflection [mm]"][key] == ph[key]["deformation"]["tip_peak_deflection_mm"]
+        for label, name in (("maximum tip deflection over the tip chord [mm]", "tip_max_deflection_mm"),
+                            ("minimum elastic twist at 90 % span [deg]", "twist_min_deg")):
+            assert physical[label][key] == ph[key]["deformation"][name]
         assert physical["mean lift F . up [mN]"][key] == pytest.approx(1e3 * ph[key]["lift"]["mean_N"], rel=1e-12)
-        assert physical["energy balance: relative difference [%]"][key] < 1.0
+        assert abs(physical["energy balance: (forcing - dissipated) / dissipated [%]"][key]) < 1.0
     assert physical["weight support, two wings [%]"]["vacuum"] == 0.0
     assert 50 < physical["weight support, two wings [%]"]["air"] < 200
     assert "What the wing does" in (report / "rep" / "report.html").read_text()

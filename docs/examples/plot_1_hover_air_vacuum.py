@@ -34,5 +34,5 @@ air = runs["hover in air (BET)"].physical
 print(f"mean lift {1e3 * air['lift']['mean_N']:.3g} mN per wing, "
       f"{100 * air['lift']['weight_support']:.0f} % of the weight carried by two wings")
 print(f"aerodynamic power {1e3 * air['power']['aero_mean_W']:.3g} mW, "
-      f"tip deflection {air['deformation']['tip_peak_deflection_mm']:.3g} mm, "
-      f"twist {air['deformation']['twist_peak_deg']:.3g} deg")
+      f"tip deflection {air['deformation']['tip_max_deflection_mm']:.3g} mm, "
+      f"twist {air['deformation']['twist_min_deg']:.3g} to {air['deformation']['twist_max_deg']:.3g} deg")

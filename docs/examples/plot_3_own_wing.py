@@ -46,6 +46,6 @@ for label, scenario in (("hawkmoth", hover), ("my wing", hover.with_wing("runs/m
     last = run.time >= run.time[-1] - run.summary["period"]
     d = run.physical["deformation"]
     ax.plot(run.time[last], 1e3 * run["structure.q[1]"][last],
-            label=f"{label}: tip {d['tip_peak_deflection_mm']:.3g} mm, twist {d['twist_peak_deg']:.3g} deg")
+            label=f"{label}: tip {d['tip_max_deflection_mm']:.3g} mm, twist up to {d['twist_max_deg']:.3g} deg")
 ax.set(xlabel="t [s]", ylabel="q_1 [mm kg^0.5]", title="bending response over the last wingbeat")
 ax.legend(fontsize=8)

@@ -236,7 +236,8 @@ def auto_step_run(sc: Scenario, out: Path, on_warning=None) -> dict:
 def energy_balance_study(sc: Scenario, steps=(50, 100, 200, 400), on_progress=None) -> list[dict]:
     """The energy balance of Eq. 18 (docs/conventions.md) at each number of steps per wingbeat:
     the mean power of the forcing into the modes, the mean structural dissipation, their relative
-    difference and the observed order of that difference (it is zero for the exact solution)."""
+    difference (forcing - dissipated) / dissipated, signed, and the observed order of its
+    magnitude (it is zero for the exact solution)."""
     from flapfsi.physical import for_scenario
     rows = []
     with tempfile.TemporaryDirectory(prefix="flapfsi_energy_") as tmp:
@@ -251,8 +252,8 @@ def energy_balance_study(sc: Scenario, steps=(50, 100, 200, 400), on_progress=No
                 raise ValueError(f"{sc.file}: the energy balance needs the structure's q, dq, Q_inertial, its "
                                  f"modal force and the kinematics' Omega recorded ([output] record)")
             row = {"steps_per_wingbeat": n, **e}
-            if rows and rows[-1]["relative_difference"] > 0 and e["relative_difference"] > 0:
-                row["observed_order"] = (math.log(rows[-1]["relative_difference"] / e["relative_difference"])
+            if rows and rows[-1]["relative_difference"] != 0 and e["relative_difference"] != 0:
+                row["observed_order"] = (math.log(abs(rows[-1]["relative_difference"] / e["relative_difference"]))
                                          / math.log(n / rows[-1]["steps_per_wingbeat"]))
             rows.append(row)
             if on_progress is not None:
@@ -270,17 +271,17 @@ def write_energy_study(studies: dict[str, list[dict]], out: Path) -> tuple[Path,
     fig, ax = plt.subplots(figsize=(5.5, 4.2), constrained_layout=True)
     for label, rows in studies.items():
         lines += [f"## {label}", "", "| steps per wingbeat | forcing into the modes [mW] | dissipated [mW] | "
-                  "relative difference | observed order |", "|---:|---:|---:|---:|---:|"]
+                  "(forcing - dissipated) / dissipated | observed order |", "|---:|---:|---:|---:|---:|"]
         for r in rows:
             order = f"{r['observed_order']:.2f}" if "observed_order" in r else ""
             lines.append(f"| {r['steps_per_wingbeat']} | {1e3 * r['forcing_power_mean_W']:.5g} | "
-                         f"{1e3 * r['dissipation_mean_W']:.5g} | {r['relative_difference']:.3e} | {order} |")
+                         f"{1e3 * r['dissipation_mean_W']:.5g} | {r['relative_difference']:+.3e} | {order} |")
         lines.append("")
         n = np.array([r["steps_per_wingbeat"] for r in rows])
-        ax.loglog(n, [r["relative_difference"] for r in rows], "o-", label=label)
+        ax.loglog(n, [abs(r["relative_difference"]) for r in rows], "o-", label=label)
     n = np.array(sorted({r["steps_per_wingbeat"] for rows in studies.values() for r in rows}))
     last = next(iter(studies.values()))[-1]           # the reference slope through the first study's finest
-    ax.loglog(n, last["relative_difference"] * (last["steps_per_wingbeat"] / n), "k:", lw=0.8, label="slope -1")
+    ax.loglog(n, abs(last["relative_difference"]) * (last["steps_per_wingbeat"] / n), "k:", lw=0.8, label="slope -1")
     _refinement_axes(ax, list(n), "|forcing power - dissipation| / dissipation",
                      "Energy balance of the modes over the last wingbeat")
     table, plot = out / "energy_balance.md", out / "energy_balance.png"
