@@ -20,7 +20,7 @@ importing a layer below does not import the application:
                          export_ssp, import_ssp
     errors               ScenarioError, RunError, RunInterrupted, RunDiverged, FmuError,
                          OutputError, WingFileError, SspError, NotOneWayScenario, StepNotFound,
-                         SchedulerError
+                         SchedulerError, FigureError, TableError
 """
 
 _API = {name: "flapfsi.api" for name in (
@@ -33,6 +33,7 @@ _API.update({
     "FmuError": "flapfsi.orchestrator.fmi", "OutputError": "flapfsi.orchestrator.outputs",
     "WingFileError": "flapfsi.fmus.wing", "SspError": "flapfsi.ssp", "NotOneWayScenario": "flapfsi.studies.reference",
     "StepNotFound": "flapfsi.studies.accuracy", "SchedulerError": "flapfsi.orchestrator.sweep",
+    "FigureError": "flapfsi.figures", "TableError": "flapfsi.fmus.aero_table",
 })
 __all__ = sorted(_API)
 

@@ -17,12 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
-from flapfsi.library import REPO, FlapFsiLibrary
+from flapfsi.library import REPO, SCENARIOS, FlapFsiLibrary  # noqa: F401 - SCENARIOS: the shipped ones
 from flapfsi.orchestrator import scenario as _scenario
 from flapfsi.orchestrator.master import Master
 from flapfsi.orchestrator.recorder import read_results
 
-SCENARIOS = REPO / "scenarios"          # the shipped scenarios, wings, tables and kinematics
 BUILD = REPO / "build" / "fmus"         # where the API builds and finds the built-in FMUs (make fmus's)
 
 
@@ -313,19 +312,32 @@ def load_run(folder) -> Run:
         A folder without readable results.
     """
     import json
+
+    from flapfsi.orchestrator.outputs import OutputError
     folder = Path(folder)
-    names, data = read_results(folder)
-    return Run(names, data, json.loads((folder / "summary.json").read_text()), folder)
+    for name in ("summary.json", "results.csv"):
+        if not (folder / name).is_file():
+            raise OutputError(f"{folder}: no {name}: not a run folder (flapfsi run and flapfsi.run(scenario, out) "
+                              f"write one)")
+    try:
+        summary = json.loads((folder / "summary.json").read_text())
+        names, data = read_results(folder)
+    except (OSError, ValueError) as exc:
+        raise OutputError(f"{folder}: not a readable run ({getattr(exc, 'strerror', None) or exc})") from None
+    if not isinstance(summary, dict):
+        raise OutputError(f"{folder / 'summary.json'}: not a run's summary (a JSON object is expected)")
+    return Run(names, data, summary, folder)
 
 
-def run(scenario: Scenario, out=None, *, check_stability: bool = False, estimate_error: bool = False,
+def run(scenario: Scenario | str | Path | dict, out=None, *, check_stability: bool = False, estimate_error: bool = False,
         on_warning=None, on_progress=None) -> Run:
     """Run a scenario; its physical results are in the summary.
 
     Parameters
     ----------
-    scenario : Scenario
-        From `load_scenario`. A scenario with ``steps_per_wingbeat = "auto"`` is refined until its
+    scenario : Scenario, str, Path or dict
+        From `load_scenario`, or what it takes (a scenario file, a dict of its tables), loaded
+        with its defaults. A scenario with ``steps_per_wingbeat = "auto"`` is refined until its
         estimated error is below its tolerance; the summary's ``auto_step`` says what was chosen.
     out : str or Path, optional
         The run folder (results.csv, summary.json); without one the run is made in a temporary
@@ -350,6 +362,7 @@ def run(scenario: Scenario, out=None, *, check_stability: bool = False, estimate
         temporary folder the message names, which is then kept).
     """
     import dataclasses
+    scenario = _as_scenario(scenario)
     if check_stability:
         verdicts = stability_warnings(scenario)
         if verdicts:
@@ -371,6 +384,17 @@ def run(scenario: Scenario, out=None, *, check_stability: bool = False, estimate
     result = _in_folder(out, work)
     result.scenario = scenario
     return result
+
+
+def _as_scenario(scenario) -> Scenario:
+    """A Scenario as it is; a path or a dict of tables loaded as `load_scenario` loads them."""
+    import os
+    if isinstance(scenario, _scenario.Scenario):
+        return scenario
+    if isinstance(scenario, (str, os.PathLike, dict)):
+        return load_scenario(scenario)
+    raise TypeError(f"expected a Scenario (from flapfsi.load_scenario), a scenario file or a dict of its "
+                    f"tables, got {type(scenario).__name__}")
 
 
 def _sections(scenario) -> list:

@@ -30,7 +30,8 @@ from flapfsi.plotting import pyplot
 
 
 class FigureError(ValueError):
-    """A run folder that cannot be drawn: names the folder and what is missing."""
+    """A run folder that cannot be drawn (``flapfsi plot``, ``animate``, `Run.plot`): names the
+    folder and what is missing."""
 
 
 @dataclass

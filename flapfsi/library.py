@@ -10,14 +10,16 @@ import hashlib
 import zipfile
 from pathlib import Path
 
+import flapfsi.scenarios
 from flapfsi.fmus.build import ROLES, build_key, built_fmus, built_or_build
 from flapfsi.fmus.wing import ZIP_READ_ERRORS, WingFileError, WingModel
 from flapfsi.orchestrator.filecache import FileCache
 
 REPO = Path(__file__).resolve().parents[1]
-DEFAULT_WING = REPO / "scenarios" / "wings" / "hawkmoth.npz"
+SCENARIOS = Path(flapfsi.scenarios.__file__).resolve().parent   # the shipped scenarios (package data)
+DEFAULT_WING = SCENARIOS / "wings" / "hawkmoth.npz"
 DEFAULT_BUILD = Path("build") / "fmus"
-PAPER_TABLE = REPO / "scenarios" / "tables" / "paper_table4_cfd.csv"
+PAPER_TABLE = SCENARIOS / "tables" / "paper_table4_cfd.csv"
 
 
 def default_table(wing: Path) -> Path | None:

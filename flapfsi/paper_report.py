@@ -21,13 +21,14 @@ import numpy as np
 
 from flapfsi.figures import CAPTIONS, plot_physical, plot_runs, plot_spanwise
 from flapfsi.fmus.wing import WingModel
+from flapfsi.library import SCENARIOS as SHIPPED
+from flapfsi.library import FlapFsiLibrary
 from flapfsi.orchestrator.harmonics import as_complex
 from flapfsi.orchestrator.master import Master
 from flapfsi.orchestrator.outputs import write_atomic
 from flapfsi.orchestrator.scenario import load_scenario
 from flapfsi.physical import for_scenario
 
-REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = {"air": "hover", "vacuum": "hover_vacuum", "cfd": "hover_cfd_table", "spanwise": "hover_spanwise",
              "two_way": "hover_bilateral"}
 PHYSICAL_RUNS = {"air": "air, one-way", "vacuum": "vacuum", "two_way": "air, two-way"}
@@ -43,7 +44,7 @@ PAPER = {
 }
 
 
-def scenario_run(name: str, out: Path, library, reuse: bool, scenarios: Path = REPO / "scenarios") -> tuple[Path, dict]:
+def scenario_run(name: str, out: Path, library, reuse: bool, scenarios: Path = SHIPPED) -> tuple[Path, dict]:
     """The run of a shipped scenario: the one in the folder when it completed and is of the
     scenario as it is now (its identity: file, wing, tables, FMU source), else a new run."""
     folder = out / "runs" / name
@@ -64,7 +65,7 @@ def scenario_run(name: str, out: Path, library, reuse: bool, scenarios: Path = R
 ANALYSIS_SOURCES = ("report.py", "analysis.py", "model.py", "reference.py", "accuracy.py", "monolithic.py")
 
 
-def hover_analysis(out: Path, library, reuse: bool, scenarios: Path = REPO / "scenarios") -> dict:
+def hover_analysis(out: Path, library, reuse: bool, scenarios: Path = SHIPPED) -> dict:
     """``analyze`` of the shipped hover scenario (harmonic balance, Floquet and the monolithic
     reference: 4 s): the one kept in the report's folder while the scenario's identity and the
     analysis' code are unchanged, as its runs are reused; else worked out and kept."""
@@ -143,10 +144,11 @@ def comparisons(summaries: dict, wing: WingModel, analysis: dict | None) -> list
     r_F = summaries["spanwise_r_F_cm"]
     rows.append(_row("spanwise force centre r_F [cm], BET", r_F, PAPER["r_F_cm"]["BET"],
                      "our planform is the FE model's outline; the paper's CFD gives 3.52 cm"))
-    for k in (1, 2):
+    for k, note in ((1, "paper Fig. 10: the inertial-elastic force dominates mode 1"),
+                    (2, "paper Fig. 10: the aerodynamic force dominates mode 2")):
         inertial, aero = _harm(summaries["air"], f"structure.Q_inertial[{k}]"), _harm(summaries["air"], f"aero.Q[{k}]")
         rows.append(_row(f"inertial over aerodynamic modal force, mode {k}, at w (BET)", abs(inertial[1]) / abs(aero[1]),
-                         None, "paper Fig. 10: the inertial-elastic force dominates mode 1"))
+                         None, note))
     air = {k: _harm(summaries["air"], f"structure.q[{k}]") for k in (1, 2)}
     vac = {k: _harm(summaries["vacuum"], f"structure.q[{k}]") for k in (1, 2)}
     rows.append(_row("|q_1| air over vacuum at w", abs(air[1][1]) / abs(vac[1][1]), PAPER["air_over_vacuum"]["|q_1| at w"]))
@@ -207,12 +209,20 @@ def _img(path: Path, caption: str) -> str:
     return f'<figure><img alt="{caption}" src="data:image/png;base64,{data}"><figcaption>{caption}</figcaption></figure>'
 
 
-def build_report(out: Path, library, reuse: bool = True, on_progress=None, sweep: Path | None = None) -> Path:
-    out = Path(out)
+def build_report(out: Path, library, reuse: bool = True, on_progress=None, sweep: Path | None = None,
+                 scenarios: Path = SHIPPED) -> Path:
+    """The report in ``out`` from the hover scenarios in ``scenarios`` (default: the shipped ones,
+    ``flapfsi.scenarios``); a scenario missing there is a ScenarioError naming its file."""
+    from flapfsi.orchestrator.scenario import ScenarioError
+    out, scenarios = Path(out), Path(scenarios)
+    for name in SCENARIOS.values():
+        if not (scenarios / f"{name}.toml").is_file():
+            raise ScenarioError(scenarios / f"{name}.toml", "file", f"the report needs the scenarios "
+                                f"{', '.join(n + '.toml' for n in SCENARIOS.values())} in {scenarios}")
     out.mkdir(parents=True, exist_ok=True)
     folders, summaries = {}, {}
     for i, (key, name) in enumerate(SCENARIOS.items()):
-        folders[key], summaries[key] = scenario_run(name, out, library, reuse)
+        folders[key], summaries[key] = scenario_run(name, out, library, reuse, scenarios)
         if on_progress is not None:
             on_progress(i + 1, len(SCENARIOS) + 1)
     figures = out / "figures"
@@ -221,10 +231,11 @@ def build_report(out: Path, library, reuse: bool = True, on_progress=None, sweep
     spanwise = plot_spanwise(folders["spanwise"], figures / "spanwise")
     from flapfsi.figures import read_table
     summaries["spanwise_r_F_cm"] = 100 * float(read_table(figures / "spanwise" / "spanwise.csv")["r_F [m] (time-averaged)"][0])
-    analysis = hover_analysis(out, library, reuse)
+    analysis = hover_analysis(out, library, reuse, scenarios)
     if on_progress is not None:
         on_progress(len(SCENARIOS) + 1, len(SCENARIOS) + 1)
-    wing = WingModel.load(REPO / "scenarios" / "wings" / "hawkmoth.npz")
+    air = load_scenario(scenarios / "hover.toml", library)
+    wing = WingModel.load(FlapFsiLibrary.wing_path(air.library_table, air.file.parent))
     rows = comparisons(summaries, wing, analysis)
     physical = physical_rows(summaries)
     physical_figure = plot_physical([folders[k] for k in PHYSICAL_RUNS], figures / "physical")
@@ -256,6 +267,8 @@ def build_report(out: Path, library, reuse: bool = True, on_progress=None, sweep
     body.append("</table>")
     body += [_img(p, CAPTIONS["physical"]) for p in physical_figure
              if p.suffix == ".png"]
+    # the paper tabulates no CFD normal force (Table 4 holds Q only): Fig. 6 is drawn with air and vacuum
+    bet_cfd = [p for p in bet_cfd if p.stem != "normal_force"]
     sections = [("BET against the paper's CFD", bet_cfd), ("Air against vacuum", air_vac), ("Spanwise load", spanwise)]
     if sweep is not None:
         from flapfsi.sweeps import sweep_plot

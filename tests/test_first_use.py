@@ -113,3 +113,34 @@ def test_signed_peaks_are_reported_as_maximum_and_minimum_and_the_tip_over_its_w
         assert all(name in run.physical[section] for name in names)
     assert not any("peak" in key and "magnitude" not in key and "node_mean" not in key
                    for section in run.physical.values() if isinstance(section, dict) for key in section)
+
+
+def test_run_takes_a_scenario_file_or_its_tables_and_refuses_anything_else_by_name(hover_run, tmp_path):
+    build, path, folder = hover_run
+    from_path = flapfsi.run(str(path))                   # a path, as fmpy.simulate_fmu takes a file name
+    assert from_path.folder is None and from_path.summary["status"] == "completed"
+    np.testing.assert_array_equal(from_path["structure.q"], flapfsi.load_run(folder)["structure.q"])
+    import tomllib
+    tables = tomllib.loads(path.read_text())
+    from_dict = flapfsi.run(tables, tmp_path / "d")
+    np.testing.assert_array_equal(from_dict["structure.q"], from_path["structure.q"])
+    for bad in (None, 3, ["hover.toml"]):
+        with pytest.raises(TypeError, match="flapfsi.load_scenario"):
+            flapfsi.run(bad)
+
+
+def test_load_run_of_what_is_no_run_raises_the_documented_output_error(tmp_path):
+    with pytest.raises(flapfsi.OutputError, match="no summary.json: not a run folder"):
+        flapfsi.load_run(tmp_path / "nope")
+    (tmp_path / "list").mkdir()
+    (tmp_path / "list" / "summary.json").write_text("[1, 2]")
+    (tmp_path / "list" / "results.csv").write_text("time\n0\n")
+    with pytest.raises(flapfsi.OutputError, match="a JSON object is expected"):
+        flapfsi.load_run(tmp_path / "list")
+    (tmp_path / "list" / "summary.json").write_text("{no json")
+    with pytest.raises(flapfsi.OutputError, match="not a readable run"):
+        flapfsi.load_run(tmp_path / "list")
+    from flapfsi.figures import FigureError
+    assert flapfsi.FigureError is FigureError and "FigureError" in flapfsi.__all__
+    from tests.support import REPO
+    assert ".. autoexception:: FigureError" in (REPO / "docs" / "api.md").read_text()

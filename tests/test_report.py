@@ -42,9 +42,16 @@ class Page(HTMLParser):
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory, hawkmoth_fmus):
-    """``flapfsi report`` once (its runs are the expensive part): the folder it made."""
+    """``flapfsi report`` once (its runs are the expensive part): the folder it made, from a copy
+    of the shipped scenarios outside the source tree (``--scenarios``), as an installed flapfsi
+    is used."""
+    import shutil
     out = tmp_path_factory.mktemp("report")
-    assert main(["--build-dir", str(hawkmoth_fmus["bet"].parent), "report", "--out", str(out / "rep")]) == 0
+    shutil.copytree(REPO / "scenarios", out / "mine", ignore=shutil.ignore_patterns("*.py", "__pycache__"))
+    assert main(["--build-dir", str(hawkmoth_fmus["bet"].parent), "report", "--out", str(out / "rep"),
+                 "--scenarios", str(out / "mine")]) == 0
+    summary = json.loads((out / "rep" / "runs" / "hover" / "summary.json").read_text())
+    assert summary["scenario"] == str(out / "mine" / "hover.toml")
     return out
 
 
@@ -80,6 +87,10 @@ def test_the_report(report, hawkmoth_fmus):
         assert r["difference"] == f"{r['ours'] - r['paper']:+.1f} percentage points"
     assert rows["Table 4, BET: angle Q_1 at w [rad]"]["difference"].endswith(" rad")
     assert rows["q_2 in air: |3w| over |w| (paper: 3w dominates)"]["difference"] == ""
+    for k, dominant in ((1, "inertial-elastic force dominates mode 1"), (2, "aerodynamic force dominates mode 2")):
+        assert dominant in rows[f"inertial over aerodynamic modal force, mode {k}, at w (BET)"]["note"]
+    # the paper has no CFD normal force: the page's BET-against-CFD section draws no Fig. 6 of BET alone
+    assert page.captions.count(CAPTIONS["normal_force"]) == 1
     # no plotted line for a quantity a run does not have: the CFD table and vacuum have no F_N
     for folder, without in (("bet_cfd", "hover in air (CFD table)"), ("air_vacuum", "hover in vacuum")):
         curves = read_table(report / "rep" / "figures" / folder / "normal_force.csv")
@@ -103,7 +114,7 @@ def test_the_report(report, hawkmoth_fmus):
     # a second report reuses completed runs and their analysis, and says the same
     before = [(runs / f).stat().st_mtime_ns for f in ("hover/results.csv", "hover_analysis.json")]
     table = (report / "rep" / "report.json").read_text()
-    assert main(["--build-dir", build, "report", "--out", str(report / "rep")]) == 0
+    assert main(["--build-dir", build, "report", "--out", str(report / "rep"), "--scenarios", str(report / "mine")]) == 0
     assert [(runs / f).stat().st_mtime_ns for f in ("hover/results.csv", "hover_analysis.json")] == before
     assert (report / "rep" / "report.json").read_text() == table
 

@@ -43,7 +43,8 @@ def cmd_report(args) -> int:
     from flapfsi.paper_report import build_report
     with progress("report: runs and studies") as update:
         path = build_report(Path(args.out), library(args), reuse=not args.rerun, on_progress=update,
-                            sweep=Path(args.sweep) if args.sweep else None)
+                            sweep=Path(args.sweep) if args.sweep else None,
+                            **({"scenarios": Path(args.scenarios)} if args.scenarios else {}))
     print(f"  {path} (open it in any browser; its table is in {path.with_name('report.json')})")
     return 0
 
@@ -77,4 +78,7 @@ def register(sub) -> None:
     p.add_argument("--rerun", action="store_true", help="run the scenarios again even where completed runs are there")
     p.add_argument("--sweep", help="a finished sweep folder with a compared model (scenarios/sensitivity.toml): "
                                    "its Fig. 9 joins the page")
+    p.add_argument("--scenarios", metavar="DIR", help="folder of the hover scenarios the report runs (hover.toml, "
+                                                      "hover_vacuum.toml, hover_cfd_table.toml, hover_spanwise.toml, "
+                                                      "hover_bilateral.toml; default: the shipped ones)")
     p.set_defaults(func=cmd_report)
