@@ -47,22 +47,51 @@ class Scenario(_scenario.Scenario):
         Communication step, stop time and wingbeat period [s].
     """
 
-    def with_parameters(self, parameters: dict | None = None, **named) -> Scenario:
+    def with_parameters(self, parameters: dict) -> Scenario:
         """The scenario with FMU parameters changed.
 
         Parameters
         ----------
-        parameters : dict, optional
+        parameters : dict
             ``{"instance.name": value}``, e.g. ``{"aero.rho": 0.6, "kinematics.alpha0": "50 deg"}``:
             the values a scenario file takes (numbers, ``"<x> deg"``, lists for FMI arrays).
-        **named
-            The same, where the name is a Python identifier.
 
         Returns
         -------
         Scenario
         """
-        return self.with_changes(parameters={**(parameters or {}), **named})
+        if not isinstance(parameters, dict):
+            raise TypeError(f"expected a dict {{'instance.name': value}}, got {type(parameters).__name__}")
+        return self.with_changes(parameters=parameters)
+
+    def __getitem__(self, name: str):
+        """A parameter's value as the run gives it: ``sc["aero.rho"]`` (SI units: an angle in
+        radians; an FMI array by element, ``sc["structure.zeta[1]"]``)."""
+        from flapfsi.orchestrator.scenario import parameter_values
+        inst, dot, var = str(name).partition(".")
+        if not dot or inst not in self.fmus:
+            raise KeyError(f"{name!r}: expected <instance>.<parameter> of one of {', '.join(self.fmus)}")
+        values = parameter_values(self, inst)
+        if var not in values:
+            raise KeyError(f"{name!r}: not a parameter of {inst}; its parameters: {', '.join(values)}")
+        return values[var]
+
+    def parameters_of(self, instance: str) -> dict:
+        """Every parameter of an instance as the run gives it (the FMU's defaults, overridden by
+        the scenario's), ``{name: value}``."""
+        from flapfsi.orchestrator.scenario import parameter_values
+        if instance not in self.fmus:
+            raise KeyError(f"{instance!r}: not an instance; the instances: {', '.join(self.fmus)}")
+        return parameter_values(self, instance)
+
+    def __repr__(self) -> str:
+        return (f"<Scenario {self.title!r} from {self.file}: {', '.join(self.fmus)}; {self.n_steps} steps of "
+                f"{1e3 * self.step:.4g} ms to t = {self.stop:.6g} s, {self.scheme}>")
+
+    def __dir__(self):
+        """What a user calls (tab completion): not the loader's bookkeeping."""
+        hidden = {"loaded_with", "library_table", "fmu_refs", "sections", "auto_step", "implicit"}
+        return sorted(n for n in set(super().__dir__()) if n not in hidden)
 
     def with_wing(self, wing) -> Scenario:
         """The same scenario on another wing model.
@@ -537,6 +566,11 @@ class SweepTable:
 
     def __len__(self) -> int:
         return len(self.rows)
+
+    def __repr__(self) -> str:
+        c = self.counts
+        return (f"<SweepTable {self.folder}: {len(self.rows)} rows; {c.get('done', '?')} done, "
+                f"{c.get('failed', '?')} failed, {c.get('skipped', '?')} skipped of {c.get('cases', '?')} cases>")
 
 
 def _number(text):

@@ -222,7 +222,12 @@ class Scenario:
         for table, values in (tables or {}).items():
             data[table] = {**data.get(table, {}), **values}
         library, data_dirs = self.loaded_with
-        out = load_scenario(self.file, library, data_dirs=data_dirs, data=data)
+        try:
+            out = load_scenario(self.file, library, data_dirs=data_dirs, data=data)
+        except ScenarioError as exc:       # the change is wrong, not the file: say so
+            change = ", ".join([f"{k}={v!r}" for k, v in (parameters or {}).items()]
+                               + [f"[{t}] {k}={v!r}" for t, vs in (tables or {}).items() for k, v in vs.items()])
+            raise ScenarioError(f"{exc.file} as changed in Python ({change})", exc.key, exc.message) from None
         return out if type(self) is Scenario else type(self)(**{
             f.name: getattr(out, f.name) for f in dataclasses.fields(out)})
 
@@ -541,8 +546,7 @@ def _parameters(file, inst: str, fmu: LoadedFmu, params: dict, data_dirs=()) -> 
                                                        f"give either {array} (one value or a list) or its elements")
         vars_ = fmu.lookup(name)
         if vars_ is None or any(v.causality not in ("parameter", "input") for v in vars_):
-            raise ScenarioError(file, f"{key} {name}", f"not a parameter of {inst} ({fmu.path.name}); "
-                                                       f"its parameters: {', '.join(settable)}")
+            raise ScenarioError(file, f"{key} {name}", _not_a_parameter(inst, fmu, name, settable))
         if len(vars_) == 1:
             out.append((vars_[0], _parameter_value(file, f"{key} {name}", vars_[0], value, data_dirs)))
             continue
@@ -554,6 +558,19 @@ def _parameters(file, inst: str, fmu: LoadedFmu, params: dict, data_dirs=()) -> 
         out += [(v, _parameter_value(file, f"{key} {name}[{i + 1}]", v, x, data_dirs))
                 for i, (v, x) in enumerate(zip(vars_, value))]
     return out
+
+
+def _not_a_parameter(inst: str, fmu: LoadedFmu, name: str, settable: list[str]) -> str:
+    """What to say of a name that is no parameter: the closest names, then the parameters and,
+    apart, the inputs (whose start values may be set too)."""
+    import difflib
+    params = [n for n in settable if all(v.causality == "parameter" for v in fmu.lookup(n))]
+    inputs = [n for n in settable if n not in params]
+    close = difflib.get_close_matches(name, settable, n=3, cutoff=0.6)
+    text = f"not a parameter of {inst} ({fmu.path.name})"
+    text += f"; did you mean {' or '.join(close)}?" if close else ""
+    text += f"; its parameters: {', '.join(params) or 'none'}"
+    return text + (f"; its inputs (a start value may be set): {', '.join(inputs)}" if inputs else "")
 
 
 def _connections(file, texts: list, fmus: dict) -> list[Connection]:

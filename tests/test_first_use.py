@@ -144,3 +144,36 @@ def test_load_run_of_what_is_no_run_raises_the_documented_output_error(tmp_path)
     assert flapfsi.FigureError is FigureError and "FigureError" in flapfsi.__all__
     from tests.support import REPO
     assert ".. autoexception:: FigureError" in (REPO / "docs" / "api.md").read_text()
+
+
+def test_a_scenario_reads_back_its_parameters_prints_short_and_completes_only_what_users_call(hover_run):
+    import math
+    build, path, _ = hover_run
+    sc = flapfsi.load_scenario(path, build_dir=build)
+    assert sc["aero.rho"] == 1.2 and sc["kinematics.alpha0"] == pytest.approx(math.radians(60), rel=1e-15)
+    assert sc.with_parameters({"aero.rho": 0.6})["aero.rho"] == 0.6
+    assert sc["structure.zeta[2]"] == 0.05 and sc.parameters_of("aero")["n_strips"] == 20
+    with pytest.raises(KeyError, match="its parameters: .*rho"):
+        sc["aero.rhoo"]
+    with pytest.raises(TypeError):
+        sc.with_parameters(rho=0.6)                      # no name of the form instance.param is an identifier
+    text = repr(sc)
+    assert len(text) < 300 and "hover in air (BET)" in text and "300 steps" in text
+    public = [n for n in dir(sc) if not n.startswith("_")]
+    assert "with_parameters" in public and not {"loaded_with", "library_table", "fmu_refs"} & set(public)
+
+
+def test_a_misspelt_parameter_is_told_apart_from_inputs_and_a_change_from_python_is_not_blamed_on_the_file(hover_run):
+    build, path, _ = hover_run
+    sc = flapfsi.load_scenario(path, build_dir=build)
+    with pytest.raises(flapfsi.ScenarioError) as err:
+        sc.with_parameters({"aero.rhoo": 1.0})
+    text = str(err.value)
+    assert "as changed in Python (aero.rhoo=1.0)" in text and "did you mean rho?" in text
+    params, inputs = text.split("its parameters: ")[1].split("; its inputs")
+    assert "rho" in params and "Omega" not in params and "Omega" in inputs
+    bad = path.with_name("typo.toml")
+    bad.write_text(path.read_text().replace("rho = 1.2", "rhoo = 1.2"))
+    with pytest.raises(flapfsi.ScenarioError) as err:
+        flapfsi.load_scenario(bad, build_dir=build)
+    assert str(err.value).startswith(f"{bad}: [fmus.aero.parameters] rhoo") and "Python" not in str(err.value)
