@@ -69,12 +69,8 @@ def surface(wing):
     return tri.triangles[~outside_planform(wing, cx, cy)]
 
 
-def animate(folder, out: Path, scale: float = 1.0, frames: int = 50, fps: int = 20, on_warning=None) -> Path:
-    """Write the animation of a run (``out``: .gif or .mp4) and return its path; ``on_warning(text)``
-    hears of a deflection beyond the linear model's range (it is also in every frame's title)."""
-    from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
-
-    out = Path(out)
+def _writer(out: Path, scale: float, frames: int) -> str | None:
+    """The options checked; the ffmpeg an MP4 needs (None for a GIF)."""
     if out.suffix.lower() not in FORMATS:
         raise FigureError(f"{out}: the animation is written as .gif or .mp4, not {out.suffix or 'no suffix'}")
     if not (0 < scale <= 1e4):
@@ -84,6 +80,29 @@ def animate(folder, out: Path, scale: float = 1.0, frames: int = 50, fps: int = 
     writer_path = ffmpeg() if out.suffix.lower() == ".mp4" else None
     if out.suffix.lower() == ".mp4" and writer_path is None:
         raise FigureError(f"{out}: MP4 needs ffmpeg (on the PATH, or pip install imageio-ffmpeg); write a .gif instead")
+    return writer_path
+
+
+def _linear_range_note(folder, W: np.ndarray, span: float, on_warning) -> str:
+    """The titles' note (and one warning) where the deflection over the whole wingbeat, not only
+    the frames drawn, passes LINEAR_RANGE of the span."""
+    stretch = float(np.abs(W).max()) / span
+    if stretch <= LINEAR_RANGE:
+        return ""
+    if on_warning is not None:
+        on_warning(f"{folder}: the wing deflects up to {100 * stretch:.0f} % of its span ({1e3 * stretch * span:.1f} "
+                   f"mm): the linear modal model (Eq. 7) assumes small deflections, so the drawn shape is far "
+                   f"outside its range")
+    return f"\n|W| up to {100 * stretch:.0f} % of the span: far beyond the linear model's small deflections"
+
+
+def animate(folder, out: Path, scale: float = 1.0, frames: int = 50, fps: int = 20, on_warning=None) -> Path:
+    """Write the animation of a run (``out``: .gif or .mp4) and return its path; ``on_warning(text)``
+    hears of a deflection beyond the linear model's range (it is also in every frame's title)."""
+    from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
+
+    out = Path(out)
+    writer_path = _writer(out, scale, frames)
     run = load_run(folder)
     sc = run_scenario(run)
     wing = WingModel.load(FlapFsiLibrary.wing_path(sc.library_table, sc.file.parent))
@@ -104,14 +123,7 @@ def animate(folder, out: Path, scale: float = 1.0, frames: int = 50, fps: int = 
     up = sc.sections.get("flight", {}).get("up")
     view, axis_names = display_frame(up)
     placed = [view @ rotation(a) @ np.vstack([wing.x, wing.y, scale * w]) for a, w in zip(angles, W)]
-    stretch = float(np.abs(W_all).max()) / wing.span       # over the whole wingbeat, not only the frames
-    note = ""
-    if stretch > LINEAR_RANGE:
-        note = f"\n|W| up to {100 * stretch:.0f} % of the span: far beyond the linear model's small deflections"
-        if on_warning is not None:
-            on_warning(f"{run.folder}: the wing deflects up to {100 * stretch:.0f} % of its span "
-                       f"({1e3 * stretch * wing.span:.1f} mm): the linear modal model (Eq. 7) assumes small "
-                       f"deflections, so the drawn shape is far outside its range")
+    note = _linear_range_note(run.folder, W_all, wing.span, on_warning)
     vertical = f"up = {axis_names[2]} ([flight] up)" if up is not None else "Z drawn up (no [flight] up)"
     low, high = np.min([P.min(axis=1) for P in placed], axis=0), np.max([P.max(axis=1) for P in placed], axis=0)
     centre, half = 0.5 * (low + high), 0.55 * float(np.max(high - low))   # one scale on the three axes

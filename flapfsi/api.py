@@ -581,17 +581,21 @@ def _number(text):
 
 
 def sweep(sweep_file, out, *, workers: int | None = None, scheduler: str | None = None, restart: bool = False,
-          retry_failed: bool = True, build_dir=None, progress=None, announce=None) -> SweepTable:
-    """Run a sweep file on Dask (docs/sweeps.md).
+          retry_failed: bool = True, build_dir=None, progress=None, announce=None, base_dir=None) -> SweepTable:
+    """Run a sweep on Dask (docs/sweeps.md).
 
-    Each case's row holds its parameters, harmonics and physical results (with the base
-    scenario's ``[flight]``). Finished cases in ``out`` are kept, so the same call goes on after an
-    interruption.
+    Each case's row holds its parameters (the numbers the run uses: angles in radians; the base
+    case, which varies nothing, the base scenario's), harmonics and physical results (with the
+    base scenario's ``[flight]``). Finished cases in ``out`` are kept, so the same call goes on
+    after an interruption. Dask pays when the cases outweigh starting its cluster (a few seconds
+    for a local one): for a handful of short cases, a loop of `run` is faster.
 
     Parameters
     ----------
-    sweep_file : str or Path
-        The sweep .toml (its base scenario, parameters and mode).
+    sweep_file : str, Path or dict
+        The sweep .toml (its base scenario, parameters and mode), or its tables as a dict
+        (``{"base": "hover.toml", "sweep": {"mode": ..., "parameters": {...}}}``), written into
+        ``out`` as ``sweep.toml``.
     out : str or Path
         The sweep folder: results.csv, sweep.json, a folder per case.
     workers : int, optional
@@ -608,6 +612,9 @@ def sweep(sweep_file, out, *, workers: int | None = None, scheduler: str | None 
         ``progress(counts, elapsed_s, left_s)`` as cases finish.
     announce : callable, optional
         ``announce(text)`` for what the sweep says before it starts (the cluster's address).
+    base_dir : str or Path, optional
+        For a dict: where its relative paths (``base``, ``compare``, files) start (default: the
+        current folder).
 
     Returns
     -------
@@ -624,6 +631,8 @@ def sweep(sweep_file, out, *, workers: int | None = None, scheduler: str | None 
     from flapfsi.orchestrator.sweep import load_sweep, run_sweep
     from flapfsi.physical import flight_problems
     from flapfsi.sweeps import WingMetrics
+    if isinstance(sweep_file, dict):
+        sweep_file = _sweep_file_of(sweep_file, Path(out), Path(base_dir or Path.cwd()))
     sw = load_sweep(sweep_file)
     if workers is not None and workers < 1:
         raise _scenario.ScenarioError(sw.file, "workers", f"expected at least 1 worker, got {workers}")
@@ -635,6 +644,30 @@ def sweep(sweep_file, out, *, workers: int | None = None, scheduler: str | None 
                        retry_failed=retry_failed, restart=restart, case_metrics=WingMetrics(flight),
                        announce=announce)
     return SweepTable(Path(out), counts, compared=sw.compare is not None)
+
+
+def _sweep_file_of(tables: dict, out: Path, base_dir: Path) -> Path:
+    """A sweep given as a dict, written as ``<out>/sweep.toml`` with its relative paths made
+    absolute from ``base_dir`` (the file is the study's record, as a sweep file is)."""
+    import tomli_w
+
+    from flapfsi.orchestrator.outputs import make_folder, write_atomic
+    data = copy.deepcopy(tables)
+    for key in ("base", "compare"):
+        if isinstance(data.get(key), str):
+            data[key] = str((base_dir / data[key]).resolve())
+    params = (data.get("sweep") or {}).get("parameters") if isinstance(data.get("sweep"), dict) else None
+    for spec in (params or {}).values():
+        if isinstance(spec, list):
+            spec[:] = [str((base_dir / v).resolve()) if isinstance(v, str) and (base_dir / v).is_file() else v
+                       for v in spec]
+    try:
+        text = tomli_w.dumps(data)
+    except (TypeError, ValueError) as exc:
+        raise _scenario.ScenarioError(out / "sweep.toml", "(dict)", f"not a sweep's tables: {exc}") from None
+    make_folder(out)
+    write_atomic(out / "sweep.toml", text)
+    return out / "sweep.toml"
 
 
 # --- references and studies -----------------------------------------------------------------

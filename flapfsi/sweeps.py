@@ -5,6 +5,7 @@ adds on top of it.
 """
 from __future__ import annotations
 
+import json
 import math
 import re
 from pathlib import Path
@@ -50,10 +51,16 @@ class WingMetrics:
         return out
 
 
-def _display(v):
-    """A sweep value for an axis: ``"60 deg"`` -> (60.0, "deg"), a number -> (value, "")."""
-    radians = angle(None, "", v) if isinstance(v, str) else None
-    return (math.degrees(radians), "deg") if radians is not None else (float(v), "")
+def _angles(out: Path) -> set[str]:
+    """The parameters the sweep file gives in degrees (results.csv holds them in radians)."""
+    from flapfsi.orchestrator.sweep import load_sweep
+    try:
+        sw = load_sweep(json.loads((out / "sweep.json").read_text())["sweep"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return set()
+    values = lambda spec: spec if isinstance(spec, list) else list(spec.values())   # noqa: E731
+    return {f"param:{name}" for name, spec in sw.parameters.items()
+            if any(isinstance(v, str) and angle(None, "", v) is not None for v in values(spec))}
 
 
 def sweep_plot(out: Path) -> Path:
@@ -73,11 +80,13 @@ def sweep_plot(out: Path) -> Path:
         raise ValueError(f"{out / 'results.csv'}: no compared model in this sweep (add compare = ... to the sweep file)")
     params = [k for k in rows[0] if k.startswith("param:")]
     varied = {p: [r for r in rows if r.get(p)] for p in params}
+    angles = _angles(out)
+    x_of = lambda p, r: math.degrees(float(r[p])) if p in angles else float(r[p])   # noqa: E731
     fig, axes = plt.subplots(2, len(params), figsize=(3.6 * len(params), 6), squeeze=False, constrained_layout=True)
     for j, p in enumerate(params):
-        rs = sorted(varied[p], key=lambda r: _display(r[p])[0])
-        x = [_display(r[p])[0] for r in rs]
-        unit = _display(rs[0][p])[1] if rs else ""
+        rs = sorted(varied[p], key=lambda r: x_of(p, r))
+        x = [x_of(p, r) for r in rs]
+        unit = "deg" if p in angles else ""
         for q in qcols[:2]:
             for n, style in (("1", "o-"), ("3", "s--")):
                 a = np.array([float(r[f"{q}|{n}w|mag"]) for r in rs])

@@ -544,6 +544,44 @@ def run_sweep(sweep: Sweep, out: Path, library, workers: int | None = None, sche
     return counts
 
 
+def column_value(value):
+    """A sweep value as results.csv holds it: the number the run uses (``"<x> deg"`` in radians),
+    a list as JSON text of such numbers, a file's path as text."""
+    if isinstance(value, list):
+        return json.dumps([column_value(v) for v in value])
+    if isinstance(value, str):
+        radians = angle(None, "", value)
+        return value if radians is None else radians
+    return value
+
+
+def base_values(sweep: Sweep, library) -> dict:
+    """``{"param:<name>": value}`` of the base scenario for every swept name: what the base case
+    (which varies nothing) runs with, as ``column_value`` writes the others'."""
+    from .scenario import parameter_values
+    sc = load_scenario(sweep.base, library)
+    out = {}
+    for name in sweep.parameters:
+        inst, _, var = name.partition(".")
+        if inst in sc.fmus:
+            given = parameter_values(sc, inst)
+            if var in given:
+                value = given[var]
+            else:
+                elements = [given[k] for k in sorted((k for k in given if k.startswith(var + "[")),
+                                                     key=lambda k: int(k[len(var) + 1:-1]))]
+                value = elements or None
+        else:
+            value = (sc.source.get(inst) or {}).get(var) if isinstance(sc.source.get(inst), dict) else None
+        out[f"param:{name}"] = None if value is None else column_value(value)
+    return out
+
+
+def _case_parameters(case: Case, base: dict) -> dict:
+    """A row's parameter columns: the case's values, or the base scenario's for the base case."""
+    return {f"param:{k}": column_value(v) for k, v in case.values.items()} if case.values else dict(base)
+
+
 def _todo(sweep: Sweep, out: Path, counts: dict, retry_failed: bool):
     """The cases to run, lazily: not finished, or failed before (when retrying)."""
     for case in sweep.cases():
@@ -561,6 +599,10 @@ def _run(sweep, out, library, counts, workers, scheduler, progress, stop_after, 
     from distributed import Client, as_completed
     n_workers = workers or os.cpu_count() or 1
     todo = _todo(sweep, out, counts, retry_failed)
+    try:
+        base = base_values(sweep, library)
+    except ScenarioError:               # a base that does not load: each case says why
+        base = {}
     if announce is not None:
         per_case = estimate_case_seconds(sweep, library)
         where = f"on {scheduler}" if scheduler else f"on {n_workers} local worker{'s' * (n_workers > 1)}"
@@ -589,8 +631,7 @@ def _run(sweep, out, library, counts, workers, scheduler, progress, stop_after, 
                             pk[model] = package_scenario(path, case.values, library, sweep.file)
                 except Exception as exc:  # noqa: BLE001 - refused before running: one failed case
                     text = str(exc) if isinstance(exc, ScenarioError | ValueError) else f"{type(exc).__name__}: {exc}"
-                    row = {"case": case.id, "status": "failed", "message": text,
-                           **{f"param:{k}": v for k, v in case.values.items()}}
+                    row = {"case": case.id, "status": "failed", "message": text, **_case_parameters(case, base)}
                     write_atomic(out / "cases" / f"{case.id}.json", json.dumps(row))
                     counts["failed"] += 1
                     continue
@@ -614,7 +655,7 @@ def _run(sweep, out, library, counts, workers, scheduler, progress, stop_after, 
                 row = fut.result()
             except Exception as exc:  # noqa: BLE001 - a worker that died is one failed case
                 row = {"case": case.id, "status": "failed", "message": f"{type(exc).__name__}: {exc}"}
-            row.update({f"param:{k}": v for k, v in case.values.items()})
+            row.update(_case_parameters(case, base))
             write_atomic(out / "cases" / f"{case.id}.json", json.dumps(row))
             counts["done" if row["status"] == "ok" else "failed"] += 1
             finished += 1

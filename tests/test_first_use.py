@@ -177,3 +177,21 @@ def test_a_misspelt_parameter_is_told_apart_from_inputs_and_a_change_from_python
     with pytest.raises(flapfsi.ScenarioError) as err:
         flapfsi.load_scenario(bad, build_dir=build)
     assert str(err.value).startswith(f"{bad}: [fmus.aero.parameters] rhoo") and "Python" not in str(err.value)
+
+
+def test_a_sweep_given_as_a_dict_returns_numbers_and_its_base_cases_values(hover_run, tmp_path):
+    import math
+    build, path, _ = hover_run
+    table = flapfsi.sweep({"base": path.name, "sweep": {"mode": "one-at-a-time",
+                                                        "parameters": {"kinematics.alpha0": ["50 deg", "70 deg"]}}},
+                          tmp_path / "out", workers=1, build_dir=build, base_dir=path.parent)
+    assert table.counts["done"] == 3 and (tmp_path / "out" / "sweep.toml").is_file()
+    alpha0 = table.column("param:kinematics.alpha0")          # base case first: hover's own 60 deg
+    np.testing.assert_allclose(alpha0, [math.radians(60), math.radians(50), math.radians(70)], rtol=1e-15)
+    lift = table.column("lift_mean_N")
+    one = flapfsi.run(flapfsi.load_scenario(path, build_dir=build).with_parameters({"kinematics.alpha0": "50 deg"}))
+    assert lift[1] == pytest.approx(one.physical["lift"]["mean_N"], rel=1e-12)
+    assert "case-0000" in repr(table.rows[0]["case"]) and "3 done" in repr(table)
+    from tests.support import REPO
+    docs = (REPO / "docs" / "sweeps.md").read_text()
+    assert "its id," not in docs and "`case`" in docs and "Dask pays" in docs

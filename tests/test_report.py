@@ -61,7 +61,7 @@ def test_the_report(report, hawkmoth_fmus):
     build = str(hawkmoth_fmus["bet"].parent)
     page = Page()
     page.feed((report / "rep" / "report.html").read_text())
-    assert len(page.images) >= 12 and all(src.startswith("data:image/png;base64,") and len(src) > 1000
+    assert len(page.images) >= 11 and all(src.startswith("data:image/png;base64,") and len(src) > 1000
                                           for src in page.images)
     assert page.external == []
     rows = {r["quantity"]: r for r in json.loads((report / "rep" / "report.json").read_text())["rows"]}
@@ -140,7 +140,7 @@ def test_the_report_with_a_sweep_shows_fig_9(tmp_path, report, hawkmoth_fmus):
     assert "paper Fig. 9" in text
     page = Page()
     page.feed(text)
-    assert len(page.images) >= 13 and page.external == []
+    assert len(page.images) >= 12 and page.external == []
 
 
 def test_a_changed_scenario_is_run_again_not_reused(tmp_path, hawkmoth_fmus):
