@@ -16,9 +16,11 @@ myst_heading_anchors = 3
 # The pages' TOML and JSON excerpts elide with "...": shown as written, without colours.
 suppress_warnings = ["misc.highlighting_failure"]
 myst_enable_extensions = ["dollarmath"]
-html_theme = "alabaster"
+# Furo: a maintained theme whose content column is wide enough for the code and tables (alabaster's
+# narrow default scrolled the examples sideways), and which works on a phone.
+html_theme = "furo"
+html_title = "flapfsi: FMI co-simulation of flapping, flexible insect wings"
 html_static_path: list[str] = []
-html_theme_options = {"description": "FMI co-simulation of flapping, flexible insect wings", "fixed_sidebar": True}
 
 numpydoc_show_class_members = False
 # Every public parameter documented, none documented that is not there.
@@ -43,4 +45,6 @@ sphinx_gallery_conf = {
     "matplotlib_animations": False,
     "show_memory": False,
     "show_signature": False,
+    # the value of a block's last line (a Legend, a Text) is no output a reader wants printed
+    "capture_repr": (),
 }

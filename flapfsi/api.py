@@ -65,8 +65,18 @@ class Scenario(_scenario.Scenario):
         return self.with_changes(parameters=parameters)
 
     def __getitem__(self, name: str):
-        """A parameter's value as the run gives it: ``sc["aero.rho"]`` (SI units: an angle in
-        radians; an FMI array by element, ``sc["structure.zeta[1]"]``)."""
+        """A parameter's value as the run gives it (SI units: an angle in radians).
+
+        Parameters
+        ----------
+        name : str
+            ``"instance.parameter"``, e.g. ``sc["aero.rho"]``; an FMI array by element,
+            ``sc["structure.zeta[1]"]``.
+
+        Returns
+        -------
+        float, int, bool or str
+        """
         from flapfsi.orchestrator.scenario import parameter_values
         inst, dot, var = str(name).partition(".")
         if not dot or inst not in self.fmus:
@@ -78,7 +88,18 @@ class Scenario(_scenario.Scenario):
 
     def parameters_of(self, instance: str) -> dict:
         """Every parameter of an instance as the run gives it (the FMU's defaults, overridden by
-        the scenario's), ``{name: value}``."""
+        the scenario's).
+
+        Parameters
+        ----------
+        instance : str
+            An instance of ``[fmus]``, e.g. ``"aero"``.
+
+        Returns
+        -------
+        dict
+            ``{name: value}``, FMI arrays by element.
+        """
         from flapfsi.orchestrator.scenario import parameter_values
         if instance not in self.fmus:
             raise KeyError(f"{instance!r}: not an instance; the instances: {', '.join(self.fmus)}")
@@ -223,6 +244,7 @@ class Run:
 
     @property
     def time(self) -> np.ndarray:
+        """The recorded instants [s], one per row (``run["aero.Q[1]"]`` has the same length)."""
         return self._data[:, 0]
 
     def __getitem__(self, name: str) -> np.ndarray:

@@ -186,7 +186,17 @@ class Scenario:
     period = property(lambda self: self.time.period)
 
     def with_time(self, grid: TimeGrid) -> Scenario:
-        """A copy on another grid of the same wingbeat, its harmonic checks made again."""
+        """A copy on another grid of the same wingbeat, its harmonic checks made again.
+
+        Parameters
+        ----------
+        grid : TimeGrid
+            The new start, stop and step (``sc.time.with_steps(n, file)`` makes one).
+
+        Returns
+        -------
+        Scenario
+        """
         warnings = [w for w in self.warnings if w not in _harmonic_checks(
             self.file, self.harmonics, self.orders, self.flap_frequency, self.step, self.stop - self.start)]
         warnings += _harmonic_checks(self.file, self.harmonics, self.orders, grid.flap_frequency, grid.step,
@@ -195,7 +205,17 @@ class Scenario:
 
     def with_steps(self, steps_per_wingbeat: int) -> Scenario:
         """A copy at ``steps_per_wingbeat`` steps per wingbeat (same start and stop), checked by
-        the scenario file's rules."""
+        the scenario file's rules.
+
+        Parameters
+        ----------
+        steps_per_wingbeat : int
+            Communication steps in one period.
+
+        Returns
+        -------
+        Scenario
+        """
         return self.with_time(self.time.with_steps(steps_per_wingbeat, self.file))
 
     def with_changes(self, parameters: dict | None = None, tables: dict | None = None) -> Scenario:

@@ -56,12 +56,29 @@ def test_the_documentation_builds_without_warnings(tmp_path):
     documented), the pages through MyST; the examples' pages without running them again."""
     import shutil
     docs = shutil.copytree(REPO / "docs", tmp_path / "docs", ignore=shutil.ignore_patterns("gallery", "runs"))
-    env = {**os.environ, "FLAPFSI_DOCS_PLOT": "False"}          # the gallery written into the copy
+    (tmp_path / "tmp").mkdir()
+    # the gallery run (quick: a few wingbeats, about 20 s) and written into the copy, in its own folder
+    env = {**os.environ, "FLAPFSI_QUICK": "1", "MPLBACKEND": "Agg", "TMPDIR": str(tmp_path / "tmp")}
     done = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-E", "-q", "-b", "html",
                            "-d", str(tmp_path / "doctrees"), str(docs), str(tmp_path / "html")],
-                          capture_output=True, text=True, env=env, timeout=600)
+                          capture_output=True, text=True, env=env, timeout=600, cwd=tmp_path)
     assert done.returncode == 0, done.stderr[-3000:]
+    pages = sorted((tmp_path / "html" / "gallery").glob("plot_*.html"))
+    assert len(pages) == len(EXAMPLES)
+    for page in pages:                       # no stray repr of a block's last value (a Legend, a Text)
+        text = page.read_text()
+        assert "object at 0x" not in text and "Text(" not in text, page.name
+    import re
+    five = (tmp_path / "html" / "gallery" / "plot_2_five_wings.html").read_text()
+    five = re.sub(r"<[^>]+>", "", re.sub(r"<img [^>]*>", "[figure]", five))
+    assert five.index("the study") < five.index("for f in f_2") < five.index("[figure]")     # the figure after its code
+    index = (tmp_path / "html" / "gallery" / "index.html").read_text()
+    for name in (p.name for p in EXAMPLES if p.name in index):
+        assert (REPO / "docs" / "examples" / name).is_file()
+    assert "plot_hover.py" not in (REPO / "docs" / "examples" / "README.rst").read_text()
     api = (tmp_path / "html" / "api.html").read_text()
     import flapfsi
     for name in flapfsi.__all__:
+        assert f'id="flapfsi.{name}"' in api, name
+    for name in ("Run.time", "Scenario.with_steps", "Scenario.with_time", "Scenario.parameters_of"):
         assert f'id="flapfsi.{name}"' in api, name

@@ -4,7 +4,7 @@ Five wings: the torsion response against the torsion frequency
 
 The hover case for five wings whose torsion frequency ``f_2`` differs, and ``|q_2|`` at 3ω
 against ``f_2``: the third harmonic of the 25 Hz wingbeat excites torsion most near 75 Hz.
-The study itself is the ten lines below the first comment.
+The study itself is the ten lines of the second block.
 """
 import dataclasses
 import os
@@ -16,7 +16,8 @@ import flapfsi
 wingbeats = 4 if os.environ.get("FLAPFSI_QUICK") else 25       # make test runs the examples quick
 os.makedirs("runs", exist_ok=True)
 
-# the study: five wings, one run each, |q_2| at 3 omega against f_2
+# %%
+# the study: five wings, one run each, ``|q_2|`` at 3 omega against ``f_2``
 hover = flapfsi.load_scenario(flapfsi.SCENARIOS / "hover.toml").with_wingbeats(wingbeats)
 hawkmoth = flapfsi.load_wing(flapfsi.SCENARIOS / "wings" / "hawkmoth.npz")
 f_2 = [60.0, 67.5, 75.0, 82.5, 90.0]
