@@ -82,3 +82,15 @@ def test_the_documentation_builds_without_warnings(tmp_path):
         assert f'id="flapfsi.{name}"' in api, name
     for name in ("Run.time", "Scenario.with_steps", "Scenario.with_time", "Scenario.parameters_of"):
         assert f'id="flapfsi.{name}"' in api, name
+
+
+def test_the_examples_code_fits_the_documentations_column():
+    """88 characters: the pages show the code without scrolling sideways (the docstring is
+    prose, wrapped by the page)."""
+    import ast
+    for path in EXAMPLES:
+        text = path.read_text()
+        doc = ast.parse(text).body[0]
+        prose = range(doc.lineno, doc.end_lineno + 1) if isinstance(doc, ast.Expr) else range(0)
+        long = [i for i, line in enumerate(text.splitlines(), 1) if len(line) > 88 and i not in prose]
+        assert long == [], f"{path.name}: lines {long}"

@@ -8,6 +8,7 @@ replays the modal forces of a CFD solution (the paper's Table 4) or the panel lo
 Software's unsteady vortex lattice (``flapfsi table from-uvlm``). Here the swap is made in
 Python on the hover scenario's tables; nothing about the structure changes.
 """
+
 import copy
 import os
 
@@ -15,12 +16,19 @@ import matplotlib.pyplot as plt
 
 import flapfsi
 
-wingbeats = 4 if os.environ.get("FLAPFSI_QUICK") else 25       # make test runs the examples quick
+wingbeats = (
+    4 if os.environ.get("FLAPFSI_QUICK") else 25
+)  # make test runs the examples quick
 
-hover = flapfsi.load_scenario(flapfsi.SCENARIOS / "hover.toml").with_wingbeats(wingbeats)
+hover = flapfsi.load_scenario(flapfsi.SCENARIOS / "hover.toml").with_wingbeats(
+    wingbeats
+)
 scenarios = {"BET": hover}
-for label, table in (("CFD table (Table 4)", "tables/paper_table4_cfd.csv"), ("UVLM table", "tables/hover_uvlm.csv")):
-    tables = copy.deepcopy(hover.source)                         # the tables hover.toml was loaded from
+for label, table in (
+    ("CFD table (Table 4)", "tables/paper_table4_cfd.csv"),
+    ("UVLM table", "tables/hover_uvlm.csv"),
+):
+    tables = copy.deepcopy(hover.source)  # the tables hover.toml was loaded from
     tables["fmus"]["aero"] = {"fmu": "table", "parameters": {"table": table, "f": 25.0}}
     scenarios[label] = flapfsi.load_scenario(tables, base_dir=flapfsi.SCENARIOS)
 
@@ -31,7 +39,9 @@ for label, scenario in scenarios.items():
     for k, ax in enumerate(axes, start=1):
         ax.plot(run.time[last], run[f"aero.Q[{k}]"][last], label=label)
         ax.set(xlabel="t [s]", ylabel=f"Q_{k} [N kg^-0.5]", title=f"modal force Q_{k}")
-    print(f"{label:<20} |Q_1| at w {abs(run.harmonic('aero.Q[1]', 1)):.3g} N kg^-0.5, "
-          f"|q_1| at w {1e6 * abs(run.harmonic('structure.q[1]', 1)):.3g}, "
-          f"|q_2| at 3w {1e6 * abs(run.harmonic('structure.q[2]', 3)):.3g} (um kg^0.5)")
+    print(
+        f"{label:<20} |Q_1| at w {abs(run.harmonic('aero.Q[1]', 1)):.3g} N kg^-0.5, "
+        f"|q_1| at w {1e6 * abs(run.harmonic('structure.q[1]', 1)):.3g}, "
+        f"|q_2| at 3w {1e6 * abs(run.harmonic('structure.q[2]', 3)):.3g} (um kg^0.5)"
+    )
 axes[0].legend(fontsize=8)
