@@ -1,6 +1,7 @@
 """What a new user meets first, from the user's side: a run drawn from its folder, the API's
 edges, the peaks reported, the docs' words (issue 45)."""
 import json
+import math
 
 import numpy as np
 import pytest
@@ -195,3 +196,60 @@ def test_a_sweep_given_as_a_dict_returns_numbers_and_its_base_cases_values(hover
     from tests.support import REPO
     docs = (REPO / "docs" / "sweeps.md").read_text()
     assert "its id," not in docs and "`case`" in docs and "Dask pays" in docs
+
+
+def test_outputs_read_in_initialization_mode_follow_the_parameters_set(hawkmoth_fmus, tmp_path):
+    """libcosim and Ecos read outputs between fmi2EnterInitializationMode and
+    fmi2ExitInitializationMode (initial="exact", no <InitialUnknowns>): forward flight's V_inf
+    read (0, 0, 0) there, and the structure's q[1] 0 with q0[1] = 1e-4. Read through fmpy, they
+    are now what they are after initialization: -R^T U, q0, the BET's Q of the inputs set."""
+    import fmpy
+
+    from flapfsi.fmus.kinematics import rotation
+    from tests.support import logging_slave
+
+    def slave(role):
+        folder = tmp_path / role
+        fmpy.extract(str(hawkmoth_fmus[role]), str(folder))
+        s, log, vr = logging_slave(hawkmoth_fmus[role], folder, role, initialise=False)
+        s.setupExperiment(startTime=0.0)
+        return s, vr
+
+    k, vr = slave("kinematics")
+    U = [-1.35, 0.0, -0.5]
+    k.setReal([vr[f"U[{i}]"] for i in (1, 2, 3)], U)
+    k.setReal([vr["alpha0"]], [math.radians(50)])
+    k.enterInitializationMode()
+    names = [f"V_inf[{i}]" for i in (1, 2, 3)] + ["alpha", "beta", "gamma"] + [f"Omega[{i}]" for i in (1, 2, 3)]
+    during = k.getReal([vr[n] for n in names])
+    k.exitInitializationMode()
+    after = k.getReal([vr[n] for n in names])
+    assert during == after
+    alpha, beta, gamma = after[3:6]
+    np.testing.assert_allclose(after[:3], -rotation([alpha, beta, gamma]).T @ U, rtol=1e-12)
+    assert np.linalg.norm(after[:3]) == pytest.approx(math.hypot(1.35, 0.5), rel=1e-12)
+    k.terminate()
+    k.freeInstance()
+
+    s, vr = slave("structure")
+    s.setReal([vr["q0[1]"], vr["dq0[2]"]], [1e-4, 2e-3])
+    s.enterInitializationMode()
+    assert s.getReal([vr["q[1]"], vr["dq[2]"]]) == [1e-4, 2e-3]
+    s.setReal([vr["q0[1]"]], [3e-4])                     # set again in initialization mode: followed
+    assert s.getReal([vr["q[1]"]]) == [3e-4]
+    s.exitInitializationMode()
+    assert s.getReal([vr["q[1]"]]) == [3e-4]
+    s.terminate()
+    s.freeInstance()
+
+    b, vr = slave("bet")
+    Omega = [after[6], after[7], after[8]]
+    b.enterInitializationMode()
+    b.setReal([vr[f"Omega[{i}]"] for i in (1, 2, 3)], Omega)
+    b.setReal([vr[f"V_inf[{i}]"] for i in (1, 2, 3)], after[:3])
+    Q_during = b.getReal([vr["Q[1]"], vr["Q[2]"], vr["F_N"]])
+    b.exitInitializationMode()
+    Q_after = b.getReal([vr["Q[1]"], vr["Q[2]"], vr["F_N"]])
+    assert Q_during == Q_after and Q_after[2] != 0.0
+    b.terminate()
+    b.freeInstance()

@@ -475,3 +475,17 @@ def test_the_export_for_fmpy_runs_there_as_in_flapfsi(tmp_path, hawkmoth_fmus):
     wingbeats the start-up difference has died out (e^-18); stop half a step early."""
     sc, ssp, _, flapfsi_q = exported_for(tmp_path, hawkmoth_fmus, "fmpy")
     np.testing.assert_allclose(foreign_run(FMPY, ssp, sc.stop, sc.step), flapfsi_q, rtol=1e-8)
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("master", ["libcosim", "ecos"])
+def test_forward_flight_starts_in_other_masters_from_the_outputs_its_parameters_give(tmp_path, hawkmoth_fmus, master):
+    """libcosim and Ecos start the aerodynamics from the outputs read in initialization mode: with
+    V_inf read as (0, 0, 0) there (the defaults' value) forward flight's first wingbeat was 1.3 %
+    off (alpha0 = 50 deg: 2.1 %). Two wingbeats, as flapfsi runs the same archive."""
+    sc, ssp, _, flapfsi_q = exported_for(tmp_path, hawkmoth_fmus, master, name="forward_flight", wingbeats=2,
+                                         **{'alpha0 = "60 deg"': 'alpha0 = "50 deg"'})
+    script = LIBCOSIM if master == "libcosim" else ECOS_PLAIN
+    theirs = foreign_run(script, ssp, sc.n_steps) if master == "libcosim" else foreign_run(script, ssp, sc.n_steps,
+                                                                                              sc.step)
+    np.testing.assert_allclose(theirs, flapfsi_q, rtol=1e-8)

@@ -131,6 +131,11 @@ class FlapFsiSlave(Fmi2Slave):
         self._derived_vrs = frozenset()   # outputs worked out only when read (derive_outputs)
         self._derived_fresh = False
         self._wants_derived: dict = {}
+        # In initialization mode the outputs follow the parameters and inputs set so far: they are
+        # declared initial="exact" and pythonfmu writes no <InitialUnknowns>, so a master (libcosim,
+        # Ecos) reads them there and starts its other FMUs from them.
+        self._initializing = False
+        self._init_current = False
 
     # --- declarations --------------------------------------------------------------------
     def _declare(self, var, unit=None, why=None):
@@ -149,6 +154,7 @@ class FlapFsiSlave(Fmi2Slave):
                                      f"fmi2ExitInitializationMode (fmi2Reset the FMU to change it)")
                 setter(v)
                 setattr(self, flag, True)
+                self._init_current = False
                 if flag == "parameters_changed":
                     self._ranges_dirty = True
                     self._parameter_edits += 1
@@ -284,10 +290,25 @@ class FlapFsiSlave(Fmi2Slave):
     def outputs_changed(self) -> None:
         self._derived_fresh = False
 
+    def _initial_outputs(self) -> None:
+        """The outputs at the start time from what is set so far (initialization mode only). A
+        combination that does not initialise yet (parameters still being set) leaves them as they
+        were: fmi2ExitInitializationMode says what is wrong."""
+        self._init_current = True
+        try:
+            self.check_ranges()
+            self.initialize()
+            self.initialized = True
+            self._derived_fresh = False
+        except Exception:  # noqa: BLE001 - see the docstring
+            self.initialized = False
+
     def get_real(self, vrs):
         # Runs of array elements are read with one tolist() each (a master reads the same
         # references every step, so the plan is made once).
         try:
+            if self._initializing and not self._init_current:
+                self._initial_outputs()
             if self.inputs_changed:        # first: the derived outputs follow what refresh() worked out
                 self.refresh()
                 self.inputs_changed = False
@@ -321,6 +342,8 @@ class FlapFsiSlave(Fmi2Slave):
     def _get_typed(self, what: str, getter, vrs, default):
         """pythonfmu's typed getters raise on an unknown or mistyped reference (fmi2Fatal): log it
         (the launcher then returns fmi2Error) and give the host default values."""
+        if self._initializing and not self._init_current:
+            self._initial_outputs()
         try:
             return getter(vrs)
         except Exception as exc:  # noqa: BLE001 - the host must get a message, not a crash
@@ -349,6 +372,7 @@ class FlapFsiSlave(Fmi2Slave):
                     else:
                         getattr(self, attr)[start:stop] = values[first:last]
                 self.inputs_changed = True
+                self._init_current = False
                 return
             except Exception:  # noqa: BLE001 - the per-variable path below names the culprit
                 pass
@@ -532,7 +556,11 @@ class FlapFsiSlave(Fmi2Slave):
         self.log(f"{self.instance_name}: Python {sys.version.split()[0]} ({sys.prefix}), numpy {np.__version__} "
                  f"({Path(np.__file__).parent})", Fmi2Status.ok)
 
+    def enter_initialization_mode(self):
+        self._initializing, self._init_current = True, False
+
     def exit_initialization_mode(self):
+        self._initializing = False
         self.failure = None
         self.initialized = False
         self.stepping = True
