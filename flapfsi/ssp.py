@@ -157,7 +157,12 @@ def export_ssp(sc: Scenario, out: Path, master: str = "flapfsi", on_note=None) -
     values = {inst: [(var, files.get(x, x) if var.type == "String" else x) for var, x in ps]
               for inst, ps in sc.parameters.items()}
     scheme, packed = sc.scheme, {}
+    if master == "flapfsi" and _feedback(sc):
+        note(f"{out} couples its FMUs both ways and carries the {sc.scheme} coupling in flapfsi's annotation: "
+             f"flapfsi run {out} iterates it; another master steps it without iterating and diverges (export "
+             f"with --for MASTER to be told what runs there)")
     if master != "flapfsi":
+        _refuse_feedback(sc, master, out)
         scheme, values = "jacobi", _jacobi_values(sc, values, master, out, note)
         values, packed, files = _tables_into_fmus(sc, values, files)
         for inst in packed:                 # its own copy: another instance may share the FMU file
@@ -165,12 +170,13 @@ def export_ssp(sc: Scenario, out: Path, master: str = "flapfsi", on_note=None) -
                 names[inst] = f"{Path(names[inst]).stem}_{inst}.fmu"
         if master == "fmpy":
             values = _without_default_booleans(sc, values, out, note)
-        note(MASTER_NOTES[master].format(file=out.name, stop=repr(sc.stop), step=repr(sc.step),
+        note(MASTER_NOTES[master].format(file=str(out), stop=repr(sc.stop), step=repr(sc.step),
                                          early=repr(sc.stop - sc.step / 2), set=PARAMETER_SET))
     ssd = _system_structure(sc, data, names, values, scheme)
     ssv = _parameter_set(values)
     part = out.with_name(out.name + ".part")
     try:
+        out.parent.mkdir(parents=True, exist_ok=True)
         with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("SystemStructure.ssd", ssd)
             z.writestr(PARAMETERS, ssv)
@@ -198,12 +204,34 @@ MASTER_NOTES = {
                 "to t = {stop} s",
     "ecos": 'Ecos: EcosSimulation(ssp_path={file!r}, step_size={step}), then sim.init(parameter_set="{set}") '
             "(without that name Ecos runs the FMUs' defaults, silently)",
-    "fmpy": "FMPy: simulate_ssp({file!r}, stop_time={early}, step_size={step}, parameter_set=read_ssv({file!r}, "
+    "fmpy": "FMPy: from fmpy.ssp.simulation import simulate_ssp; from fmpy.ssp.ssd import read_ssv; "
+            "simulate_ssp({file!r}, stop_time={early}, step_size={step}, parameter_set=read_ssv({file!r}, "
             "resource='resources/parameters.ssv')): it starts every input at 0 and labels each row with its "
             "step's start, so stop half a step early and let the start-up die out",
     "omsimulator": "OMSimulator: its command line ignores the archive's stop time (OMSimulator "
                    "--stopTime={stop} {file}), its Python API the fixed step (call setFixedStepSize with {step})",
 }
+
+
+def _feedback(sc: Scenario) -> list[str]:
+    """The connections of the first feedback loop between FMUs (two-way coupling), or none."""
+    from flapfsi.orchestrator.graph import strongly_connected_components
+    edges = {(c.source, c.target) for c in sc.connections if c.source != c.target}
+    loops = [set(comp) for comp in strongly_connected_components(list(sc.fmus), edges) if len(comp) > 1]
+    return sorted(c.text for c in sc.connections if loops and c.source in loops[0] and c.target in loops[0])
+
+
+def _refuse_feedback(sc: Scenario, master: str, out: Path) -> None:
+    """A feedback loop between FMUs (two-way coupling) cannot go to a master that steps it
+    Jacobi-style without iterating: flapfsi's two-way BET diverges so within 16 steps (the added
+    mass fed back through ddq), in libcosim, Ecos, FMPy and flapfsi alike."""
+    fed = _feedback(sc)
+    if fed:
+        raise SspError(out, "(export)", f"{sc.file.name} couples its FMUs both ways ({'; '.join(fed)}): {master} "
+                       f"steps a feedback loop Jacobi-style without iterating it, and flapfsi's two-way scenarios "
+                       f"diverge that way within 16 steps. Export it for flapfsi (the default: flapfsi run of the "
+                       f"archive iterates it as the scenario says), or export the scenario's one-way form (no "
+                       f"connection back from the structure, aero two_way = false)")
 
 
 def _jacobi_values(sc: Scenario, values: dict, master: str, out: Path, note) -> dict:
@@ -221,10 +249,11 @@ def _jacobi_values(sc: Scenario, values: dict, master: str, out: Path, note) -> 
     if sc.scheme != "jacobi":
         how = SCHEMES.get(sc.scheme, sc.scheme)
         note(f"{sc.file.name} is stepped {how}; {master} steps every FMU from the outputs of the step before "
-             f"(Jacobi): {out.name} is the scenario's Jacobi variant (inputs at the step's start"
+             f"(Jacobi): {out} is the scenario's Jacobi variant (inputs at the step's start"
              + (", no iterations" if sc.scheme == "implicit" else "") + f"), and its results differ from "
-             f"flapfsi run {sc.file.name} (hover's q_1 and q_2 by about 11 % and 37 %). flapfsi run {out.name} "
-             "runs the same variant here; a scenario with scheme = \"jacobi\" exports unchanged")
+             f"flapfsi run {sc.file.name} (hover's q_1 and q_2 over the last wingbeat by up to 0.089 % and 1.6 % "
+             f"of their amplitudes). flapfsi run {out} runs the same variant here; a scenario with "
+             "scheme = \"jacobi\" exports unchanged")
     elif changed:
         note(f"{', '.join(changed)} set false: a Jacobi master gives each FMU its inputs at the step's start")
     return result

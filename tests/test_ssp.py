@@ -489,3 +489,31 @@ def test_forward_flight_starts_in_other_masters_from_the_outputs_its_parameters_
     theirs = foreign_run(script, ssp, sc.n_steps) if master == "libcosim" else foreign_run(script, ssp, sc.n_steps,
                                                                                               sc.step)
     np.testing.assert_allclose(theirs, flapfsi_q, rtol=1e-8)
+
+
+@pytest.mark.parametrize("name", ["hover_bilateral", "hover_bilateral_explicit"])
+def test_a_two_way_scenario_is_refused_for_masters_that_cannot_iterate_it(tmp_path, hawkmoth_fmus, name, capsys):
+    """Exported Jacobi-style, the two-way BET diverged in every master within 16 steps
+    ("structure diverged at t = 0.0068 s"): the export for them is refused and says what runs;
+    the export for flapfsi says that only flapfsi iterates it, and flapfsi runs it."""
+    path = scenario_copy(tmp_path, name, **{"wingbeats = 25": "wingbeats = 1"})
+    for master in ("libcosim", "ecos", "fmpy", "omsimulator"):
+        out = tmp_path / f"{master}.ssp"
+        assert main(["--build-dir", build(hawkmoth_fmus), "ssp", "export", str(path), "--for", master,
+                     "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert "couples its FMUs both ways" in err and "structure.ddq -> aero.ddq" in err and "Export it for flapfsi" in err
+        assert not out.exists() and not list(tmp_path.glob(f"{master}.ssp*"))
+    assert main(["--build-dir", build(hawkmoth_fmus), "ssp", "export", str(path), "--out", str(tmp_path / "f.ssp")]) == 0
+    assert "another master steps it without iterating" in capsys.readouterr().err
+    assert main(["--build-dir", build(hawkmoth_fmus), "run", str(tmp_path / "f.ssp"), "--out", str(tmp_path / "r")]) == 0
+
+
+def test_the_export_notes_name_the_archive_where_it_was_written_and_give_their_imports(tmp_path, hawkmoth_fmus):
+    path = scenario_copy(tmp_path, "hover", **{"wingbeats = 25": "wingbeats = 1"})
+    notes = []
+    out = tmp_path / "sub" / "h.ssp"
+    export_ssp(load_scenario(path, FlapFsiLibrary(build(hawkmoth_fmus))), out, master="fmpy", on_note=notes.append)
+    text = "\n".join(notes)
+    assert f"simulate_ssp('{out}'" in text and "from fmpy.ssp.simulation import simulate_ssp" in text
+    assert "0.089 %" in text and "11 %" not in text
