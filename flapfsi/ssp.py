@@ -563,34 +563,72 @@ def _import(ssp: Path, scenario_out: Path, folder: Path, step) -> Path:
 
 
 def _read_parameters(ssp, z, system, fmus) -> dict[str, dict]:
+    """The parameter values the archive binds: the system's bindings (names ``<component>.<variable>``)
+    and each component's own (names of its variables; OMSimulator writes an .ssv per component,
+    libcosim and Ecos read inline sets), from an .ssv file or inline. A value bound twice must be
+    the same; a binding flapfsi cannot read (a ParameterMapping) is refused by name."""
     out = {name: {} for name in fmus}
+    bound = {}                                  # (component, variable) -> where it was bound
+
+    def put(inst, var, value, where):
+        if (inst, var) in bound and out[inst][var] != value:
+            raise SspError(ssp, where, f"binds {inst}.{var} = {value!r}, but {bound[inst, var]} bound it to "
+                           f"{out[inst][var]!r}")
+        out[inst][var], bound[inst, var] = value, where
+
     for binding in system.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
-        source = binding.get("source")
-        where = f"ParameterBinding {source!r}"
-        if source is None:
-            raise SspError(ssp, "ParameterBinding", "inline parameter values are not supported; use an .ssv file")
+        for name, value, where in _binding_values(ssp, z, binding, "System"):
+            inst, _, var = name.partition(".")
+            if inst not in fmus or not var:
+                raise SspError(ssp, where, f"names no component's variable (expected <component>.<variable>, "
+                               f"components: {', '.join(fmus)})")
+            put(inst, var, value, where)
+    for comp in system.findall("ssd:Elements/ssd:Component", NS):
+        inst = comp.get("name")
+        for binding in comp.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+            for name, value, where in _binding_values(ssp, z, binding, f"Component {inst!r}"):
+                if name.startswith(inst + "."):          # some tools write the component's name too
+                    name = name[len(inst) + 1:]
+                put(inst, name, value, where)
+    return out
+
+
+def _binding_values(ssp, z, binding, owner: str):
+    """``(name, value, where)`` of one ParameterBinding: its .ssv file (``source``) or its inline
+    ParameterValues, names with the binding's ``prefix`` taken off."""
+    source, prefix = binding.get("source"), binding.get("prefix") or ""
+    if binding.find("ssd:ParameterMapping", NS) is not None:
+        raise SspError(ssp, f"{owner}: ParameterBinding {source or '(inline)'!r}: ParameterMapping",
+                       "parameter mappings (.ssm) are not supported: bind the values by the variables' names")
+    if source is not None:
+        where = f"{owner}: ParameterBinding {source!r}"
         if source not in z.namelist():
             raise SspError(ssp, where, "is not in the archive")
         try:
             ssv = ET.fromstring(z.read(source))
         except (ET.ParseError, ValueError) as exc:
             raise SspError(ssp, where, f"not well-formed XML ({exc})") from None
-        for p in ssv.findall("ssv:Parameters/ssv:Parameter", NS):
-            name = p.get("name") or ""
-            inst, _, var = name.partition(".")
-            if inst not in fmus or not var:
-                raise SspError(ssp, f"{source}: Parameter {name!r}", f"names no component's variable "
-                               f"(expected <component>.<variable>, components: {', '.join(fmus)})")
-            value = next(iter(p), None)
-            if value is None or value.get("value") is None:
-                raise SspError(ssp, f"{source}: Parameter {name!r}", "has no value")
-            kind, text = value.tag.split("}")[1], value.get("value")
-            try:
-                out[inst][var] = {"Real": float, "Integer": int, "Boolean": _xs_boolean, "String": str}[kind](text)
-            except (KeyError, ValueError):
-                allowed = " (xs:boolean: true, false, 1 or 0)" if kind == "Boolean" else ""
-                raise SspError(ssp, f"{source}: Parameter {name!r}", f"{kind} value {text!r} cannot be read{allowed}") from None
-    return out
+    else:
+        where = f"{owner}: ParameterBinding (inline)"
+        ssv = binding.find("ssd:ParameterValues/ssv:ParameterSet", NS)
+        if ssv is None:
+            raise SspError(ssp, where, "has neither a source (.ssv file) nor inline ParameterValues")
+    for p in ssv.findall("ssv:Parameters/ssv:Parameter", NS):
+        name = p.get("name") or ""
+        here = f"{where}: Parameter {name!r}"
+        if prefix:
+            if not name.startswith(prefix):
+                raise SspError(ssp, here, f"does not start with the binding's prefix {prefix!r}")
+            name = name[len(prefix):]
+        value = next(iter(p), None)
+        if value is None or value.get("value") is None:
+            raise SspError(ssp, here, "has no value")
+        kind, text = value.tag.split("}")[1], value.get("value")
+        try:
+            yield name, {"Real": float, "Integer": int, "Boolean": _xs_boolean, "String": str}[kind](text), here
+        except (KeyError, ValueError):
+            allowed = " (xs:boolean: true, false, 1 or 0)" if kind == "Boolean" else ""
+            raise SspError(ssp, here, f"{kind} value {text!r} cannot be read{allowed}") from None
 
 
 def _xs_boolean(text: str) -> bool:

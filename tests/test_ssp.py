@@ -517,3 +517,67 @@ def test_the_export_notes_name_the_archive_where_it_was_written_and_give_their_i
     text = "\n".join(notes)
     assert f"simulate_ssp('{out}'" in text and "from fmpy.ssp.simulation import simulate_ssp" in text
     assert "0.089 %" in text and "11 %" not in text
+
+
+def _component_bound(ssp, out, per_file: bool):
+    """``ssp`` with its parameter values bound per component only, as OMSimulator-style tools
+    write them: inline sets (``per_file`` false) or one .ssv file per component, names without
+    the component's."""
+    files = {}
+
+    def edit(root):
+        system = root.find("ssd:System", NS)
+        system.remove(system.find("ssd:ParameterBindings", NS))
+        for comp in system.findall("ssd:Elements/ssd:Component", NS):
+            binding = comp.find("ssd:ParameterBindings/ssd:ParameterBinding", NS)
+            if binding is None or not per_file:
+                continue
+            values = binding.find("ssd:ParameterValues", NS)
+            name = f"resources/{comp.get('name')}.ssv"
+            files[name] = ET.tostring(values.find("ssv:ParameterSet", NS), encoding="UTF-8", xml_declaration=True)
+            binding.remove(values)
+            binding.set("source", name)
+    first = rewrite(ssp, out.with_name("tmp_" + out.name), edit)
+    with zipfile.ZipFile(first) as src, zipfile.ZipFile(out, "w") as dst:
+        for item in src.infolist():
+            if item.filename != "resources/parameters.ssv":
+                dst.writestr(item, src.read(item))
+        for name, data in files.items():
+            dst.writestr(name, data)
+    return out
+
+
+@pytest.mark.parametrize("per_file", [False, True], ids=["inline", "ssv per component"])
+def test_parameters_bound_per_component_are_read(tmp_path, hawkmoth_fmus, per_file, capsys):
+    """Before, such an archive imported with exit 0 and no word, and ran the FMUs' defaults (14 %
+    and 58 % of the amplitude off). Thinner air and another damping, so defaults would show."""
+    sc, ssp = exported(tmp_path, hawkmoth_fmus, "hover", **{"wingbeats = 25": "wingbeats = 2", "rho = 1.2": "rho = 0.9",
+                                                            "zeta = 0.05": "zeta = 0.08"})
+    theirs = _component_bound(ssp, tmp_path / "theirs.ssp", per_file)
+    with zipfile.ZipFile(theirs) as z:
+        assert "resources/parameters.ssv" not in z.namelist()
+    back = load_scenario(import_ssp(theirs, tmp_path / "back" / "h.toml"), FlapFsiLibrary(build(hawkmoth_fmus)))
+    given = {(i, v.name): x for i, ps in back.parameters.items() for v, x in ps}
+    assert given[("aero", "rho")] == 0.9 and given[("structure", "zeta[2]")] == 0.08
+    assert main(["--build-dir", build(hawkmoth_fmus), "run", str(theirs), "--out", str(tmp_path / "a")]) == 0
+    assert main(["--build-dir", build(hawkmoth_fmus), "run", str(ssp), "--out", str(tmp_path / "b")]) == 0
+    np.testing.assert_array_equal(read_results(tmp_path / "a")[1], read_results(tmp_path / "b")[1])
+
+
+def test_parameters_bound_twice_differently_or_by_a_mapping_are_refused_by_name(tmp_path, hawkmoth_fmus, capsys):
+    _, ssp = exported(tmp_path, hawkmoth_fmus, "hover", **{"wingbeats = 25": "wingbeats = 2"})
+
+    def other_rho(root):
+        comp = next(c for c in root.iter(f"{{{NS['ssd']}}}Component") if c.get("name") == "aero")
+        p = next(p for p in comp.iter(f"{{{NS['ssv']}}}Parameter") if p.get("name") == "rho")
+        next(iter(p)).set("value", "0.6")
+
+    def mapping(root):
+        comp = next(c for c in root.iter(f"{{{NS['ssd']}}}Component") if c.get("name") == "aero")
+        ET.SubElement(comp.find("ssd:ParameterBindings/ssd:ParameterBinding", NS), f"{{{NS['ssd']}}}ParameterMapping")
+    for edit, words in ((other_rho, "binds aero.rho = 0.6, but"), (mapping, "ParameterMapping")):
+        bad = rewrite(ssp, tmp_path / "bad.ssp", edit)
+        assert main(["--build-dir", build(hawkmoth_fmus), "ssp", "import", str(bad), "--out", str(tmp_path / "x.toml")]) == 2
+        err = capsys.readouterr().err
+        assert words in err and "Component 'aero'" in err and "Traceback" not in err
+        assert not (tmp_path / "x.toml").exists()
