@@ -17,12 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
-from flapfsi.library import REPO, SCENARIOS, FlapFsiLibrary  # noqa: F401 - SCENARIOS: the shipped ones
+from flapfsi.library import DEFAULT_BUILD, REPO, SCENARIOS, FlapFsiLibrary  # noqa: F401 - REPO, SCENARIOS: API
 from flapfsi.orchestrator import scenario as _scenario
 from flapfsi.orchestrator.master import Master
 from flapfsi.orchestrator.recorder import read_results
 
-BUILD = REPO / "build" / "fmus"         # where the API builds and finds the built-in FMUs (make fmus's)
+BUILD = DEFAULT_BUILD                   # where the API builds and finds the built-in FMUs (make fmus's)
 
 
 def _build_root(build_dir) -> Path:
@@ -193,8 +193,9 @@ def load_scenario(source, *, wing=None, base_dir=None, data_dirs=(), build_dir=N
     data_dirs : sequence of paths
         Folders besides the scenario's own that the files it names may lie in.
     build_dir : str or Path, optional
-        Where the built-in FMUs are built and found (default `BUILD`: the repository's
-        ``build/fmus``, where ``make fmus`` built them, whatever the current folder).
+        Where the built-in FMUs are built and found (default `BUILD`: the source checkout's
+        ``build/fmus``, where ``make fmus`` built them, whatever the current folder; for an
+        installed flapfsi ``~/.cache/flapfsi/fmus``).
 
     Returns
     -------

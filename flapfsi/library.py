@@ -2,11 +2,13 @@
 
 A scenario names them instead of ``.fmu`` paths and gives the wing in ``[wing] file = ...``.
 They are built on demand for that wing and reused while the source and the wing are unchanged:
-first ``build/fmus/`` (what ``flapfsi build`` makes), else ``build/fmus/cache/<key>/``.
+first ``build/fmus/`` (what ``flapfsi build`` makes), else ``build/fmus/cache/<key>/``, both in
+`DEFAULT_BUILD` (the source checkout's, whatever the current folder) unless another is named.
 """
 from __future__ import annotations
 
 import hashlib
+import os
 import zipfile
 from pathlib import Path
 
@@ -18,7 +20,16 @@ from flapfsi.orchestrator.filecache import FileCache
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = Path(flapfsi.scenarios.__file__).resolve().parent   # the shipped scenarios (package data)
 DEFAULT_WING = SCENARIOS / "wings" / "hawkmoth.npz"
-DEFAULT_BUILD = Path("build") / "fmus"
+def default_build_root() -> Path:
+    """Where the built-in FMUs are built and found, wherever flapfsi is run from: a source
+    checkout's ``build/fmus`` (where ``make fmus`` builds them), else, for an installed flapfsi,
+    the user's cache (``$XDG_CACHE_HOME/flapfsi/fmus``, default ``~/.cache/flapfsi/fmus``)."""
+    if (REPO / "pyproject.toml").is_file() and (REPO / "fmus" / "slaves").is_dir():
+        return REPO / "build" / "fmus"
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "flapfsi" / "fmus"
+
+
+DEFAULT_BUILD = default_build_root()
 PAPER_TABLE = SCENARIOS / "tables" / "paper_table4_cfd.csv"
 
 

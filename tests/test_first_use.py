@@ -2,6 +2,7 @@
 edges, the peaks reported, the docs' words (issue 45)."""
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -253,3 +254,25 @@ def test_outputs_read_in_initialization_mode_follow_the_parameters_set(hawkmoth_
     assert Q_during == Q_after and Q_after[2] != 0.0
     b.terminate()
     b.freeInstance()
+
+
+def test_running_an_archive_keeps_the_scenarios_own_run_and_names_the_archive(hover_run, tmp_path, monkeypatch, capsys):
+    """``flapfsi run hover.ssp`` wrote runs/hover/, replacing the scenario's own run, and its
+    summary and errors named a deleted temporary TOML; from another folder every FMU was built
+    again under that folder's build/fmus/cache."""
+    build, path, _ = hover_run
+    ssp = tmp_path / "hover.ssp"
+    assert main(["--build-dir", build, "ssp", "export", str(path), "--out", str(ssp)]) == 0
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "runs" / "hover").mkdir(parents=True)
+    (tmp_path / "runs" / "hover" / "mine.txt").write_text("the scenario's own run")
+    assert main(["--build-dir", build, "run", str(ssp)]) == 0
+    assert (tmp_path / "runs" / "hover" / "mine.txt").read_text() == "the scenario's own run"
+    summary = json.loads((tmp_path / "runs" / "hover_ssp" / "summary.json").read_text())
+    assert summary["archive"] == str(ssp) and Path(summary["scenario"]).is_file()
+    assert str(ssp) in capsys.readouterr().out
+    assert main(["--build-dir", build, "plot", "--physical", "runs/hover_ssp"]) == 0   # drawn from the kept scenario
+    from flapfsi.library import DEFAULT_BUILD, REPO
+    assert DEFAULT_BUILD == REPO / "build" / "fmus"              # a source checkout's, from any folder
+    assert main(["run", str(path), "--out", str(tmp_path / "default_build")]) == 0
+    assert not (tmp_path / "build").exists()

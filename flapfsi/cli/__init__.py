@@ -26,8 +26,9 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="flapfsi", description=(
         "FMI co-simulation of flapping, flexible insect wings: kinematics, blade-element "
         "aerodynamics and a modal structure, each an FMU, stepped by a Python master."))
-    parser.add_argument("--build-dir", default="build/fmus",
-                        help="where built-in FMUs are built and looked up (default build/fmus)")
+    from flapfsi.library import DEFAULT_BUILD
+    parser.add_argument("--build-dir", default=str(DEFAULT_BUILD),
+                        help=f"where built-in FMUs are built and looked up, from any folder (default {DEFAULT_BUILD})")
     sub = parser.add_subparsers(dest="command", required=True)
     for group in (kinematics, run, study, table, sweep, wing, ssp, plot):
         group.register(sub)

@@ -1,6 +1,7 @@
 """``flapfsi build, crosscheck, run, reference``."""
 from __future__ import annotations
 
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -12,7 +13,8 @@ from flapfsi.orchestrator.master import RunInterrupted
 
 def cmd_build(args) -> int:
     from flapfsi.library import DEFAULT_WING
-    built = flapfsi.api.build_fmus(args.wing, args.out, table=args.table, kinematics_table=args.kinematics_table)
+    built = flapfsi.api.build_fmus(args.wing, args.out or args.build_dir, table=args.table,
+                                   kinematics_table=args.kinematics_table)
     for name, path in built.items():
         print(f"{name:<11} {path}")
     print(f"wing        {args.wing or DEFAULT_WING}")
@@ -29,17 +31,25 @@ def cmd_crosscheck(args) -> int:
 
 def cmd_run(args) -> int:
     if str(args.scenario).lower().endswith(".ssp"):
-        with tempfile.TemporaryDirectory(prefix="flapfsi_ssp_") as tmp:
-            ssp = Path(args.scenario)
-            out = output(args, ssp)
-            sc = flapfsi.api.import_ssp(ssp, Path(tmp) / (ssp.stem + ".toml"), build_dir=args.build_dir)
-            for line in fmu_provenance(sc, ssp):
-                say(f"flapfsi: note: {line}")
-            return _run(args, sc, out)
+        # The archive's scenario and FMUs are kept in the run folder (its summary names them, and
+        # its figures are drawn from them); runs/<archive>_ssp is not the scenario's own run.
+        ssp = Path(args.scenario)
+        out = output(args, ssp, "_ssp")
+        made = [p for p in (out, out / "imported") if not p.exists()]
+        try:
+            sc = flapfsi.api.import_ssp(ssp, out / "imported" / (ssp.stem + ".toml"), build_dir=args.build_dir)
+        except BaseException:             # a refused archive leaves nothing behind
+            for folder in reversed(made):
+                shutil.rmtree(folder, ignore_errors=True)
+            raise
+        say(f"flapfsi: note: {ssp} imported as {sc.file} (its FMUs beside it)")
+        for line in fmu_provenance(sc, ssp):
+            say(f"flapfsi: note: {line}")
+        return _run(args, sc, out, archive=ssp)
     return _run(args, scenario(args), output(args, args.scenario))
 
 
-def _run(args, sc, out: Path) -> int:
+def _run(args, sc, out: Path, archive: Path | None = None) -> int:
     for text in flapfsi.api.stability_warnings(sc):
         warn(f"{args.scenario}: {text}")
     if sc.auto_step is not None:
@@ -63,6 +73,12 @@ def _run(args, sc, out: Path) -> int:
                 say(f"flapfsi: error estimate abandoned; the run itself is complete in {out}")
                 return exc.exit_code
             raise
+    if archive is not None:               # the run was of an archive: its summary says which
+        from flapfsi.orchestrator.outputs import write_atomic
+        from flapfsi.orchestrator.recorder import SUMMARY, summary_text
+        summary = {**summary, "archive": str(archive.resolve())}
+        write_atomic(out / SUMMARY, summary_text(summary))
+        print(f"{archive}: SSP archive, imported as {sc.file}")
     print(format_summary(summary))
     if "auto_step" in summary:
         a = summary["auto_step"]
@@ -101,7 +117,7 @@ def register(sub) -> None:
     p.add_argument("--table", help="aerodynamic table to ship in the table FMU as its default")
     p.add_argument("--kinematics-table", help="kinematics table to ship in the kinematics driver (used when its "
                                               "table parameter is empty)")
-    p.add_argument("--out", default="build/fmus", help="output folder (default build/fmus)")
+    p.add_argument("--out", help="output folder (default: --build-dir)")
     p.set_defaults(func=cmd_build)
 
     p = sub.add_parser("crosscheck", help="write reference results of each FMU in the FMI cross-check layout")
