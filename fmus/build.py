@@ -63,6 +63,16 @@ if os.environ.get("FLAPFSI_EMBEDDED_PYTHON"):
             sys.path.remove(_p)
         sys.path.insert(1 + _i, _p)
 
+try:
+    import numpy  # noqa: F401 - the FMUs' one dependency, said plainly where it is missing
+except ImportError:
+    raise ImportError(
+        f"the {model} FMU needs numpy, which the Python it runs in lacks: Python "
+        f"{{sys.version.split()[0]}} of {{sys.prefix}}, numpy looked for in {{os.pathsep.join(sys.path)}}. "
+        "Give it an environment with numpy: FLAPFSI_PYTHONPATH=<its site-packages> (folders separated "
+        "by ':'), or a virtual environment with numpy whose bin folder is first on PATH (docs/fmus.md)"
+    ) from None
+
 from {package}.slaves.{module} import {model}  # noqa: E402,F401
 '''
 

@@ -274,3 +274,23 @@ def test_another_python_master_libcosim(hawkmoth_fmus, tmp_path):
     last = data[-1]
     np.testing.assert_allclose(theirs["Q"], [last["aero.Q[1]"], last["aero.Q[2]"]], rtol=1e-12)
     np.testing.assert_allclose(theirs["q"], [last["structure.q[1]"], last["structure.q[2]"]], rtol=1e-4)
+
+
+@pytest.mark.parametrize("role", ["kinematics", "structure"])
+def test_an_fmu_in_a_python_without_numpy_says_which_python_where_it_looked_and_what_to_do(hawkmoth_fmus, tmp_path, role):
+    """A C host whose Python has no numpy (no virtual environment on PATH) got only "[ctor]
+    findClass ModuleNotFoundError("No module named 'numpy'")". The entry script, imported as a
+    host's Python imports it, here without site-packages (-S), names all three."""
+    unzipped = tmp_path / role
+    with zipfile.ZipFile(hawkmoth_fmus[role]) as z:
+        z.extractall(unzipped)
+    entry = next((unzipped / "resources").glob("flapfsi_*.py")).stem
+    done = subprocess.run([sys.executable, "-I", "-S", "-c",
+                           f"import sys; sys.path.insert(0, {str(unzipped / 'resources')!r}); import {entry}"],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode != 0
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith("ImportError: the ") and "FMU needs numpy" in last
+    assert f"Python {sys.version.split()[0]} of {sys.base_prefix}" in last
+    assert str(unzipped / "resources") in last                       # where it looked
+    assert "FLAPFSI_PYTHONPATH=" in last and "first on PATH" in last
