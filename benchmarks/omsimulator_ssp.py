@@ -2,8 +2,8 @@
 
     .venv/bin/python benchmarks/omsimulator_ssp.py [--omsimulator PATH] [--scenario FILE]
 
-OMSimulator is not on a package registry: build it from source (README, "Use the whole system in
-another tool"). This finds the ``OMSimulator`` executable (``--omsimulator``, else ``$OMSIMULATOR``,
+OMSimulator is not on a package registry: install it as OpenModelica documents (README, "Use the
+whole system in another tool"). This finds the ``OMSimulator`` executable (``--omsimulator``, else ``$OMSIMULATOR``,
 else on PATH) and says so and stops when there is none. With it: ``flapfsi ssp export --for
 omsimulator`` of the scenario; its command line (``--stopTime``, which it needs) and, where its
 Python package lies beside it, its Python API (``setFixedStepSize``, which it needs); and the

@@ -276,3 +276,14 @@ def test_running_an_archive_keeps_the_scenarios_own_run_and_names_the_archive(ho
     assert DEFAULT_BUILD == REPO / "build" / "fmus"              # a source checkout's, from any folder
     assert main(["run", str(path), "--out", str(tmp_path / "default_build")]) == 0
     assert not (tmp_path / "build").exists()
+
+
+def test_the_docs_say_how_to_use_omsimulator_and_carry_no_recipe_building_another_projects_sources():
+    from tests.support import REPO
+    texts = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md")), REPO / "benchmarks" / "omsimulator_ssp.py"]
+    for path in texts:
+        text = path.read_text()
+        for recipe in ("fetch github:", "cmake -S", "git archive", "build it from source"):
+            assert recipe not in text, (path.name, recipe)
+    readme = (REPO / "README.md").read_text()
+    assert "--omsimulator /path/to/bin/OMSimulator" in readme and "as OpenModelica documents" in readme
