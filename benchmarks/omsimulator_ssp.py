@@ -68,8 +68,8 @@ def main() -> int:
     ap.add_argument("--scenario", default=str(REPO / "scenarios" / "hover.toml"))
     args = ap.parse_args()
     if not args.omsimulator or not Path(args.omsimulator).is_file():
-        print("OMSimulator not found (--omsimulator PATH, $OMSIMULATOR or PATH): skipped; the README says how to "
-              "build it from source")
+        print("OMSimulator not found (--omsimulator PATH, $OMSIMULATOR or PATH): skipped; install it as "
+              "OpenModelica documents (README, \"OMSimulator where you have it\")")
         return 0
     oms = Path(args.omsimulator).resolve()
     version = subprocess.run([str(oms), "--version"], capture_output=True, text=True).stdout.strip()
