@@ -285,5 +285,5 @@ def test_the_docs_say_how_to_use_omsimulator_and_carry_no_recipe_building_anothe
         text = path.read_text()
         for recipe in ("fetch github:", "cmake -S", "git archive", "build it from source"):
             assert recipe not in text, (path.name, recipe)
-    readme = (REPO / "README.md").read_text()
+    readme = " ".join((REPO / "README.md").read_text().split())
     assert "--omsimulator /path/to/bin/OMSimulator" in readme and "as OpenModelica documents" in readme
