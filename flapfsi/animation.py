@@ -20,7 +20,7 @@ from flapfsi.fmus.aero_table import outside_planform
 from flapfsi.fmus.kinematics import rotation
 from flapfsi.fmus.wing import WingModel
 from flapfsi.library import FlapFsiLibrary
-from flapfsi.orchestrator.outputs import OutputError
+from flapfsi.orchestrator.outputs import OutputError, check_output_path
 from flapfsi.physical import instance_roles
 from flapfsi.plotting import pyplot
 
@@ -103,6 +103,8 @@ def animate(folder, out: Path, scale: float = 1.0, frames: int = 50, fps: int = 
 
     out = Path(out)
     writer_path = _writer(out, scale, frames)
+    check_output_path(out)
+    check_output_path(out.with_name(out.name + ".part" + out.suffix))
     run = load_run(folder)
     sc = run_scenario(run)
     wing = WingModel.load(FlapFsiLibrary.wing_path(sc.library_table, sc.file.parent))

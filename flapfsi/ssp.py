@@ -25,7 +25,7 @@ from xml.etree import ElementTree as ET
 import tomli_w
 
 from flapfsi.fmus.wing import ZIP_READ_ERRORS
-from flapfsi.orchestrator.outputs import OutputError, write_atomic
+from flapfsi.orchestrator.outputs import OutputError, check_output_path, write_atomic
 from flapfsi.orchestrator.scenario import Scenario, read_toml
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -175,6 +175,11 @@ def export_ssp(sc: Scenario, out: Path, master: str = "flapfsi", on_note=None) -
     ssd = _system_structure(sc, data, names, values, scheme)
     ssv = _parameter_set(values)
     part = out.with_name(out.name + ".part")
+    try:
+        check_output_path(out)
+        check_output_path(part)
+    except OutputError as exc:
+        raise SspError(out, "(export)", str(exc)) from None
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:

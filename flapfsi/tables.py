@@ -24,7 +24,7 @@ from flapfsi.fmus.aero_table import (
 from flapfsi.fmus.bet import blade_elements, strip_loads
 from flapfsi.fmus.wing import WingModel
 from flapfsi.orchestrator.harmonics import as_complex, harmonics, last_period_window
-from flapfsi.orchestrator.outputs import write_atomic
+from flapfsi.orchestrator.outputs import check_output_path, write_atomic
 
 
 def write_table(path, form: str, fractions, columns: dict[str, np.ndarray], description: str) -> Path:
@@ -179,7 +179,7 @@ def _bet_inputs(sc, m, data, rows: np.ndarray, results: Path) -> dict[str, np.nd
 def _write_frozen(out, form: str, fractions, cols: dict, description: str, wing: WingModel, Q_run) -> FrozenTable:
     """Write the table beside ``out``, read it back as the table FMU does, and put it in place
     only if its modal forces are the run's."""
-    out = Path(out)
+    out = check_output_path(Path(out))
     part = out.with_name(out.name + ".part")
     try:
         write_table(part, form, fractions, cols, description)

@@ -19,6 +19,7 @@ import json
 import os
 import shutil
 import socket
+import stat
 import sys
 import time
 from pathlib import Path
@@ -48,13 +49,34 @@ def fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
+def check_output_path(path: Path) -> Path:
+    """``path`` as a file to (re)place: absent, a regular file, or a symbolic link (the link is
+    replaced, never what it points to). Anything else that exists there (a device such as
+    /dev/null, a FIFO, a socket, a folder) is refused with OutputError: renaming a file over it
+    would replace it, and as root a system's device."""
+    path = Path(path)
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        return path
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {_reason(exc)}") from None
+    if not (stat.S_ISREG(mode) or stat.S_ISLNK(mode)):
+        kind = ("a folder" if stat.S_ISDIR(mode) else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
+                else "a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+        raise OutputError(f"{path} exists and is {kind}, not a file flapfsi may replace: choose another --out")
+    return path
+
+
 def write_atomic(path: Path, text: str | bytes) -> Path:
     """Write ``text`` (or bytes) to ``path`` through ``path.part`` and a rename: an interrupt or a
-    full disk never leaves half a file under the final name (OutputError names the file)."""
-    path = Path(path)
-    part = path.with_name(path.name + ".part")
+    full disk never leaves half a file under the final name (OutputError names the file). Only a
+    regular file (or a link) is ever replaced (``check_output_path``)."""
+    path = check_output_path(path)
+    part = check_output_path(path.with_name(path.name + ".part"))
     try:
-        with open(part, "wb" if isinstance(text, bytes) else "w") as fh:
+        fd = os.open(part, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW, 0o666)
+        with open(fd, "wb" if isinstance(text, bytes) else "w") as fh:
             fh.write(text)
             fh.flush()
             os.fsync(fh.fileno())

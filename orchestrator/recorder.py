@@ -23,6 +23,7 @@ from .outputs import (
     WARN_BYTES,
     FolderLock,
     OutputError,
+    check_output_path,
     fill_reserved,
     free_bytes,
     fsync_dir,
@@ -97,6 +98,7 @@ class Recorder:
                 if path.is_dir():
                     raise OutputError(f"{path} is a folder: the run could not put its results there; "
                                       f"remove it or choose another --out")
+                check_output_path(path)
             reserve(self._summary_part, SUMMARY_RESERVE + 512 * len(self.harmonic_columns))
             if not self.keep_rows:
                 return

@@ -1,0 +1,62 @@
+"""The last round's attack battery, each case a test (issue 46): nothing outside the places a user
+named is replaced or read without bound, no host is killed, no internal error is reachable."""
+import os
+import stat
+
+import pytest
+
+import flapfsi
+from flapfsi.cli import main
+from tests.support import scenario_copy
+
+
+def special_files(folder):
+    """A FIFO (any user can make one) and, where the suite runs as root, a device node like
+    /dev/null: what must never be replaced by a file at --out."""
+    made = []
+    os.mkfifo(folder / "fifo")
+    made.append(folder / "fifo")
+    if os.geteuid() == 0:
+        os.mknod(folder / "null", 0o666 | stat.S_IFCHR, os.makedev(1, 3))
+        made.append(folder / "null")
+    return made
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory, hawkmoth_fmus):
+    tmp = tmp_path_factory.mktemp("attacks")
+    build = str(hawkmoth_fmus["bet"].parent)
+    path = scenario_copy(tmp, "hover", **{"wingbeats = 25": "wingbeats = 2"})
+    assert main(["--build-dir", build, "run", str(path), "--out", str(tmp / "run")]) == 0
+    return build, path, tmp / "run"
+
+
+def test_no_command_replaces_a_device_or_fifo_at_its_output(short_run, tmp_path, capsys):
+    build, path, run = short_run
+    fourier = tmp_path / "fourier.toml"
+    fourier.write_text('f = 25.0\nsource = "test"\n[alpha]\nmean = 0.0\nharmonics = [[1.0, 0.0]]\n')
+    commands = [
+        lambda out: ["ssp", "export", str(path), "--out", out],
+        lambda out: ["table", "from-run", str(run), "--out", out],
+        lambda out: ["table", "paper", "--out", out],
+        lambda out: ["kinematics", "from-fourier", str(fourier), "--out", out],
+        lambda out: ["wing", "build", "--out", out],
+        lambda out: ["animate", str(run), "--frames", "2", "--out", out + ".gif"],
+    ]
+    for special in special_files(tmp_path):
+        for command in commands:
+            args = command(str(special))
+            target = tmp_path / os.path.basename(args[-1])
+            if not target.exists():                      # the animation's name: a .gif beside it
+                os.mkfifo(target) if special.name == "fifo" else os.mknod(
+                    target, 0o666 | stat.S_IFCHR, os.makedev(1, 3))
+            before = os.lstat(target)
+            code = main(["--build-dir", build, *args])
+            err = capsys.readouterr().err
+            assert code != 0, args
+            assert "not a file flapfsi may replace" in err and "Traceback" not in err, (args, err)
+            after = os.lstat(target)
+            assert (after.st_mode, after.st_ino, after.st_rdev) == (before.st_mode, before.st_ino, before.st_rdev)
+    with pytest.raises(flapfsi.SspError, match="not a file flapfsi may replace"):
+        flapfsi.export_ssp(flapfsi.load_scenario(path, build_dir=build), tmp_path / "fifo")
+    assert stat.S_ISFIFO(os.lstat(tmp_path / "fifo").st_mode)
