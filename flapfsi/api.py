@@ -169,7 +169,9 @@ class Scenario(_scenario.Scenario):
         -------
         Scenario
         """
-        values = {k: v for k, v in (("up", None if up is None else [float(c) for c in up]),
+        if up is not None and not isinstance(up, str) and hasattr(up, "__iter__"):
+            up = [c.item() if hasattr(c, "item") else c for c in up]       # numpy numbers as Python's
+        values = {k: v for k, v in (("up", up),
                                     ("body_mass", body_mass), ("body_mass_source", source)) if v is not None}
         return self.with_changes(tables={"flight": values})
 

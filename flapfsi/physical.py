@@ -23,6 +23,7 @@ from flapfsi.orchestrator.harmonics import harmonics
 from flapfsi.orchestrator.scenario import parameter_values
 
 GRAVITY = 9.81             # m/s^2, the convention's g
+MIN_BODY_MASS = 1e-9              # kg: a fairyfly is a few micrograms
 MAX_BODY_MASS = 100.0      # kg: beyond any flier this tool is for; a unit slip (grams as kg) above
 FLIGHT_KEYS = ("up", "body_mass", "body_mass_source")
 
@@ -39,7 +40,10 @@ class Flight:
     @classmethod
     def from_table(cls, table: dict) -> Flight:
         up = table.get("up")
-        up = None if up is None else np.asarray(up, dtype=float) / float(np.linalg.norm(up))
+        if up is not None:           # scaled first: |up| of 1e200 overflows the norm to inf (zero lift)
+            up = np.asarray(up, dtype=float)
+            up = up / np.abs(up).max()
+            up = up / float(np.linalg.norm(up))
         mass = table.get("body_mass")
         return cls(up, None if mass is None else float(mass), str(table.get("body_mass_source", "")))
 
@@ -55,12 +59,15 @@ def flight_problems(table: dict) -> list[tuple[str, str]]:
               and all(isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c) for c in up))
         if not ok:
             return [("up", f"expected the vertical as three finite numbers in XYZ, e.g. [-1, 0, 0], got {up!r}")]
-        if math.hypot(*up) < 1e-12:
+        if max(abs(c) for c in up) == 0:
             return [("up", "is the zero vector; expected the direction of the vertical in XYZ")]
     mass = table.get("body_mass")
     if mass is not None:
         if isinstance(mass, bool) or not isinstance(mass, (int, float)) or not math.isfinite(mass) or mass <= 0:
             return [("body_mass", f"expected a positive number of kilograms, got {mass!r}")]
+        if mass < MIN_BODY_MASS:
+            return [("body_mass", f"{mass:g} kg is less than {MIN_BODY_MASS:g} kg, lighter than any insect: the "
+                     f"unit is kg (a 2 g hawkmoth is 0.002)")]
         if mass > MAX_BODY_MASS:
             return [("body_mass", f"{mass:g} kg is more than {MAX_BODY_MASS:g} kg: the unit is kg (a 2 g "
                      f"hawkmoth is 0.002)")]

@@ -3,6 +3,7 @@ named is replaced or read without bound, no host is killed, no internal error is
 import os
 import stat
 
+import numpy as np
 import pytest
 
 import flapfsi
@@ -60,3 +61,23 @@ def test_no_command_replaces_a_device_or_fifo_at_its_output(short_run, tmp_path,
     with pytest.raises(flapfsi.SspError, match="not a file flapfsi may replace"):
         flapfsi.export_ssp(flapfsi.load_scenario(path, build_dir=build), tmp_path / "fifo")
     assert stat.S_ISFIFO(os.lstat(tmp_path / "fifo").st_mode)
+
+
+def test_a_huge_or_tiny_vertical_is_a_direction_and_a_bad_one_is_refused_by_key(short_run, capsys):
+    """``up = [-1e200, 0, 0]`` gave zero lift without a word (the norm overflowed)."""
+    build, path, _ = short_run
+    sc = flapfsi.load_scenario(path, build_dir=build)
+    lifts = []
+    for up in ([-1.0, 0.0, 0.0], [-1e200, 0.0, 0.0], [-1e-300, 0.0, 0.0], np.array([-3.0, 0.0, 0.0])):
+        lifts.append(flapfsi.run(sc.with_flight(up=up)).physical["lift"]["mean_N"])
+    assert lifts[0] > 1e-3 and lifts[1:] == [lifts[0]] * 3
+    for up in ("abc", [0, 0, 0], [1.0, float("nan"), 0.0], [1.0, 2.0]):
+        with pytest.raises(flapfsi.ScenarioError, match=r"\[flight\] up"):
+            sc.with_flight(up=up)
+    with pytest.raises(flapfsi.ScenarioError, match=r"body_mass: 1e-300 kg is less than"):
+        sc.with_flight(body_mass=1e-300)
+    bad = path.with_name("huge_up.toml")
+    bad.write_text(path.read_text().replace("up = [-1.0, 0.0, 0.0]", "up = [-1e200, 0, 0]"))
+    assert main(["--build-dir", build, "run", str(bad), "--out", str(bad.with_suffix(""))]) == 0
+    out = capsys.readouterr().out
+    assert "up = (-1, 0, 0)" in out and "two wings carry 0 %" not in out
