@@ -157,7 +157,7 @@ def compile_shim(out: Path) -> Path | None:
     if cc is None:
         return None
     headers = Path(fmpy.__file__).parent / "c-code"
-    cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", f"-I{headers}", "-o", str(out), str(SHIM_SOURCE), "-ldl"]
+    cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", "-pthread", f"-I{headers}", "-o", str(out), str(SHIM_SOURCE), "-ldl"]
     done = subprocess.run(cmd, capture_output=True, text=True)
     if done.returncode != 0:
         raise RuntimeError(f"compiling {SHIM_SOURCE.name} failed:\n{done.stderr}")

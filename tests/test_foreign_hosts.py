@@ -294,3 +294,19 @@ def test_an_fmu_in_a_python_without_numpy_says_which_python_where_it_looked_and_
     assert f"Python {sys.version.split()[0]} of {sys.base_prefix}" in last
     assert str(unzipped / "resources") in last                       # where it looked
     assert "FLAPFSI_PYTHONPATH=" in last and "first on PATH" in last
+
+
+def test_a_pythonhome_without_a_standard_library_fails_fmi2instantiate_not_the_host(hawkmoth_fmus, c_host, tmp_path):
+    """``PYTHONHOME=/nonexistent``: Python's own start-up ended the C host with "Fatal Python error:
+    init_fs_encoding" inside fmi2Instantiate, which never returned."""
+    done = run_c_host(c_host, hawkmoth_fmus["kinematics"], tmp_path,
+                      env={"PATH": "/usr/bin:/bin", "PYTHONHOME": str(tmp_path / "nonexistent")})
+    assert done.returncode == 1 and "Fatal Python error" not in done.stderr, done.stderr[-2000:]
+    assert "fmi2Instantiate returned NULL" in done.stderr
+    assert f"PYTHONHOME={tmp_path / 'nonexistent'} holds no Python" in done.stderr and "Unset PYTHONHOME" in done.stderr
+
+
+def test_freeing_an_instance_twice_or_stepping_it_after_does_not_crash_the_host(hawkmoth_fmus, c_host, tmp_path):
+    done = run_c_host(c_host, hawkmoth_fmus["structure"], tmp_path, extra=("--free-twice", "1"))
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "after free: fmi2DoStep 3" in done.stderr                 # fmi2Error, not a crash

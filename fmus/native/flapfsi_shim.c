@@ -17,6 +17,7 @@
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <pthread.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -25,16 +26,45 @@
 
 #include "fmi2Functions.h"
 
-typedef struct {
+typedef struct Shim {
     fmi2Component real;
     fmi2CallbackFunctions host;
     fmi2CallbackFunctions mine;
     int worst;                 /* worst status logged during the current call */
     int host_logging;          /* the host's loggingOn: debug messages are passed on only then */
     char name[512];
+    struct Shim *next_live;    /* the instances not yet freed (live_instances) */
 } Shim;
 
 static void *real_lib = NULL;
+
+/* The instances this launcher made and has not freed: a second fmi2FreeInstance (undefined in
+ * FMI, and a crash of the host before) or a call on a freed instance finds its pointer gone and
+ * does nothing but fail. A few instances at most: a list is enough. */
+static Shim *live_instances = NULL;
+static pthread_mutex_t live_lock = PTHREAD_MUTEX_INITIALIZER;
+
+static int is_live(const Shim *s) {
+    int found = 0;
+    pthread_mutex_lock(&live_lock);
+    for (Shim *p = live_instances; p && !found; p = p->next_live) found = (p == s);
+    pthread_mutex_unlock(&live_lock);
+    return found;
+}
+
+static int forget(Shim *s) {   /* 1 if s was live (now no more) */
+    int found = 0;
+    pthread_mutex_lock(&live_lock);
+    for (Shim **p = &live_instances; *p; p = &(*p)->next_live) {
+        if (*p == s) {
+            *p = s->next_live;
+            found = 1;
+            break;
+        }
+    }
+    pthread_mutex_unlock(&live_lock);
+    return found;
+}
 
 #define REAL(fn) ((fn##TYPE *)real_symbol(#fn))
 
@@ -320,6 +350,22 @@ static int load_runtime(fmi2String instance, fmi2String resourceLocation, const 
             }
             if (!home[0]) home_of(lib, version, home, sizeof home);
             if (home[0]) setenv("PYTHONHOME", home, 1);
+        } else {
+            /* A PYTHONHOME without this Python's standard library ends Py_InitializeEx with a fatal
+             * error ("init_fs_encoding") that kills the host: say so and return NULL instead. */
+            char given[4096], probe[4200];
+            snprintf(given, sizeof given, "%s", getenv("PYTHONHOME"));
+            char *colon = strchr(given, ':');        /* "prefix:exec_prefix": the library is under prefix */
+            if (colon) *colon = 0;
+            snprintf(probe, sizeof probe, "%s/lib/python%s/encodings/__init__.py", given, version);
+            if (access(probe, R_OK) != 0) {
+                char text[8600];
+                snprintf(text, sizeof text, "flapfsi: PYTHONHOME=%s holds no Python %s standard library (no %s): the "
+                         "runtime %s cannot start with it. Unset PYTHONHOME (the FMU finds its Python's own) or set it "
+                         "to that Python's installation", getenv("PYTHONHOME"), version, probe, lib);
+                report(cb, instance, "%s%s", text, "");
+                return 0;
+            }
         }
         if (!getenv("FLAPFSI_PYTHONPATH")) {
             char recorded_path[8192] = "", paths[16384] = "";
@@ -400,12 +446,16 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
         free(s);
         return NULL;
     }
+    pthread_mutex_lock(&live_lock);
+    s->next_live = live_instances;
+    live_instances = s;
+    pthread_mutex_unlock(&live_lock);
     return (fmi2Component)s;
 }
 
 FMI2_Export void fmi2FreeInstance(fmi2Component c) {
     Shim *s = (Shim *)c;
-    if (!s) return;
+    if (!s || !forget(s)) return;             /* freed already, or never ours */
     fmi2FreeInstanceTYPE *f = REAL(fmi2FreeInstance);
     if (f) f(s->real);
     free(s);
@@ -416,7 +466,7 @@ FMI2_Export void fmi2FreeInstance(fmi2Component c) {
     FMI2_Export fmi2Status fn params {                                   \
         Shim *s = (Shim *)c;                                             \
         fn##TYPE *f = REAL(fn);                                          \
-        if (!s || !f) return fmi2Error;                                  \
+        if (!s || !f || !is_live(s)) return fmi2Error;                   \
         s->worst = fmi2OK;                                               \
         return finish(s, f args);                                        \
     }
@@ -425,7 +475,7 @@ FMI2_Export fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size
     (void)n;
     (void)cat;
     Shim *s = (Shim *)c;
-    if (!s) return fmi2Error;
+    if (!s || !is_live(s)) return fmi2Error;
     s->host_logging = on;      /* the FMU itself keeps logging to this launcher */
     return fmi2OK;
 }
@@ -461,7 +511,7 @@ FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b
     fmi2SerializedFMUstateSizeTYPE *size = REAL(fmi2SerializedFMUstateSize);
     fmi2SerializeFMUstateTYPE *ser = REAL(fmi2SerializeFMUstate);
     fmi2FreeFMUstateTYPE *release = REAL(fmi2FreeFMUstate);
-    if (!s || !f || !size || !ser || !release || !st) return fmi2Error;
+    if (!s || !f || !size || !ser || !release || !st || !is_live(s)) return fmi2Error;
     s->worst = fmi2OK;
     fmi2Status status = finish(s, f(s->real, b, n, st));
     if (status > fmi2Warning) return status;

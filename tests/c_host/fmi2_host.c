@@ -1,7 +1,7 @@
 /* A minimal FMI 2.0 co-simulation host in C, for the tests: it uses the C API only (dlopen the
  * binary, instantiate, set up, step, get outputs, free) and preloads nothing.
  *
- *   fmi2_host UNZIPPED_DIR MODEL_IDENTIFIER GUID STOP STEP OUT_VRS [IN_VRS INPUT_FILE] [--set VR=VALUE]...
+ *   fmi2_host UNZIPPED_DIR MODEL_IDENTIFIER GUID STOP STEP OUT_VRS [IN_VRS INPUT_FILE] [--set VR=VALUE]... [--free-twice 1]
  *
  * OUT_VRS and IN_VRS are comma-separated value references of Reals. INPUT_FILE holds one row per
  * communication point (t0, t0+h, ...): the input values, applied before each step (FMI semantics).
@@ -55,7 +55,9 @@ int main(int argc, char **argv) {
         if (!input) { fprintf(stderr, "cannot open %s\n", argv[8]); return 2; }
         i = 9;
     }
+    int free_twice = 0;
     for (; i + 1 < argc; i += 2) {
+        if (strcmp(argv[i], "--free-twice") == 0) free_twice = atoi(argv[i + 1]);
         if (strcmp(argv[i], "--set") == 0) {
             setvr[n_set] = (fmi2ValueReference)strtoul(argv[i + 1], NULL, 10);
             setv[n_set++] = atof(strchr(argv[i + 1], '=') + 1);
@@ -100,6 +102,10 @@ int main(int argc, char **argv) {
     }
     CHECK(fmi2Terminate(c));
     fmi2FreeInstance(c);
+    if (free_twice) {       /* undefined in FMI: the launcher must neither crash nor step a freed instance */
+        fmi2FreeInstance(c);
+        fprintf(stderr, "after free: fmi2DoStep %d\n", (int)fmi2DoStep(c, 0.0, h, fmi2True));
+    }
     if (input) fclose(input);
     return 0;
 }
