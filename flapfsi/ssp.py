@@ -17,6 +17,7 @@ import math
 import os
 import re
 import shutil
+import stat
 import tomllib
 import zipfile
 from pathlib import Path
@@ -74,6 +75,16 @@ class Archive:
 
     def __init__(self, ssp: Path):
         self.ssp = Path(ssp)
+        try:                     # a device (/dev/zero), FIFO or socket is never read: it has no end
+            st = os.stat(self.ssp)
+        except OSError as exc:
+            raise SspError(self.ssp, "(file)", f"cannot be read ({exc.strerror or exc})") from None
+        if not stat.S_ISREG(st.st_mode):
+            raise SspError(self.ssp, "(file)", "not a regular file (a device, FIFO, socket or folder): an SSP "
+                           "archive is a zip file")
+        if st.st_size > MAX_SSP_BYTES:
+            raise SspError(self.ssp, "(file)", f"{st.st_size / 2 ** 20:.0f} MiB: an SSP may be at most "
+                           f"{MAX_SSP_BYTES >> 20} MiB")
         try:
             self.zip = zipfile.ZipFile(self.ssp)
             infos = self.zip.infolist()

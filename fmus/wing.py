@@ -15,6 +15,7 @@ at run time.
 from __future__ import annotations
 
 import io
+import stat
 import zipfile
 import zlib
 from dataclasses import dataclass, field
@@ -296,6 +297,8 @@ class WingModel:
     @classmethod
     def load(cls, path) -> WingModel:
         path = Path(path)
+        if path.exists() and not path.is_dir() and not stat.S_ISREG(path.stat().st_mode):
+            raise WingFileError(str(path), ["not a regular file (a device, FIFO or socket): a wing is an .npz file"])
         try:
             with np.load(path, allow_pickle=False) as npz:
                 arrays = {k: npz[k] for k in npz.files}
@@ -305,6 +308,8 @@ class WingModel:
             raise WingFileError(str(path), ["is a folder, not a wing .npz file"]) from None
         except ZIP_READ_ERRORS as exc:
             reason = str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__
+            if "pickle" in reason:         # numpy's advice to load it unsafely is never given on
+                reason = "not a zip archive; numpy would read it as pickled objects, which flapfsi never loads"
             raise WingFileError(str(path), [f"not a readable .npz archive ({reason}); truncated or corrupt?"]) from None
         return cls.from_arrays(arrays, origin=str(path))
 

@@ -29,7 +29,9 @@ import copy
 import dataclasses
 import hashlib
 import math
+import os
 import re
+import stat
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -358,11 +360,22 @@ def _variable(file, key, scenario_fmus: dict[str, LoadedFmu], ref: str, causalit
     return inst, vars_
 
 
+MAX_SCENARIO_BYTES = 16 << 20     # a scenario or sweep file (hover.toml: 2 kB)
+
+
 def read_toml(file: Path) -> dict:
     """A TOML file's contents (a UTF-8 byte-order mark is allowed); a missing or unreadable
     file, text that is not UTF-8, or bad syntax is a ScenarioError."""
     try:
-        text = Path(file).read_bytes().decode("utf-8")
+        mode = os.stat(file).st_mode
+        if not stat.S_ISREG(mode) and not stat.S_ISDIR(mode):
+            raise ScenarioError(file, "(file)", "not a regular file (a device, FIFO or socket): a scenario is a "
+                                                "TOML file")
+        with open(file, "rb") as fh:           # bounded: a file from someone else never fills the memory
+            data = fh.read(MAX_SCENARIO_BYTES + 1)
+        if len(data) > MAX_SCENARIO_BYTES:
+            raise ScenarioError(file, "(file)", f"larger than {MAX_SCENARIO_BYTES >> 20} MiB: not a scenario file")
+        text = data.decode("utf-8")
     except FileNotFoundError:
         raise ScenarioError(file, "(file)", "no such file") from None
     except IsADirectoryError:

@@ -81,3 +81,33 @@ def test_a_huge_or_tiny_vertical_is_a_direction_and_a_bad_one_is_refused_by_key(
     assert main(["--build-dir", build, "run", str(bad), "--out", str(bad.with_suffix(""))]) == 0
     out = capsys.readouterr().out
     assert "up = (-1, 0, 0)" in out and "two wings carry 0 %" not in out
+
+
+def test_ssp_scenario_and_wing_inputs_are_regular_files_read_within_bounds(short_run, tmp_path, capsys):
+    """``ssp import /dev/zero`` and ``run`` of a link to it read until the memory ran out; a FIFO
+    waited forever. So did ``flapfsi run /dev/zero`` (a scenario file)."""
+    build, _, _ = short_run
+    os.symlink("/dev/zero", tmp_path / "z.ssp")
+    os.symlink("/dev/zero", tmp_path / "z.toml")
+    os.mkfifo(tmp_path / "f.ssp")
+    os.mkfifo(tmp_path / "f.toml")
+    cases = [(["ssp", "import", "/dev/zero", "--out", str(tmp_path / "x.toml")], "SSP error"),
+             (["ssp", "import", str(tmp_path / "f.ssp"), "--out", str(tmp_path / "x.toml")], "SSP error"),
+             (["run", str(tmp_path / "z.ssp"), "--out", str(tmp_path / "r1")], "SSP error"),
+             (["run", str(tmp_path / "z.toml"), "--out", str(tmp_path / "r2")], "scenario error"),
+             (["run", str(tmp_path / "f.toml"), "--out", str(tmp_path / "r3")], "scenario error"),
+             (["wing", "check", "/dev/zero"], "not a valid wing file")]
+    for args, kind in cases:
+        assert main(["--build-dir", build, *args]) != 0, args
+        err = capsys.readouterr().err
+        assert kind in err and "not a regular file" in err and "Traceback" not in err, (args, err)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(("x", "r"))]
+    big = tmp_path / "big.toml"
+    with open(big, "wb") as fh:
+        fh.truncate((16 << 20) + 1)
+    assert main(["--build-dir", build, "run", str(big)]) == 2
+    assert "larger than 16 MiB" in capsys.readouterr().err
+    (tmp_path / "junk.npz").write_bytes(b"\x80\x04not a zip" * 10)
+    with pytest.raises(flapfsi.WingFileError) as err:
+        flapfsi.load_wing(tmp_path / "junk.npz")
+    assert "allow_pickle" not in str(err.value) and "never loads" in str(err.value)
