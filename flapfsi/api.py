@@ -208,17 +208,41 @@ def load_scenario(source, *, wing=None, base_dir=None, data_dirs=(), build_dir=N
     ScenarioError
         Naming the file, the key and what is wrong, as ``flapfsi run`` prints it.
     """
+    import os
+    import re
     library = FlapFsiLibrary(_build_root(build_dir))
     if isinstance(source, dict):
+        base = Path(base_dir or Path.cwd()).resolve()
+        bad = [k for k in _all_keys(source) if not isinstance(k, str)]
+        if bad:
+            raise _scenario.ScenarioError(base / "scenario.toml", repr(bad[0]), "a key of a scenario's tables must be "
+                                          "text, as in a TOML file")
         data = copy.deepcopy(source)
-        path = Path(base_dir or Path.cwd()).resolve() / f"{data.get('title', 'scenario')}.toml"
-    else:
+        # The file's name (its runs' default folder) from the title, never its folder: the dict's
+        # relative paths start at base_dir, whatever the title says.
+        title = data.get("title")
+        stem = re.sub(r"[^A-Za-z0-9._ -]+", "_", title).strip(" ._")[:80] if isinstance(title, str) else ""
+        path = base / f"{stem or 'scenario'}.toml"
+    elif isinstance(source, (str, os.PathLike)):
         path = Path(source)
         data = _scenario.read_toml(path)
+    else:
+        raise TypeError(f"expected a scenario file (str or Path) or a dict of its tables, got {type(source).__name__}")
     if wing is not None:
         data["wing"] = {**data.get("wing", {}), "file": str(Path(wing).resolve())}
     sc = _scenario.load_scenario(path, library, data_dirs=data_dirs, data=data)
     return Scenario(**{name: getattr(sc, name) for name in sc.__dataclass_fields__})
+
+
+def _all_keys(tables):
+    """Every key of nested tables (dicts inside dicts and lists)."""
+    if isinstance(tables, dict):
+        for key, value in tables.items():
+            yield key
+            yield from _all_keys(value)
+    elif isinstance(tables, list):
+        for value in tables:
+            yield from _all_keys(value)
 
 
 class Run:
@@ -239,11 +263,24 @@ class Run:
         What was run, when `run` made it.
     """
 
-    def __init__(self, names: list[str], data: np.ndarray, summary: dict, folder: Path | None = None,
+    def __init__(self, names: list[str], data: np.ndarray | None, summary: dict, folder: Path | None = None,
                  scenario=None):
         self.columns = list(names[1:])
-        self._names, self._data, self.summary, self.folder = list(names), data, summary, folder
+        self._names, self._loaded, self.summary, self.folder = list(names), data, summary, folder
         self.scenario = scenario            # the Scenario it was made of, when flapfsi.run made it
+
+    @property
+    def _data(self) -> np.ndarray:
+        """The rows, read from the folder when first wanted: a long run's summary costs no memory
+        for its results (a million steps are about 400 MB as numbers)."""
+        if self._loaded is None:
+            from flapfsi.orchestrator.outputs import OutputError
+            try:
+                self._loaded = read_results(self.folder)[1]
+            except (OSError, ValueError) as exc:
+                raise OutputError(f"{self.folder}: results.csv cannot be read ({getattr(exc, 'strerror', None) or exc})"
+                                  ) from None
+        return self._loaded
 
     @property
     def time(self) -> np.ndarray:
@@ -375,12 +412,15 @@ def load_run(folder) -> Run:
                               f"write one)")
     try:
         summary = json.loads((folder / "summary.json").read_text())
-        names, data = read_results(folder)
+        with open(folder / "results.csv") as fh:          # the rows are read when first wanted
+            names = fh.readline(1 << 20).rstrip("\n").split(",")
     except (OSError, ValueError) as exc:
         raise OutputError(f"{folder}: not a readable run ({getattr(exc, 'strerror', None) or exc})") from None
     if not isinstance(summary, dict):
         raise OutputError(f"{folder / 'summary.json'}: not a run's summary (a JSON object is expected)")
-    return Run(names, data, summary, folder)
+    if names[:1] != ["time"]:
+        raise OutputError(f"{folder / 'results.csv'}: not a run's results (its first column is not time)")
+    return Run(names, None, summary, folder)
 
 
 def run(scenario: Scenario | str | Path | dict, out=None, *, check_stability: bool = False, estimate_error: bool = False,
@@ -466,6 +506,7 @@ def _in_folder(out, work) -> Run:
     tmp = Path(tempfile.mkdtemp(prefix="flapfsi_run_"))
     work(tmp)
     result = load_run(tmp)
+    result._loaded = result._data        # read into memory before the folder goes
     shutil.rmtree(tmp, ignore_errors=True)
     result.folder = None
     return result

@@ -407,6 +407,10 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
     for name in extra:
         schema = with_section(schema, name)
     check_structure(file, data, schema)
+    title = data.get("title")
+    if isinstance(title, str) and not title.isprintable():
+        raise ScenarioError(file, "title", "holds control characters (a NUL, a newline, an escape): a title is "
+                                           "one line of text")
     lib_table = _library_section(file, data, library, library_overrides)
     sections = {}
     for name in extra:

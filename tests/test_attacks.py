@@ -111,3 +111,26 @@ def test_ssp_scenario_and_wing_inputs_are_regular_files_read_within_bounds(short
     with pytest.raises(flapfsi.WingFileError) as err:
         flapfsi.load_wing(tmp_path / "junk.npz")
     assert "allow_pickle" not in str(err.value) and "never loads" in str(err.value)
+
+
+def test_a_dicts_title_never_picks_its_folder_and_bad_api_input_raises_typed_errors(short_run, tmp_path, monkeypatch):
+    """``title = "../../../../etc/x"`` with ``table = "passwd"`` made /etc the scenario's folder;
+    a title with a NUL was accepted; ``load_scenario(123)`` and a non-text key were raw errors."""
+    import tomllib
+    build, path, _ = short_run
+    tables = tomllib.loads(path.read_text())
+    tables["title"] = "../../../../etc/x"
+    sc = flapfsi.load_scenario(tables, base_dir=tmp_path, build_dir=build)
+    assert sc.file.parent == tmp_path and sc.file.name == "etc_x.toml"
+    tables["title"] = "../x/.."
+    assert flapfsi.load_scenario(tables, base_dir=tmp_path, build_dir=build).file == tmp_path / "x.toml"
+    tables["title"] = "x\x00y"
+    with pytest.raises(flapfsi.ScenarioError, match="title: holds control characters"):
+        flapfsi.load_scenario(tables, base_dir=tmp_path, build_dir=build)
+    tables["title"] = "fine"
+    tables["time"][3] = 1
+    with pytest.raises(flapfsi.ScenarioError, match="a key of a scenario's tables must be text"):
+        flapfsi.load_scenario(tables, base_dir=tmp_path, build_dir=build)
+    for bad in (123, None, ["hover.toml"]):
+        with pytest.raises(TypeError, match="scenario file"):
+            flapfsi.load_scenario(bad)
