@@ -11,6 +11,7 @@ deflection ``W = phi q`` (Eq. 7) along the wing normal multiplied by a stated fa
 from __future__ import annotations
 
 import shutil
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -167,8 +168,13 @@ def animate(folder, out: Path, scale: float = 1.0, frames: int = 50, fps: int = 
             anim.save(part, writer=PillowWriter(fps=fps), dpi=100)
         part.replace(out)
     except OSError as exc:
-        part.unlink(missing_ok=True)
         raise OutputError(f"cannot write {out}: {exc.strerror or exc}") from None
-    finally:
+    except subprocess.CalledProcessError as exc:       # ffmpeg failed: what it said, not a traceback
+        text = exc.stderr.decode(errors="replace") if isinstance(exc.stderr, bytes) else str(exc.stderr or "")
+        said = text.strip().splitlines()[-1:]
+        raise OutputError(f"cannot write {out}: {writer_path} failed (exit {exc.returncode})"
+                          + (f": {said[0]}" if said else "")) from None
+    finally:                   # interrupted or failed: no half-written animation stays
+        part.unlink(missing_ok=True)
         plt.close(fig)
     return out

@@ -504,12 +504,12 @@ def import_ssp(ssp: Path, scenario_out: Path, step: float | None = None) -> Path
     ``<scenario_out stem>_fmus/`` beside it; returns the scenario's path."""
     ssp, scenario_out = Path(ssp), Path(scenario_out)
     folder = scenario_out.with_name(scenario_out.stem + "_fmus")
-    existed = folder.exists()
+    made = [p for p in [folder, *folder.parents] if not p.exists()]    # the folders the import would make
     try:
         return _import(ssp, scenario_out, folder, step)
     except BaseException:
-        if not existed:                     # nothing of a refused archive stays on disk
-            shutil.rmtree(folder, ignore_errors=True)
+        for path in made:                   # nothing of a refused archive stays on disk
+            shutil.rmtree(path, ignore_errors=True)
         raise
 
 
@@ -543,6 +543,9 @@ def _import(ssp: Path, scenario_out: Path, folder: Path, step) -> Path:
             if not source.endswith(".fmu"):
                 raise SspError(ssp, where, f"source {source!r} is not an .fmu file")
             target = z.extract(source, folder / Path(source).name)
+            problem = _fmu_problem(target)
+            if problem:
+                raise SspError(ssp, where, f"source {source!r} is not a usable FMU: {problem}")
             fmus[name] = target
             connectors[name] = {c.get("name") for c in comp.findall("ssd:Connectors/ssd:Connector", NS)}
         if not fmus:
@@ -576,6 +579,27 @@ def _import(ssp: Path, scenario_out: Path, folder: Path, step) -> Path:
         data["wing"] = {"file": os.path.relpath(wing.resolve(), here)}
     write_atomic(scenario_out, tomli_w.dumps(data))
     return scenario_out
+
+
+def _fmu_problem(path: Path) -> str | None:
+    """Why an FMU file from an archive cannot be run, or None: a zip of plain names (none that
+    leaves its folder or names a drive) with a model description that can be read."""
+    import fmpy
+    try:
+        with zipfile.ZipFile(path) as fmu:
+            names = fmu.namelist()
+    except ZIP_READ_ERRORS as exc:
+        return f"not a zip archive ({exc})"
+    for name in names:
+        if name.startswith("/") or "\\" in name or ":" in name or ".." in name.split("/"):
+            return f"entry {name!r} is not a plain path inside the FMU"
+    if "modelDescription.xml" not in names:
+        return "it has no modelDescription.xml"
+    try:
+        fmpy.read_model_description(str(path))
+    except Exception as exc:  # noqa: BLE001 - fmpy raises its own kinds for a bad description
+        return f"its modelDescription.xml cannot be read ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
+    return None
 
 
 def _read_parameters(ssp, z, system, fmus) -> dict[str, dict]:

@@ -61,6 +61,12 @@ def _run_inputs(run_dir: Path):
         status = summary.get("status") if isinstance(summary, dict) else "unreadable"
         raise TableError(run_dir / "summary.json", f"the run did not complete (status {status}): "
                          f"its last wingbeat is not a periodic state; run it again to the end")
+    period = summary.get("period")
+    if isinstance(period, bool) or not isinstance(period, int | float) or not (0 < period < float("inf")):
+        raise TableError(run_dir / "summary.json", f"period {period!r}: not a run's summary (a positive number of "
+                         f"seconds is expected); run the scenario again")
+    if not isinstance(summary.get("harmonics", {}), dict):
+        raise TableError(run_dir / "summary.json", "harmonics: not a run's summary (a table is expected)")
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)        # an empty file: said below, by name
@@ -323,10 +329,12 @@ def compare(*runs, names=None) -> str:
     ref, blank = hs[-1], f"{'':>12}" * (len(runs) - 1)
     for i, a in enumerate(hs[:-1]):
         who = "" if len(runs) == 2 else f"{names[i]} "
-        for n in (1, 3):
+        for n in (1, 3):               # "-" where the reference (or the run) has no such harmonic
             lines.append(f"{who + '|' + ('w' if n == 1 else '3w') + '| % diff':<18}" + "".join(
-                f"{100 * (abs(a[k][n]) - abs(ref[k][n])) / abs(ref[k][n]):>12.3g}{blank}" for k in modes))
+                (f"{100 * (abs(a[k][n]) - abs(ref[k][n])) / abs(ref[k][n]):>12.3g}" if ref[k][n] != 0 else f"{'-':>12}")
+                + blank for k in modes))
         for n in (1, 3):
             lines.append(f"{who + 'd angle ' + ('w' if n == 1 else '3w') + ' (rad)':<18}" + "".join(
-                f"{np.angle(ref[k][n] / a[k][n]):>12.3g}{blank}" for k in modes))
+                (f"{np.angle(ref[k][n] / a[k][n]):>12.3g}" if a[k][n] != 0 and ref[k][n] != 0 else f"{'-':>12}")
+                + blank for k in modes))
     return "\n".join(lines)

@@ -107,7 +107,10 @@ def read_csv_table(path: Path, numeric=None, header_keys=HEADER_KEYS, known=()):
                 header[k.strip()] = v.strip()
                 header.lines[k.strip()] = lineno
             continue
-        cells = [c.strip() for c in next(csv.reader([s]))]
+        try:
+            cells = [c.strip() for c in next(csv.reader([s]))]
+        except csv.Error as exc:            # a field over csv's limit (128 kB), an unclosed quote
+            raise TableError(path, f"not a CSV row ({exc})", row=lineno) from None
         if columns is None:
             columns = cells
             continue

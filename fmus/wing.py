@@ -98,6 +98,12 @@ def _probe_problems(arrays: dict, a: dict) -> list[str]:
         names = np.asarray(arrays["probe_names"])
         if names.dtype.kind != "U" or names.shape != px.shape:
             return ["probe_names: expected one text per probe"]
+        texts = [str(n) for n in names]
+        for i, name in enumerate(texts):
+            if not name.strip() or len(name) > 64 or not name.isprintable():
+                return [f"probe_names: probe {i + 1}: expected a name of 1 to 64 printable characters"]
+            if name in texts[:i]:
+                return [f"probe_names: probe {i + 1}: {name!r} names two probes"]
     return []
 
 

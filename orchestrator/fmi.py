@@ -169,6 +169,10 @@ def unpacked(path: Path) -> str:
             shutil.rmtree(folder, ignore_errors=True)
             raise OutputError(f"cannot unpack {Path(path).name} into {_ROOT[0]}: {exc.strerror or exc} "
                               f"(the temporary folder; set TMPDIR to a folder with room)") from None
+        except Exception as exc:  # noqa: BLE001 - fmpy's "Illegal path", a damaged zip: the FMU's fault
+            shutil.rmtree(folder, ignore_errors=True)
+            raise FmuError(f"{path}: cannot be unpacked: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
+                           ) from None
     return _UNPACKED[digest]
 
 

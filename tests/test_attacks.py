@@ -1,5 +1,6 @@
 """The last round's attack battery, each case a test (issue 46): nothing outside the places a user
 named is replaced or read without bound, no host is killed, no internal error is reachable."""
+import json
 import os
 import stat
 
@@ -8,7 +9,7 @@ import pytest
 
 import flapfsi
 from flapfsi.cli import main
-from tests.support import scenario_copy
+from tests.support import SCENARIOS, scenario_copy
 
 
 def special_files(folder):
@@ -134,3 +135,120 @@ def test_a_dicts_title_never_picks_its_folder_and_bad_api_input_raises_typed_err
     for bad in (123, None, ["hover.toml"]):
         with pytest.raises(TypeError, match="scenario file"):
             flapfsi.load_scenario(bad)
+
+
+def _fe_export(tmp_path):
+    from flapfsi.fmus.wing import WingModel
+    from tests.test_wing_tools import write_csv
+    csv = tmp_path / "fe.csv"
+    write_csv(csv, WingModel.load(SCENARIOS / "wings" / "hawkmoth.npz"))
+    return csv
+
+
+@pytest.mark.parametrize("text, words", [
+    ("name,x,y\n" + "n" * (1 << 20) + ",0.5,52\n", "row 2: not a CSV row (field larger than field limit"),
+    ("name,x,y\n" + "n" * 200 + ",0.5,52\n", "name: expected a probe name of 1 to 64"),
+    ("\ufeffname,x,y\ntip,0.5,52\n", None),                                   # a byte-order mark is fine
+    ("name,x,y\n\x1b[31mred,0.5,52\n", "printable characters"),
+    ("name,x,y\n,0.5,52\n", "name: expected a probe name"),
+    ("name,x,y\ntip,0.5,52\ntip,10,27\n", "'tip' names two probes"),
+    ("name,x,y,z\ntip,0.5,52,1\n", "unknown column 'z'"),
+])
+def test_probe_files_from_others_are_read_or_refused_by_row(tmp_path, capsys, text, words):
+    """A 1 MB field or a byte-order mark ended in an internal error (KeyError 'name'); escapes,
+    empty, repeated names and extra columns were taken as they were."""
+    probes = tmp_path / "probes.csv"
+    probes.write_text(text, encoding="utf-8")
+    code = main(["wing", "import", str(_fe_export(tmp_path)), "--out", str(tmp_path / "w.npz"), "--length-unit", "mm",
+                 "--mass-unit", "mg", "--probes", str(probes)])
+    err = capsys.readouterr().err
+    assert "internal error" not in err and "Traceback" not in err
+    if words is None:
+        assert code == 0 and flapfsi.load_wing(tmp_path / "w.npz").probes()[0] == ("tip",)
+    else:
+        assert code == 2 and words in err and not (tmp_path / "w.npz").exists(), err
+
+
+def test_a_wing_files_probe_names_are_checked(tmp_path):
+    from flapfsi.fmus.wing import WingFileError, WingModel
+    arrays = dict(np.load(SCENARIOS / "wings" / "hawkmoth.npz"))
+    arrays.update(probe_x=np.array([0.001, 0.002]), probe_y=np.array([0.05, 0.05]))
+    for names, words in ((["a", "a"], "names two probes"), (["a", "\x1b[2Jb"], "printable characters"),
+                         (["", "b"], "expected a name")):
+        with pytest.raises(WingFileError, match=words):
+            WingModel.from_arrays({**arrays, "probe_names": np.array(names)}, origin="test")
+
+
+def _archive_with(ssp, out, edit_fmu):
+    """``ssp`` with its BetLoad.fmu's entries changed by ``edit_fmu(items) -> items``, or (given
+    bytes) replaced by them."""
+    import io
+    import zipfile
+    with zipfile.ZipFile(ssp) as src:
+        entries = [(i.filename, src.read(i.filename)) for i in src.infolist()]
+    with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as dst:
+        for name, data in entries:
+            if name.endswith("BetLoad.fmu"):
+                if isinstance(edit_fmu, bytes):
+                    data = edit_fmu
+                else:
+                    with zipfile.ZipFile(io.BytesIO(data)) as z:
+                        items = [(i.filename, z.read(i.filename)) for i in z.infolist()]
+                    buffer = io.BytesIO()
+                    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as z:
+                        for n, d in edit_fmu(items):
+                            z.writestr(n, d)
+                    data = buffer.getvalue()
+            dst.writestr(name, data)
+    return out
+
+
+@pytest.mark.parametrize("edit, words", [
+    (b"not a zip", "not a zip archive"),
+    (lambda items: [(n, b"<fmiModelDescription" if n == "modelDescription.xml" else d) for n, d in items],
+     "its modelDescription.xml cannot be read"),
+    (lambda items: items + [("../../evil.txt", b"x")], "entry '../../evil.txt' is not a plain path"),
+    (lambda items: items + [("/etc/evil.txt", b"x")], "entry '/etc/evil.txt' is not a plain path"),
+    (lambda items: items + [("C:/evil.txt", b"x")], "entry 'C:/evil.txt' is not a plain path"),
+], ids=["not a zip", "bad description", "zip slip", "absolute", "drive"])
+def test_an_archive_whose_fmu_is_broken_is_refused_by_component(short_run, tmp_path, capsys, edit, words):
+    """Each was an internal error (exit 70: BadZipFile, XMLSyntaxError, fmpy's "Illegal path")."""
+    build, path, _ = short_run
+    assert main(["--build-dir", build, "ssp", "export", str(path), "--out", str(tmp_path / "h.ssp")]) == 0
+    bad = _archive_with(tmp_path / "h.ssp", tmp_path / "bad.ssp", edit)
+    for args in (["ssp", "import", str(bad), "--out", str(tmp_path / "imp" / "x.toml")],
+                 ["run", str(bad), "--out", str(tmp_path / "run")]):
+        capsys.readouterr()
+        assert main(["--build-dir", build, *args]) == 2, args
+        err = capsys.readouterr().err
+        assert "SSP error" in err and "Component 'aero'" in err and words in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.ssp", "h.ssp"]          # nothing left behind
+    assert not list(tmp_path.parent.glob("evil.txt"))
+
+
+def test_run_folders_with_a_summary_missing_keys_are_refused_by_key(short_run, tmp_path, capsys):
+    import shutil
+    build, _, run = short_run
+    broken = tmp_path / "broken"
+    shutil.copytree(run, broken)
+    summary = json.loads((broken / "summary.json").read_text())
+    for key in ("period", "scenario", "harmonics"):
+        summary.pop(key)
+    (broken / "summary.json").write_text(json.dumps(summary))
+    for args in (["compare", str(run), str(broken)], ["table", "from-run", str(broken), "--out", str(tmp_path / "t.csv")]):
+        assert main(["--build-dir", build, *args]) == 2, args
+        err = capsys.readouterr().err
+        assert "internal error" not in err and "period" in err, err
+
+
+def test_a_failing_ffmpeg_is_reported_and_leaves_no_part_file(short_run, tmp_path, monkeypatch, capsys):
+    build, _, run = short_run
+    fake = tmp_path / "bin" / "ffmpeg"
+    fake.parent.mkdir()
+    fake.write_text("#!/bin/sh\necho 'ffmpeg: broken on purpose' >&2\nexit 3\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("PATH", f"{fake.parent}:{os.environ['PATH']}")
+    assert main(["--build-dir", build, "animate", str(run), "--frames", "2", "--out", str(tmp_path / "w.mp4")]) == 1
+    err = capsys.readouterr().err
+    assert "failed (exit 3): ffmpeg: broken on purpose" in err and "internal error" not in err
+    assert not list(tmp_path.glob("w.mp4*"))

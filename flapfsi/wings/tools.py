@@ -9,6 +9,7 @@ import numpy as np
 from flapfsi.fmus.aero_table import TableError, read_csv_table
 from flapfsi.fmus.wing import WingFileError, WingModel, npz_bytes, wing_problems
 from flapfsi.orchestrator.outputs import OutputError, save_figure, write_atomic
+from flapfsi.orchestrator.schema import printable
 from flapfsi.plotting import pyplot
 
 PAPER_A = {1: (-0.57e-4, -2.0e-4), 2: (-0.42e-4, -0.06e-4)}   # Sec. 3.1, a_1 and a_2 (x, y)
@@ -36,7 +37,8 @@ def describe(wing: WingModel, path: str = "") -> str:
     names, px, py = wing.probes()
     lines.append(f"  probes ({'the wing file' + chr(39) + 's' if wing.probe_x is not None else 'default'}): the "
                  f"structure FMU's W[1..{len(names)}] [mm]")
-    lines += [f"    W[{i + 1}] {n}: x = {1e3 * x:.4g} mm, y = {1e3 * y:.4g} mm" for i, (n, x, y) in enumerate(zip(names, px, py))]
+    lines += [f"    W[{i + 1}] {printable(n)}: x = {1e3 * x:.4g} mm, y = {1e3 * y:.4g} mm"
+              for i, (n, x, y) in enumerate(zip(names, px, py))]
     return "\n".join(lines)
 
 
@@ -48,17 +50,34 @@ def _probes(path: Path, length_scale: float) -> dict:
         raise WingFileError(str(path), [f"row {exc.row}: {exc.reason}" if exc.row else exc.reason]) from None
     if "x" not in header or "y" not in header:
         raise WingFileError(str(path), ["header: expected columns name,x,y (the probes' positions)"])
+    extra = [c for c in header if c not in ("name", "x", "y")]
+    if extra:
+        raise WingFileError(str(path), [f"header: unknown column {extra[0]!r}; expected name,x,y"])
     names = _text_column(path, "name") if "name" in header else [f"probe {i + 1}" for i in range(len(rows))]
+    for i, name in enumerate(names):
+        if not name or len(name) > MAX_PROBE_NAME or not name.isprintable():
+            raise WingFileError(str(path), [f"row {i + 1}: name: expected a probe name of 1 to {MAX_PROBE_NAME} "
+                                            f"printable characters, got {name[:40]!r}"])
+        if name in names[:i]:
+            raise WingFileError(str(path), [f"row {i + 1}: name: {name!r} names two probes"])
     return {"probe_x": length_scale * np.array([v[header.index("x")] for _, v in rows]),
             "probe_y": length_scale * np.array([v[header.index("y")] for _, v in rows]),
             "probe_names": np.array(names)}
 
 
+MAX_PROBE_NAME = 64          # characters
+
+
 def _text_column(path: Path, column: str) -> list[str]:
+    """A text column of a CSV that read_csv_table has read (its size bounded, a byte-order mark
+    allowed): no field longer than csv's limit, none missing."""
     import csv
-    with open(path, newline="") as fh:
-        lines = [line for line in fh if line.strip() and not line.lstrip().startswith("#")]
-    return [row[column].strip() for row in csv.DictReader(lines)]
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as fh:
+            lines = [line for line in fh if line.strip() and not line.lstrip().startswith("#")]
+        return [(row.get(column) or "").strip() for row in csv.DictReader(lines)]
+    except (csv.Error, UnicodeDecodeError, OSError) as exc:
+        raise WingFileError(str(path), [f"{column}: cannot be read ({exc})"]) from None
 
 
 def check(path) -> list[str]:
