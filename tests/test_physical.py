@@ -264,6 +264,7 @@ def test_a_carried_wing_is_kept_by_the_digest_of_the_bytes_it_was_read_from(tmp_
     other = dataclasses.replace(shipped, f_n=1.25 * shipped.f_n).to_bytes()
     fmu = hawkmoth_fmus["structure"]
     sc = types.SimpleNamespace(fmu_files={"structure": fmu})
+    flapfsi.library.fmu_wing_digest(fmu)          # its digest taken first (the test passed only after others had)
     with monkeypatch.context() as m:              # the file's wing replaced after its digest was taken
         m.setattr(flapfsi.library, "fmu_wing_bytes", lambda path: other)
         np.testing.assert_array_equal(flapfsi.physical.carried_wing(sc, "structure").f_n, 1.25 * shipped.f_n)
