@@ -210,8 +210,9 @@ def export_ssp(sc: Scenario, out: Path, master: str = "flapfsi", on_note=None) -
                 z.write(path, entry)
         part.replace(out)
     except OSError as exc:
-        part.unlink(missing_ok=True)
         raise SspError(out, "(export)", f"cannot write the archive ({exc.strerror or exc})") from None
+    finally:                          # failed or interrupted: no .part is left behind
+        part.unlink(missing_ok=True)
     return out
 
 

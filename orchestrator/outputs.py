@@ -81,12 +81,14 @@ def write_atomic(path: Path, text: str | bytes) -> Path:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(part, path)
-    except OSError as exc:
+    except BaseException as exc:      # a full disk, or a signal mid-write: no .part is left behind
         try:
             part.unlink()
         except OSError:
             pass
-        raise OutputError(f"cannot write {path}: {_reason(exc)}") from None
+        if isinstance(exc, OSError):
+            raise OutputError(f"cannot write {path}: {_reason(exc)}") from None
+        raise
     return path
 
 

@@ -367,12 +367,12 @@ def read_toml(file: Path) -> dict:
     """A TOML file's contents (a UTF-8 byte-order mark is allowed); a missing or unreadable
     file, text that is not UTF-8, or bad syntax is a ScenarioError."""
     try:
-        mode = os.stat(file).st_mode
-        if not stat.S_ISREG(mode) and not stat.S_ISDIR(mode):
+        st = os.stat(file)
+        if not stat.S_ISREG(st.st_mode) and not stat.S_ISDIR(st.st_mode):
             raise ScenarioError(file, "(file)", "not a regular file (a device, FIFO or socket): a scenario is a "
                                                 "TOML file")
         with open(file, "rb") as fh:           # bounded: a file from someone else never fills the memory
-            data = fh.read(MAX_SCENARIO_BYTES + 1)
+            data = fh.read(min(st.st_size, MAX_SCENARIO_BYTES) + 1)
         if len(data) > MAX_SCENARIO_BYTES:
             raise ScenarioError(file, "(file)", f"larger than {MAX_SCENARIO_BYTES >> 20} MiB: not a scenario file")
         text = data.decode("utf-8")

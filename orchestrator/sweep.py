@@ -28,6 +28,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import shutil
 import tempfile
 import threading
@@ -103,9 +104,12 @@ class Sweep:
 
     def cases(self):
         for i in range(self.case_count):
-            values = self.values_of(i)
-            digest = hashlib.sha256(json.dumps(values, sort_keys=True).encode()).hexdigest()[:8]
-            yield Case(f"case-{i:04d}-{digest}", values)
+            yield self.case(i)
+
+    def case(self, i: int) -> Case:
+        values = self.values_of(i)
+        digest = hashlib.sha256(json.dumps(values, sort_keys=True).encode()).hexdigest()[:8]
+        return Case(f"case-{i:04d}-{digest}", values)
 
 
 def _blake(*parts) -> int:
@@ -381,21 +385,38 @@ def _read_case(path: Path) -> dict | None:
     return row if isinstance(row, dict) and "status" in row else None
 
 
+def _finished_case_files(out: Path, sweep: Sweep) -> list[Path]:
+    """The case files in ``out/cases`` that are cases of ``sweep``, in case order: listed from the
+    folder (a million-case study interrupted after a few thousand is written in a moment, not
+    after a look-up of every case it has)."""
+    found = []
+    try:
+        names = os.listdir(out / "cases")
+    except FileNotFoundError:
+        return []
+    for name in names:
+        m = re.fullmatch(r"case-(\d+)-[0-9a-f]{8}\.json", name)
+        if m and int(m[1]) < sweep.case_count and name == f"{sweep.case(int(m[1])).id}.json":
+            found.append((int(m[1]), out / "cases" / name))
+    return [path for _, path in sorted(found)]
+
+
 def write_table(out: Path, sweep: Sweep) -> Path:
     """results.csv of every finished case, streamed (two passes over the case files: the columns,
     then the rows), written beside and renamed into place."""
     import csv
+    finished = _finished_case_files(out, sweep)      # the cases there are, not every case of the study
     keys: dict[str, None] = {}
-    for case in sweep.cases():
-        row = _read_case(out / "cases" / f"{case.id}.json")
+    for file in finished:
+        row = _read_case(file)
         if row is not None:
             keys.update(dict.fromkeys(row))
     path = out / "results.csv"
     with open(path.with_suffix(".csv.part"), "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(keys))
         w.writeheader()
-        for case in sweep.cases():
-            row = _read_case(out / "cases" / f"{case.id}.json")
+        for file in finished:
+            row = _read_case(file)
             if row is not None:
                 w.writerow(row)
     os.replace(path.with_suffix(".csv.part"), path)

@@ -252,3 +252,96 @@ def test_a_failing_ffmpeg_is_reported_and_leaves_no_part_file(short_run, tmp_pat
     err = capsys.readouterr().err
     assert "failed (exit 3): ffmpeg: broken on purpose" in err and "internal error" not in err
     assert not list(tmp_path.glob("w.mp4*"))
+
+
+def test_an_interrupt_mid_write_leaves_no_part_file(short_run, tmp_path, monkeypatch):
+    """``ssp export`` SIGTERMed left ``term1.ssp.part`` once in ten; the same for any atomic
+    write and for an animation stopped by a signal (three of three)."""
+    import zipfile
+
+    from flapfsi.orchestrator import interrupts
+    from flapfsi.orchestrator.outputs import write_atomic
+    build, path, run = short_run
+
+    def stop(*args, **kwargs):
+        raise interrupts.Interrupted(15)
+    with monkeypatch.context() as m:
+        m.setattr(zipfile.ZipFile, "writestr", stop)
+        with pytest.raises(interrupts.Interrupted):
+            flapfsi.export_ssp(flapfsi.load_scenario(path, build_dir=build), tmp_path / "a.ssp")
+    with monkeypatch.context() as m:
+        m.setattr(os, "fsync", stop)
+        with pytest.raises(interrupts.Interrupted):
+            write_atomic(tmp_path / "b.txt", "text")
+    from matplotlib.animation import Animation
+    with monkeypatch.context() as m:
+        m.setattr(Animation, "save", lambda self, filename, **kw: (open(filename, "wb").write(b"GIF8"), stop()))
+        with pytest.raises(interrupts.Interrupted):
+            from flapfsi.animation import animate
+            animate(run, tmp_path / "c.gif", frames=2)
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+@pytest.mark.integration
+def test_ctrl_c_while_the_command_starts_is_one_line_and_exit_130(short_run, tmp_path):
+    """Ctrl-C in the first second of ``run`` (numpy, fmpy and the FMUs loading) printed a
+    KeyboardInterrupt traceback."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    build, path, _ = short_run
+    # the handlers go on before numpy, fmpy and the commands load: importing the entry point loads none
+    probe = subprocess.run([sys.executable, "-c", "import sys, flapfsi.cli; print(sorted(m for m in sys.modules if "
+                            "m.split('.')[0] in ('numpy', 'fmpy', 'scipy') or m.startswith('flapfsi.cli.')))"],
+                           capture_output=True, text=True, check=True)
+    assert probe.stdout.strip() == "[]", probe.stdout
+    for delay in (0.0, 0.1):
+        proc = subprocess.Popen([sys.executable, "-m", "flapfsi.cli", "--build-dir", build, "run", str(path),
+                                 "--out", str(tmp_path / "r")], stderr=subprocess.PIPE, text=True)
+        # Python itself catches no SIGTERM: once the process does, flapfsi's handlers are on (the
+        # ~0.08 s before that are the interpreter's own start, no code of flapfsi's yet)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            status = open(f"/proc/{proc.pid}/status").read()
+            caught = int(next(line.split()[1] for line in status.splitlines() if line.startswith("SigCgt")), 16)
+            if caught & (1 << (signal.SIGTERM - 1)):
+                break
+            time.sleep(0.002)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+        assert proc.returncode == 130 and "Traceback" not in err, (delay, proc.returncode, err[-2000:])
+        assert "interrupted by SIGINT" in err
+
+
+def test_an_interrupted_million_case_sweep_writes_its_table_from_the_cases_it_has(tmp_path, monkeypatch):
+    """A 10^6-case factorial sweep took 160 s to exit after SIGTERM: its table looked up every case
+    of the study twice. It reads the case files there are (here three, one of another study)."""
+    import textwrap
+
+    import flapfsi.orchestrator.sweep as sweep_module
+    (tmp_path / "base.toml").write_text("")
+    values = ", ".join(str(v) for v in range(100))
+    (tmp_path / "big.toml").write_text(textwrap.dedent(f"""
+        base = "base.toml"
+        [sweep]
+        mode = "factorial"
+        [sweep.parameters]
+        "a.x" = [{values}]
+        "a.y" = [{values}]
+        "a.z" = [{values}]
+        """))
+    sweep = sweep_module.load_sweep(tmp_path / "big.toml")
+    (tmp_path / "out" / "cases").mkdir(parents=True)
+    for i in (999_999, 7, 123_456):
+        case = sweep.case(i)
+        (tmp_path / "out" / "cases" / f"{case.id}.json").write_text(json.dumps({"case": case.id, "status": "ok", "i": i}))
+    (tmp_path / "out" / "cases" / "case-0008-00000000.json").write_text('{"case": "other", "status": "ok"}')
+    reads = []
+    real = sweep_module._read_case
+    monkeypatch.setattr(sweep_module, "_read_case", lambda path: reads.append(path) or real(path))
+    table = sweep_module.write_table(tmp_path / "out", sweep)
+    assert len(reads) == 6                                       # three cases, two passes
+    rows = table.read_text().splitlines()
+    assert rows[0] == "case,status,i" and [r.split(",")[2] for r in rows[1:]] == ["7", "123456", "999999"]

@@ -13,27 +13,16 @@ import time
 import traceback
 from pathlib import Path
 
-from flapfsi.cli import kinematics, plot, run, ssp, study, sweep, table, wing
-from flapfsi.orchestrator import interrupts
-from flapfsi.orchestrator.fmi import FmuError
-from flapfsi.orchestrator.master import RunError, RunInterrupted
-from flapfsi.orchestrator.outputs import OutputError
-from flapfsi.orchestrator.scenario import ScenarioError
-from flapfsi.ssp import SspError
+from flapfsi.orchestrator import interrupts  # light: the rest is imported with the handlers on
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="flapfsi", description=(
-        "FMI co-simulation of flapping, flexible insect wings: kinematics, blade-element "
-        "aerodynamics and a modal structure, each an FMU, stepped by a Python master."))
-    from flapfsi.library import DEFAULT_BUILD
-    parser.add_argument("--build-dir", default=str(DEFAULT_BUILD),
-                        help=f"where built-in FMUs are built and looked up, from any folder (default {DEFAULT_BUILD})")
-    sub = parser.add_subparsers(dest="command", required=True)
-    for group in (kinematics, run, study, table, sweep, wing, ssp, plot):
-        group.register(sub)
-
-    args = parser.parse_args(argv)
+    try:
+        with interrupts.handled():      # from the start: Ctrl-C while numpy and fmpy load is no traceback
+            args = _arguments(argv)
+    except interrupts.Interrupted as exc:
+        print(f"flapfsi: interrupted by {exc}", file=sys.stderr)
+        return exc.exit_code
     try:
         return _dispatch(args)
     except BrokenPipeError:               # `flapfsi ... | head`: the reader went away; say nothing
@@ -56,8 +45,37 @@ def main(argv=None) -> int:
         return 70
 
 
+def console() -> None:
+    """The ``flapfsi`` command: ``main``, and once it has returned a late Ctrl-C or SIGTERM (while
+    the interpreter shuts down) changes nothing: what the command did is done."""
+    import signal
+    code = main()
+    for s in interrupts.SIGNALS:
+        signal.signal(s, signal.SIG_IGN)
+    sys.exit(code)
+
+
+def _arguments(argv):
+    from flapfsi.cli import kinematics, plot, run, ssp, study, sweep, table, wing
+    from flapfsi.library import DEFAULT_BUILD
+    parser = argparse.ArgumentParser(prog="flapfsi", description=(
+        "FMI co-simulation of flapping, flexible insect wings: kinematics, blade-element "
+        "aerodynamics and a modal structure, each an FMU, stepped by a Python master."))
+    parser.add_argument("--build-dir", default=str(DEFAULT_BUILD),
+                        help=f"where built-in FMUs are built and looked up, from any folder (default {DEFAULT_BUILD})")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for group in (kinematics, run, study, table, sweep, wing, ssp, plot):
+        group.register(sub)
+    return parser.parse_args(argv)
+
+
 def _dispatch(args) -> int:
     """Run the subcommand; the errors a user can cause become one line and an exit status."""
+    from flapfsi.orchestrator.fmi import FmuError
+    from flapfsi.orchestrator.master import RunError, RunInterrupted
+    from flapfsi.orchestrator.outputs import OutputError
+    from flapfsi.orchestrator.scenario import ScenarioError
+    from flapfsi.ssp import SspError
     try:
         with interrupts.handled():
             return args.func(args)
