@@ -23,6 +23,7 @@ from flapfsi.orchestrator.master import Master
 from flapfsi.orchestrator.recorder import read_results
 
 BUILD = DEFAULT_BUILD                   # where the API builds and finds the built-in FMUs (make fmus's)
+MAX_WORKERS = 1024                      # local sweep workers
 
 
 def _build_root(build_dir) -> Path:
@@ -232,6 +233,13 @@ def load_scenario(source, *, wing=None, base_dir=None, data_dirs=(), build_dir=N
         data["wing"] = {**data.get("wing", {}), "file": str(Path(wing).resolve())}
     sc = _scenario.load_scenario(path, library, data_dirs=data_dirs, data=data)
     return Scenario(**{name: getattr(sc, name) for name in sc.__dataclass_fields__})
+
+
+def _whole(name: str, value, lo: int, hi: int) -> int:
+    """An argument that must be a whole number from lo to hi, or a ValueError naming it."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not lo <= value <= hi:
+        raise ValueError(f"{name} = {value!r}: expected a whole number from {lo} to {hi}")
+    return int(value)
 
 
 def _all_keys(tables):
@@ -699,9 +707,9 @@ def sweep(sweep_file, out, *, workers: int | None = None, scheduler: str | None 
     from flapfsi.sweeps import WingMetrics
     if isinstance(sweep_file, dict):
         sweep_file = _sweep_file_of(sweep_file, Path(out), Path(base_dir or Path.cwd()))
+    if workers is not None:
+        _whole("workers", workers, 1, MAX_WORKERS)
     sw = load_sweep(sweep_file)
-    if workers is not None and workers < 1:
-        raise _scenario.ScenarioError(sw.file, "workers", f"expected at least 1 worker, got {workers}")
     flight = _scenario.read_toml(sw.base).get("flight", {})
     for key, msg in flight_problems(flight if isinstance(flight, dict) else {"up": flight}):
         raise _scenario.ScenarioError(sw.base, f"[flight] {key}", msg)
@@ -860,7 +868,7 @@ def analyze(scenario: Scenario, harmonics: int = 5) -> dict:
     NotOneWayScenario
     """
     from flapfsi.studies.report import analyze as harmonic_balance
-    return harmonic_balance(scenario, harmonics)
+    return harmonic_balance(scenario, _whole("harmonics", harmonics, 1, 50))
 
 
 # --- FMUs, wings, SSP -----------------------------------------------------------------------
@@ -887,8 +895,9 @@ def build_fmus(wing=None, out=None, *, table=None, kinematics_table=None) -> dic
     """
     from flapfsi.fmus.build import build_fmus as build
     from flapfsi.library import DEFAULT_WING, default_table
+    from flapfsi.orchestrator.outputs import make_folder
     wing = Path(wing) if wing is not None else DEFAULT_WING
-    return build(wing, _build_root(out),
+    return build(wing, make_folder(_build_root(out)),
                  table=Path(table) if table is not None else default_table(wing),
                  kinematics_table=Path(kinematics_table) if kinematics_table is not None else None)
 
@@ -939,6 +948,8 @@ def save_wing(wing, path) -> Path:
 
     from flapfsi.fmus.wing import WingModel
     from flapfsi.orchestrator.outputs import write_atomic
+    if not isinstance(wing, WingModel):
+        raise TypeError(f"expected a wing model (from load_wing, build_wing or import_wing), got {type(wing).__name__}")
     data = wing.to_bytes()
     with np.load(io.BytesIO(data), allow_pickle=False) as npz:     # every check of a wing file, before it is one
         WingModel.from_arrays({k: npz[k] for k in npz.files}, str(path))
@@ -997,7 +1008,10 @@ def build_wing(n_modes: int = 2, out=None, *, adjust_frequencies: bool = True, m
     """
     from flapfsi.orchestrator.outputs import write_atomic
     from flapfsi.wings.hawkmoth import build_hawkmoth_wing
-    wing = build_hawkmoth_wing(n_modes, adjust_frequencies=adjust_frequencies, mesh_cells=tuple(mesh_cells))
+    if isinstance(mesh_cells, (str, bytes)) or not hasattr(mesh_cells, "__len__") or len(mesh_cells) != 2:
+        raise ValueError(f"mesh_cells = {mesh_cells!r}: expected two whole numbers, (span, chord) cells")
+    cells = (_whole("mesh_cells[0] (span)", mesh_cells[0], 2, 200), _whole("mesh_cells[1] (chord)", mesh_cells[1], 2, 200))
+    wing = build_hawkmoth_wing(_whole("n_modes", n_modes, 1, 20), adjust_frequencies=adjust_frequencies, mesh_cells=cells)
     if out is not None:
         write_atomic(Path(out), wing.to_bytes())
     return wing

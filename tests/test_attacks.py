@@ -345,3 +345,23 @@ def test_an_interrupted_million_case_sweep_writes_its_table_from_the_cases_it_ha
     assert len(reads) == 6                                       # three cases, two passes
     rows = table.read_text().splitlines()
     assert rows[0] == "case,status,i" and [r.split(",")[2] for r in rows[1:]] == ["7", "123456", "999999"]
+
+
+@pytest.mark.parametrize("call, kind, words", [
+    (lambda: flapfsi.sweep(SCENARIOS / "sensitivity.toml", "/nonexistent/out", workers="2"), ValueError,
+     "workers = '2': expected a whole number from 1"),
+    (lambda: flapfsi.build_fmus(out="/proc/nope"), flapfsi.OutputError, "/proc/nope"),
+    (lambda: flapfsi.save_wing(object(), "/nonexistent/w.npz"), TypeError, "expected a wing model"),
+    (lambda: flapfsi.build_wing(n_modes=10 ** 6), ValueError, "n_modes = 1000000"),
+    (lambda: flapfsi.build_wing(mesh_cells=(3000, 3000)), ValueError, "mesh_cells[0] (span) = 3000"),
+    (lambda: flapfsi.analyze(flapfsi.load_scenario(SCENARIOS / "hover.toml"), harmonics=10 ** 6), ValueError,
+     "harmonics = 1000000: expected a whole number from 1 to 50"),
+    (lambda: flapfsi.analyze(flapfsi.load_scenario(SCENARIOS / "hover.toml"), harmonics=-1), ValueError,
+     "harmonics = -1"),
+], ids=["sweep workers", "build_fmus out", "save_wing", "n_modes", "mesh_cells", "harmonics 10^6", "harmonics -1"])
+def test_api_arguments_out_of_range_are_refused_by_name_before_any_work(call, kind, words):
+    """Each was a raw or runaway error: a comparison TypeError, FileNotFoundError, AttributeError,
+    scipy's eigh, a 58 TiB and a 59 GiB allocation, numpy's "negative dimensions"."""
+    with pytest.raises(kind) as err:
+        call()
+    assert words in str(err.value)
