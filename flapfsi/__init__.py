@@ -39,9 +39,11 @@ __all__ = sorted(_API)
 
 
 def __getattr__(name: str):
+    import importlib
     if name in _API:
-        import importlib
         return getattr(importlib.import_module(_API[name]), name)
+    if name == "api":                    # flapfsi.api.X without importing it first
+        return importlib.import_module("flapfsi.api")
     raise AttributeError(f"module 'flapfsi' has no attribute {name!r}")
 
 
