@@ -544,26 +544,35 @@ def stability_warnings(scenario: Scenario) -> list[str]:
     from flapfsi.studies import source_digest
     key = f"{scenario.identity}:{scenario.step!r}:{source_digest(*_ANALYSIS_SOURCES)}"
     if key not in _STABILITY:
+        from flapfsi.studies.reference import NotOneWayScenario, one_way_model
+        try:
+            model = one_way_model(scenario)
+        except NotOneWayScenario:
+            return []
         stored = _stability_file(scenario, key)
-        verdicts = _read_verdicts(stored, key)
-        if verdicts is None:
-            verdicts = _floquet_verdicts(scenario)
-            _write_verdicts(stored, key, verdicts)
+        modes = _read_floquet(stored, key, model.wing.n_modes)
+        if modes is None:
+            from flapfsi.studies.analysis import floquet
+            modes = [{k: f[k] for k in ("mode", "multipliers", "mean_stiffness")} for f in floquet(model)]
+            _write_floquet(stored, key, modes)
         if len(_STABILITY) >= 64:
             _STABILITY.clear()
-        _STABILITY[key] = verdicts
+        _STABILITY[key] = _verdicts(modes)
     return list(_STABILITY[key])
 
 
-def _floquet_verdicts(scenario) -> list[str]:
-    from flapfsi.studies.analysis import floquet
-    from flapfsi.studies.reference import NotOneWayScenario, one_way_model
-    try:
-        model = one_way_model(scenario)
-    except NotOneWayScenario:
-        return []
-    return [f"mode {f['mode']}: {f['verdict']} (max |Floquet multiplier| {f['spectral_radius']:.3f}); "
-            f"see flapfsi analyze" for f in floquet(model) if f["verdict"] != "stable"]
+def _verdicts(modes: list[dict]) -> list[str]:
+    """The lines of the modes that are not stable, worked out from their multipliers (a stored
+    file holds numbers, never text that is printed)."""
+    from flapfsi.studies.analysis import verdict
+    out = []
+    for f in modes:
+        mu = np.array([complex(re, im) for re, im in f["multipliers"]])
+        said = verdict(mu, f["mean_stiffness"])
+        if said != "stable":
+            out.append(f"mode {f['mode']}: {said} (max |Floquet multiplier| {float(np.abs(mu).max()):.3f}); "
+                       f"see flapfsi analyze")
+    return out
 
 
 def _stability_file(scenario, key: str) -> Path | None:
@@ -575,22 +584,34 @@ def _stability_file(scenario, key: str) -> Path | None:
     return Path(root).parent / "stability" / f"{hashlib.sha256(key.encode()).hexdigest()[:24]}.json"
 
 
-def _read_verdicts(path: Path | None, key: str) -> list[str] | None:
-    """The stored verdicts, if the file is ours and whole; None (work them out) otherwise."""
+def _read_floquet(path: Path | None, key: str, n_modes: int) -> list[dict] | None:
+    """The stored Floquet results, if the file is ours, whole and of every mode (each with its
+    finite multipliers); None (work them out again) otherwise: a file edited to hide a mode, or
+    to say anything else than numbers, is not believed."""
     import json
+    import math
     if path is None:
         return None
     try:
         with open(path, "rb") as fh:
-            data = json.loads(fh.read(65536))
+            data = json.loads(fh.read(1 << 20))
     except (OSError, ValueError):
         return None
-    verdicts = data.get("verdicts") if isinstance(data, dict) and data.get("key") == key else None
-    ok = isinstance(verdicts, list) and all(isinstance(v, str) for v in verdicts)
-    return verdicts if ok else None
+    modes = data.get("modes") if isinstance(data, dict) and data.get("key") == key else None
+    if not isinstance(modes, list) or [m.get("mode") if isinstance(m, dict) else None for m in modes] != list(
+            range(1, n_modes + 1)):
+        return None
+    number = lambda x: isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)   # noqa: E731
+    for m in modes:
+        mu = m.get("multipliers")
+        if (set(m) != {"mode", "multipliers", "mean_stiffness"} or not number(m["mean_stiffness"])
+                or not isinstance(mu, list) or not 1 <= len(mu) <= 8
+                or not all(isinstance(z, list) and len(z) == 2 and all(number(c) for c in z) for z in mu)):
+            return None
+    return modes
 
 
-def _write_verdicts(path: Path | None, key: str, verdicts: list[str]) -> None:
+def _write_floquet(path: Path | None, key: str, modes: list[dict]) -> None:
     import json
 
     from flapfsi.orchestrator.outputs import OutputError, write_atomic
@@ -598,7 +619,7 @@ def _write_verdicts(path: Path | None, key: str, verdicts: list[str]) -> None:
         return
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        write_atomic(path, json.dumps({"key": key, "verdicts": verdicts}))
+        write_atomic(path, json.dumps({"key": key, "modes": modes}))
     except (OSError, OutputError):
         pass                          # a read-only build folder: work them out again next time
 

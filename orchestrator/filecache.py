@@ -1,4 +1,5 @@
-"""Work done once per file while the file is unchanged (path, modification time and size)."""
+"""Work done once per file while the file is unchanged: its path, inode, size, modification
+time and change time (ctime: a file edited and its mtime set back still has a new ctime)."""
 from __future__ import annotations
 
 import hashlib
@@ -7,9 +8,14 @@ from pathlib import Path
 MAX_ENTRIES = 64
 
 
+def fingerprint(st) -> tuple:
+    """What says a file is unchanged: inode, size, modification and change time (``os.stat``)."""
+    return st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns
+
+
 class FileCache:
     """``cache(path, compute)``: ``compute(path)`` the first time, then its result while the file
-    keeps its path, modification time and size (sweeps read the same FMUs for every case)."""
+    keeps its path and ``fingerprint`` (sweeps read the same FMUs for every case)."""
 
     def __init__(self, max_entries: int = MAX_ENTRIES):
         self.max_entries = max_entries
@@ -17,8 +23,7 @@ class FileCache:
 
     def __call__(self, path, compute):
         p = Path(path)
-        st = p.stat()
-        key = (str(p.resolve()), st.st_mtime_ns, st.st_size)
+        key = (str(p.resolve()), fingerprint(p.stat()))
         if key not in self._entries:
             if len(self._entries) >= self.max_entries:
                 self._entries.clear()

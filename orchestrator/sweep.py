@@ -37,7 +37,7 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from .filecache import FileCache
+from .filecache import FileCache, fingerprint
 from .outputs import write_atomic
 from .scenario import ScenarioError, angle, load_scenario, read_toml, scenario_identity
 from .schema import SWEEP
@@ -273,7 +273,7 @@ def study_identity(sweep: Sweep, library) -> str:
 
 _POOL: list = []         # this process's InstancePool, made on its first case
 _FILES: list = []        # this process's folder of the cases' files
-_STORED: dict = {}       # file path -> (digest, (mtime_ns, size)) as this process wrote it
+_STORED: dict = {}       # file path -> (digest, filecache.fingerprint) as this process wrote it
 _STORE_LOCK = threading.Lock()
 MAX_STORED = 64          # files kept; beyond, the least recently used go
 
@@ -299,7 +299,7 @@ def _store(folder: Path, files: dict) -> None:
         known = _STORED.pop(path, None)
         try:
             st = path.stat()
-            unchanged = known == (digest, (st.st_mtime_ns, st.st_size))
+            unchanged = known == (digest, fingerprint(st))
         except OSError:
             unchanged = False
         if not unchanged:
@@ -309,7 +309,7 @@ def _store(folder: Path, files: dict) -> None:
             part.write_bytes(data)            # scratch space: no fsync; the rename keeps it whole
             os.replace(part, path)
             st = path.stat()
-        _STORED[path] = (digest, (st.st_mtime_ns, st.st_size))       # the most recent last
+        _STORED[path] = (digest, fingerprint(st))       # the most recent last
     current = {folder / name for name in files}
     for old in [p for p in _STORED if p not in current][:max(len(_STORED) - MAX_STORED, 0)]:
         del _STORED[old]

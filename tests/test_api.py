@@ -124,15 +124,24 @@ def test_the_stability_verdicts_are_kept_on_disk_as_data(tmp_path, hawkmoth_fmus
     first = flapfsi.api.stability_warnings(sc)
     assert any("unstable" in w for w in first) and len(calls) == 1
     stored = list((build.parent / "stability").glob("*.json"))
-    assert stored and all(json.loads(f.read_text())["verdicts"] is not None for f in stored)
+    assert stored and all(len(json.loads(f.read_text())["modes"]) == 2 for f in stored)
     monkeypatch.setattr(flapfsi.api, "_STABILITY", {})
     assert flapfsi.api.stability_warnings(sc) == first and len(calls) == 1
-    for damaged in ('{"key": "another", "verdicts": []}', '{"verdicts": [1, 2]', "[]"):
+    # issue 46: the file holds numbers; the key alone made it believed, so edited text (ANSI
+    # escapes) was printed and an empty list hid the instability
+    good = {f: json.loads(f.read_text()) for f in stored}
+    key = next(iter(good.values()))["key"]
+    forged = [json.dumps({"key": key, "verdicts": ["\x1b[2J all is well"]}), json.dumps({"key": key, "modes": []}),
+              json.dumps({"key": key, "modes": good[stored[0]]["modes"][:1]}),
+              json.dumps({"key": key, "modes": [{**m, "verdict": "stable"} for m in good[stored[0]]["modes"]]}),
+              json.dumps({"key": key, "modes": [{**m, "multipliers": [["1e999", 0]]} for m in good[stored[0]]["modes"]]})]
+    for damaged in ['{"key": "another", "modes": []}', '{"modes": [1, 2]', "[]", *forged]:
         for f in stored:
             f.write_text(damaged)
         monkeypatch.setattr(flapfsi.api, "_STABILITY", {})
         assert flapfsi.api.stability_warnings(sc) == first
-    assert len(calls) == 4
+    assert len(calls) == 9
+    assert all("\x1b" not in w for w in first)
 
 
 def test_a_sweep_of_three_cases_returns_its_table(tmp_path, hawkmoth_fmus):

@@ -365,3 +365,38 @@ def test_api_arguments_out_of_range_are_refused_by_name_before_any_work(call, ki
     with pytest.raises(kind) as err:
         call()
     assert words in str(err.value)
+
+
+def test_a_workers_stored_file_edited_with_its_size_and_mtime_kept_is_written_again(tmp_path):
+    """A sweep worker's stored FMU edited to the same size with its modification time set back
+    was used as it was: the change time (which no user can set) now says it changed."""
+    import hashlib
+
+    import flapfsi.orchestrator.sweep as sweep_module
+    data = b"the FMU's bytes" * 1000
+    files = {"fmu_aero-0123.fmu": (data, hashlib.sha256(data).hexdigest())}
+    sweep_module._store(tmp_path, files)
+    path = tmp_path / "fmu_aero-0123.fmu"
+    st = path.stat()
+    path.write_bytes(b"X" * len(data))                      # same size
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns))      # mtime restored
+    assert path.stat().st_size == st.st_size and path.stat().st_mtime_ns == st.st_mtime_ns
+    sweep_module._store(tmp_path, files)
+    assert path.read_bytes() == data
+    from flapfsi.orchestrator.filecache import file_digest
+    other = tmp_path / "other.bin"
+    other.write_bytes(b"a" * 100)
+    first = file_digest(other)
+    st = other.stat()
+    other.write_bytes(b"b" * 100)
+    os.utime(other, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert file_digest(other) != first == hashlib.sha256(b"a" * 100).hexdigest()
+
+
+def test_what_the_command_line_prints_from_files_and_fmus_is_escaped(capsys):
+    from flapfsi.cli.common import say, warn
+    warn("an FMU said \x1b[2J\x1b[31mall is well\x07")
+    say("two\nlines\x00")
+    err = capsys.readouterr().err
+    assert "\x1b" not in err and "\x07" not in err and "\x00" not in err
+    assert "\\x1b[2J" in err and err.endswith("two\nlines\\x00\n")

@@ -242,7 +242,7 @@ def test_compare_and_table_of_a_failed_run(tmp_path, build, capsys):
     for args in (["compare", run, run], ["table", "from-run", run]):
         code, _, err = run_cli(build, capsys, *args)
         assert code == 2 and "the run did not complete (status failed)" in err
-    (run / "summary.json").write_text(json.dumps({"status": "completed"}))
+    (run / "summary.json").write_text(json.dumps({"status": "completed", "period": 0.04}))
     (run / "results.csv").unlink()
     (run / "results.csv").mkdir()
     code, _, err = run_cli(build, capsys, "compare", run, run)
@@ -542,7 +542,7 @@ def broken_run(tmp_path, small_run, results=None, summary=None):
 @pytest.mark.parametrize("make, args, words", [
     # issue 25: each of these was 'flapfsi: internal error' (exit 70)
     (lambda t, r: (t / "afile").write_text("x"), ["plot", "{run}", "--out", "{tmp}/afile"], "a file is in the way"),
-    (lambda t, r: (t / "afile").write_text("x"), ["build", "--out", "{tmp}/afile"], "a file is in the way"),
+    (lambda t, r: (t / "afile").write_text("x"), ["build", "--out", "{tmp}/afile"], "is a file, not a folder"),
     (lambda t, r: (t / "afile").write_text("x"), ["crosscheck", "--out", "{tmp}/afile"], "a file is in the way"),
     (lambda t, r: broken_run(t, r, results=""), ["table", "from-run", "{tmp}/broken", "--out", "{tmp}/t.csv"],
      "cannot read the run's results"),

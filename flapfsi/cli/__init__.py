@@ -71,6 +71,7 @@ def _arguments(argv):
 
 def _dispatch(args) -> int:
     """Run the subcommand; the errors a user can cause become one line and an exit status."""
+    from flapfsi.cli.common import say
     from flapfsi.orchestrator.fmi import FmuError
     from flapfsi.orchestrator.master import RunError, RunInterrupted
     from flapfsi.orchestrator.outputs import OutputError
@@ -80,28 +81,28 @@ def _dispatch(args) -> int:
         with interrupts.handled():
             return args.func(args)
     except ScenarioError as exc:
-        print(f"flapfsi: scenario error: {exc}", file=sys.stderr)
+        say(f"flapfsi: scenario error: {exc}")
         return 2
     except RunInterrupted as exc:
-        print(f"flapfsi: {exc}", file=sys.stderr)
+        say(f"flapfsi: {exc}")
         return exc.exit_code
     except (RunError, FmuError, OutputError) as exc:
-        print(f"flapfsi: {exc}", file=sys.stderr)
+        say(f"flapfsi: {exc}")
         return 1
     except SspError as exc:
-        print(f"flapfsi: SSP error: {exc}", file=sys.stderr)
+        say(f"flapfsi: SSP error: {exc}")
         return 2
     except interrupts.Interrupted as exc:
-        print(f"flapfsi: interrupted by {exc}", file=sys.stderr)
+        say(f"flapfsi: interrupted by {exc}")
         return exc.exit_code
     except ValueError as exc:   # wing files and other bad input named by their own messages
-        print(f"flapfsi: error: {exc}", file=sys.stderr)
+        say(f"flapfsi: error: {exc}")
         return 2
     except OSError as exc:      # a path that is a file where a folder is needed, a full or read-only disk
         where = " -> ".join(str(f) for f in (exc.filename, exc.filename2) if f) or "a file"
         why = "a file is in the way where a folder is needed" if isinstance(exc, (FileExistsError, NotADirectoryError)) \
             else exc.strerror or str(exc)
-        print(f"flapfsi: error: {where}: {why}", file=sys.stderr)
+        say(f"flapfsi: error: {where}: {why}")
         return 1
     except KeyboardInterrupt:
         print("flapfsi: interrupted", file=sys.stderr)

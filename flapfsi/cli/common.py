@@ -34,9 +34,16 @@ def scenario(args, path=None):
                                      data_dirs=getattr(args, "data_dir", ()), build_dir=args.build_dir)
 
 
+def plain(text: str) -> str:
+    """``text`` with its control characters escaped, line by line: what a file, an FMU's log or a
+    stored cache says reaches the terminal as text, never as an escape sequence."""
+    from flapfsi.orchestrator.schema import printable
+    return "\n".join(printable(line) for line in str(text).split("\n"))
+
+
 def say(text: str) -> None:
     """A line on stderr (warnings, notes, errors the command reports itself)."""
-    print(text, file=sys.stderr, flush=True)
+    print(plain(text), file=sys.stderr, flush=True)
 
 
 def warn(text: str) -> None:
