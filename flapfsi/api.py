@@ -512,7 +512,12 @@ def _in_folder(out, work) -> Run:
         work(Path(out))
         return load_run(out)
     tmp = Path(tempfile.mkdtemp(prefix="flapfsi_run_"))
-    work(tmp)
+    try:
+        work(tmp)
+    except Exception as exc:
+        if str(tmp) not in str(exc):         # a RunError names it; anything else (a callback's own error) is told
+            exc.add_note(f"flapfsi: what the run computed until then is kept in {tmp}")
+        raise
     result = load_run(tmp)
     result._loaded = result._data        # read into memory before the folder goes
     shutil.rmtree(tmp, ignore_errors=True)

@@ -178,6 +178,8 @@ def read_table(path, wing: WingModel) -> AeroTable:
     for alias, name in (("r", "y"), ("x_cp", "x")):
         if alias in col and name not in col:
             col[name] = col[alias]
+    if "period" in header:                  # checked wherever it stands: a nan period is no period
+        header_period(path, header)
     if "wingbeat_fraction" in col:
         tname, scale = "wingbeat_fraction", 1.0
     elif "time" in col:

@@ -331,6 +331,9 @@ def _file_value(file, key, value: str, data_dirs=()) -> str:
         where = " or ".join(str(r) for r in roots)
         raise ScenarioError(file, key, f"{value!r} lies outside the scenario's folder ({where}); a file a scenario "
                             f"names must be inside it, or in a folder you allow with --data-dir")
+    if target.exists() and not target.is_file():
+        raise ScenarioError(file, key, f"{value!r}: {target} is not a regular file (a folder, device or FIFO): "
+                                       f"a file a scenario names is read as data")
     if not target.is_file():
         raise ScenarioError(file, key, f"{value!r}: no such file (looked for {target})")
     return str(target)

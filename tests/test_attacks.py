@@ -400,3 +400,35 @@ def test_what_the_command_line_prints_from_files_and_fmus_is_escaped(capsys):
     err = capsys.readouterr().err
     assert "\x1b" not in err and "\x07" not in err and "\x00" not in err
     assert "\\x1b[2J" in err and err.endswith("two\nlines\\x00\n")
+
+
+def test_the_last_small_things(short_run, tmp_path, monkeypatch, capsys):
+    """--data-dir /dev with a table /dev/zero said "no such file"; table check took
+    ``# period: nan``; an in-memory run whose callback raised left a folder nothing named;
+    animate into a file's "folder" printed a stray Matplotlib warning."""
+    import tempfile
+    import warnings
+    build, path, run = short_run
+    cfd = path.with_name("cfd_zero.toml")
+    text = (SCENARIOS / "hover_cfd_table.toml").read_text().replace('"wings/', f'"{SCENARIOS}/wings/')
+    cfd.write_text(text.replace('table = "tables/paper_table4_cfd.csv"', 'table = "/dev/zero"'))
+    assert 'table = "/dev/zero"' in cfd.read_text()
+    assert main(["--build-dir", build, "run", str(cfd), "--data-dir", "/dev", "--out", str(tmp_path / "r")]) == 2
+    assert "/dev/zero is not a regular file" in capsys.readouterr().err
+    table = tmp_path / "pnan.csv"
+    table.write_text("# period: nan\n" + (SCENARIOS / "tables" / "paper_table4_cfd.csv").read_text())
+    assert main(["table", "check", str(table)]) == 2
+    assert "'# period:' must be a positive number" in capsys.readouterr().err
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+
+    def callback(done, total):
+        raise RuntimeError("the callback's own bug")
+    with pytest.raises(RuntimeError) as err:
+        flapfsi.run(flapfsi.load_scenario(path, build_dir=build), on_progress=callback)
+    kept = [p for p in tmp_path.iterdir() if p.name.startswith("flapfsi_run_")]
+    assert len(kept) == 1 and any(str(kept[0]) in note for note in err.value.__notes__)
+    (tmp_path / "afile").write_text("x")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert main(["--build-dir", build, "animate", str(run), "--out", str(tmp_path / "afile" / "x.gif")]) == 1
+    assert "Not a directory" in capsys.readouterr().err
