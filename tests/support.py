@@ -128,3 +128,13 @@ def scenario_copy(tmp_path, name: str, wing: str = "hawkmoth", **replace) -> Pat
     path = tmp_path / f"{name}_{wing}.toml"
     path.write_text(text)
     return path
+
+
+def million_case_sweep(tmp_path) -> Path:
+    """A factorial sweep file of 10^6 cases (three parameters of 100 values) on an empty base."""
+    (tmp_path / "base.toml").write_text("")
+    values = ", ".join(str(v) for v in range(100))
+    path = tmp_path / "big.toml"
+    path.write_text(f'base = "base.toml"\n[sweep]\nmode = "factorial"\n[sweep.parameters]\n'
+                    f'"a.x" = [{values}]\n"a.y" = [{values}]\n"a.z" = [{values}]\n')
+    return path

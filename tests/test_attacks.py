@@ -318,21 +318,9 @@ def test_ctrl_c_while_the_command_starts_is_one_line_and_exit_130(short_run, tmp
 def test_an_interrupted_million_case_sweep_writes_its_table_from_the_cases_it_has(tmp_path, monkeypatch):
     """A 10^6-case factorial sweep took 160 s to exit after SIGTERM: its table looked up every case
     of the study twice. It reads the case files there are (here three, one of another study)."""
-    import textwrap
-
     import flapfsi.orchestrator.sweep as sweep_module
-    (tmp_path / "base.toml").write_text("")
-    values = ", ".join(str(v) for v in range(100))
-    (tmp_path / "big.toml").write_text(textwrap.dedent(f"""
-        base = "base.toml"
-        [sweep]
-        mode = "factorial"
-        [sweep.parameters]
-        "a.x" = [{values}]
-        "a.y" = [{values}]
-        "a.z" = [{values}]
-        """))
-    sweep = sweep_module.load_sweep(tmp_path / "big.toml")
+    from tests.support import million_case_sweep
+    sweep = sweep_module.load_sweep(million_case_sweep(tmp_path))
     (tmp_path / "out" / "cases").mkdir(parents=True)
     for i in (999_999, 7, 123_456):
         case = sweep.case(i)

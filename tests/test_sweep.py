@@ -303,19 +303,11 @@ def test_case_lists_are_lazy_for_any_size(tmp_path):
     """A million-case factorial sweep and a Latin hypercube: counted and indexed without making
     the list; each Latin hypercube dimension holds one point per stratum."""
     import tracemalloc
-    (tmp_path / "base.toml").write_text("")
-    values = ", ".join(str(v) for v in range(100))
-    (tmp_path / "big.toml").write_text(textwrap.dedent(f"""
-        base = "base.toml"
-        [sweep]
-        mode = "factorial"
-        [sweep.parameters]
-        "a.x" = [{values}]
-        "a.y" = [{values}]
-        "a.z" = [{values}]
-        """))
+
+    from tests.support import million_case_sweep
+    big = million_case_sweep(tmp_path)
     tracemalloc.start()
-    sweep = load_sweep(tmp_path / "big.toml")
+    sweep = load_sweep(big)
     assert sweep.case_count == 10 ** 6
     assert sweep.values_of(10 ** 6 - 1) == {"a.x": 99, "a.y": 99, "a.z": 99}
     assert sweep.values_of(123456) == {"a.x": 12, "a.y": 34, "a.z": 56}
