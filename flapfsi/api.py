@@ -276,14 +276,24 @@ class Run:
         self.columns = list(names[1:])
         self._names, self._loaded, self.summary, self.folder = list(names), data, summary, folder
         self.scenario = scenario            # the Scenario it was made of, when flapfsi.run made it
+        self._file = None                   # results.csv as it was when this Run was made (lazy rows)
+        if data is None and folder is not None:
+            from flapfsi.orchestrator.filecache import fingerprint
+            self._file = fingerprint((Path(folder) / "results.csv").stat())
 
     @property
     def _data(self) -> np.ndarray:
         """The rows, read from the folder when first wanted: a long run's summary costs no memory
-        for its results (a million steps are about 400 MB as numbers)."""
+        for its results (a million steps are about 400 MB as numbers). A results.csv replaced
+        since (another run into the same folder) is refused, never read as this run's."""
         if self._loaded is None:
+            from flapfsi.orchestrator.filecache import fingerprint
             from flapfsi.orchestrator.outputs import OutputError
+            path = Path(self.folder) / "results.csv"
             try:
+                if fingerprint(path.stat()) != self._file:
+                    raise OutputError(f"{path} changed since this Run was made (another run into {self.folder}?): "
+                                      f"load it again with flapfsi.load_run")
                 self._loaded = read_results(self.folder)[1]
             except (OSError, ValueError) as exc:
                 raise OutputError(f"{self.folder}: results.csv cannot be read ({getattr(exc, 'strerror', None) or exc})"

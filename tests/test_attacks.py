@@ -420,3 +420,17 @@ def test_the_last_small_things(short_run, tmp_path, monkeypatch, capsys):
         warnings.simplefilter("error")
         assert main(["--build-dir", build, "animate", str(run), "--out", str(tmp_path / "afile" / "x.gif")]) == 1
     assert "Not a directory" in capsys.readouterr().err
+
+
+def test_a_run_read_lazily_is_never_read_from_another_runs_results(short_run, tmp_path):
+    """A Run reads its rows when first wanted (a long run's summary costs no memory); a folder
+    run into again in between is refused instead of giving the other run's numbers."""
+    build, path, _ = short_run
+    sc = flapfsi.load_scenario(path, build_dir=build)
+    first = flapfsi.run(sc, tmp_path / "same")
+    assert first._loaded is None                        # nothing read yet
+    flapfsi.run(sc.with_parameters({"aero.rho": 0.6}), tmp_path / "same")
+    with pytest.raises(flapfsi.OutputError, match="changed since this Run was made"):
+        first["structure.q"]
+    again = flapfsi.load_run(tmp_path / "same")
+    assert again["structure.q"].shape[0] == again.time.shape[0] > 100
