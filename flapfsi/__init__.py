@@ -42,7 +42,7 @@ def __getattr__(name: str):
     import importlib
     if name in _API:
         return getattr(importlib.import_module(_API[name]), name)
-    if name == "api":                    # flapfsi.api.X without importing it first
+    if name == "api":                    # the API module itself, without importing it first
         return importlib.import_module("flapfsi.api")
     raise AttributeError(f"module 'flapfsi' has no attribute {name!r}")
 

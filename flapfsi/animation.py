@@ -71,7 +71,7 @@ def surface(wing):
 
 
 def _writer(out: Path, scale: float, frames: int) -> str | None:
-    """The options checked; the ffmpeg an MP4 needs (None for a GIF)."""
+    """The options and the output path checked; the ffmpeg an MP4 needs (None for a GIF)."""
     if out.suffix.lower() not in FORMATS:
         raise FigureError(f"{out}: the animation is written as .gif or .mp4, not {out.suffix or 'no suffix'}")
     if not (0 < scale <= 1e4):
@@ -81,6 +81,8 @@ def _writer(out: Path, scale: float, frames: int) -> str | None:
     writer_path = ffmpeg() if out.suffix.lower() == ".mp4" else None
     if out.suffix.lower() == ".mp4" and writer_path is None:
         raise FigureError(f"{out}: MP4 needs ffmpeg (on the PATH, or pip install imageio-ffmpeg); write a .gif instead")
+    check_output_path(out)                  # and its part file: only regular files are replaced
+    check_output_path(out.with_name(out.name + ".part" + out.suffix))
     return writer_path
 
 
@@ -104,8 +106,6 @@ def animate(folder, out: Path, scale: float = 1.0, frames: int = 50, fps: int = 
 
     out = Path(out)
     writer_path = _writer(out, scale, frames)
-    check_output_path(out)
-    check_output_path(out.with_name(out.name + ".part" + out.suffix))
     run = load_run(folder)
     sc = run_scenario(run)
     wing = WingModel.load(FlapFsiLibrary.wing_path(sc.library_table, sc.file.parent))

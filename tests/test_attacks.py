@@ -273,12 +273,17 @@ def test_an_interrupt_mid_write_leaves_no_part_file(short_run, tmp_path, monkeyp
         m.setattr(os, "fsync", stop)
         with pytest.raises(interrupts.Interrupted):
             write_atomic(tmp_path / "b.txt", "text")
+    import gc
+    import warnings
+
     from matplotlib.animation import Animation
-    with monkeypatch.context() as m:
+    with monkeypatch.context() as m, warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "Animation was deleted without rendering", UserWarning)
         m.setattr(Animation, "save", lambda self, filename, **kw: (open(filename, "wb").write(b"GIF8"), stop()))
         with pytest.raises(interrupts.Interrupted):
             from flapfsi.animation import animate
             animate(run, tmp_path / "c.gif", frames=2)
+        gc.collect()                        # the unsaved animation goes here, not in a later test
     assert sorted(p.name for p in tmp_path.iterdir()) == []
 
 
