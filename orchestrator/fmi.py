@@ -98,6 +98,10 @@ class LoadedFmu:
     def __init__(self, path: Path):
         self.path = Path(path)
         self.model_description = read_model_description(str(self.path), validate=False)
+        version = str(self.model_description.fmiVersion or "")
+        if not version.startswith("2."):
+            raise ValueError(f"{self.path.name} is an FMI {version or '(unknown version)'} FMU: flapfsi runs FMI 2.0 "
+                             f"co-simulation FMUs only (FMI {version} is not supported)")
         if self.model_description.coSimulation is None:
             raise ValueError(f"{self.path}: not an FMI 2.0 co-simulation FMU")
         binary = f"binaries/{PLATFORM}/{self.model_description.coSimulation.modelIdentifier}.so"
