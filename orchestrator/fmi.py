@@ -66,6 +66,7 @@ class Variable:
     min: float | None = None        # the model description's range, when it declares one
     max: float | None = None
     description: str = ""
+    initial: str | None = None      # FMI 2's initial; None where the model description gives none
 
 
 def _bound(text):
@@ -82,7 +83,7 @@ def describe_variables(model_description) -> tuple[dict[str, Variable], dict[str
         var = Variable(v.name, v.valueReference, v.type, v.causality, v.variability,
                        getattr(v, "unit", None) or (v.declaredType.unit if v.declaredType else None),
                        v.start, _bound(getattr(v, "min", None)), _bound(getattr(v, "max", None)),
-                       v.description or "")
+                       v.description or "", getattr(v, "initial", None))
         scalars[v.name] = var
         m = ARRAY_ELEMENT.match(v.name)
         if m:

@@ -576,7 +576,7 @@ def _load_fmus(file, fmus_table: dict, library, lib_table: dict):
 def _parameters(file, inst: str, fmu: LoadedFmu, params: dict, data_dirs=()) -> list[tuple[Variable, object]]:
     """The ``[fmus.<inst>.parameters]`` table as (variable, value) pairs of the FMU's types."""
     key = f"[fmus.{inst}.parameters]"
-    settable = [n for n in fmu.names() if all(v.causality in ("parameter", "input") for v in fmu.lookup(n))]
+    settable = [n for n in fmu.names() if all(settable_before_init(v) for v in fmu.lookup(n))]
     out = []
     for name, value in params.items():
         element = ARRAY_KEY.match(name)
@@ -585,7 +585,7 @@ def _parameters(file, inst: str, fmu: LoadedFmu, params: dict, data_dirs=()) -> 
             raise ScenarioError(file, f"{key} {name}", f"{array} already sets every element of {array}; "
                                                        f"give either {array} (one value or a list) or its elements")
         vars_ = fmu.lookup(name)
-        if vars_ is None or any(v.causality not in ("parameter", "input") for v in vars_):
+        if vars_ is None or not all(settable_before_init(v) for v in vars_):
             raise ScenarioError(file, f"{key} {name}", _not_a_parameter(inst, fmu, name, settable))
         if len(vars_) == 1:
             out.append((vars_[0], _parameter_value(file, f"{key} {name}", vars_[0], value, data_dirs)))
@@ -600,17 +600,35 @@ def _parameters(file, inst: str, fmu: LoadedFmu, params: dict, data_dirs=()) -> 
     return out
 
 
+def settable_before_init(var) -> bool:
+    """Whether FMI 2 lets a master set ``var`` before initialization: a parameter, an input, or
+    an output or local variable (a state) declared with initial="exact" or "approx"."""
+    if var.causality in ("parameter", "input"):
+        return True
+    return (var.causality in ("output", "local") and var.variability != "constant"
+            and var.initial in ("exact", "approx"))
+
+
 def _not_a_parameter(inst: str, fmu: LoadedFmu, name: str, settable: list[str]) -> str:
-    """What to say of a name that is no parameter: the closest names, then the parameters and,
-    apart, the inputs (whose start values may be set too)."""
+    """What to say of a name that may not be set: a variable FMI 2 keeps from the master (by its
+    causality and initial), else the closest names, the parameters and, apart, the inputs and
+    the start values (which may be set too)."""
     import difflib
+    known = fmu.lookup(name)
+    if known is not None:
+        v = next(v for v in known if not settable_before_init(v))
+        return (f"{v.name} of {inst} ({fmu.path.name}) has causality = {v.causality!r}, variability = "
+                f"{v.variability!r} and initial = {v.initial or 'calculated'!r}: FMI 2 lets a master set a "
+                f"parameter, an input, or an output or state with initial = 'exact' or 'approx' only")
     params = [n for n in settable if all(v.causality == "parameter" for v in fmu.lookup(n))]
-    inputs = [n for n in settable if n not in params]
+    inputs = [n for n in settable if all(v.causality == "input" for v in fmu.lookup(n))]
+    starts = [n for n in settable if n not in params and n not in inputs]
     close = difflib.get_close_matches(name, settable, n=3, cutoff=0.6)
     text = f"not a parameter of {inst} ({fmu.path.name})"
     text += f"; did you mean {' or '.join(close)}?" if close else ""
     text += f"; its parameters: {', '.join(params) or 'none'}"
-    return text + (f"; its inputs (a start value may be set): {', '.join(inputs)}" if inputs else "")
+    text += f"; its inputs (a start value may be set): {', '.join(inputs)}" if inputs else ""
+    return text + (f"; its start values (outputs and states): {', '.join(starts)}" if starts else "")
 
 
 def _connections(file, texts: list, fmus: dict) -> list[Connection]:

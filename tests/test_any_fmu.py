@@ -25,3 +25,28 @@ def test_an_fmi_3_fmu_is_refused_as_fmi_3(tmp_path, capsys):
     assert main(["run", str(scenario), "--out", str(tmp_path / "run")]) == 2
     err = capsys.readouterr().err
     assert "FMI 3.0 is not supported" in err and "no binary" not in err, err
+
+
+def test_a_state_outputs_start_value_is_set_as_fmpy_sets_it(tmp_path, capsys):
+    """``Dahlquist x = 1.5`` was refused as "not a parameter"; FMI 2 lets a master set an output
+    or state with initial exact or approx before initialization, as fmpy's start_values do."""
+    import fmpy
+    import numpy as np
+    from pythonfmu.builder import FmuBuilder
+
+    from flapfsi.orchestrator.recorder import read_results
+    from tests.support import TOY_FMUS
+    fmu = FmuBuilder.build_FMU(TOY_FMUS / "flapfsi_toy_decay.py", dest=tmp_path)
+    scenario = tmp_path / "decay.toml"
+    scenario.write_text(f'[fmus.d]\nfmu = "{fmu}"\nparameters = {{ k = -0.5, x = 1.5 }}\n'
+                        f'[time]\nstop = 1.0\nstep = 0.1\n[output]\nrecord = ["d.x"]\n')
+    assert main(["run", str(scenario), "--out", str(tmp_path / "run")]) == 0
+    names, ours = read_results(tmp_path / "run")
+    theirs = fmpy.simulate_fmu(str(fmu), start_values={"k": -0.5, "x": 1.5}, stop_time=1.0, step_size=0.1,
+                               output_interval=0.1, output=["x"])
+    np.testing.assert_array_equal(ours[:, names.index("d.x")], theirs["x"])       # a difference of exactly 0
+    assert ours[0, names.index("d.x")] == 1.5 and ours[-1, 0] == 1.0
+    scenario.write_text(scenario.read_text().replace("x = 1.5", "rate = 2.0"))
+    assert main(["run", str(scenario), "--out", str(tmp_path / "run2")]) == 2
+    err = capsys.readouterr().err
+    assert "rate of d" in err and "causality = 'output'" in err and "initial = 'calculated'" in err, err
