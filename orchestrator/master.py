@@ -221,9 +221,9 @@ class Master:
         growing = {n: g for n, g in rec.growth().items() if g > GROWTH_LIMIT} if status == "completed" else {}
         if growing:
             status = "diverged"
-            late.append("not periodic: over the last wingbeat " + ", ".join(
-                f"{n} grew {g:.3g} times" for n, g in growing.items()) + " (an unstable mode, or a "
-                "step too coarse; see flapfsi analyze)")
+            late.append("not periodic: over the last period " + ", ".join(
+                f"{n} grew {g:.3g} times" for n, g in growing.items()) + " (an unstable system, or a "
+                "step too coarse; for a wing, see flapfsi analyze)")
         rec.warnings.extend(late)
         for text in late if on_warning else ():
             on_warning(text)

@@ -11,7 +11,8 @@ The whole schema (see docs/scenarios.md)::
     start = 0.0                             # s, optional
     stop = 1.0 | wingbeats = 25             # wingbeats needs flap_frequency
     step = 4e-4 | steps_per_wingbeat = 100  # steps_per_wingbeat needs flap_frequency
-    flap_frequency = "kinematics.f"         # parameter holding the fundamental frequency [Hz]
+    flap_frequency = "kinematics.f"         # parameter holding the fundamental frequency [Hz], or
+    period = 0.04                           # the period itself [s]
     [coupling]
     scheme = "gauss-seidel" | "jacobi"
     connections = ["a.y -> b.u", ...]       # whole FMI arrays by base name, or scalars
@@ -440,7 +441,7 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
     harm = _refs(file, ot, "harmonics", [], fmus)
     record += [r for r in harm if r not in record]
     if harm and f_flap is None:
-        raise ScenarioError(file, "[output] harmonics", "needs [time] flap_frequency to know the period")
+        raise ScenarioError(file, "[output] harmonics", "needs [time] flap_frequency or period to know the period")
     orders = ot.get("orders", [1, 3])
     if not orders or any(n < 1 for n in orders):
         raise ScenarioError(file, "[output] orders", f"expected a list of positive integers, got {orders!r}")
@@ -740,13 +741,18 @@ def _auto_step(file, tt: dict) -> AutoStep | None:
 def _time(file, tt: dict, fmus, parameters) -> TimeGrid:
     """The ``TimeGrid`` of the [time] table."""
     start = float(_number(file, "[time] start", tt.get("start", 0.0)))
+    if "flap_frequency" in tt and "period" in tt:
+        raise ScenarioError(file, "[time] period", "give the period or flap_frequency, not both")
     f_flap = _flap_frequency(file, tt["flap_frequency"], fmus, parameters) if "flap_frequency" in tt else None
+    if "period" in tt:                 # a periodic system's period itself, when no parameter holds it
+        f_flap = 1.0 / float(_number(file, "[time] period", tt["period"], positive=True))
     for a, b in (("stop", "wingbeats"), ("step", "steps_per_wingbeat")):
         if (a in tt) == (b in tt):
             raise ScenarioError(file, f"[time] {a}", f"give exactly one of {a} and {b}")
     for k in ("wingbeats", "steps_per_wingbeat"):
         if k in tt and f_flap is None:
-            raise ScenarioError(file, f"[time] {k}", "needs flap_frequency = \"instance.parameter\"")
+            raise ScenarioError(file, f"[time] {k}", "needs flap_frequency = \"instance.parameter\" or period = "
+                                                   "<seconds>")
     period = 1.0 / f_flap if f_flap else None
     if "step" in tt:
         step, per, step_key = float(_number(file, "[time] step", tt["step"], positive=True)), None, "[time] step"

@@ -1,6 +1,8 @@
 """The master for FMUs nobody here wrote (issue 47): what it runs and what it refuses as such."""
 import zipfile
 
+import pytest
+
 from flapfsi.cli import main
 
 FMI3_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
@@ -50,3 +52,30 @@ def test_a_state_outputs_start_value_is_set_as_fmpy_sets_it(tmp_path, capsys):
     assert main(["run", str(scenario), "--out", str(tmp_path / "run2")]) == 2
     err = capsys.readouterr().err
     assert "rate of d" in err and "causality = 'output'" in err and "initial = 'calculated'" in err, err
+
+
+def test_a_period_in_seconds_drives_the_grid_and_the_harmonics_and_growth_is_said_generically(tmp_path, capsys):
+    """Periodic analysis needed a frequency parameter in Hz; a growing solution was said to be an
+    unstable wing mode. ``[time] period`` gives the period itself."""
+    import json
+
+    from pythonfmu.builder import FmuBuilder
+
+    from tests.support import TOY_FMUS
+    fmu = FmuBuilder.build_FMU(TOY_FMUS / "flapfsi_toy_decay.py", dest=tmp_path)
+    scenario = tmp_path / "p.toml"
+    scenario.write_text(f'[fmus.d]\nfmu = "{fmu}"\nparameters = {{ k = 0.0, x = 2.5 }}\n'
+                        f'[time]\nperiod = 0.5\nwingbeats = 4\nsteps_per_wingbeat = 10\n'
+                        f'[output]\nharmonics = ["d.x"]\n')
+    assert main(["run", str(scenario), "--out", str(tmp_path / "run")]) == 0
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["period"] == 0.5 and summary["time"]["stop"] == 2.0 and summary["time"]["steps"] == 40
+    h = summary["harmonics"]["d.x"]
+    assert h["mean"] == pytest.approx(2.5, rel=1e-15) and h["orders"]["1"]["magnitude"] < 1e-15
+    scenario.write_text(scenario.read_text().replace("k = 0.0", "k = 2.0"))
+    assert main(["run", str(scenario), "--out", str(tmp_path / "grows")]) == 1
+    err = capsys.readouterr().err
+    assert "over the last period d.x grew" in err and "an unstable system" in err and "wing mode" not in err
+    scenario.write_text(scenario.read_text().replace("period = 0.5", 'period = 0.5\nflap_frequency = "d.k"'))
+    assert main(["run", str(scenario), "--out", str(tmp_path / "both")]) == 2
+    assert "give the period or flap_frequency, not both" in capsys.readouterr().err
