@@ -94,6 +94,13 @@ class FlapFsiLibrary:
                                      f"the kinematics; set f = {sc.flap_frequency:g}"))
         return problems
 
+    # The String parameters of the built-in FMUs that name files (a table to read), by model name:
+    # only these become paths; any other String is passed as it is, whatever it looks like.
+    FILE_PARAMETERS = {"KinematicsDriver": {"table"}, "TableLoad": {"table"}}
+
+    def file_parameters(self, fmu) -> set[str]:
+        return set(self.FILE_PARAMETERS.get(fmu.model_description.modelName, ()))
+
     def identity(self, table: dict, base_dir: Path) -> str:
         """What the built-in FMUs of a scenario depend on: the shipped source and the wing's bytes."""
         return build_key(self.wing_path(table, base_dir))

@@ -70,6 +70,7 @@ class FmuLibrary(Protocol):
     def resolve(self, table: dict, base_dir: Path, names: set[str]) -> dict[str, Path]: ...
     def identity(self, table: dict, base_dir: Path) -> str: ...    # what the built-in FMUs depend on
     def check_scenario(self, sc: Scenario) -> list[tuple[str, str]]: ...   # cross-FMU checks (key, message)
+    def file_parameters(self, fmu: LoadedFmu) -> set[str]: ...   # the String parameters that name files
 
 
 @dataclass
@@ -288,10 +289,11 @@ def check_range(file, key, var: Variable, value) -> None:
                                        f"declares{about}")
 
 
-def _parameter_value(file, key, var: Variable, value, data_dirs=()):
+def _parameter_value(file, key, var: Variable, value, data_dirs=(), names_file=False):
     """Convert a TOML value to the FMI type of ``var`` (Real accepts "<x> deg" when unit is rad;
-    a String naming a file next to the scenario becomes that file's absolute path), checked
-    against the range the FMU declares."""
+    a String declared to name a file, ``names_file``, becomes that file's absolute path; any
+    other String is passed as it is, whatever it looks like), checked against the range the FMU
+    declares."""
     if var.type == "Real":
         if isinstance(value, str):
             radians = angle(file, key, value) if var.unit == "rad" else None
@@ -315,16 +317,16 @@ def _parameter_value(file, key, var: Variable, value, data_dirs=()):
         return value
     if not isinstance(value, str):
         raise ScenarioError(file, key, f"expected a string for String {var.name}, got {value!r}")
-    return _file_value(file, key, value, data_dirs)
+    return _file_value(file, key, value, data_dirs) if names_file else value
 
 
 def _file_value(file, key, value: str, data_dirs=()) -> str:
-    """A String naming a file (relative to the scenario, or with a path in it) becomes the file's
-    absolute path, which must lie inside the scenario's folder or a folder the user named
-    (``data_dirs``): a scenario from someone else cannot make an FMU read /etc/passwd. Any other
-    string is passed on as it is."""
+    """A String parameter declared to name a file becomes the file's absolute path (relative to
+    the scenario's folder), which must lie inside that folder or a folder the user named
+    (``data_dirs``): a scenario from someone else cannot make an FMU read /etc/passwd. An empty
+    string stays empty (the FMU's default)."""
     base = Path(file).parent
-    if not value or not ("/" in value or "\\" in value or value.startswith(".") or (base / value).exists()):
+    if not value:
         return value
     target = (base / value).resolve()
     roots = [base.resolve(), *(Path(d).resolve() for d in data_dirs)]
@@ -422,7 +424,9 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
         for key, msg in library.check_extra(name, sections[name]):
             raise ScenarioError(file, f"[{name}] {key}", msg)
     fmu_files, fmus = _load_fmus(file, data.get("fmus", {}), library, lib_table)
-    parameters = {inst: _parameters(file, inst, fmus[inst], spec.get("parameters", {}), data_dirs)
+    declared = getattr(library, "file_parameters", None)
+    parameters = {inst: _parameters(file, inst, fmus[inst], spec.get("parameters", {}), data_dirs,
+                                    declared(fmus[inst]) if declared else set())
                   for inst, spec in data["fmus"].items()}
     tt = dict(data.get("time", {}))
     auto = _auto_step(file, tt)
@@ -574,8 +578,10 @@ def _load_fmus(file, fmus_table: dict, library, lib_table: dict):
     return fmu_files, fmus
 
 
-def _parameters(file, inst: str, fmu: LoadedFmu, params: dict, data_dirs=()) -> list[tuple[Variable, object]]:
-    """The ``[fmus.<inst>.parameters]`` table as (variable, value) pairs of the FMU's types."""
+def _parameters(file, inst: str, fmu: LoadedFmu, params: dict, data_dirs=(), files=frozenset()
+                ) -> list[tuple[Variable, object]]:
+    """The ``[fmus.<inst>.parameters]`` table as (variable, value) pairs of the FMU's types;
+    ``files``: the String parameters that name files (the library's declaration)."""
     key = f"[fmus.{inst}.parameters]"
     settable = [n for n in fmu.names() if all(settable_before_init(v) for v in fmu.lookup(n))]
     out = []
@@ -589,14 +595,15 @@ def _parameters(file, inst: str, fmu: LoadedFmu, params: dict, data_dirs=()) -> 
         if vars_ is None or not all(settable_before_init(v) for v in vars_):
             raise ScenarioError(file, f"{key} {name}", _not_a_parameter(inst, fmu, name, settable))
         if len(vars_) == 1:
-            out.append((vars_[0], _parameter_value(file, f"{key} {name}", vars_[0], value, data_dirs)))
+            out.append((vars_[0], _parameter_value(file, f"{key} {name}", vars_[0], value, data_dirs,
+                                                   vars_[0].name in files)))
             continue
         if not isinstance(value, list):
             value = [value] * len(vars_)          # one value for every element
         if len(value) != len(vars_):
             raise ScenarioError(file, f"{key} {name}", f"expected one value or a list of {len(vars_)} values, "
                                                        f"got {value!r}")
-        out += [(v, _parameter_value(file, f"{key} {name}[{i + 1}]", v, x, data_dirs))
+        out += [(v, _parameter_value(file, f"{key} {name}[{i + 1}]", v, x, data_dirs, v.name in files))
                 for i, (v, x) in enumerate(zip(vars_, value))]
     return out
 

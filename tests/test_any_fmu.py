@@ -79,3 +79,22 @@ def test_a_period_in_seconds_drives_the_grid_and_the_harmonics_and_growth_is_sai
     scenario.write_text(scenario.read_text().replace("period = 0.5", 'period = 0.5\nflap_frequency = "d.k"'))
     assert main(["run", str(scenario), "--out", str(tmp_path / "both")]) == 2
     assert "give the period or flap_frequency, not both" in capsys.readouterr().err
+
+
+def test_a_string_is_a_file_only_where_it_is_declared_one(tmp_path):
+    """``String_input = "on/off"`` was refused as "no such file", and a String that happened to
+    match a file next to the scenario was replaced by its absolute path. Whether a String names
+    a file is the library's declaration (the built-in FMUs' ``table``), not its spelling."""
+    from pythonfmu.builder import FmuBuilder
+
+    from flapfsi.library import FlapFsiLibrary
+    from flapfsi.orchestrator.scenario import load_scenario
+    from tests.support import TOY_FMUS
+    fmu = FmuBuilder.build_FMU(TOY_FMUS / "flapfsi_toy_decay.py", dest=tmp_path)
+    (tmp_path / "notes.txt").write_text("a file beside the scenario")
+    for label in ("on/off", "notes.txt", "../../etc/passwd", "./x"):
+        scenario = tmp_path / "s.toml"
+        scenario.write_text(f'[fmus.d]\nfmu = "{fmu}"\nparameters = {{ label = "{label}" }}\n'
+                            f'[time]\nstop = 0.2\nstep = 0.1\n')
+        sc = load_scenario(scenario, FlapFsiLibrary(tmp_path / "build"))
+        assert [(v.name, x) for v, x in sc.parameters["d"]] == [("label", label)]

@@ -1,11 +1,11 @@
 """Toy FMU for the master's start values: x' = k x stepped exactly, x(t + h) = x(t) e^(k h).
 ``x`` is a state output whose start value a master may set (initial="exact"); ``rate`` = k x
-is calculated, so it may not be set."""
+is calculated, so it may not be set; ``label`` is a String that names no file."""
 import math
 
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Variability
 from pythonfmu.fmi2slave import Fmi2Slave
-from pythonfmu.variables import Real
+from pythonfmu.variables import Real, String
 
 
 class ToyDecay(Fmi2Slave):
@@ -13,6 +13,9 @@ class ToyDecay(Fmi2Slave):
         super().__init__(**kwargs)
         self.k = -1.0
         self.x = 1.0
+        self.label = ""
+        self.register_variable(String("label", causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable,
+                                      initial=Fmi2Initial.exact))
         self.register_variable(Real("k", causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable,
                                     initial=Fmi2Initial.exact))
         self.register_variable(Real("x", causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
