@@ -146,8 +146,11 @@ def time_grid(file, start: float, stop: float, step: float, f_flap: float | None
         raise ScenarioError(file, stop_key, f"{steps:.3g} steps of {step:.3g} s: at most {MAX_STEPS:.0e} "
                             f"(hours of stepping, gigabytes of results); use a longer step or a shorter run")
     n_steps = int(round(steps))
-    if abs(steps - n_steps) > 1e-9 * steps:
-        raise ScenarioError(file, "[time] stop", f"{stop - start!r} s is not a whole number of steps of {step!r} s")
+    if abs(steps - n_steps) > 1e-9 * steps:    # fmpy would shorten the last step; the grid here stays even
+        lo, hi = math.floor(steps), math.ceil(steps)
+        raise ScenarioError(file, "[time] stop", f"{stop - start!r} s is not a whole number of steps of {step!r} s "
+                            f"({steps:.6g}): every step here is of one size, so give stop = {start + lo * step:.12g} "
+                            f"({lo} steps) or {start + hi * step:.12g} ({hi} steps), or a step that divides the run")
     return TimeGrid(float(start), float(stop), float(step), n_steps, f_flap)
 
 
@@ -428,7 +431,7 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
     parameters = {inst: _parameters(file, inst, fmus[inst], spec.get("parameters", {}), data_dirs,
                                     declared(fmus[inst]) if declared else set())
                   for inst, spec in data["fmus"].items()}
-    tt = dict(data.get("time", {}))
+    tt = _with_default_experiment(file, dict(data.get("time", {})), fmus)
     auto = _auto_step(file, tt)
     grid = _time(file, tt, fmus, parameters)
     f_flap, step = grid.flap_frequency, grid.step
@@ -745,6 +748,29 @@ def _auto_step(file, tt: dict) -> AutoStep | None:
     return AutoStep(tolerance=tol, on=list(tt.pop("tolerance_on", [])), first=first, largest=largest)
 
 
+def _with_default_experiment(file, tt: dict, fmus: dict[str, LoadedFmu]) -> dict:
+    """The [time] table with what it leaves out (start, stop, step) taken from the FMUs'
+    DefaultExperiment, as fmpy takes it; FMUs that declare different values make the scenario
+    say which (ScenarioError naming them)."""
+    fields = (("start", "startTime", ()), ("stop", "stopTime", ("wingbeats",)), ("step", "stepSize", ("steps_per_wingbeat",)))
+    out = dict(tt)
+    for key, attr, instead in fields:
+        if key in tt or any(k in tt for k in instead):
+            continue
+        given = {}
+        for inst, fmu in fmus.items():
+            value = getattr(fmu.model_description.defaultExperiment, attr, None) if fmu.model_description.defaultExperiment else None
+            if value not in (None, ""):
+                given[inst] = float(value)
+        if len(set(given.values())) > 1:
+            said = ", ".join(f"{inst}: {v:g} s" for inst, v in given.items())
+            raise ScenarioError(file, f"[time] {key}", f"the FMUs' DefaultExperiments disagree ({said}): give {key} "
+                                                       f"in [time]")
+        if given:
+            out[key] = next(iter(given.values()))
+    return out
+
+
 def _time(file, tt: dict, fmus, parameters) -> TimeGrid:
     """The ``TimeGrid`` of the [time] table."""
     start = float(_number(file, "[time] start", tt.get("start", 0.0)))
@@ -755,7 +781,8 @@ def _time(file, tt: dict, fmus, parameters) -> TimeGrid:
         f_flap = 1.0 / float(_number(file, "[time] period", tt["period"], positive=True))
     for a, b in (("stop", "wingbeats"), ("step", "steps_per_wingbeat")):
         if (a in tt) == (b in tt):
-            raise ScenarioError(file, f"[time] {a}", f"give exactly one of {a} and {b}")
+            raise ScenarioError(file, f"[time] {a}", f"give exactly one of {a} and {b}"
+                                + ("" if a in tt else " (no FMU declares it in a DefaultExperiment)"))
     for k in ("wingbeats", "steps_per_wingbeat"):
         if k in tt and f_flap is None:
             raise ScenarioError(file, f"[time] {k}", "needs flap_frequency = \"instance.parameter\" or period = "

@@ -98,3 +98,26 @@ def test_a_string_is_a_file_only_where_it_is_declared_one(tmp_path):
                             f'[time]\nstop = 0.2\nstep = 0.1\n')
         sc = load_scenario(scenario, FlapFsiLibrary(tmp_path / "build"))
         assert [(v.name, x) for v, x in sc.parameters["d"]] == [("label", label)]
+
+
+def test_a_scenario_without_time_runs_the_fmus_default_experiment_as_fmpy_does(tmp_path, capsys):
+    """A scenario without [time] failed ("give exactly one of stop and wingbeats")."""
+    import fmpy
+    import numpy as np
+    from pythonfmu.builder import FmuBuilder
+
+    from flapfsi.orchestrator.recorder import read_results
+    from tests.support import TOY_FMUS
+    fmu = FmuBuilder.build_FMU(TOY_FMUS / "flapfsi_toy_decay.py", dest=tmp_path)
+    scenario = tmp_path / "d.toml"
+    scenario.write_text(f'[fmus.d]\nfmu = "{fmu}"\nparameters = {{ k = -0.7 }}\n[output]\nrecord = ["d.x"]\n')
+    assert main(["run", str(scenario), "--out", str(tmp_path / "run")]) == 0
+    names, ours = read_results(tmp_path / "run")
+    theirs = fmpy.simulate_fmu(str(fmu), start_values={"k": -0.7}, output=["x"])
+    assert ours[-1, 0] == 1.5 and ours.shape[0] == 13                      # 1.5 s in steps of 0.125 s
+    np.testing.assert_array_equal(ours[:, names.index("d.x")], theirs["x"])
+    np.testing.assert_array_equal(ours[:, 0], theirs["time"])
+    scenario.write_text(scenario.read_text() + "[time]\nstop = 3.0\nstep = 0.007\n")
+    assert main(["run", str(scenario), "--out", str(tmp_path / "uneven")]) == 2
+    err = capsys.readouterr().err
+    assert "every step here is of one size" in err and "stop = 2.996 (428 steps) or 3.003 (429 steps)" in err, err

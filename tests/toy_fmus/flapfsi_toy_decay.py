@@ -3,12 +3,15 @@
 is calculated, so it may not be set; ``label`` is a String that names no file."""
 import math
 
+from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Variability
 from pythonfmu.fmi2slave import Fmi2Slave
 from pythonfmu.variables import Real, String
 
 
 class ToyDecay(Fmi2Slave):
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=1.5, step_size=0.125)   # binary-exact steps
+
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.k = -1.0
