@@ -67,6 +67,7 @@ class Variable:
     max: float | None = None
     description: str = ""
     initial: str | None = None      # FMI 2's initial; None where the model description gives none
+    items: tuple = ()               # an Enumeration's (name, value) items, from its declared type
 
 
 def _bound(text):
@@ -76,6 +77,17 @@ def _bound(text):
         return None
 
 
+def _items(v) -> tuple:
+    """An Enumeration variable's items as (name, value) pairs (none for any other type)."""
+    declared = getattr(v, "declaredType", None)
+    if v.type != "Enumeration" or declared is None:
+        return ()
+    try:
+        return tuple((i.name, int(i.value)) for i in declared.items)
+    except (TypeError, ValueError):
+        return ()
+
+
 def describe_variables(model_description) -> tuple[dict[str, Variable], dict[str, list[Variable]]]:
     """Scalars by name, and FMI arrays by base name (elements in index order)."""
     scalars, arrays = {}, {}
@@ -83,7 +95,7 @@ def describe_variables(model_description) -> tuple[dict[str, Variable], dict[str
         var = Variable(v.name, v.valueReference, v.type, v.causality, v.variability,
                        getattr(v, "unit", None) or (v.declaredType.unit if v.declaredType else None),
                        v.start, _bound(getattr(v, "min", None)), _bound(getattr(v, "max", None)),
-                       v.description or "", getattr(v, "initial", None))
+                       v.description or "", getattr(v, "initial", None), _items(v))
         scalars[v.name] = var
         m = ARRAY_ELEMENT.match(v.name)
         if m:
@@ -251,7 +263,7 @@ class FmuInstance:
 
     def set_start(self, var: Variable, value) -> None:
         s = self.slave
-        setter = {"Real": s.setReal, "Integer": s.setInteger, "Boolean": s.setBoolean,
+        setter = {"Real": s.setReal, "Integer": s.setInteger, "Enumeration": s.setInteger, "Boolean": s.setBoolean,
                   "String": s.setString}[var.type]
         self.call(f"fmi2Set{var.type}({var.name})", setter, [var.vr], [value])
 

@@ -314,6 +314,14 @@ def _parameter_value(file, key, var: Variable, value, data_dirs=(), names_file=F
                                            f"({INT32[0]} .. {INT32[1]})")
         check_range(file, key, var, value)
         return value
+    if var.type == "Enumeration":          # an item's value, or its name
+        names = dict(var.items)
+        if isinstance(value, str) and value in names:
+            return names[value]
+        if isinstance(value, bool) or not isinstance(value, int) or (var.items and value not in names.values()):
+            listed = ", ".join(f"{n} = {v}" for n, v in var.items) or "whole numbers"
+            raise ScenarioError(file, key, f"expected an item of Enumeration {var.name} ({listed}), got {value!r}")
+        return value
     if var.type == "Boolean":
         if not isinstance(value, bool):
             raise ScenarioError(file, key, f"expected true or false for Boolean {var.name}, got {value!r}")
@@ -499,7 +507,7 @@ def parameter_values(sc: Scenario, inst: str) -> dict:
     out = {}
     for name, var in sc.fmus[inst].scalars.items():
         if var.causality == "parameter" and var.start is not None:
-            convert = {"Real": float, "Integer": int,
+            convert = {"Real": float, "Integer": int, "Enumeration": int,
                        "Boolean": lambda v: v is True or str(v).lower() in ("true", "1")}
             out[name] = convert.get(var.type, lambda v: v)(var.start)
     out.update({var.name: value for var, value in sc.parameters[inst]})

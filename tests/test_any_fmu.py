@@ -121,3 +121,44 @@ def test_a_scenario_without_time_runs_the_fmus_default_experiment_as_fmpy_does(t
     assert main(["run", str(scenario), "--out", str(tmp_path / "uneven")]) == 2
     err = capsys.readouterr().err
     assert "every step here is of one size" in err and "stop = 2.996 (428 steps) or 3.003 (429 steps)" in err, err
+
+
+ENUMERATION_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="enum" guid="{1}">
+  <CoSimulation modelIdentifier="enum"/>
+  <TypeDefinitions><SimpleType name="Mode"><Enumeration><Item name="off" value="1"/><Item name="on" value="2"/>
+  </Enumeration></SimpleType></TypeDefinitions>
+  <ModelVariables>
+    <ScalarVariable name="mode" valueReference="0" causality="parameter" variability="tunable">
+      <Enumeration declaredType="Mode" start="1"/></ScalarVariable>
+  </ModelVariables>
+  <ModelStructure/>
+</fmiModelDescription>"""
+
+
+def test_an_enumeration_parameter_takes_an_items_value_or_name(tmp_path):
+    """``Enumeration_input = 2`` was refused as "expected a string for String", and ``"2"`` ended
+    in an internal error (KeyError 'Enumeration')."""
+    from flapfsi.orchestrator.fmi import FmuInstance, LoadedFmu
+    from flapfsi.orchestrator.scenario import ScenarioError, load_scenario
+    fmu = tmp_path / "enum.fmu"
+    with zipfile.ZipFile(fmu, "w") as z:
+        z.writestr("modelDescription.xml", ENUMERATION_DESCRIPTION)
+        z.writestr("binaries/linux64/enum.so", b"")
+    path = tmp_path / "e.toml"
+    for given, expected in (('"2"', None), (2, 2), ('"on"', 2), ('"off"', 1), (3, None), ("true", None)):
+        path.write_text(f'[fmus.e]\nfmu = "enum.fmu"\nparameters = {{ mode = {given} }}\n[time]\nstop = 1.0\nstep = 0.5\n')
+        if expected is None:
+            with pytest.raises(ScenarioError, match=r"expected an item of Enumeration mode \(off = 1, on = 2\)"):
+                load_scenario(path)
+        else:
+            assert [(v.name, x) for v, x in load_scenario(path).parameters["e"]] == [("mode", expected)]
+    calls = []
+
+    class Slave:                                     # records which setter the master calls
+        def __getattr__(self, setter):
+            return lambda vrs, values: calls.append((setter, vrs, values))
+    instance = FmuInstance.__new__(FmuInstance)      # no binary to instantiate: the setter it calls
+    instance.slave, instance.errors_logged, instance.log, instance.time = Slave(), 0, [], None
+    instance.set_start(LoadedFmu(fmu).scalars["mode"], 2)
+    assert calls == [("setInteger", [0], [2])]        # FMI 2 sets an Enumeration as an Integer
