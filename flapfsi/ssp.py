@@ -27,7 +27,7 @@ import tomli_w
 
 from flapfsi.fmus.wing import ZIP_READ_ERRORS
 from flapfsi.orchestrator.outputs import OutputError, check_output_path, write_atomic
-from flapfsi.orchestrator.scenario import Scenario, read_toml
+from flapfsi.orchestrator.scenario import Scenario, read_toml, written_reference
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -562,7 +562,7 @@ def _import(ssp: Path, scenario_out: Path, folder: Path, step) -> Path:
                 if connector not in connectors[element]:
                     raise SspError(ssp, f"Connection {i} ({element}.{connector})",
                                    f"component {element!r} declares no connector {connector!r}")
-            connections.append(f"{ends[0][0]}.{ends[0][1]} -> {ends[1][0]}.{ends[1][1]}")
+            connections.append(f"{written_reference(*ends[0])} -> {written_reference(*ends[1])}")
         parameters = _read_parameters(ssp, z, system, fmus)
         for values in parameters.values():      # files the archive carries: extracted beside the FMUs
             for var, value in values.items():

@@ -47,7 +47,6 @@ from .schema import check as check_structure
 
 IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\Z")
 ARRAY_KEY = re.compile(r"^(?P<base>.+)\[\d+\]\Z")
-CONNECTION = re.compile(r"^\s*(?P<src>[^\s\->]+)\s*->\s*(?P<dst>[^\s\->]+)\s*\Z")
 SCHEMES = ("gauss-seidel", "jacobi", "implicit")   # orchestrator.schemes
 ACCELERATIONS = ("constant", "aitken", "iqn-ils")
 PREDICTORS = ("constant", "linear", "quadratic")   # [coupling.implicit] predictor: its index is the degree
@@ -353,10 +352,51 @@ def _file_value(file, key, value: str, data_dirs=()) -> str:
     return str(target)
 
 
+def reference_parts(ref: str) -> tuple[str, str]:
+    """``instance.variable`` as (instance, variable): either part may be written in double quotes
+    (``"my fmu".y``, ``a."x-y"``) when it holds a space, a dot, a dash or a ``>``; unquoted, the
+    instance ends at the first dot and the variable is the rest (``a.body.r[1]``)."""
+    if ref.startswith('"'):
+        end = ref.find('"', 1)
+        if end < 0:
+            return ref, ""
+        inst, rest = ref[1:end], ref[end + 1:]
+        name = rest[1:] if rest.startswith(".") else rest
+    else:
+        inst, _, name = ref.partition(".")
+    if len(name) >= 2 and name.startswith('"') and name.endswith('"'):
+        name = name[1:-1]
+    return inst, name
+
+
+def written_reference(inst: str, name: str) -> str:
+    """``instance.variable`` as a scenario writes it, each part in double quotes where it needs
+    them (``reference_parts`` reads it back)."""
+    def part(text, dots_ok):
+        plain = text and not re.search(r'[\s"]|->' + ("" if dots_ok else r"|\."), text)
+        return text if plain else f'"{text}"'
+    return f"{part(inst, False)}.{part(name, True)}"
+
+
+def split_connection(text: str) -> tuple[str, str] | None:
+    """``source -> target`` as its two references, the arrow found outside quotes; None unless
+    there is exactly one arrow and two references."""
+    arrows, quoted = [], False
+    for i, c in enumerate(text):
+        if c == '"':
+            quoted = not quoted
+        elif not quoted and text.startswith("->", i):
+            arrows.append(i)
+    if len(arrows) != 1 or quoted:
+        return None
+    src, dst = text[:arrows[0]].strip(), text[arrows[0] + 2:].strip()
+    return (src, dst) if src and dst else None
+
+
 def _variable(file, key, scenario_fmus: dict[str, LoadedFmu], ref: str, causality: str | None,
               allow_instance=False) -> tuple[str, list[Variable]]:
-    """Resolve ``instance.variable`` (or ``instance`` alone when allowed)."""
-    inst, _, name = ref.partition(".")
+    """Resolve ``instance.variable`` (or ``instance`` alone when allowed; ``reference_parts``)."""
+    inst, name = reference_parts(ref)
     if inst not in scenario_fmus:
         raise ScenarioError(file, key, f"{ref!r}: no FMU instance {inst!r}; instances are "
                                        f"{', '.join(scenario_fmus)}")
@@ -654,13 +694,14 @@ def _connections(file, texts: list, fmus: dict) -> list[Connection]:
     connections, fed = [], {}
     for i, text in enumerate(texts):
         key = f"[coupling] connections[{i + 1}]"
-        m = CONNECTION.match(text) if isinstance(text, str) else None
-        if not m:
-            raise ScenarioError(file, key, f"expected \"instance.output -> instance.input\", got {text!r}")
-        src, svars = _variable(file, key, fmus, m["src"], "output")
-        dst, dvars = _variable(file, key, fmus, m["dst"], "input")
+        ends = split_connection(text) if isinstance(text, str) else None
+        if not ends:
+            raise ScenarioError(file, key, f"expected \"instance.output -> instance.input\" (a name with a space, "
+                                           f"dot or dash in double quotes), got {text!r}")
+        src, svars = _variable(file, key, fmus, ends[0], "output")
+        dst, dvars = _variable(file, key, fmus, ends[1], "input")
         if len(svars) != len(dvars):
-            raise ScenarioError(file, key, f"{m['src']} has {len(svars)} elements, {m['dst']} has {len(dvars)}")
+            raise ScenarioError(file, key, f"{ends[0]} has {len(svars)} elements, {ends[1]} has {len(dvars)}")
         if src == dst:
             raise ScenarioError(file, key, "connects an FMU to itself")
         for sv, dv in zip(svars, dvars):
@@ -680,7 +721,7 @@ def _refs(file, ot: dict, key: str, default: list, fmus: dict) -> list[tuple[str
     for i, r in enumerate(ot.get(key, default)):
         k = f"[output] {key}[{i + 1}]"
         inst, vars_ = _variable(file, k, fmus, r, None, allow_instance=True)
-        if "." not in r:
+        if not reference_parts(r)[1]:
             vars_ = [v for v in vars_ if v.type == "Real"]
         elif any(v.type != "Real" for v in vars_):
             raise ScenarioError(file, k, f"{r!r} is {vars_[0].type}; only Real variables are recorded")

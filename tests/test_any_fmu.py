@@ -162,3 +162,39 @@ def test_an_enumeration_parameter_takes_an_items_value_or_name(tmp_path):
     instance.slave, instance.errors_logged, instance.log, instance.time = Slave(), 0, [], None
     instance.set_start(LoadedFmu(fmu).scalars["mode"], 2)
     assert calls == [("setInteger", [0], [2])]        # FMI 2 sets an Enumeration as an Integer
+
+
+NAMES_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="names" guid="{2}">
+  <CoSimulation modelIdentifier="names"/>
+  <ModelVariables>
+    <ScalarVariable name="out put" valueReference="0" causality="output" variability="continuous"><Real/></ScalarVariable>
+    <ScalarVariable name="in-put" valueReference="1" causality="input" variability="continuous"><Real start="0"/></ScalarVariable>
+    <ScalarVariable name="body.frame.r" valueReference="2" causality="output" variability="continuous"><Real/></ScalarVariable>
+  </ModelVariables>
+  <ModelStructure><Outputs><Unknown index="1"/><Unknown index="3"/></Outputs></ModelStructure>
+</fmiModelDescription>"""
+
+
+def test_names_with_spaces_dashes_and_dots_are_written_in_quotes_in_connections(tmp_path):
+    """Variable names with spaces or '-' could not appear in connections (instances are named by
+    the scenario, as identifiers; quotes work for them too)."""
+    from flapfsi.orchestrator.scenario import ScenarioError, load_scenario, reference_parts, written_reference
+    fmu = tmp_path / "names.fmu"
+    with zipfile.ZipFile(fmu, "w") as z:
+        z.writestr("modelDescription.xml", NAMES_DESCRIPTION)
+        z.writestr("binaries/linux64/names.so", b"")
+    path = tmp_path / "n.toml"
+    path.write_text('[fmus.first]\nfmu = "names.fmu"\n[fmus.second]\nfmu = "names.fmu"\n'
+                    '[time]\nstop = 1.0\nstep = 0.5\n[coupling]\nconnections = ['
+                    '\'"first"."out put" -> second.in-put\', \'second.body.frame.r -> first."in-put"\']\n'
+                    '[output]\nrecord = [\'first."out put"\']\n')
+    sc = load_scenario(path)
+    assert [(c.source, c.source_vars[0].name, c.target, c.target_vars[0].name) for c in sc.connections] == [
+        ("first", "out put", "second", "in-put"), ("second", "body.frame.r", "first", "in-put")]
+    assert [(i, v.name) for i, v in sc.record] == [("first", "out put")]
+    for inst, name in (("first fmu", "out put"), ("a", "x->y"), ("a.b", "c"), ("a", "body.r[1]")):
+        assert reference_parts(written_reference(inst, name)) == (inst, name)
+    path.write_text(path.read_text().replace('\'"first"."out put" -> second.in-put\'', "'a.x -> b.y -> c.z'"))
+    with pytest.raises(ScenarioError, match="in double quotes"):
+        load_scenario(path)
