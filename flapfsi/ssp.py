@@ -17,7 +17,6 @@ import math
 import os
 import re
 import shutil
-import stat
 import tomllib
 import zipfile
 from pathlib import Path
@@ -26,7 +25,7 @@ from xml.etree import ElementTree as ET
 import tomli_w
 
 from flapfsi.fmus.wing import ZIP_READ_ERRORS
-from flapfsi.orchestrator.outputs import OutputError, check_output_path, write_atomic
+from flapfsi.orchestrator.outputs import OutputError, check_output_path, special_file, write_atomic
 from flapfsi.orchestrator.scenario import Scenario, read_toml, written_reference
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -67,6 +66,12 @@ MAX_SSP_BYTES = 1 << 30              # their total size, uncompressed (the hover
 MAX_XML_BYTES = 16 << 20             # an .ssd or .ssv (the hover SSP's are 30 kB)
 
 
+def plain_entry(name: str) -> bool:
+    """A zip entry's name that stays inside the folder it is extracted into: relative, forward
+    slashes, no '..' (each reader adds its rule for ':', a drive or device letter)."""
+    return not (name.startswith("/") or "\\" in name or ".." in name.split("/"))
+
+
 class Archive:
     """An SSP archive from someone else, read within bounds: checked before anything is extracted
     (a zip, at most MAX_SSP_ENTRIES entries of at most MAX_SSP_BYTES in all, plain names, no
@@ -76,12 +81,12 @@ class Archive:
     def __init__(self, ssp: Path):
         self.ssp = Path(ssp)
         try:                     # a device (/dev/zero), FIFO or socket is never read: it has no end
+            kind = special_file(self.ssp, follow_links=True)
             st = os.stat(self.ssp)
         except OSError as exc:
             raise SspError(self.ssp, "(file)", f"cannot be read ({exc.strerror or exc})") from None
-        if not stat.S_ISREG(st.st_mode):
-            raise SspError(self.ssp, "(file)", "not a regular file (a device, FIFO, socket or folder): an SSP "
-                           "archive is a zip file")
+        if kind is not None:
+            raise SspError(self.ssp, "(file)", f"not a regular file ({kind}): an SSP archive is a zip file")
         if st.st_size > MAX_SSP_BYTES:
             raise SspError(self.ssp, "(file)", f"{st.st_size / 2 ** 20:.0f} MiB: an SSP may be at most "
                            f"{MAX_SSP_BYTES >> 20} MiB")
@@ -100,7 +105,7 @@ class Archive:
         for info in infos:
             name = info.filename
             parts = name.split("/")
-            if name.startswith("/") or "\\" in name or any(p in ("..", ".") for p in parts) or ":" in parts[0]:
+            if not plain_entry(name) or "." in parts or ":" in parts[0]:
                 raise SspError(self.ssp, f"entry {name!r}", "not a plain path inside the archive")
             if info.flag_bits & 0x1:
                 raise SspError(self.ssp, f"entry {name!r}", "encrypted: cannot be read")
@@ -592,7 +597,7 @@ def _fmu_problem(path: Path) -> str | None:
     except ZIP_READ_ERRORS as exc:
         return f"not a zip archive ({exc})"
     for name in names:
-        if name.startswith("/") or "\\" in name or ":" in name or ".." in name.split("/"):
+        if not plain_entry(name) or ":" in name:      # fmpy refuses a ':' anywhere
             return f"entry {name!r} is not a plain path inside the FMU"
     if "modelDescription.xml" not in names:
         return "it has no modelDescription.xml"

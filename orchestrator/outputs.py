@@ -49,6 +49,20 @@ def fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
+def special_file(path: Path, follow_links: bool = False) -> str | None:
+    """What ``path`` is when it exists and is no regular file ("a folder", "a device", "a FIFO",
+    "a socket"); None for a regular file or nothing there. A link is taken as it is (None: an
+    output replaces the link), or with ``follow_links`` for what it points to (an input)."""
+    try:
+        mode = (os.stat if follow_links else os.lstat)(path).st_mode
+    except FileNotFoundError:
+        return None
+    if stat.S_ISREG(mode) or stat.S_ISLNK(mode):
+        return None
+    return ("a folder" if stat.S_ISDIR(mode) else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
+            else "a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+
+
 def check_output_path(path: Path) -> Path:
     """``path`` as a file to (re)place: absent, a regular file, or a symbolic link (the link is
     replaced, never what it points to). Anything else that exists there (a device such as
@@ -56,14 +70,10 @@ def check_output_path(path: Path) -> Path:
     would replace it, and as root a system's device."""
     path = Path(path)
     try:
-        mode = os.lstat(path).st_mode
-    except FileNotFoundError:
-        return path
+        kind = special_file(path)
     except OSError as exc:
         raise OutputError(f"cannot write {path}: {_reason(exc)}") from None
-    if not (stat.S_ISREG(mode) or stat.S_ISLNK(mode)):
-        kind = ("a folder" if stat.S_ISDIR(mode) else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
-                else "a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+    if kind is not None:
         raise OutputError(f"{path} exists and is {kind}, not a file flapfsi may replace: choose another --out")
     return path
 

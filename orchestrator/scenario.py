@@ -32,7 +32,6 @@ import hashlib
 import math
 import os
 import re
-import stat
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,6 +41,7 @@ from .coupling import ImplicitSettings
 from .filecache import file_digest
 from .fmi import LoadedFmu, Variable, load_fmu
 from .graph import strongly_connected_components
+from .outputs import special_file
 from .schema import SCENARIO, ScenarioError, with_section
 from .schema import check as check_structure
 
@@ -344,9 +344,10 @@ def _file_value(file, key, value: str, data_dirs=()) -> str:
         where = " or ".join(str(r) for r in roots)
         raise ScenarioError(file, key, f"{value!r} lies outside the scenario's folder ({where}); a file a scenario "
                             f"names must be inside it, or in a folder you allow with --data-dir")
-    if target.exists() and not target.is_file():
-        raise ScenarioError(file, key, f"{value!r}: {target} is not a regular file (a folder, device or FIFO): "
-                                       f"a file a scenario names is read as data")
+    kind = special_file(target, follow_links=True)
+    if kind is not None:
+        raise ScenarioError(file, key, f"{value!r}: {target} is not a regular file ({kind}): a file a scenario "
+                                       f"names is read as data")
     if not target.is_file():
         raise ScenarioError(file, key, f"{value!r}: no such file (looked for {target})")
     return str(target)
@@ -424,12 +425,11 @@ def read_toml(file: Path) -> dict:
     """A TOML file's contents (a UTF-8 byte-order mark is allowed); a missing or unreadable
     file, text that is not UTF-8, or bad syntax is a ScenarioError."""
     try:
-        st = os.stat(file)
-        if not stat.S_ISREG(st.st_mode) and not stat.S_ISDIR(st.st_mode):
-            raise ScenarioError(file, "(file)", "not a regular file (a device, FIFO or socket): a scenario is a "
-                                                "TOML file")
+        kind = special_file(file, follow_links=True)
+        if kind not in (None, "a folder"):     # a folder: said below
+            raise ScenarioError(file, "(file)", f"not a regular file ({kind}): a scenario is a TOML file")
         with open(file, "rb") as fh:           # bounded: a file from someone else never fills the memory
-            data = fh.read(min(st.st_size, MAX_SCENARIO_BYTES) + 1)
+            data = fh.read(min(os.fstat(fh.fileno()).st_size, MAX_SCENARIO_BYTES) + 1)
         if len(data) > MAX_SCENARIO_BYTES:
             raise ScenarioError(file, "(file)", f"larger than {MAX_SCENARIO_BYTES >> 20} MiB: not a scenario file")
         text = data.decode("utf-8")
