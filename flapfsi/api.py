@@ -78,11 +78,10 @@ class Scenario(_scenario.Scenario):
         -------
         float, int, bool or str
         """
-        from flapfsi.orchestrator.scenario import parameter_values
         inst, dot, var = str(name).partition(".")
         if not dot or inst not in self.fmus:
             raise KeyError(f"{name!r}: expected <instance>.<parameter> of one of {', '.join(self.fmus)}")
-        values = parameter_values(self, inst)
+        values = self.parameters_of(inst)
         if var not in values:
             raise KeyError(f"{name!r}: not a parameter of {inst}; its parameters: {', '.join(values)}")
         return values[var]

@@ -584,16 +584,16 @@ def base_values(sweep: Sweep, library) -> dict:
     out = {}
     for name in sweep.parameters:
         inst, _, var = name.partition(".")
-        if inst in sc.fmus:
+        if inst in sc.fmus:                  # an FMU parameter (an FMI array: its elements in order)
             given = parameter_values(sc, inst)
-            if var in given:
-                value = given[var]
+            elements = [given.get(v.name) for v in sc.fmus[inst].lookup(var) or ()]
+            if not elements or None in elements:
+                value = None                 # no start value (an input the base leaves at 0)
             else:
-                elements = [given[k] for k in sorted((k for k in given if k.startswith(var + "[")),
-                                                     key=lambda k: int(k[len(var) + 1:-1]))]
-                value = elements or None
-        else:
-            value = (sc.source.get(inst) or {}).get(var) if isinstance(sc.source.get(inst), dict) else None
+                value = elements[0] if var in given else elements
+        else:                                # a scenario setting such as time.wingbeats
+            table = sc.source.get(inst)
+            value = table.get(var) if isinstance(table, dict) else None
         out[f"param:{name}"] = None if value is None else column_value(value)
     return out
 
