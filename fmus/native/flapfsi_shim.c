@@ -32,6 +32,9 @@ typedef struct Shim {
     fmi2CallbackFunctions mine;
     int worst;                 /* worst status logged during the current call */
     int host_logging;          /* the host's loggingOn: debug messages are passed on only then */
+    int end_logged;            /* the FMU logged in category terminateSimulation during this step */
+    int terminated;            /* fmi2Terminated: the FMU ended the simulation */
+    fmi2Real last_successful;  /* fmi2LastSuccessfulTime */
     char name[512];
     struct Shim *next_live;    /* the instances not yet freed (live_instances) */
 } Shim;
@@ -92,6 +95,7 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2S
     vsnprintf(text, sizeof text, message ? message : "", ap);
     va_end(ap);
     if ((int)status > s->worst) s->worst = (int)status;
+    if (category && strcmp(category, "terminateSimulation") == 0) s->end_logged = 1;
     if (s->host.logger && (s->host_logging || status >= fmi2Warning))
         s->host.logger(s->host.componentEnvironment, instance, status, category, escape_percent(text));
 }
@@ -479,12 +483,27 @@ FMI2_Export fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size
     s->host_logging = on;      /* the FMU itself keeps logging to this launcher */
     return fmi2OK;
 }
-FORWARD(fmi2SetupExperiment, (fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real start, fmi2Boolean stopDef, fmi2Real stop),
-        (s->real, tolDef, tol, start, stopDef, stop))
+FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real start,
+                                          fmi2Boolean stopDef, fmi2Real stop) {
+    Shim *s = (Shim *)c;
+    fmi2SetupExperimentTYPE *f = REAL(fmi2SetupExperiment);
+    if (!s || !f || !is_live(s)) return fmi2Error;
+    s->worst = fmi2OK;
+    s->last_successful = start;
+    return finish(s, f(s->real, tolDef, tol, start, stopDef, stop));
+}
 FORWARD(fmi2EnterInitializationMode, (fmi2Component c), (s->real))
 FORWARD(fmi2ExitInitializationMode, (fmi2Component c), (s->real))
 FORWARD(fmi2Terminate, (fmi2Component c), (s->real))
-FORWARD(fmi2Reset, (fmi2Component c), (s->real))
+FMI2_Export fmi2Status fmi2Reset(fmi2Component c) {
+    Shim *s = (Shim *)c;
+    fmi2ResetTYPE *f = REAL(fmi2Reset);
+    if (!s || !f || !is_live(s)) return fmi2Error;
+    s->worst = fmi2OK;
+    s->terminated = 0;
+    s->last_successful = 0.0;
+    return finish(s, f(s->real));
+}
 FORWARD(fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]), (s->real, vr, n, v))
 FORWARD(fmi2GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]), (s->real, vr, n, v))
 FORWARD(fmi2GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]), (s->real, vr, n, v))
@@ -494,7 +513,16 @@ FORWARD(fmi2SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t 
 FORWARD(fmi2SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]), (s->real, vr, n, v))
 FORWARD(fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]), (s->real, vr, n, v))
 FORWARD(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *st), (s->real, st))
-FORWARD(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate st), (s->real, st))
+/* A state set is one saved before the end (a master repeating a step): the simulation goes on. */
+FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate st) {
+    Shim *s = (Shim *)c;
+    fmi2SetFMUstateTYPE *f = REAL(fmi2SetFMUstate);
+    if (!s || !f || !is_live(s)) return fmi2Error;
+    s->worst = fmi2OK;
+    fmi2Status status = finish(s, f(s->real, st));
+    if (status <= fmi2Warning) s->terminated = 0;
+    return status;
+}
 FORWARD(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *st), (s->real, st))
 FORWARD(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate st, size_t *n), (s->real, st, n))
 FORWARD(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate st, fmi2Byte b[], size_t n), (s->real, st, b, n))
@@ -538,10 +566,57 @@ FORWARD(fmi2SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference 
         (s->real, vr, n, o, v))
 FORWARD(fmi2GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[], fmi2Real v[]),
         (s->real, vr, n, o, v))
-FORWARD(fmi2DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior), (s->real, t, h, noSetPrior))
+/* A pythonfmu slave ends the simulation by logging in category "terminateSimulation" during
+ * do_step (pythonfmu has no fmi2Terminated of its own): the step returns fmi2Discard and
+ * fmi2GetBooleanStatus(fmi2Terminated) is then true, the standard FMI 2 way that any master
+ * reads; fmi2LastSuccessfulTime is the step's end if do_step succeeded, else its start. */
+FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
+    Shim *s = (Shim *)c;
+    fmi2DoStepTYPE *f = REAL(fmi2DoStep);
+    if (!s || !f || !is_live(s)) return fmi2Error;
+    if (s->terminated) {
+        char text[512];
+        snprintf(text, sizeof text, "%s: fmi2DoStep at t = %.17g s after the FMU ended the simulation at t = %.17g s",
+                 s->name, t, s->last_successful);
+        if (s->host.logger)
+            s->host.logger(s->host.componentEnvironment, s->name, fmi2Error, "logStatusError", escape_percent(text));
+        return fmi2Error;
+    }
+    s->worst = fmi2OK;
+    s->end_logged = 0;
+    fmi2Status status = finish(s, f(s->real, t, h, noSetPrior));
+    if (status <= fmi2Warning) s->last_successful = t + h;
+    if (s->end_logged && status <= fmi2Discard) {
+        s->terminated = 1;
+        return fmi2Discard;
+    }
+    return status;
+}
 FORWARD(fmi2CancelStep, (fmi2Component c), (s->real))
 FORWARD(fmi2GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v), (s->real, k, v))
-FORWARD(fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Real *v), (s->real, k, v))
+FMI2_Export fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v) {
+    Shim *s = (Shim *)c;
+    fmi2GetRealStatusTYPE *f = REAL(fmi2GetRealStatus);
+    if (!s || !is_live(s) || !v) return fmi2Error;
+    if (k == fmi2LastSuccessfulTime) {
+        *v = s->last_successful;
+        return fmi2OK;
+    }
+    if (!f) return fmi2Error;
+    s->worst = fmi2OK;
+    return finish(s, f(s->real, k, v));
+}
 FORWARD(fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Integer *v), (s->real, k, v))
-FORWARD(fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v), (s->real, k, v))
+FMI2_Export fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v) {
+    Shim *s = (Shim *)c;
+    fmi2GetBooleanStatusTYPE *f = REAL(fmi2GetBooleanStatus);
+    if (!s || !is_live(s) || !v) return fmi2Error;
+    if (k == fmi2Terminated) {
+        *v = s->terminated ? fmi2True : fmi2False;
+        return fmi2OK;
+    }
+    if (!f) return fmi2Error;
+    s->worst = fmi2OK;
+    return finish(s, f(s->real, k, v));
+}
 FORWARD(fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind k, fmi2String *v), (s->real, k, v))
