@@ -1123,7 +1123,7 @@ def export_ssp(scenario: Scenario, out, master: str = "flapfsi", on_note=None) -
     path = export(scenario, Path(out), master=master, on_note=on_note)
     errors = schema_errors(path)
     if errors:
-        raise SspError(f"{path} does not validate against SSP 1.0: " + "; ".join(errors[:5]))
+        raise SspError(path, "SSP 1.0 schemas", "the archive written does not validate: " + "; ".join(errors[:5]))
     return path
 
 

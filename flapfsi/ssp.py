@@ -331,8 +331,12 @@ def _data_files(sc: Scenario) -> dict[str, str]:
     """The files the scenario's String parameters name (tables) -> their entry in the archive:
     they travel inside it, never as a path of this machine."""
     files, taken = {}, set()
-    for values in sc.parameters.values():
+    library = sc.loaded_with[0]
+    for inst, values in sc.parameters.items():
+        declared = library.file_parameters(sc.fmus[inst]) if library is not None else set()
         for var, value in values:
+            if var.name not in declared:     # a String names a file only where the library says so
+                continue
             if var.type == "String" and value and Path(value).is_absolute() and Path(value).is_file() and value not in files:
                 name, n = Path(value).name, 2
                 while name in taken:
@@ -394,7 +398,7 @@ def _system_structure(sc: Scenario, data: dict, names: dict[str, str], parameter
             if var.type == "Real" and var.unit in BASE_UNITS:
                 attrs["unit"] = var.unit
                 units.add(var.unit)
-            ET.SubElement(conn, _q("ssc", var.type), attrs)
+            ET.SubElement(conn, _q("ssc", ssp_type(var.type)), attrs)
         if parameter_values.get(inst):
             # The same values again, inline per component (libcosim and Ecos read only these; Ecos
             # applies the set of the name it is asked for).
@@ -402,7 +406,7 @@ def _system_structure(sc: Scenario, data: dict, names: dict[str, str], parameter
                                                  _q("ssd", "ParameterBinding")), _q("ssd", "ParameterValues"))
             _parameters(ET.SubElement(values, _q("ssv", "ParameterSet"), {"version": "1.0", "name": PARAMETER_SET}),
                         [(var.name, var, value) for var, value in parameter_values[inst]])
-    connections = ET.SubElement(system, _q("ssd", "Connections"))
+    connections = ET.SubElement(system, _q("ssd", "Connections")) if sc.connections else None   # none: no element (SSP)
     for c in sc.connections:
         for sv, tv in zip(c.source_vars, c.target_vars):
             ET.SubElement(connections, _q("ssd", "Connection"), {
@@ -449,8 +453,14 @@ def _parameters(parameter_set, items) -> set:
         if var.type == "Real" and var.unit in BASE_UNITS:
             attrs["unit"] = var.unit
             units.add(var.unit)
-        ET.SubElement(p, _q("ssv", var.type), attrs)
+        ET.SubElement(p, _q("ssv", ssp_type(var.type)), attrs)
     return units
+
+
+def ssp_type(fmi_type: str) -> str:
+    """The SSP element of an FMI 2 type: an Enumeration as the Integer FMI 2 sets it by (an SSP
+    Enumeration needs a definition of its own that no FMU here has)."""
+    return "Integer" if fmi_type == "Enumeration" else fmi_type
 
 
 def _parameter_set(values: dict) -> bytes:

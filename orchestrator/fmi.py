@@ -22,11 +22,14 @@ import numpy as np
 from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi2 import (
     FMU2Slave,
+    fmi2Boolean,
     fmi2CallbackAllocateMemoryTYPE,
     fmi2CallbackFreeMemoryTYPE,
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
+    fmi2Integer,
     fmi2Real,
+    fmi2String,
     fmi2ValueReference,
 )
 
@@ -34,6 +37,8 @@ from .filecache import MAX_ENTRIES, file_digest
 from .outputs import OutputError
 
 STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
+DISCARD = 2
+TERMINATED, LAST_SUCCESSFUL_TIME = 3, 2       # fmi2StatusKind: fmi2Terminated, fmi2LastSuccessfulTime
 PLATFORM = "linux64"      # the only platform whose FMU binaries flapfsi builds and tests
 ARRAY_ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]\Z")
 
@@ -52,6 +57,15 @@ class FmuError(RuntimeError):
             outcome = f"returned fmi2{label.capitalize()}"
         reason = ("; ".join(log[-3:])) if log else "the FMU logged no reason"
         super().__init__(f"{instance}: {call}{where} {outcome}: {reason}")
+
+
+class SimulationEnded(Exception):
+    """An FMU ended the simulation (fmi2Terminated) inside a step, at ``time`` before its end:
+    not a failure, but the other FMUs cannot be brought to that time."""
+
+    def __init__(self, instance: str, time: float, log: list[str]):
+        self.instance, self.time, self.log = instance, time, log
+        super().__init__(f"{instance} ended the simulation at t = {time:.9g} s")
 
 
 @dataclass(frozen=True)
@@ -209,6 +223,10 @@ class FmuInstance:
         self.warnings: list[str] = []   # distinct fmi2Warning lines (the first 20)
         self.errors_logged = 0          # log lines with status fmi2Error or worse
         self.time: float | None = None
+        self.ended_at: float | None = None    # where the FMU ended the simulation (fmi2Terminated)
+        self.end_logged = False               # it logged in category terminateSimulation
+        self.ending: list = []                # where it puts itself when it ends (a master's list, shared)
+        self.error_at: float | None = None    # the step time of the last error logged
         md = loaded.model_description
         self.unzip_dir = unpacked(loaded.path)
         self.slave = FMU2Slave(guid=md.guid, unzipDirectory=self.unzip_dir,
@@ -236,11 +254,14 @@ class FmuInstance:
 
     def _logger(self, env, instance, status, category, message):
         text = message.decode("utf-8", "replace") if message else ""
+        if category == b"terminateSimulation":
+            self.end_logged = True
         if len(self.log) >= 200:            # the recent lines are what a message needs
             del self.log[:100]
         self.log.append(text)
         if status >= 3:
             self.errors_logged += 1
+            self.error_at = self.time
         elif status == 1 and text not in self.warnings and len(self.warnings) < 20:
             self.warnings.append(text)
 
@@ -280,14 +301,41 @@ class FmuInstance:
         self.time = t
         status = self._doStep(self.component, t, h, 1)
         if status:
+            if status == DISCARD and self._ended(t, h):
+                return
             self.check("fmi2DoStep", status)
+        elif self.end_logged:         # an FMU that ends the simulation by its log alone, stepping to the end
+            self._end(t + h)
+
+    def _end(self, when: float) -> None:
+        self.ended_at = when
+        self.ending.append(self)
+
+    def _ended(self, t: float, h: float) -> bool:
+        """After fmi2Discard: whether the FMU ended the simulation (fmi2GetBooleanStatus
+        (fmi2Terminated), or a log line in category terminateSimulation where it cannot say so).
+        Ended at the step's end: ``ended_at`` is set and the step counts as done; ended inside
+        it: SimulationEnded."""
+        if self.error_at == t:        # an error logged in this step: a failure (pythonfmu says terminated after any)
+            return False
+        dll, flag, when = self.slave.dll, fmi2Boolean(0), fmi2Real(t)
+        asked = dll.fmi2GetBooleanStatus(self.component, TERMINATED, ctypes.byref(flag))
+        if not ((asked == 0 and flag.value) or self.end_logged):
+            return False
+        if dll.fmi2GetRealStatus(self.component, LAST_SUCCESSFUL_TIME, ctypes.byref(when)) != 0:
+            when.value = t
+        if when.value < t + h:
+            raise SimulationEnded(self.name, when.value, self.log)
+        self._end(t + h)
+        return True
 
     def reset(self) -> None:
         """fmi2Reset: the instance as fmi2Instantiate left it, its log forgotten."""
         self.call("fmi2Reset", self.slave.reset)
         self.log.clear()
         self.warnings.clear()
-        self.errors_logged, self.time = 0, None
+        self.errors_logged, self.time, self.ended_at, self.end_logged, self.ending = 0, None, None, False, []
+        self.error_at = None
 
     def free(self) -> None:
         if getattr(self, "_instantiated", False):
@@ -376,3 +424,65 @@ class RealPort:
         status = self._set(*self._args)
         if status:
             self.instance.check("fmi2SetReal", status)
+
+
+CTYPES = {"Integer": fmi2Integer, "Enumeration": fmi2Integer, "Boolean": fmi2Boolean, "String": fmi2String}
+CALLS = {"Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean", "String": "String"}
+
+
+class TypedPort:
+    """Integer, Enumeration, Boolean or String variables of one instance, all of one type, with a
+    buffer built once; ``values`` is a list of Python ints (Booleans 0 or 1) or strs. A String
+    read is copied at once: the FMU's pointer is valid only until its next call."""
+
+    def __init__(self, instance: FmuInstance, type_: str, vrs: list[int]):
+        n = len(vrs)
+        self.instance, self.type, self.n = instance, type_, n
+        self.vr = (fmi2ValueReference * n)(*vrs)
+        self.buffer = (CTYPES[type_] * n)()
+        self.index = {vr: i for i, vr in enumerate(vrs)}
+        self.values: list = [""] * n if type_ == "String" else [0] * n
+        call = CALLS[type_]
+        self._get_name, self._set_name = f"fmi2Get{call}", f"fmi2Set{call}"
+        self._get, self._set = getattr(instance.slave.dll, self._get_name), getattr(instance.slave.dll, self._set_name)
+        self._args = (instance.component, self.vr, ctypes.c_size_t(n), self.buffer)
+
+    def read(self) -> None:
+        status = self._get(*self._args)
+        if status:
+            self.instance.check(self._get_name, status)
+        if self.type == "String":
+            self.values = [b.decode("utf-8", "replace") if b is not None else "" for b in self.buffer]
+        else:
+            self.values = list(self.buffer)
+
+    def write(self) -> None:
+        if self.type == "String":
+            for i, text in enumerate(self.values):
+                self.buffer[i] = text.encode("utf-8")
+        else:
+            self.buffer[:] = self.values
+        status = self._set(*self._args)
+        if status:
+            self.instance.check(self._set_name, status)
+
+
+class InstanceReader:
+    """The outputs a step reads of one instance: its Reals (a ``RealPort``, or None) and the
+    ``TypedPort`` of each other type. Made only for an instance with a variable that is not Real:
+    ``index`` and ``values`` are the Real port's, as a RealPort's are."""
+
+    def __init__(self, real: RealPort | None, typed: list[TypedPort]):
+        self.real, self.typed = real, list(typed)
+        self.index = real.index if real is not None else {}
+        self.values = real.values if real is not None else np.zeros(0)
+        self.n = real.n if real is not None else 0
+
+    def read(self) -> None:
+        if self.real is not None:
+            self.real.read()
+        for port in self.typed:
+            port.read()
+
+    def port_of(self, var: Variable) -> TypedPort:
+        return next(p for p in self.typed if p.type == var.type and var.vr in p.index)

@@ -13,7 +13,7 @@ from typing import Protocol
 import numpy as np
 
 from . import interrupts
-from .fmi import FmuError, FmuInstance, InstancePool
+from .fmi import FmuError, FmuInstance, InstancePool, SimulationEnded
 from .graph import stepping_order, strongly_connected_components
 from .outputs import OutputError
 from .recorder import RESULTS, Recorder, read_results
@@ -43,6 +43,7 @@ class RunDiverged(RunError):
 
 
 GROWTH_LIMIT = 2.0     # max |x| over the last wingbeat against the one before: beyond, not periodic
+MAX_INITIAL_SWEEPS = 50   # sweeps of a feedback loop's initial values in initialization mode
 
 
 @dataclass
@@ -73,13 +74,14 @@ class RunResult:
 def recorded_columns(sc: Scenario) -> list[str]:
     """The results.csv columns of a scenario, after ``time``: the recorded variables, then what
     the coupling scheme records of each step."""
-    return [f"{inst}.{var.name}" for inst, var in sc.record if var.type == "Real"] + list(SCHEMES[sc.scheme].columns)
+    return [f"{inst}.{var.name}" for inst, var in sc.record] + list(SCHEMES[sc.scheme].columns)
 
 
 def new_recorder(sc: Scenario, out_dir: Path, columns: list[str], what: str, kept=(), keep_rows: bool = True) -> Recorder:
+    types = {f"{inst}.{var.name}": var.type for inst, var in sc.record if var.type != "Real"}
     return Recorder(Path(out_dir), columns, sc.n_steps + 1, what,
                     harmonic_columns=[f"{i}.{v.name}" for i, v in sc.harmonics],
-                    period=sc.period, step=sc.step, kept_columns=kept, keep_rows=keep_rows)
+                    period=sc.period, step=sc.step, kept_columns=kept, keep_rows=keep_rows, column_types=types)
 
 
 class SummarySection(Protocol):
@@ -126,6 +128,9 @@ class Master:
         self.instances: dict[str, FmuInstance] = {}
         self.scheme: Scheme | None = None
         self.stepping_s: float | None = None
+        self.ended: list[FmuInstance] = []            # the FMUs that ended the simulation (fmi2Terminated)
+        self.ended_inside: SimulationEnded | None = None
+        self.start_warnings: list[str] = []              # said of the run's start (after the scenario's own)
 
     def run(self, out_dir: Path, on_warning=None, on_progress=None) -> RunResult:
         """Run the scenario into ``out_dir``. The folder is checked and locked before any FMU is
@@ -169,23 +174,28 @@ class Master:
 
     def _step_all(self, rec: Recorder, on_progress=None) -> int:
         """Initialise and step every FMU, recording each row; returns the steps done (fewer
-        than the scenario's when a signal stopped it)."""
+        than the scenario's when a signal stopped it or an FMU ended the simulation)."""
         sc = self.sc
         for name in self.order:
             inst = (FmuInstance(sc.fmus[name], name) if self.pool is None
                     else self.pool.acquire(sc.fmus[name], name))
             self.instances[name] = inst
+            inst.ending = self.ended
             inst.call("fmi2SetupExperiment", inst.slave.setupExperiment, None, sc.start, sc.stop)
             for var, value in sc.parameters[name]:
                 inst.set_start(var, value)
             inst.call("fmi2EnterInitializationMode", inst.slave.enterInitializationMode)
         ports = Ports(sc, self.order, self.instances)
+        if self.loops:
+            self._settle_initial_values(ports, "initialization")
         for name in self.order:                       # initialise in dependency order
             ports.set_inputs(name)
             inst = self.instances[name]
             inst.time = sc.start
             inst.call("fmi2ExitInitializationMode", inst.slave.exitInitializationMode)
             ports.read(name)
+        if self.loops:
+            self._settle_initial_values(ports, "step")
         self.scheme = scheme = SCHEMES[sc.scheme](sc, self.order, self.loops, self.instances, ports)
         sample = Sampler(sc, ports, rec, scheme)
         sample(0)
@@ -194,29 +204,90 @@ class Master:
         first_row = 1 if rec.keep_rows else max(1, rec.n_rows - rec.window_rows)
         t_step0, k = clock.perf_counter(), 0
         every = max(1, sc.n_steps // 200) if on_progress is not None else sc.n_steps + 1
-        for k in range(sc.n_steps):
-            if interrupts.pending():
-                break
-            ports.recording = k + 1 >= first_row
-            scheme.step(sc.start + k * sc.step, sc.step)
-            if ports.recording:
-                sample(k + 1)
+        last, h, ended = sc.n_steps - 1, sc.step, self.ended
+        h_last = sc.time.last_step if sc.time.last_step is not None else h
+        try:
+            for k in range(sc.n_steps):
+                if interrupts.pending():
+                    break
+                ports.recording = k + 1 >= first_row
+                scheme.step(sc.start + k * sc.step, h if k != last else h_last)
+                if ended:                             # an FMU ended the simulation at the step's end
+                    self._record_end(ports, sample, k + 1)
+                    return k + 1
+                if ports.recording:
+                    sample(k + 1)
+                else:
+                    rec.skip(sc.start + (k + 1) * sc.step)
+                if (k + 1) % every == 0:
+                    on_progress(k + 1, sc.n_steps)
             else:
-                rec.skip(sc.start + (k + 1) * sc.step)
-            if (k + 1) % every == 0:
-                on_progress(k + 1, sc.n_steps)
-        else:
-            k = sc.n_steps
-        self.stepping_s = clock.perf_counter() - t_step0
+                k = sc.n_steps
+        except SimulationEnded as end:                # inside the step: the row of its end if it is alone
+            self.ended_inside = end
+            if len(self.order) == 1 and end.time > rec.last_time:
+                self._record_end(ports, sample, k + 1, end.time)
+                return k + 1
+            return k
+        finally:
+            self.stepping_s = clock.perf_counter() - t_step0
         return k
+
+    def _settle_initial_values(self, ports: Ports, mode: str) -> None:
+        """The values of a feedback loop at t = start made consistent: sweep the loop (set each
+        FMU's inputs from its sources' outputs, read its outputs) until no value changes. In
+        initialization mode (``mode``), so that the FMU that exits first does not take an input
+        from a source not read yet (a zeroed buffer); after it, so that an input set from an
+        output computed on exit holds that output. A loop that does not settle (an algebraic
+        loop) in MAX_INITIAL_SWEEPS is said in a warning."""
+        members = [n for n in self.order if any(n in loop for loop in self.loops)]
+        if mode == "initialization":
+            for name in members:
+                ports.read(name)
+        before = ports.snapshot()
+        for _ in range(MAX_INITIAL_SWEEPS):
+            for name in members:
+                ports.set_inputs(name)
+                ports.read(name)
+            now = ports.snapshot()
+            if now == before:
+                return
+            before = now
+        if mode != "initialization":
+            self.start_warnings.append(
+                f"the values of the feedback loop of {', '.join(members)} at t = {self.sc.start:g} s did not settle "
+                f"in {MAX_INITIAL_SWEEPS} sweeps (an algebraic loop): that row is the last sweep's")
+
+    def _record_end(self, ports: Ports, sample, k: int, when: float | None = None) -> None:
+        """The row of the time an FMU ended the simulation: every output read (a run keeping no
+        rows skipped reading some), then recorded at ``when`` (default: the end of step ``k``)."""
+        for reader in ports.readers.values():
+            reader.read()
+        sample(k, when)
+
+    def _ending(self) -> dict | None:
+        """How an FMU ended the simulation (fmi2Terminated), for the summary: which, when, what it
+        logged last, and where the run's last row is; None if none did."""
+        if self.ended_inside is not None:
+            end = self.ended_inside
+            by, when = self.instances[end.instance], end.time
+        elif self.ended:
+            by = self.ended[0]
+            when = by.ended_at
+        else:
+            return None
+        alone = len(self.order) == 1
+        return {"by": by.name, "time": when, "log": by.log[-1] if by.log else None,
+                "inside_step": self.ended_inside is not None and not alone}
 
     def _conclude(self, rec: Recorder, done: int, error, signum, wall: float, on_warning) -> RunEnding:
         """How the run ended, its warnings and summary; summary.json and results.csv written."""
         sc = self.sc
-        if error is not None or done == sc.n_steps:
+        ended = self._ending() if error is None else None
+        if error is not None or done == sc.n_steps or ended is not None:
             signum = None          # a failure is reported as such; a finished run is finished
         status = "failed" if error is not None else ("interrupted" if signum is not None else "completed")
-        late = [w for inst in self.instances.values() for w in inst.warnings]
+        late = list(self.start_warnings) + [w for inst in self.instances.values() for w in inst.warnings]
         late += self.scheme.warnings() if self.scheme is not None else []
         growing = {n: g for n, g in rec.growth().items() if g > GROWTH_LIMIT} if status == "completed" else {}
         if growing:
@@ -227,9 +298,12 @@ class Master:
         rec.warnings.extend(late)
         for text in late if on_warning else ():
             on_warning(text)
-        reached = sc.start + max(done, 0) * sc.step if done >= 0 else None
+        reached = sc.time.time_of(max(done, 0)) if done >= 0 else None
+        if ended is not None and rec.last_time is not None:
+            reached = rec.last_time
         summary = run_summary(sc, rec, wall=wall, stepping=None if error else self.stepping_s, status=status,
                               error=error, order=self.order, steps_done=max(done, 0), reached=reached, signum=signum)
+        summary["ended"] = ended
         extra = self.scheme.summary() if self.scheme is not None else None
         if extra is not None:
             summary["implicit"] = extra
@@ -252,16 +326,37 @@ class Sampler:
         self.sc, self.rec, self.scheme = sc, rec, scheme
         self.n_vars = len(rec.columns) - len(scheme.columns)
         self.outputs = ports.outputs
-        self.picks = np.array([ports.offsets[inst] + ports.readers[inst].index[var.vr] for inst, var in sc.record
-                               if var.type == "Real"], dtype=np.intp)
+        reals = [(j, inst, var) for j, (inst, var) in enumerate(sc.record) if var.type == "Real"]
+        self.picks = np.array([ports.offsets[inst] + ports.readers[inst].index[var.vr] for _, inst, var in reals],
+                              dtype=np.intp)
+        # The other types (a few columns at most): (column, port, index), numbers and Strings apart
+        self.real_at = np.array([j for j, _, _ in reals], dtype=np.intp)
+        typed = [(j, ports.readers[inst].port_of(var), var) for j, (inst, var) in enumerate(sc.record)
+                 if var.type != "Real"]
+        self.numbers = [(j, port, port.index[var.vr]) for j, port, var in typed if var.type != "String"]
+        self.texts = [(port, port.index[var.vr]) for _, port, var in typed if var.type == "String"]
+        self.all_real = not typed
         self.extra = bool(scheme.columns)
+        self.shortened = sc.n_steps if sc.time.last_step is not None else -1     # the row after a shorter step
 
-    def __call__(self, k: int) -> None:
-        t = self.sc.start + k * self.sc.step
+    def __call__(self, k: int, t: float | None = None) -> None:
+        """The row after ``k`` steps, at ``t`` (default: the grid's time of it)."""
+        if t is None:
+            t = self.sc.start + k * self.sc.step if k != self.shortened else self.sc.stop
         row = self.rec.next_row()
-        np.take(self.outputs, self.picks, out=row[:self.n_vars])
-        if not math.isfinite(sum(row[:self.n_vars].tolist())):   # one sum; inf or nan make it so
-            bad_at = int(np.argmax(~np.isfinite(row[:self.n_vars])))
+        if self.all_real:
+            np.take(self.outputs, self.picks, out=row[:self.n_vars])
+            reals = row[:self.n_vars]
+        else:
+            reals = np.take(self.outputs, self.picks)
+            row[self.real_at] = reals
+            for j, port, i in self.numbers:
+                row[j] = port.values[i]
+            if self.texts:
+                self.rec.next_texts([port.values[i] for port, i in self.texts])
+        if not math.isfinite(sum(reals.tolist())):   # one sum; inf or nan make it so
+            bad_at = int(self.real_at[np.argmax(~np.isfinite(reals))]) if not self.all_real else int(
+                np.argmax(~np.isfinite(reals)))
             bad = self.rec.columns[bad_at]
             raise FmuError(bad.split(".")[0], f"output {bad}", 3, t, [f"{bad} = {row[bad_at]} is not finite"])
         if self.extra:

@@ -13,6 +13,7 @@ import errno
 import json
 import math
 import os
+import re
 import time as clock
 from pathlib import Path
 
@@ -50,11 +51,17 @@ class Recorder:
 
     def __init__(self, folder: Path, columns: list[str], n_rows: int, what: str,
                  harmonic_columns: list[str] = (), period: float | None = None, step: float | None = None,
-                 kept_columns: list[str] = (), keep_rows: bool = True):
+                 kept_columns: list[str] = (), keep_rows: bool = True, column_types: dict[str, str] | None = None):
         """The last two periods of the harmonic columns and of ``kept_columns`` stay in memory
         (``harmonics``, ``growth``, ``last_period``). ``keep_rows=False``: no results.csv (only
-        what is kept in memory, and summary.json)."""
+        what is kept in memory, and summary.json). ``column_types``: the columns that are not
+        Real, by FMI type: Integers and Enumerations written as whole numbers, Booleans as 0 or
+        1, Strings in double quotes (given apart, ``next_texts``)."""
         self.folder, self.columns, self.n_rows, self.what = Path(folder), list(columns), int(n_rows), what
+        types = [(column_types or {}).get(c, "Real") for c in self.columns]
+        self._text_at = [j for j, t in enumerate(types) if t == "String"]
+        self._whole_at = {j for j, t in enumerate(types) if t in ("Integer", "Enumeration", "Boolean")}
+        self._plain = not self._text_at and not self._whole_at
         self.keep_rows = keep_rows
         self.harmonic_columns = [c for c in harmonic_columns if c in self.columns]
         self.kept_columns = list(dict.fromkeys(self.harmonic_columns + [c for c in kept_columns if c in self.columns]))
@@ -68,6 +75,7 @@ class Recorder:
         self.last_time: float | None = None
         self.warnings: list[str] = []
         self._block = np.zeros((min(BLOCK_ROWS, max(self.n_rows, 1)), len(self.columns) + 1))
+        self._texts: list = [()] * self._block.shape[0] if self._text_at else []
         self._in_block = 0
         self._flushed_at = clock.monotonic()
         self._fh = None
@@ -138,6 +146,10 @@ class Recorder:
         """Where the next row's values (``columns`` order) go: fill it, then ``commit``."""
         return self._block[self._in_block, 1:]
 
+    def next_texts(self, texts: list[str]) -> None:
+        """The String columns' values of the row being filled (in column order)."""
+        self._texts[self._in_block] = tuple(texts)
+
     def commit(self, t: float) -> None:
         """The row filled in ``next_row`` is the one at time ``t``."""
         b = self._block[self._in_block]
@@ -170,10 +182,26 @@ class Recorder:
         if self._in_block == 0 or self._fh is None:
             return
         rows = self._block[:self._in_block].tolist()
+        texts = self._texts[:self._in_block]
         self._in_block = 0
-        self._write("".join(",".join(map(repr, r)) + "\n" for r in rows))
+        if self._plain:
+            self._write("".join(",".join(map(repr, r)) + "\n" for r in rows))
+        else:
+            self._write("".join(self._typed_line(r, x) for r, x in zip(rows, texts or [()] * len(rows))))
         self.rows_written += len(rows)
         self._flushed_at = clock.monotonic()
+
+    def _typed_line(self, row: list[float], texts: tuple) -> str:
+        fields = [repr(row[0])]
+        strings = dict(zip(self._text_at, texts))
+        for j, x in enumerate(row[1:]):
+            if j in strings:
+                fields.append(csv_quoted(strings[j]))
+            elif j in self._whole_at:
+                fields.append(str(int(x)))
+            else:
+                fields.append(repr(x))
+        return ",".join(fields) + "\n"
 
     def _write(self, text: str) -> None:
         try:
@@ -293,12 +321,41 @@ def _json_default(x):
     raise TypeError(type(x).__name__)
 
 
+def csv_quoted(text: str) -> str:
+    """A String value in results.csv: in double quotes, a quote doubled (RFC 4180), a line break
+    written as the two characters \\n so that every row stays one line."""
+    return '"' + text.replace("\\", "\\\\").replace("\n", "\\n").replace("\r", "\\r").replace('"', '""') + '"'
+
+
 def read_results(folder: Path) -> tuple[list[str], np.ndarray]:
-    """``(columns, data)`` of a run folder's results.csv (the time column first)."""
+    """``(columns, data)`` of a run folder's results.csv (the time column first); a String
+    column's values are NaN here (``read_texts`` gives them)."""
     path = Path(folder) / RESULTS
     with open(path) as fh:
         header = fh.readline().rstrip("\n").split(",")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        quoted = '"' in fh.readline()
+    if quoted:
+        rows = read_texts(folder)[1]
+        data = np.array([[_number_or_nan(x) for x in r] for r in rows], dtype=float).reshape(len(rows), len(header))
+    else:
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     if data.size == 0:
         data = np.zeros((0, len(header)))
     return header, data
+
+
+def read_texts(folder: Path) -> tuple[list[str], list[list[str]]]:
+    """``(columns, rows)`` of results.csv as written: every value a str, a String unquoted."""
+    import csv
+    with open(Path(folder) / RESULTS, newline="") as fh:
+        rows = list(csv.reader(fh))
+    unescape = {"\\n": "\n", "\\r": "\r", "\\\\": "\\"}
+    fix = lambda x: re.sub(r"\\[nr\\]", lambda m: unescape[m.group()], x)   # noqa: E731
+    return rows[0], [[fix(x) for x in r] for r in rows[1:]]
+
+
+def _number_or_nan(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan

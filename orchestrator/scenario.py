@@ -102,10 +102,19 @@ class TimeGrid:
     step: float
     n_steps: int
     flap_frequency: float | None
+    last_step: float | None = None      # ``last_step = "shorten"``: the last step, shorter, that ends at stop
 
     @property
     def period(self) -> float | None:
         return 1.0 / self.flap_frequency if self.flap_frequency else None
+
+    def step_size(self, k: int) -> float:
+        """The length of step ``k`` (from 0)."""
+        return self.last_step if self.last_step is not None and k == self.n_steps - 1 else self.step
+
+    def time_of(self, k: int) -> float:
+        """The time at the end of ``k`` steps: ``start + k step``, and ``stop`` after a shortened last step."""
+        return self.stop if self.last_step is not None and k == self.n_steps else self.start + k * self.step
 
     def with_steps(self, steps_per_wingbeat, file=None) -> TimeGrid:
         """The same start and stop at ``steps_per_wingbeat`` steps per wingbeat, checked as the
@@ -124,7 +133,7 @@ class TimeGrid:
 
 
 def time_grid(file, start: float, stop: float, step: float, f_flap: float | None, step_key: str, stop_key: str,
-              per: int | None = None) -> TimeGrid:
+              per: int | None = None, shorten: bool = False) -> TimeGrid:
     """The grid of [time]'s rules: a step that divides the wingbeat (given as ``per`` steps per
     wingbeat, checked by _steps_per_wingbeat, or in seconds), resolvable at the run's times, a whole number of at most MAX_STEPS
     steps from start to a later stop. ``step_key``, ``stop_key``: what an error names."""
@@ -145,11 +154,14 @@ def time_grid(file, start: float, stop: float, step: float, f_flap: float | None
         raise ScenarioError(file, stop_key, f"{steps:.3g} steps of {step:.3g} s: at most {MAX_STEPS:.0e} "
                             f"(hours of stepping, gigabytes of results); use a longer step or a shorter run")
     n_steps = int(round(steps))
-    if abs(steps - n_steps) > 1e-9 * steps:    # fmpy would shorten the last step; the grid here stays even
+    if abs(steps - n_steps) > 1e-9 * steps:
         lo, hi = math.floor(steps), math.ceil(steps)
+        if shorten:              # as fmpy does: whole steps, then one shorter step that ends at stop
+            return TimeGrid(float(start), float(stop), float(step), lo + 1, f_flap, stop - (start + lo * step))
         raise ScenarioError(file, "[time] stop", f"{stop - start!r} s is not a whole number of steps of {step!r} s "
-                            f"({steps:.6g}): every step here is of one size, so give stop = {start + lo * step:.12g} "
-                            f"({lo} steps) or {start + hi * step:.12g} ({hi} steps), or a step that divides the run")
+                            f"({steps:.6g}): give stop = {start + lo * step:.12g} ({lo} steps) or "
+                            f"{start + hi * step:.12g} ({hi} steps), a step that divides the run, or "
+                            f"last_step = \"shorten\" (a shorter last step ends at stop, as fmpy's simulate_fmu does)")
     return TimeGrid(float(start), float(stop), float(step), n_steps, f_flap)
 
 
@@ -705,9 +717,7 @@ def _connections(file, texts: list, fmus: dict) -> list[Connection]:
         if src == dst:
             raise ScenarioError(file, key, "connects an FMU to itself")
         for sv, dv in zip(svars, dvars):
-            if sv.type != "Real" or dv.type != "Real":
-                raise ScenarioError(file, key, f"only Real variables can be connected ({sv.name}: {sv.type}, "
-                                               f"{dv.name}: {dv.type})")
+            _same_type(file, key, src, sv, dst, dv)
             if (dst, dv.name) in fed:
                 raise ScenarioError(file, key, f"{dst}.{dv.name} is already fed by {fed[(dst, dv.name)]}")
             fed[(dst, dv.name)] = text
@@ -715,16 +725,28 @@ def _connections(file, texts: list, fmus: dict) -> list[Connection]:
     return connections
 
 
+def _same_type(file, key, src: str, sv: Variable, dst: str, dv: Variable) -> None:
+    """An output feeds an input of its own type; an Enumeration one of the same items."""
+    said = f"{src}.{sv.name} is {sv.type}, {dst}.{dv.name} is {dv.type}"
+    if sv.type != dv.type:
+        raise ScenarioError(file, key, f"{said}: an output feeds an input of the same type only")
+    if sv.type == "Enumeration" and sv.items and dv.items and sv.items != dv.items:
+        items = ["; ".join(f"{n} = {x}" for n, x in v.items) for v in (sv, dv)]
+        raise ScenarioError(file, key, f"{said} of other items ({items[0]} against {items[1]})")
+
+
 def _refs(file, ot: dict, key: str, default: list, fmus: dict) -> list[tuple[str, Variable]]:
-    """The (instance, variable) pairs an ``[output]`` list names (an instance: all its Real outputs)."""
+    """The (instance, variable) pairs an ``[output]`` list names (an instance: all its outputs;
+    for harmonics, its Real outputs): any FMI type is recorded, harmonics are of Reals."""
     out = []
     for i, r in enumerate(ot.get(key, default)):
         k = f"[output] {key}[{i + 1}]"
         inst, vars_ = _variable(file, k, fmus, r, None, allow_instance=True)
-        if not reference_parts(r)[1]:
-            vars_ = [v for v in vars_ if v.type == "Real"]
-        elif any(v.type != "Real" for v in vars_):
-            raise ScenarioError(file, k, f"{r!r} is {vars_[0].type}; only Real variables are recorded")
+        if key == "harmonics":
+            if not reference_parts(r)[1]:
+                vars_ = [v for v in vars_ if v.type == "Real"]
+            elif any(v.type != "Real" for v in vars_):
+                raise ScenarioError(file, k, f"{r!r} is {vars_[0].type}; harmonics are of Real variables")
         out += [(inst, v) for v in vars_ if (inst, v) not in out]
     return out
 
@@ -853,7 +875,24 @@ def _time(file, tt: dict, fmus, parameters) -> TimeGrid:
                                 f"are more than {MAX_STEPS:.0e} steps (hours of stepping, gigabytes of results); "
                                 f"run fewer wingbeats")
         stop = start + period * wingbeats
-    return time_grid(file, start, stop, step, f_flap, step_key, stop_key, per)
+    return time_grid(file, start, stop, step, f_flap, step_key, stop_key, per, _shorten(file, tt, fmus, f_flap))
+
+
+def _shorten(file, tt: dict, fmus: dict[str, LoadedFmu], f_flap) -> bool:
+    """``[time] last_step = "shorten"``: allowed for FMUs that take a step of another size and a run
+    without a period (whose grid must divide it)."""
+    key = "[time] last_step"
+    if "last_step" not in tt:
+        return False
+    if tt["last_step"] != "shorten":
+        raise ScenarioError(file, key, f'expected "shorten" (or no last_step: every step of one size), got {tt["last_step"]!r}')
+    if f_flap is not None:
+        raise ScenarioError(file, key, "a periodic run's steps divide its period: give a whole number of periods")
+    fixed = [inst for inst, fmu in fmus.items() if not fmu.model_description.coSimulation.canHandleVariableCommunicationStepSize]
+    if fixed:
+        raise ScenarioError(file, key, f"{', '.join(fixed)} cannot take a step of another size "
+                                       f"(canHandleVariableCommunicationStepSize is false)")
+    return True
 
 
 def _implicit_settings(file, table: dict, fmus: dict[str, LoadedFmu], connections) -> ImplicitSettings:

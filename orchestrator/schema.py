@@ -99,7 +99,7 @@ SCENARIO = Table({
     "description": TEXT,
     "fmus": Table(each=Table({"fmu": ANY, "parameters": Table(open=True)})),
     "time": Table({"start": NUMBER, "stop": NUMBER, "wingbeats": NUMBER, "step": NUMBER,
-                   "steps_per_wingbeat": ANY, "flap_frequency": ANY, "period": NUMBER, "tolerance": NUMBER,
+                   "steps_per_wingbeat": ANY, "flap_frequency": ANY, "period": NUMBER, "last_step": TEXT, "tolerance": NUMBER,
                    "tolerance_on": ListOf(TEXT), "first_steps_per_wingbeat": INTEGER,
                    "max_steps_per_wingbeat": INTEGER}),
     "coupling": Table({"scheme": TEXT, "connections": ListOf(ANY), "implicit": IMPLICIT}),

@@ -20,7 +20,7 @@ import numpy as np
 from fmpy.fmi2 import fmi2Real
 
 from .coupling import ConvergenceMeasure, make_acceleration
-from .fmi import FmuInstance, RealPort
+from .fmi import FmuInstance, InstanceReader, RealPort, TypedPort
 from .graph import stepping_order, strongly_connected_components
 from .scenario import PREDICTORS, Scenario
 
@@ -36,15 +36,19 @@ class Ports:
     def __init__(self, sc: Scenario, order: list[str], instances: dict[str, FmuInstance]):
         connected = {n: set() for n in order}
         recorded = {n: set() for n in order}
+        typed = {n: {} for n in order}         # instance -> vr -> Variable, of the other types read
         for c in sc.connections:
-            connected[c.source] |= {v.vr for v in c.source_vars}
+            connected[c.source] |= {v.vr for v in c.source_vars if v.type == "Real"}
+            typed[c.source].update({v.vr: v for v in c.source_vars if v.type != "Real"})
         for inst, var in sc.record:
             if var.type == "Real":
                 recorded[inst].add(var.vr)
+            else:
+                typed[inst][var.vr] = var
         # An instance's connected outputs first, then those only recorded: an implicit loop's
         # sweeps read the first part alone (``coupling_readers``), the rest once the step converged.
         wanted = {n: sorted(connected[n]) + sorted(recorded[n] - connected[n]) for n in order}
-        wanted = {n: vrs for n, vrs in wanted.items() if vrs}
+        wanted = {n: vrs for n, vrs in wanted.items() if vrs or typed[n]}
         # Every output read lives in one array: ``outputs`` (a results row is one gather from it).
         self._whole = (fmi2Real * max(1, sum(map(len, wanted.values()))))()
         self.outputs = np.frombuffer(self._whole, dtype=np.float64)
@@ -52,7 +56,7 @@ class Ports:
         # instance -> port of its connected outputs alone (where it has any), and of the rest
         self.coupling_readers, self.rest = {}, {}
         for n, vrs in wanted.items():
-            self.readers[n] = RealPort(instances[n], vrs, share=(self._whole, offset))
+            self.readers[n] = RealPort(instances[n], vrs, share=(self._whole, offset)) if vrs else None
             self.offsets[n] = offset
             k = len(connected[n])
             if 0 < k < len(vrs):
@@ -61,22 +65,48 @@ class Ports:
             elif k:
                 self.coupling_readers[n] = self.readers[n]
             offset += len(vrs)
+            if typed[n]:             # Integer, Enumeration, Boolean, String: read with the Reals, always
+                ports = [TypedPort(instances[n], t, sorted(vr for vr, v in typed[n].items() if v.type == t))
+                         for t in dict.fromkeys(v.type for v in typed[n].values())]
+                self.readers[n] = InstanceReader(self.readers[n], ports)
+                self.coupling_readers[n] = InstanceReader(self.coupling_readers.get(n), ports)
         # False: steps read only what the FMUs pass on (a sweep case between its start and the
         # last wingbeats its summary comes from); the outputs only recorded keep older values.
         self.recording = True
         self.inputs = {}
         for n in order:
             conns = [c for c in sc.connections if c.target == n]
-            if not conns:
-                continue
-            port = RealPort(instances[n], [v.vr for c in conns for v in c.target_vars])
-            gathers = []
-            for src in dict.fromkeys(c.source for c in conns):
-                r = self.readers[src]
-                pairs = [(r.index[sv.vr], port.index[dv.vr]) for c in conns if c.source == src
-                         for sv, dv in zip(c.source_vars, c.target_vars)]
-                gathers.append((r, np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])))
-            self.inputs[n] = (port, gathers)
+            if conns:
+                self.inputs[n] = self._input_entry(instances[n], conns)
+
+    def _input_entry(self, instance: FmuInstance, conns) -> tuple:
+        """``(Real port, gathers, typed)`` of an instance's inputs: the port written (None
+        without Real inputs), for each source reader the Real values taken from it, and for each
+        other-typed input port the (source port, source index, input index) it copies."""
+        pairs = [(c.source, sv, dv) for c in conns for sv, dv in zip(c.source_vars, c.target_vars)]
+        reals = [(src, sv, dv) for src, sv, dv in pairs if dv.type == "Real"]
+        port = RealPort(instance, [dv.vr for _, _, dv in reals]) if reals else None
+        gathers = []
+        for src in dict.fromkeys(src for src, _, _ in reals):
+            r = self.readers[src]
+            got = [(r.index[sv.vr], port.index[dv.vr]) for s, sv, dv in reals if s == src]
+            gathers.append((r, np.array([g[0] for g in got]), np.array([g[1] for g in got])))
+        others = [(src, sv, dv) for src, sv, dv in pairs if dv.type != "Real"]
+        typed = []
+        for t in dict.fromkeys(dv.type for _, _, dv in others):
+            mine = [(src, sv, dv) for src, sv, dv in others if dv.type == t]
+            target = TypedPort(instance, t, [dv.vr for _, _, dv in mine])
+            copies = []
+            for src, sv, dv in mine:
+                source = self.readers[src].port_of(sv)
+                copies.append((source, source.index[sv.vr], target.index[dv.vr]))
+            typed.append((target, copies))
+        return port, gathers, typed
+
+    def snapshot(self) -> tuple:
+        """Every value read so far (Reals and the other types), to tell whether a sweep changed one."""
+        typed = tuple(tuple(p.values) for r in self.readers.values() if isinstance(r, InstanceReader) for p in r.typed)
+        return tuple(self.outputs.tolist()), typed
 
     def set_inputs(self, name: str) -> None:
         """Copy the instance's inputs from its sources' last read outputs and write them."""
@@ -95,10 +125,15 @@ class Ports:
 
 
 def write_inputs(entry) -> None:
-    port, gathers = entry
-    for r, src, dst in gathers:
-        port.values[dst] = r.values[src]
-    port.write()
+    port, gathers, typed = entry
+    if port is not None:
+        for r, src, dst in gathers:
+            port.values[dst] = r.values[src]
+        port.write()
+    for target, copies in typed:
+        for source, i, j in copies:
+            target.values[j] = source.values[i]
+        target.write()
 
 
 class Scheme:

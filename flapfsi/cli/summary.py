@@ -14,12 +14,19 @@ def format_summary(summary: dict) -> str:
              (f"  wall time {wt['total_s']:.3f} s (stepping {wt['stepping_s']:.3f} s, "
               f"{wt['per_step_us']:.0f} us per step)" if wt.get("stepping_s") is not None
               else f"  wall time {wt['total_s']:.3f} s")]
+    ended = summary.get("ended")
+    end = t["stop"]
+    if ended:
+        end = t["reached"]
+        said = f": {ended['log']}" if ended.get("log") else ""
+        lines.append(f"  ended by {ended['by']} at t = {ended['time']:.6g} s (fmi2Terminated){said}"
+                     + (f"; the last whole step ends at t = {end:.6g} s" if ended.get("inside_step") else ""))
     harm = summary.get("harmonics") or {}
     if harm:
         orders = list(next(iter(harm.values()))["orders"])
         period = summary["period"]
-        lines.append(f"  harmonics over the last wingbeat (t = {t['stop'] - period:.6g} .. "
-                     f"{t['stop']:.6g} s); phase in rad:")
+        lines.append(f"  harmonics over the last wingbeat (t = {end - period:.6g} .. "
+                     f"{end:.6g} s); phase in rad:")
         est = (summary.get("error_estimate") or {}).get("harmonics", {})
         head = f"  {'variable':<26}" + "".join(f"{'|X' + n + '|':>12}{'phase ' + n:>10}"
                                               + (f"{'error ' + n + ' (order)':>22}" if est else "") for n in orders)

@@ -17,7 +17,8 @@ class ToyAccumulator(Fmi2Slave):
         for i in range(2):
             self.register_variable(Real(f"x[{i + 1}]", causality=Fmi2Causality.output,
                                         variability=Fmi2Variability.continuous, initial=Fmi2Initial.exact,
-                                        getter=lambda i=i: self.x[i]))
+                                        getter=lambda i=i: self.x[i],
+                                        setter=lambda v, i=i: self.x.__setitem__(i, v)))
 
     def do_step(self, current_time, step_size):
         self.x = [x + step_size * u for x, u in zip(self.x, self.u)]
