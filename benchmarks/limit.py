@@ -28,7 +28,7 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 
 from hover_speed import stepping_time  # noqa: E402
 
-from flapfsi.fmus.bet import blade_elements, modal_forces, step_mean_forces, strip_loads  # noqa: E402
+from flapfsi.fmus.bet import modal_forces, step_mean_forces, strip_loads  # noqa: E402
 from flapfsi.fmus.modal import ModalIntegrator, ModalParameters  # noqa: E402
 from flapfsi.fmus.sampled import SampleHistory  # noqa: E402
 from flapfsi.library import FlapFsiLibrary  # noqa: E402
@@ -44,12 +44,12 @@ def physics_per_step(sc, m) -> tuple[float, np.ndarray]:
     call it each step (kinematics at the step's end; the BET's step mean from its input samples;
     Eq. 18's integrator with Q the step mean), and q at the end (the co-simulation's, if the
     replay is faithful)."""
-    aero, structure = (parameter_values(sc, m.instances[r]) for r in ("bet", "structure"))
+    aero, structure = (parameter_values(sc, m.roles[r]) for r in ("aero", "structure"))
     if not (aero.get("inputs_at_step_end") and structure.get("inputs_at_step_end") and structure.get("Q_step_mean")):
         raise ValueError(f"{sc.file}: the replay follows hover.toml's Gauss-Seidel wiring (inputs at the step's end, "
                          "the structure's Q the BET's step mean)")
     n, t0, h = m.wing.n_modes, sc.start, sc.step
-    el = blade_elements(m.wing, m.n_strips)
+    el, coef = m.aero.elements, m.aero.coef
     params = ModalParameters.from_wing(m.wing, f_n=m.f_n, zeta=m.zeta)
     integrator = ModalIntegrator(params, m.q0, m.dq0, input_order=int(structure.get("input_order", 2)),
                                  substeps=int(structure.get("substeps", 1)), inputs_at_step_end=True, Q_step_mean=True)
@@ -58,7 +58,7 @@ def physics_per_step(sc, m) -> tuple[float, np.ndarray]:
     _, Omega, dOmega = m.kinematics.state(t0)
     row[0:3], row[3:6] = Omega, dOmega             # tuples from the kinematics
     history.add(t0, row)
-    Q0, _ = modal_forces(el, strip_loads(el, m.coef, row[0:3], row[3:6], None, row[6:9]))
+    Q0, _ = modal_forces(el, strip_loads(el, coef, row[0:3], row[3:6], None, row[6:9]))
     integrator.start(t0, np.r_[row[:6], Q0])
     started = time.perf_counter()
     for k in range(sc.n_steps):
@@ -67,7 +67,7 @@ def physics_per_step(sc, m) -> tuple[float, np.ndarray]:
         row[0:3], row[3:6] = Omega, dOmega
         history.add(t + h, row)
         with np.errstate(all="ignore"):
-            Q_mean, _, _, _, _ = step_mean_forces(el, m.coef, lambda f, t=t: history.at(t, h, f), False, now=1.0,
+            Q_mean, _, _, _, _ = step_mean_forces(el, coef, lambda f, t=t: history.at(t, h, f), False, now=1.0,
                                                   instant=True)
         integrator.step(t, h, np.r_[row[:6], Q_mean])
     return time.perf_counter() - started, integrator.q.copy()

@@ -737,8 +737,8 @@ def sweep(sweep_file, out, *, workers: int | None = None, scheduler: str | None 
     SchedulerError
         A scheduler that does not answer.
     """
+    from flapfsi.flight import flight_problems
     from flapfsi.orchestrator.sweep import load_sweep, run_sweep
-    from flapfsi.physical import flight_problems
     from flapfsi.sweeps import WingMetrics
     if isinstance(sweep_file, dict):
         sweep_file = _sweep_file_of(sweep_file, Path(out), Path(base_dir or Path.cwd()))

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flapfsi.fmus.bet import spanwise_force_centre
+from flapfsi.fmus.aero_models import spanwise_force_centre
 from flapfsi.orchestrator.harmonics import last_period_window
 from flapfsi.orchestrator.outputs import save_figure, write_atomic
 from flapfsi.orchestrator.recorder import read_results

@@ -13,6 +13,7 @@ import zipfile
 from pathlib import Path
 
 import flapfsi.scenarios
+from flapfsi.flight import flight_problems
 from flapfsi.fmus.build import ROLES, build_key, built_fmus, built_or_build
 from flapfsi.fmus.wing import ZIP_READ_ERRORS, WingFileError, WingModel
 from flapfsi.orchestrator.filecache import FileCache
@@ -70,7 +71,6 @@ class FlapFsiLibrary:
 
     @staticmethod
     def check_extra(name: str, table: dict) -> list[tuple[str, str]]:
-        from flapfsi.physical import flight_problems
         return flight_problems(table) if name == "flight" else []
 
     def check_scenario(self, sc) -> list[tuple[str, str]]:

@@ -36,7 +36,8 @@ class WingMetrics:
     def sections(self, sc) -> list:
         """The summary section the case's run computes from its last wingbeat in memory (the
         run then needs no results file)."""
-        from flapfsi.physical import Flight, for_scenario
+        from flapfsi.flight import Flight
+        from flapfsi.physical import for_scenario
         section = for_scenario(sc, Flight.from_table(self.flight_table))
         return [] if section is None or not sc.period else [section]
 

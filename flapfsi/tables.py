@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flapfsi.fmus.aero_models import BetModel
 from flapfsi.fmus.aero_table import (
     MAX_INSTANTS,
     MAX_TABLE_ROWS,
@@ -21,7 +22,6 @@ from flapfsi.fmus.aero_table import (
     read_table,
     table_text,
 )
-from flapfsi.fmus.bet import blade_elements, strip_loads
 from flapfsi.fmus.wing import WingModel
 from flapfsi.orchestrator.harmonics import as_complex, harmonics, last_period_window
 from flapfsi.orchestrator.outputs import check_output_path, write_atomic
@@ -111,7 +111,7 @@ def from_run(run_dir, out, form: str = "modal", library=None) -> FrozenTable:
     results = Path(run_dir) / "results.csv"
     sc = reload_scenario(summary, library or FlapFsiLibrary())
     m = one_way_model(sc)
-    aero = m.instances["bet"]
+    aero = m.roles["aero"]
     t = np.atleast_1d(data["time"])
     window = last_period_window(t, summary["period"])
     if window is None:
@@ -129,11 +129,12 @@ def from_run(run_dir, out, form: str = "modal", library=None) -> FrozenTable:
             cols["F_N"] = data[f"{aero}.F_N"][rows]
         return _write_frozen(out, "modal", frac, cols, source, m.wing, Q_run)
     inputs = _bet_inputs(sc, m, data, rows, results)
-    el = blade_elements(m.wing, m.n_strips)
+    model = m.aero
+    el = model.elements
     points = {"x": [], "y": [], "F_N": []}
     for j in range(rows.size):
-        elastic = el.elastic_motion(inputs["q"][j], inputs["dq"][j], inputs["ddq"][j]) if m.two_way else None
-        loads = strip_loads(el, m.coef, inputs["Omega"][j], inputs["dOmega"][j], elastic, inputs["V_inf"][j])
+        elastic = model.elastic_motion(inputs["q"][j], inputs["dq"][j], inputs["ddq"][j]) if m.two_way else None
+        loads = model.strip_loads(inputs["Omega"][j], inputs["dOmega"][j], elastic, inputs["V_inf"][j])
         for name, v in zip(("x", "y", "F_N"), el.chordwise_point_loads(loads)):
             points[name].append(v.ravel())
     per_instant = points["x"][0].size
@@ -156,7 +157,7 @@ def _bet_inputs(sc, m, data, rows: np.ndarray, results: Path) -> dict[str, np.nd
     where the run recorded it, else the output that fed it at the row the scheme gave it
     (orchestrator.schemes.input_source), else its parameter or start value."""
     from flapfsi.orchestrator.schemes import input_source
-    aero = m.instances["bet"]
+    aero = m.roles["aero"]
     given = {v.name: x for v, x in sc.parameters[aero]}
     out = {}
     for name in ("Omega", "dOmega", "V_inf") + (("q", "dq", "ddq") if m.two_way else ()):
@@ -225,7 +226,7 @@ def import_cfd(csv_path, out, wing: WingModel, n_strips: int = 20, chordwise: in
         frac = data[:, 0]
     x, y, F = data[:, 1], data[:, 2], data[:, 3]
     _refuse_outside(csv_path, wing, x, y, [line for line, _ in rows])
-    el = blade_elements(wing, n_strips)
+    el = BetModel(wing, n_strips=n_strips).elements
     strip = np.clip(((y - wing.y_root) / el.dr).astype(int), 0, n_strips - 1)
     s = np.clip((x - wing.x_le(y)) / wing.chord(y), 0.0, 1.0 - 1e-12)
     cell = strip * chordwise + (s * chordwise).astype(int)            # strip-major, segments along the chord

@@ -38,8 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
+from flapfsi.fmus.aero_models import AeroCoefficients, BetModel, spanwise_force_centre
 from flapfsi.fmus.aero_table import read_table
-from flapfsi.fmus.bet import blade_elements, spanwise_force_centre, strip_loads
 from flapfsi.fmus.kinematics import rotation
 from flapfsi.fmus.wing import WingModel
 from flapfsi.orchestrator.harmonics import as_complex, harmonics
@@ -147,7 +147,7 @@ def case_from_scenario(sc) -> UvlmCase:
     path = FlapFsiLibrary.wing_path(sc.library_table, sc.file.parent)
     digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
     U = tuple(float(u) for u in (m.U if m.U is not None else (0.0, 0.0, 0.0)))
-    return UvlmCase(wing=m.wing, wing_digest=digest, f=float(m.kinematics.f), rho=float(m.coef.rho),
+    return UvlmCase(wing=m.wing, wing_digest=digest, f=float(m.kinematics.f), rho=float(m.aero.coef.rho),
                     kinematics=m.kinematics, U=U, source=str(sc.file))
 
 
@@ -172,13 +172,12 @@ def free_stream(case: UvlmCase, settings: UvlmSettings) -> tuple[np.ndarray, str
 
 def _mean_force_X(case: UvlmCase) -> float:
     """The wingbeat-mean aerodynamic force along X by the BET (its sign says where hover's wake goes)."""
-    from flapfsi.fmus.bet import AeroCoefficients
     k = case.kinematics
-    el = blade_elements(case.wing, 20)
+    model = BetModel(case.wing, AeroCoefficients(rho=case.rho), 20)
     total = 0.0
     for t in np.arange(100) / (100 * case.f):
         angles, Om, dOm = k.state(t)
-        loads = strip_loads(el, AeroCoefficients(rho=case.rho), Om, dOm)
+        loads = model.strip_loads(Om, dOm)
         total += (rotation(angles) @ np.array([0.0, 0.0, float(loads.dF_N.sum())]))[0]
     return total
 
@@ -325,7 +324,7 @@ def periodicity(loads: UvlmLoads, wing: WingModel) -> float:
 
 def force_centre(loads: UvlmLoads) -> float:
     """The spanwise force centre ``r_F`` of the last wingbeat's spanwise load (panels summed
-    along the chord), by the BET's definition (flapfsi.fmus.bet.spanwise_force_centre)."""
+    along the chord), by the BET's definition (flapfsi.fmus.aero_models.spanwise_force_centre)."""
     return spanwise_force_centre(*spanwise_load(loads))
 
 

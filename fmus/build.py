@@ -82,14 +82,16 @@ class FmuRole:
     module: str          # module under fmus.slaves
     model: str           # slave class = model identifier = file stem
     needs_wing: bool
+    role: str            # what it is in the system: kinematics, aero or structure
+    aero_model: str | None = None     # an aero FMU's model (fmus.aero_models.AERO_MODELS), if it has one
 
 
 ROLES = {
-    "kinematics": FmuRole("kinematics_driver", "KinematicsDriver", needs_wing=False),
-    "bet": FmuRole("bet_load", "BetLoad", needs_wing=True),
-    "bet_spanwise": FmuRole("bet_spanwise", "BetLoadSpanwise", needs_wing=True),
-    "structure": FmuRole("modal_structure", "ModalStructure", needs_wing=True),
-    "table": FmuRole("table_load", "TableLoad", needs_wing=True),
+    "kinematics": FmuRole("kinematics_driver", "KinematicsDriver", needs_wing=False, role="kinematics"),
+    "bet": FmuRole("bet_load", "BetLoad", needs_wing=True, role="aero", aero_model="bet"),
+    "bet_spanwise": FmuRole("bet_spanwise", "BetLoadSpanwise", needs_wing=True, role="aero", aero_model="bet"),
+    "structure": FmuRole("modal_structure", "ModalStructure", needs_wing=True, role="structure"),
+    "table": FmuRole("table_load", "TableLoad", needs_wing=True, role="aero"),
 }
 
 

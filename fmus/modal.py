@@ -50,6 +50,11 @@ class ModalParameters:
     def omega2(self) -> np.ndarray:
         return self.omega ** 2
 
+    @cached_property
+    def damping(self) -> np.ndarray:
+        """Eq. 18's damping coefficient ``2 zeta_k w_k`` [1/s]."""
+        return 2.0 * self.zeta * self.omega
+
 
 def modal_stiffness(p: ModalParameters, Omega) -> np.ndarray:
     """Eq. 18's stiffness ``w_k^2 - Omega_x^2 - Omega_y^2`` (the elastic stiffness less the
@@ -72,13 +77,13 @@ def modal_energies(p: ModalParameters, q, dq) -> tuple[np.ndarray, np.ndarray, n
     """Per instant (rows of q, dq): the elastic energy ``1/2 sum w_k^2 q_k^2``, the kinetic energy
     ``1/2 sum dq_k^2`` and the structural dissipation ``D = sum 2 zeta_k w_k dq_k^2`` of the modes."""
     q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
-    return (0.5 * (q * q) @ p.omega2, 0.5 * np.sum(dq * dq, axis=-1), (dq * dq) @ (2.0 * p.zeta * p.omega))
+    return (0.5 * (q * q) @ p.omega2, 0.5 * np.sum(dq * dq, axis=-1), (dq * dq) @ p.damping)
 
 
 def modal_acceleration(p: ModalParameters, q, dq, Omega, dOmega, Q) -> np.ndarray:
     """``q''`` from Eq. 18 with modal damping."""
     return (inertial_forces(p, Omega, dOmega) + np.asarray(Q, dtype=float)
-            - 2.0 * p.zeta * p.omega * np.asarray(dq) - modal_stiffness(p, Omega) * np.asarray(q))
+            - p.damping * np.asarray(dq) - modal_stiffness(p, Omega) * np.asarray(q))
 
 
 class ModalIntegrator:
@@ -109,7 +114,7 @@ class ModalIntegrator:
         self.Q_means = CellMeans(self.input_order, n) if self.Q_step_mean else None
         self.ddq = np.zeros(n)
         self.Q_inertial = np.zeros(n)
-        self._damping = (2.0 * params.zeta * params.omega).tolist()
+        self._damping = params.damping.tolist()
         self._max_damping = max(self._damping, default=0.0)
         self._fractions: dict = {}
 

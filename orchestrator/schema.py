@@ -97,7 +97,7 @@ IMPLICIT = Table({"acceleration": TEXT, "relaxation": NUMBER, "max_iterations": 
 SCENARIO = Table({
     "title": TEXT,
     "description": TEXT,
-    "fmus": Table(each=Table({"fmu": ANY, "parameters": Table(open=True)})),
+    "fmus": Table(each=Table({"fmu": ANY, "parameters": Table(open=True), "role": TEXT})),
     "time": Table({"start": NUMBER, "stop": NUMBER, "wingbeats": NUMBER, "step": NUMBER,
                    "steps_per_wingbeat": ANY, "flap_frequency": ANY, "period": NUMBER, "last_step": TEXT, "tolerance": NUMBER,
                    "tolerance_on": ListOf(TEXT), "first_steps_per_wingbeat": INTEGER,

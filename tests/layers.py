@@ -25,7 +25,7 @@ STDLIB = set(sys.stdlib_module_names)
 FMU_THIRD_PARTY = {"numpy", "pythonfmu"}
 BUILD_TIME = {"flapfsi.fmus.build": {"fmpy"}}     # the builder is not shipped; it finds fmpy's C headers
 # Studies that are plain mathematics on a physics-level model: no FMI, no master.
-PURE = {"flapfsi.studies.model", "flapfsi.studies.analysis", "flapfsi.studies.monolithic", "flapfsi.studies.direct"}
+PURE = {"flapfsi.flight", "flapfsi.studies.model", "flapfsi.studies.analysis", "flapfsi.studies.monolithic", "flapfsi.studies.direct"}
 
 
 def layer(module: str) -> str | None:

@@ -13,6 +13,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from flapfsi.fmus import bet
+from flapfsi.fmus.aero_models import BetModel
 from flapfsi.fmus.bet import AeroCoefficients, blade_elements, modal_forces, strip_loads
 from flapfsi.fmus.kinematics import HarmonicKinematics, TableKinematics, air_velocity
 from flapfsi.fmus.modal import ModalParameters, modal_acceleration
@@ -48,7 +49,7 @@ def test_hover_reversals_are_bands_around_the_closed_form_instants(wing):
     elements = blade_elements(wing, 20)
     omega = 2 * math.pi * HOVER.f
     half = math.sqrt(bet.REVERSAL / HOVER.alpha0) / omega
-    found = branch_switches(elements, AeroCoefficients(), HOVER, None, 0.0, 2 / HOVER.f)
+    found = branch_switches(BetModel(None, AeroCoefficients(), elements=elements), HOVER, None, 0.0, 2 / HOVER.f)
     centres = [(math.pi / 2 + k * math.pi) / omega for k in range(4)]
     expected = sorted([c - half for c in centres] + [c + half for c in centres])
     assert len(found) == 8
@@ -65,7 +66,7 @@ def test_forward_flight_switches_are_every_change_of_side(wing):
     elements = blade_elements(wing, 12)
     U = (1.35, 0.0, 0.0)
     t1 = 1 / HOVER.f
-    found = np.array(branch_switches(elements, AeroCoefficients(), HOVER, U, 0.0, t1))
+    found = np.array(branch_switches(BetModel(None, AeroCoefficients(), elements=elements), HOVER, U, 0.0, t1))
     grid = np.linspace(0.0, t1, 10_001)
     sides = np.array([side(elements, HOVER, t, U) for t in grid])
     changed = np.nonzero((sides[1:] != sides[:-1]).any(axis=1))[0]
@@ -93,7 +94,7 @@ def test_a_kinematics_tables_knots_are_switches():
     angles = np.column_stack([np.sin(2 * np.pi * s), 0.5 * np.cos(2 * np.pi * s), 0.0 * s])
     kinematics = TableKinematics(f=20.0, spline=PeriodicCubicSpline(s, angles))
     elements = blade_elements(WingModel.load(DEFAULT_WING), 10)
-    found = branch_switches(elements, AeroCoefficients(), kinematics, None, 0.0, 0.1)
+    found = branch_switches(BetModel(None, AeroCoefficients(), elements=elements), kinematics, None, 0.0, 0.1)
     knots = [k / 8 / 20.0 for k in range(1, 16)]             # two wingbeats of 8 intervals
     assert all(np.isclose(found, k, rtol=0, atol=1e-15).any() for k in knots)
 
@@ -177,7 +178,7 @@ def test_the_two_way_reference_across_quadrant_edges_agrees_with_brute_force(win
     crossings = int((quadrants[i0 + 1:i1 + 1] != quadrants[i0:i1]).sum())
     assert crossings >= 2
     window = t[[i0, i1]]
-    assert not branch_switches(elements, coef, HOVER, None, *window)      # no rigid switch in it
+    assert not branch_switches(BetModel(None, coef, elements=elements), HOVER, None, *window)      # no rigid switch in it
     x0 = np.concatenate([ref["q"][i0], ref["dq"][i0]])
     across = solve_one_way(wing, HOVER, coef, window, q0=x0[:n], dq0=x0[n:], two_way=True)
 
@@ -228,15 +229,14 @@ def test_switches_bisected_at_once_are_those_of_the_loads_the_solve_evaluates(wi
     (here: vectorised loads made to lag by 3 ulps), the switch is sought with the latter alone,
     and comes out where it does without the lag."""
     from flapfsi.studies.monolithic import _bisected, _sampled_branches, loads_at
-    elements = blade_elements(wing, 12)
+    model = BetModel(wing, AeroCoefficients(), 12)
     U = (1.35, 0.0, 0.0)
-    coef = AeroCoefficients()
 
     def rigid(t):
-        return loads_at(elements, coef, HOVER, np.asarray(U), t)[3]
+        return loads_at(model, HOVER, np.asarray(U), t)[3]
 
     def honest(ts):
-        return _sampled_branches(elements, coef, HOVER, np.asarray(U), ts)
+        return _sampled_branches(model, HOVER, np.asarray(U), ts)
 
     def lagging(ts):
         for _ in range(3):
@@ -246,4 +246,4 @@ def test_switches_bisected_at_once_are_those_of_the_loads_the_solve_evaluates(wi
     ts = np.linspace(0.0, 1 / HOVER.f, 401)
     b = honest(ts)[1]
     expected, found = (set(_bisected(rigid, sampled, ts[:-1], b[:-1], ts[1:], b[1:])) for sampled in (honest, lagging))
-    assert len(expected) > 2 * elements.n_strips and found == expected
+    assert len(expected) > 2 * model.n_strips and found == expected

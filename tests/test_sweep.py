@@ -542,7 +542,7 @@ def rss_mb():
 
 base, build = Path(sys.argv[1]), Path(sys.argv[2])
 package = package_scenario(base, {}, FlapFsiLibrary(build), base)
-for i in range(40):                                   # warm-up: caches, first imports
+for i in range(160):                  # warm-up: caches (bounded ones fill over the first ~200 cases), imports
     run_case(package, f"w{i}")
 gc.collect()
 before, path_before, blocks_before = rss_mb(), len(sys.path), sys.getallocatedblocks()

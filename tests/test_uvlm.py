@@ -331,7 +331,7 @@ def test_bad_settings_and_cases_are_refused(tmp_path):
     bad = tmp_path / "cfd.toml"
     bad.write_text(cfd.read_text().replace('"wings/', f'"{SCENARIOS / "wings"}/').replace(
         '"tables/', f'"{SCENARIOS / "tables"}/'))
-    with pytest.raises(UvlmError, match="needs the built-in bet FMU"):
+    with pytest.raises(UvlmError, match=r"aero \(table\) has no aerodynamic model the studies can evaluate"):
         case_from_scenario(load_scenario(bad, lib, data_dirs=[SCENARIOS]))
     run = subprocess.run([sys.executable, "-m", "flapfsi.cli", "table", "from-uvlm", str(k), "--steps", "5",
                           "--out", str(tmp_path / "x.csv")], capture_output=True, text=True, timeout=120)

@@ -24,17 +24,16 @@ import math
 
 import numpy as np
 
-from flapfsi.fmus.bet import blade_elements, modal_forces, strip_loads
 from flapfsi.fmus.kinematics import FourierKinematics, HarmonicKinematics, air_velocity
 from flapfsi.fmus.modal import ModalParameters, inertial_forces, modal_stiffness
-from flapfsi.studies.model import OneWayModel
+from flapfsi.studies.model import SystemModel
 
 STEPS_PER_PERIOD = 2000     # RK4 steps for the monodromy matrix
 SAMPLES = 1024              # forcing samples per period for the Fourier coefficients
 UNIT_CIRCLE_TOLERANCE = 1e-7
 
 
-def _params(m: OneWayModel) -> ModalParameters:
+def _params(m: SystemModel) -> ModalParameters:
     return ModalParameters.from_wing(m.wing, f_n=m.f_n, zeta=m.zeta)
 
 
@@ -44,15 +43,14 @@ def stiffness(kin: HarmonicKinematics, p: ModalParameters, t: np.ndarray) -> np.
     return modal_stiffness(p, Om)
 
 
-def forcing(m: OneWayModel, t: np.ndarray) -> np.ndarray:
+def forcing(m: SystemModel, t: np.ndarray) -> np.ndarray:
     """f_k(t) = inertial-elastic + aerodynamic modal force, shape (len(t), n_modes)."""
     p = _params(m)
-    el = blade_elements(m.wing, m.n_strips)
     out = []
     U = m.U if m.U is not None and np.any(m.U) else None
     for ti in t:
         angles, Om, dOm = m.kinematics.state(ti)
-        Q, _ = modal_forces(el, strip_loads(el, m.coef, Om, dOm, None, None if U is None else air_velocity(angles, U)))
+        Q = m.aero.loads(Om, dOm, None if U is None else air_velocity(angles, U)).Q
         out.append(inertial_forces(p, Om, dOm) + Q)
     return np.array(out)
 
@@ -75,7 +73,7 @@ def harmonic_balance(G: np.ndarray, F: np.ndarray, c: float, w: float, N: int) -
     return np.linalg.solve(A, F)
 
 
-def periodic_solution(m: OneWayModel, N: int = 5, samples: int = SAMPLES) -> dict[int, np.ndarray]:
+def periodic_solution(m: SystemModel, N: int = 5, samples: int = SAMPLES) -> dict[int, np.ndarray]:
     """Harmonic-balance Q_n (n = -N..N) of every mode."""
     T = 1.0 / m.kinematics.f
     w = 2 * math.pi * m.kinematics.f
@@ -84,7 +82,7 @@ def periodic_solution(m: OneWayModel, N: int = 5, samples: int = SAMPLES) -> dic
     g = stiffness(m.kinematics, p, t)
     f = forcing(m, t)
     Gall, Fall = fourier(g, 2 * N), fourier(f, N)
-    return {k: harmonic_balance(Gall[:, k], Fall[:, k], 2 * p.zeta[k] * p.omega[k], w, N)
+    return {k: harmonic_balance(Gall[:, k], Fall[:, k], p.damping[k], w, N)
             for k in range(p.n_modes)}
 
 
@@ -148,10 +146,10 @@ def stiffness_samples(kin: HarmonicKinematics, p: ModalParameters, steps: int = 
     return stiffness(kin, p, t).T                        # (n_modes, 2 steps + 1)
 
 
-def floquet(m: OneWayModel, steps: int = STEPS_PER_PERIOD) -> list[dict]:
+def floquet(m: SystemModel, steps: int = STEPS_PER_PERIOD) -> list[dict]:
     p = _params(m)
     g = stiffness_samples(m.kinematics, p, steps)
-    Mono = monodromy(g, 2 * p.zeta * p.omega, 1.0 / m.kinematics.f)
+    Mono = monodromy(g, p.damping, 1.0 / m.kinematics.f)
     mu = multipliers(Mono)
     out = []
     for k in range(p.n_modes):
@@ -162,7 +160,7 @@ def floquet(m: OneWayModel, steps: int = STEPS_PER_PERIOD) -> list[dict]:
     return out
 
 
-def with_parameter(m: OneWayModel, name: str, value: float) -> OneWayModel:
+def with_parameter(m: SystemModel, name: str, value: float) -> SystemModel:
     """``kinematics.<field>``, ``structure.f_n``/``zeta`` (every mode) or ``structure.f_n[k]``."""
     role, _, par = name.partition(".")
     if role == "kinematics" and par in kinematics_parameters(m.kinematics):
@@ -174,7 +172,7 @@ def with_parameter(m: OneWayModel, name: str, value: float) -> OneWayModel:
             arr[int(idx[:-1]) - 1] = value
         else:
             arr[:] = value
-        return dataclasses.replace(m, **{base: arr})
+        return m.with_structure(**{base: arr})
     raise ValueError(f"{name!r}: expected kinematics.<one of {', '.join(kinematics_parameters(m.kinematics))}> "
                      f"or structure.<f_n, zeta>[k]")
 
@@ -194,7 +192,7 @@ def with_kinematics_parameter(kin, name: str, value: float):
     return kin.with_parameter(name, value)
 
 
-def stability_map(m: OneWayModel, x: tuple[str, np.ndarray], y: tuple[str, np.ndarray],
+def stability_map(m: SystemModel, x: tuple[str, np.ndarray], y: tuple[str, np.ndarray],
                   steps: int = 800) -> np.ndarray:
     """Spectral radius of every mode on the grid x by y: shape (len(y), len(x), n_modes)."""
     (xn, xs), (yn, ys) = x, y
@@ -204,7 +202,7 @@ def stability_map(m: OneWayModel, x: tuple[str, np.ndarray], y: tuple[str, np.nd
     for mm in models:
         p = _params(mm)
         g.append(stiffness_samples(mm.kinematics, p, steps))
-        c.append(2 * p.zeta * p.omega)
+        c.append(p.damping)
         T.append(1.0 / mm.kinematics.f)
     g, c, T = np.concatenate(g), np.concatenate(c), np.repeat(T, n)
     # Periods differ across the grid: integrate in the normalised time s = t / T.

@@ -2,7 +2,7 @@
 co-simulation is measured against (benchmarks/limit.py).
 
 One-way, the BET loads depend on the kinematics alone, so they are evaluated once for every
-instant the integrator needs, vectorised over instants and strips (the same fmus.bet code the FMU
+instant the integrator needs, vectorised over instants and strips (the same aerodynamic model the FMU
 runs); Eq. 18 is then advanced at the communication step by the two-stage Gauss-Legendre
 Runge-Kutta method (order 4), its stage instants being the Gauss points of each step. Why not
 classical RK4: its stages sit on step ends and midpoints, and at 100 steps per wingbeat those fall
@@ -14,21 +14,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from flapfsi.fmus.bet import blade_elements, modal_forces, strip_loads
 from flapfsi.fmus.modal import ModalParameters, inertial_forces, modal_stiffness
-from flapfsi.studies.model import OneWayModel
+from flapfsi.studies.model import SystemModel
 
 
-def modal_loads(m: OneWayModel, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def modal_loads(m: SystemModel, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(stiffness, force)`` of Eq. 18 at ``times``, each (len, modes): ``w^2 - Omega_x^2 -
     Omega_y^2`` and the inertial-elastic plus aerodynamic modal force (hover: no air speed)."""
     if m.two_way or (m.U is not None and np.any(m.U)):
         raise ValueError("the direct solution is the one-way hover: no two-way BET, no forward flight")
     p = ModalParameters.from_wing(m.wing, f_n=m.f_n, zeta=m.zeta)
-    el = blade_elements(m.wing, m.n_strips)
     _, Omega, dOmega = m.kinematics.state(times, xp=np)
     Om, dOm = np.array(Omega), np.array(dOmega)                        # (3, len)
-    Q, _ = modal_forces(el, strip_loads(el, m.coef, [o[:, None] for o in Om], [d[:, None] for d in dOm]))
+    Q = m.aero.loads([o[:, None] for o in Om], [d[:, None] for d in dOm]).Q
     return modal_stiffness(p, Om), inertial_forces(p, Om, dOm).T + Q
 
 
@@ -36,7 +34,7 @@ GAUSS_C = np.array([0.5 - np.sqrt(3.0) / 6.0, 0.5 + np.sqrt(3.0) / 6.0])
 GAUSS_A = np.array([[0.25, 0.25 - np.sqrt(3.0) / 6.0], [0.25 + np.sqrt(3.0) / 6.0, 0.25]])
 
 
-def solve_direct(m: OneWayModel, start: float, step: float, n_steps: int) -> dict[str, np.ndarray]:
+def solve_direct(m: SystemModel, start: float, step: float, n_steps: int) -> dict[str, np.ndarray]:
     """``time`` and ``q``, ``dq`` (n_steps + 1, modes) at the step ends, from the model's q0, dq0.
 
     Per mode, ``y = (q, dq)``, ``y' = A(t) y + (0, f(t))`` with ``A = [[0, 1], [-g, -c]]``; the
@@ -46,7 +44,7 @@ def solve_direct(m: OneWayModel, start: float, step: float, n_steps: int) -> dic
     times = (start + step * (np.arange(n_steps)[:, None] + GAUSS_C[None, :])).ravel()
     g, f = modal_loads(m, times)
     g, f = g.reshape(n_steps, 2, n), f.reshape(n_steps, 2, n)
-    c, h = 2.0 * p.zeta * p.omega, step
+    c, h = p.damping, step
     # The stage system M K = r for every step and mode at once; unknowns (Kq1, Kv1, Kq2, Kv2).
     M = np.zeros((n_steps, n, 4, 4))
     for i in range(2):

@@ -1,26 +1,56 @@
-"""The physics of a scenario as plain data: what the monolithic solution, harmonic balance and
-Floquet analysis work on (no FMI; ``flapfsi.studies.reference.one_way_model`` reads it from a
-scenario's FMU parameters)."""
+"""The model of a scenario's system as plain data: what every study (the direct solution, the
+monolithic reference, harmonic balance and Floquet, tables, UVLM) and the physical results work
+on, with no FMI. ``flapfsi.system.system_model`` builds it from a scenario, once."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from flapfsi.fmus.bet import AeroCoefficients
+from flapfsi.flight import Flight
+from flapfsi.fmus.aero_models import AeroModel
+from flapfsi.fmus.modal import ModalParameters
 from flapfsi.fmus.wing import WingModel
 
 
-@dataclass
-class OneWayModel:
-    instances: dict[str, str]          # role -> instance name
-    wing: WingModel
-    kinematics: object                 # HarmonicKinematics, FourierKinematics or TableKinematics
-    coef: AeroCoefficients
-    n_strips: int
+@dataclass(frozen=True)
+class Structure:
+    """The modal structure of Eq. 18: natural frequencies, damping ratios, initial state."""
+
     f_n: np.ndarray
     zeta: np.ndarray
     q0: np.ndarray
     dq0: np.ndarray
+
+    def parameters(self, wing: WingModel) -> ModalParameters:
+        return ModalParameters.from_wing(wing, f_n=self.f_n, zeta=self.zeta)
+
+
+@dataclass(frozen=True)
+class SystemModel:
+    """A scenario's system (``system_model``); ``roles``: role -> instance, for those it has."""
+
+    roles: dict[str, str]
+    wing: WingModel | None
+    kinematics: object | None          # HarmonicKinematics, FourierKinematics or TableKinematics
+    aero: AeroModel | None             # None: no aerodynamic instance, or one without a model (a table)
+    structure: Structure | None
+    flight: Flight
+    time: object                       # the run's TimeGrid (orchestrator.scenario)
     two_way: bool = False
-    U: np.ndarray | None = None        # hinge velocity in XYZ (forward flight); None or 0: hover
+    U: np.ndarray = field(default_factory=lambda: np.zeros(3))   # the hinge's velocity in XYZ (forward flight)
+    aero_kind: str | None = None       # the aerodynamic model's name (bet), or None
+
+    # the names the studies read (kept short: m.f_n, m.zeta, m.q0, m.dq0)
+    f_n = property(lambda self: self.structure.f_n)
+    zeta = property(lambda self: self.structure.zeta)
+    q0 = property(lambda self: self.structure.q0)
+    dq0 = property(lambda self: self.structure.dq0)
+
+    @property
+    def instances(self) -> dict[str, str]:
+        return self.roles
+
+    def with_structure(self, **changes) -> SystemModel:
+        return dataclasses.replace(self, structure=dataclasses.replace(self.structure, **changes))

@@ -7,7 +7,7 @@ tolerances instead of the structure's RK4 on interpolated samples, restarted at 
 where the strip loads change branch: from the kinematics beforehand, and two-way, where the
 elastic twist moves an angle of attack across a kink of Eq. 26, by events); the two-way added
 mass is solved for exactly instead of iterated. The physics itself — the BET's strips and Eq. 16
-(fmus.bet), Eq. 18's stiffness and inertial forcing (fmus.modal), the kinematics and V_inf
+(fmus.aero_models' BetModel), Eq. 18's stiffness and inertial forcing (fmus.modal), the kinematics and V_inf
 (fmus.kinematics) — is the FMUs' own code, each formula written once; those functions are
 checked on their own against closed forms and strips by hand (tests/test_bet.py and others).
 """
@@ -19,22 +19,13 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import minimize_scalar
 
-from flapfsi.fmus.bet import (
-    AeroCoefficients,
-    BladeElements,
-    angle_quadrant,
-    blade_elements,
-    modal_forces,
-    quadrant_margin,
-    quadrant_toward,
-    strip_loads,
-)
+from flapfsi.fmus.aero_models import AeroCoefficients, BetModel
 from flapfsi.fmus.kinematics import TableKinematics, air_velocity
 from flapfsi.fmus.modal import ModalParameters, inertial_forces, modal_acceleration
 from flapfsi.fmus.wing import WingModel
 
 
-def solve_one_way(wing: WingModel, kinematics, coef: AeroCoefficients,
+def solve_one_way(wing: WingModel, kinematics, coef: AeroCoefficients | BetModel,
                   t_eval: np.ndarray, n_strips: int = 20, zeta=None, f_n=None, q0=None, dq0=None,
                   rtol: float = 1e-10, atol: float = 1e-14, two_way: bool = False, U=None) -> dict[str, np.ndarray]:
     """Everything a run records, at ``t_eval``: kinematics, ``Q``, ``F_N``, ``q``, ``dq``, ``ddq``
@@ -47,7 +38,7 @@ def solve_one_way(wing: WingModel, kinematics, coef: AeroCoefficients,
     is linear in ``ddq``, ``Q = Q(ddq = 0) - M_a ddq``, so Eq. 18 is solved for ``ddq`` directly:
     ``(I + M_a) ddq = f(t, q, dq) + Q(ddq = 0) - c dq - g q``."""
     params = ModalParameters.from_wing(wing, f_n=f_n, zeta=zeta)
-    elements = blade_elements(wing, n_strips)
+    model = coef if isinstance(coef, BetModel) else BetModel(wing, coef, n_strips)   # coefficients, or the model
     n = params.n_modes
 
     U = None if U is None or not np.any(U) else np.asarray(U, dtype=float)
@@ -57,27 +48,27 @@ def solve_one_way(wing: WingModel, kinematics, coef: AeroCoefficients,
         centre of pressure held on ``quadrant``'s branch, if given; without ``loads_too``, which
         the ODE's right-hand side does not need, Q and F_N None)."""
         if not two_way:
-            Omega, dOmega, _, loads = loads_at(elements, coef, kinematics, U, t)
-            Q, F_N = modal_forces(elements, loads)
+            Omega, dOmega, _, loads = loads_at(model, kinematics, U, t)
+            Q, F_N = model.modal_forces(loads)
             return Omega, dOmega, modal_acceleration(params, q, dq, Omega, dOmega, Q), Q, F_N
-        Omega, dOmega, V_inf, loads = loads_at(elements, coef, kinematics, U, t,
-                                               elements.elastic_motion(q, dq, np.zeros(n)), quadrant)
-        Q0, _ = modal_forces(elements, loads)
-        Ma = elements.added_mass_matrix(coef, loads)
+        Omega, dOmega, V_inf, loads = loads_at(model, kinematics, U, t,
+                                               model.elastic_motion(q, dq, np.zeros(n)), quadrant)
+        Q0, _ = model.modal_forces(loads)
+        Ma = model.added_mass_matrix(loads)
         ddq = np.linalg.solve(np.eye(n) + Ma, modal_acceleration(params, q, dq, Omega, dOmega, Q0))
         if not loads_too:
             return Omega, dOmega, ddq, None, None
-        loads = strip_loads(elements, coef, Omega, dOmega, elements.elastic_motion(q, dq, ddq), V_inf, quadrant)
-        Q, F_N = modal_forces(elements, loads)
+        loads = model.strip_loads(Omega, dOmega, model.elastic_motion(q, dq, ddq), V_inf, quadrant)
+        Q, F_N = model.modal_forces(loads)
         return Omega, dOmega, ddq, Q, F_N
 
     def angles_of_attack(t, x):
         """Each strip's A (two-way: with its elastic twist and normal velocity; ddq plays no part)."""
-        return loads_at(elements, coef, kinematics, U, t, elements.elastic_motion(x[:n], x[n:], np.zeros(n)))[3].A
+        return loads_at(model, kinematics, U, t, model.elastic_motion(x[:n], x[n:], np.zeros(n)))[3].A
 
     t_eval = np.asarray(t_eval, dtype=float)
     t0, t1 = float(t_eval[0]), float(t_eval[-1])
-    bounds = [t0, *branch_switches(elements, coef, kinematics, U, t0, t1, t_eval.size), t1] if t1 > t0 else []
+    bounds = [t0, *branch_switches(model, kinematics, U, t0, t1, t_eval.size), t1] if t1 > t0 else []
     x = np.concatenate([np.zeros(n) if q0 is None else np.asarray(q0, float),
                         np.zeros(n) if dq0 is None else np.asarray(dq0, float)])
     q, dq = np.empty((t_eval.size, n)), np.empty((t_eval.size, n))
@@ -113,18 +104,18 @@ def solve_one_way(wing: WingModel, kinematics, coef: AeroCoefficients,
     return {k: np.asarray(v) for k, v in out.items()}
 
 
-def loads_at(elements: BladeElements, coef: AeroCoefficients, kinematics, U, t: float, elastic=None, quadrant=None):
+def loads_at(model: BetModel, kinematics, U, t: float, elastic=None, quadrant=None):
     """``(Omega, dOmega, V_inf, strip_loads)`` at ``t``: the kinematics, the air's velocity from the
     hinge's ``U`` (None: hover) and Eqs. 19-26 (``strip_loads``' ``elastic`` and ``quadrant``)."""
     angles, Omega, dOmega = kinematics.state(t)
     V_inf = None if U is None else air_velocity(angles, U)
-    return Omega, dOmega, V_inf, strip_loads(elements, coef, Omega, dOmega, elastic, V_inf, quadrant)
+    return Omega, dOmega, V_inf, model.strip_loads(Omega, dOmega, elastic, V_inf, quadrant)
 
 
 def solve_model(m, t_eval: np.ndarray, q0=None, dq0=None) -> dict[str, np.ndarray]:
-    """``solve_one_way`` of a ``OneWayModel`` (flapfsi.studies.model), from its own initial state
+    """``solve_one_way`` of a ``SystemModel`` (flapfsi.system), from its own initial state
     unless ``q0``, ``dq0`` are given."""
-    return solve_one_way(m.wing, m.kinematics, m.coef, t_eval, m.n_strips, zeta=m.zeta, f_n=m.f_n,
+    return solve_one_way(m.wing, m.kinematics, m.aero, t_eval, zeta=m.zeta, f_n=m.f_n,
                          q0=m.q0 if q0 is None else q0, dq0=m.dq0 if dq0 is None else dq0,
                          two_way=m.two_way, U=m.U)
 
@@ -144,14 +135,14 @@ def _held_quadrants(rhs, angles_of_attack, a: float, b: float, x, grid, rtol: fl
     restarted where an angle leaves its quadrant: there Eq. 26 has a kink, and where it depends on
     the elastic twist (two-way) no list made beforehand can know the instant. An event locates
     it; the strip moves on to the quadrant it entered and the solve goes on from there."""
-    quadrant = angle_quadrant(angles_of_attack(a, x))
+    quadrant = BetModel.angle_quadrant(angles_of_attack(a, x))
     memo = {}
 
     def margin(t, x):              # > 0 while every strip is inside its quadrant (or HYSTERESIS beyond)
         key = (t, x.tobytes())
         if key not in memo:
             memo.clear()
-            memo[key] = float(quadrant_margin(angles_of_attack(t, x), quadrant).min()) + HYSTERESIS
+            memo[key] = float(BetModel.quadrant_margin(angles_of_attack(t, x), quadrant).min()) + HYSTERESIS
         return memo[key]
     margin.terminal, margin.direction = True, -1
     done, t0, stalled = [], a, 0
@@ -168,14 +159,14 @@ def _held_quadrants(rhs, angles_of_attack, a: float, b: float, x, grid, rtol: fl
             t0, x = _plain_stretch(rhs, t0, min(t0 + ON_THE_EDGE, b), x, grid, done, rtol, atol)
             if t0 == b:
                 return np.array(done)
-            quadrant, stalled = angle_quadrant(angles_of_attack(t0, x)), 0
+            quadrant, stalled = BetModel.angle_quadrant(angles_of_attack(t0, x)), 0
             memo.clear()
             continue
         A = angles_of_attack(t0, x)
-        inside = quadrant_margin(A, quadrant)
+        inside = BetModel.quadrant_margin(A, quadrant)
         left = inside < 0.5 * HYSTERESIS                 # the strip that met the event, and any at the edge with it
         left[np.argmin(inside)] = True
-        quadrant = np.where(left, quadrant_toward(A, quadrant), quadrant)
+        quadrant = np.where(left, BetModel.quadrant_toward(A, quadrant), quadrant)
         memo.clear()
 
 
@@ -211,7 +202,7 @@ def branch_of(loads) -> np.ndarray:
     return 3 * side + np.where(side == 0, 0.0, np.sign(np.sin(loads.A)))
 
 
-def branch_switches(elements: BladeElements, coef: AeroCoefficients, kinematics, U, t0: float, t1: float,
+def branch_switches(model: BetModel, kinematics, U, t0: float, t1: float,
                     n_eval: int = 0) -> list[float]:
     """The instants in (t0, t1) where the strip loads change branch, each to the float: the first
     instant of the new branch. They depend on the kinematics alone: a strip's centre of pressure
@@ -226,10 +217,10 @@ def branch_switches(elements: BladeElements, coef: AeroCoefficients, kinematics,
     switch to the next gives DOP853 a smooth right-hand side: 2-5 times fewer evaluations, and the
     mid-chord pulses integrated instead of stepped over."""
     def rigid(t):
-        return loads_at(elements, coef, kinematics, U, t)[3]
+        return loads_at(model, kinematics, U, t)[3]
 
     def sampled(ts):
-        return _sampled_branches(elements, coef, kinematics, U, ts)
+        return _sampled_branches(model, kinematics, U, ts)
 
     f = float(getattr(kinematics, "f", 0.0))
     ts = np.linspace(t0, t1, max(101, 4 * n_eval, math.ceil(SAMPLES_PER_WINGBEAT * f * (t1 - t0)) + 1))
@@ -259,7 +250,7 @@ def branch_switches(elements: BladeElements, coef: AeroCoefficients, kinematics,
     return sorted({t for t in found if t0 < t < t1})
 
 
-def _sampled_branches(elements, coef, kinematics, U, ts):
+def _sampled_branches(model, kinematics, U, ts):
     """Each strip's side (-1 leading edge, 0 mid-chord band, 1 trailing), ``branch_of`` and
     |cos A| at the instants ``ts`` (rigid loads): one vectorised evaluation per CHUNK of them."""
     out = [], [], []
@@ -269,7 +260,7 @@ def _sampled_branches(elements, coef, kinematics, U, ts):
         def column(v, shape=chunk.shape):           # instants as a column against the strips
             return tuple(np.broadcast_to(np.asarray(x, dtype=float), shape)[:, None] for x in v)
         V_inf = None if U is None else column(np.array([air_velocity(a, U) for a in zip(*angles)]).T)
-        loads = strip_loads(elements, coef, column(Omega), column(dOmega), None, V_inf)
+        loads = model.strip_loads(column(Omega), column(dOmega), None, V_inf)
         for o, v in zip(out, (np.sign(loads.s_cp - 0.5), branch_of(loads), np.abs(np.cos(loads.A)))):
             o.append(v)
     return tuple(np.concatenate(o) for o in out)

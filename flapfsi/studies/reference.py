@@ -1,80 +1,64 @@
-"""A scenario's model (flapfsi.studies.model), read back from its built-in FMUs' parameters, and
+"""A scenario's model (flapfsi.system), checked to be one the studies solve, and
 the monolithic reference run of it (``flapfsi reference``)."""
 from __future__ import annotations
 
+import dataclasses
 import time as clock
 from pathlib import Path
 
 import numpy as np
 
-from flapfsi.fmus.bet import AeroCoefficients
-from flapfsi.fmus.kinematics import FourierKinematics, default_parameters, kinematics_table
-from flapfsi.fmus.wing import WingModel
-from flapfsi.library import FlapFsiLibrary
 from flapfsi.orchestrator import interrupts
 from flapfsi.orchestrator.master import RunInterrupted, RunResult, new_recorder, run_summary
-from flapfsi.orchestrator.scenario import Scenario, parameter_values
-from flapfsi.studies.model import OneWayModel
+from flapfsi.orchestrator.scenario import Scenario
+from flapfsi.studies.model import SystemModel
 from flapfsi.studies.monolithic import solve_model
+from flapfsi.system import SystemModelError, system_model
 
-WIRING = {("kinematics", "Omega", "bet", "Omega"), ("kinematics", "dOmega", "bet", "dOmega"),
+WIRING = {("kinematics", "Omega", "aero", "Omega"), ("kinematics", "dOmega", "aero", "dOmega"),
           ("kinematics", "Omega", "structure", "Omega"), ("kinematics", "dOmega", "structure", "dOmega"),
-          ("bet", "Q", "structure", "Q")}
-MODAL_FORCE = {("bet", "Q", "structure", "Q"), ("bet", "Q_mean", "structure", "Q")}  # either, the same physics
-FEEDBACK = {("structure", v, "bet", v) for v in ("q", "dq", "ddq")}
+          ("aero", "Q", "structure", "Q")}
+MODAL_FORCE = {("aero", "Q", "structure", "Q"), ("aero", "Q_mean", "structure", "Q")}  # either, the same physics
+FEEDBACK = {("structure", v, "aero", v) for v in ("q", "dq", "ddq")}
 
 
 class NotOneWayScenario(ValueError):
-    """The scenario is not the wiring of the built-in kinematics, BET and structure FMUs (one-way,
-    or two-way with the structure's q, dq, ddq fed back to a two-way BET)."""
+    """The scenario is not the wiring of a kinematics, an aerodynamic model and a structure FMU
+    (one-way, or two-way with the structure's q, dq, ddq fed back to a two-way model)."""
 
 
-def _vector(values: dict, name: str, n: int) -> np.ndarray:
-    return np.array([values[f"{name}[{k + 1}]"] for k in range(n)], dtype=float)
-
-
-def one_way_model(sc: Scenario) -> OneWayModel:
-    roles = {}
-    for inst, ref in sc.fmu_refs.items():
-        ref = "bet" if ref == "bet_spanwise" else ref       # the same BET, more outputs
-        if ref in ("kinematics", "bet", "structure"):
-            if ref in roles:
-                raise NotOneWayScenario(f"{sc.file}: two {ref} FMUs ({roles[ref]}, {inst})")
-            roles[ref] = inst
-    missing = [r for r in ("kinematics", "bet", "structure") if r not in roles]
+def one_way_model(sc: Scenario) -> SystemModel:
+    """The scenario's system model (flapfsi.system), checked to be one the studies solve: the
+    three roles, an aerodynamic model (not a table), and their wiring."""
+    try:
+        m = system_model(sc)
+    except SystemModelError as exc:
+        raise NotOneWayScenario(str(exc)) from None
+    roles = m.roles
+    missing = [r for r in ("kinematics", "aero", "structure") if r not in roles]
     if missing:
-        raise NotOneWayScenario(f"{sc.file}: needs the built-in {', '.join(missing)} FMU(s); "
-                                f"it has {', '.join(f'{i} = {r!r}' for i, r in sc.fmu_refs.items())}")
+        raise NotOneWayScenario(f"{sc.file}: needs a {', '.join(missing)} FMU; it has "
+                                + ", ".join(f"{i} = {r!r}" for i, r in sc.fmu_refs.items()))
+    if m.aero is None:
+        raise NotOneWayScenario(f"{sc.file}: {roles['aero']} ({sc.fmu_refs[roles['aero']]}) has no aerodynamic "
+                                f"model the studies can evaluate (a table replays loads)")
     role_of = {i: r for r, i in roles.items()}
     wired = {(role_of.get(c.source), c.source_vars[0].name.split("[")[0], role_of.get(c.target),
               c.target_vars[0].name.split("[")[0]) for c in sc.connections}
     if wired & MODAL_FORCE:
-        wired = wired | {("bet", "Q", "structure", "Q")}
+        wired = wired | {("aero", "Q", "structure", "Q")}
     if not WIRING <= wired:
         raise NotOneWayScenario(f"{sc.file}: not the one-way wiring; missing "
                                 + ", ".join(f"{roles[a]}.{b} -> {roles[c]}.{d}" for a, b, c, d in sorted(WIRING - wired)))
-    wing = WingModel.load(FlapFsiLibrary.wing_path(sc.library_table, sc.file.parent))
-    k, a, s = (parameter_values(sc, roles[r]) for r in ("kinematics", "bet", "structure"))
-    two_way = bool(a.get("two_way", False))
-    if two_way and not FEEDBACK <= wired:
-        raise NotOneWayScenario(f"{sc.file}: {roles['bet']}.two_way is on, but the structure's "
+    if m.two_way and not FEEDBACK <= wired:
+        raise NotOneWayScenario(f"{sc.file}: {roles['aero']}.two_way is on, but the structure's "
                                 "q, dq and ddq are not all connected to it")
-    n = wing.n_modes
-    if k.get("table"):
-        kinematics = kinematics_table(k["table"], k["f"])
-    else:
-        kinematics = FourierKinematics({p: k[p] for p in default_parameters() if p in k})
-    U = _vector(k, "U", 3) if "U[1]" in k else np.zeros(3)
-    if np.any(U) and ("kinematics", "V_inf", "bet", "V_inf") not in wired:
-        U = np.zeros(3)             # the BET of this wiring never sees the air's velocity: neither does the model
-    return OneWayModel(
-        instances=roles, wing=wing, kinematics=kinematics,
-        coef=AeroCoefficients(rho=a["rho"], CLmax=a["CLmax"], CDmax=a["CDmax"], CD0=a["CD0"]),
-        n_strips=int(a["n_strips"]), f_n=_vector(s, "f_n", n), zeta=_vector(s, "zeta", n),
-        q0=_vector(s, "q0", n), dq0=_vector(s, "dq0", n), two_way=two_way, U=U)
+    if np.any(m.U) and ("kinematics", "V_inf", "aero", "V_inf") not in wired:
+        m = dataclasses.replace(m, U=np.zeros(3))   # the model of this wiring never sees the air's velocity
+    return m
 
 
-def _columns(sc: Scenario, m: OneWayModel) -> list[tuple[str, str, int | None]]:
+def _columns(sc: Scenario, m: SystemModel) -> list[tuple[str, str, int | None]]:
     """(column, solution key, component) for each recorded variable the monolithic solution has."""
     role_of = {i: r for r, i in m.instances.items()}
     out = []
@@ -85,9 +69,9 @@ def _columns(sc: Scenario, m: OneWayModel) -> list[tuple[str, str, int | None]]:
         if role == "kinematics" and base in ("alpha", "beta", "gamma"):
             out.append((f"{inst}.{name}", "angles", ("alpha", "beta", "gamma").index(base)))
         elif (role == "kinematics" and base in ("Omega", "dOmega", "V_inf")) or (
-                role == "structure" and base in ("q", "dq", "ddq", "Q_inertial")) or (role == "bet" and base == "Q"):
+                role == "structure" and base in ("q", "dq", "ddq", "Q_inertial")) or (role == "aero" and base == "Q"):
             out.append((f"{inst}.{name}", base, k))
-        elif role == "bet" and base == "F_N":
+        elif role == "aero" and base == "F_N":
             out.append((f"{inst}.{name}", "F_N", None))
     return out
 

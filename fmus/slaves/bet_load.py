@@ -1,9 +1,12 @@
 """Blade-element aerodynamic load FMU: Eqs. 19-26 per strip, projected on the modes by Eq. 16."""
 from __future__ import annotations
 
+from dataclasses import fields
+
 import numpy as np
 from pythonfmu.default_experiment import DefaultExperiment
 
+from ..aero_models import bet_coefficients
 from ..bet import AeroCoefficients, blade_elements, modal_forces, step_mean_forces, strip_loads, wing_loads
 from ..sampled import SampleHistory
 from ._base import FlapFsiSlave, all_finite, require, require_finite
@@ -80,12 +83,7 @@ class BetLoad(FlapFsiSlave):
         self.derive_outputs(("F_w", "M_w", "P_aero"), self._physical)
 
     def _coefficients(self) -> AeroCoefficients:
-        values = dict(rho=self.rho, CLmax=self.CLmax, CDmax=self.CDmax, CD0=self.CD0)
-        require_finite(**values)
-        require(self.rho >= 0, f"rho = {self.rho!r} kg/m3: the fluid density cannot be negative")
-        require(self.CDmax >= self.CD0, f"CDmax = {self.CDmax!r} is below CD0 = {self.CD0!r}: the drag at 90 deg "
-                "(Eq. 21) cannot be less than at zero angle of attack")
-        return AeroCoefficients(**values)
+        return bet_coefficients({f.name: getattr(self, f.name) for f in fields(AeroCoefficients)})
 
     def _prepare(self) -> None:
         """Coefficients up to date with the parameters; the inputs finite (else refused by name)."""

@@ -1,0 +1,105 @@
+"""The model of a scenario's system, built once: what each instance is, the wing, the kinematics,
+the aerodynamic model, the structure, the flight data and the time grid.
+
+It is the one place that reads roles and parameters out of a scenario: every role is declared,
+by the FMU library (``fmus.build.ROLES``: the built-in FMUs) or by the scenario
+(``[fmus.<instance>] role = "aero"`` for an FMU of another origin), never guessed from names.
+Studies (direct solution, reference, harmonic balance, Floquet, tables, UVLM), physical results
+and figures take a ``SystemModel`` (``Scenario.system``), not the FMUs' parameter lists.
+"""
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+
+from flapfsi.flight import Flight
+from flapfsi.fmus.aero_models import aero_model
+from flapfsi.fmus.build import ROLES as BUILT_IN
+from flapfsi.fmus.kinematics import FourierKinematics, default_parameters, kinematics_table
+from flapfsi.fmus.wing import WingModel
+from flapfsi.orchestrator.scenario import Scenario, parameter_values
+from flapfsi.studies.model import Structure, SystemModel
+
+ROLE_NAMES = ("kinematics", "aero", "structure")
+BY_MODEL = {role.model: role for role in BUILT_IN.values()}      # modelName -> the library's declaration
+
+
+class SystemModelError(ValueError):
+    """A scenario whose system cannot be modelled (a role given twice, a role unknown)."""
+
+
+def declared_role(sc: Scenario, inst: str):
+    """``(role, aero model)`` of an instance: the scenario's ``role``, else the FMU library's; None
+    for an instance with neither."""
+    said = (sc.source.get("fmus", {}).get(inst) or {}).get("role")
+    built = BY_MODEL.get(sc.fmus[inst].model_description.modelName)
+    if said is not None:
+        if said not in ROLE_NAMES:
+            raise SystemModelError(f"{sc.file}: [fmus.{inst}] role: {said!r}; expected one of {', '.join(ROLE_NAMES)}")
+        return said, built.aero_model if built is not None and built.role == said else None
+    return (built.role, built.aero_model) if built is not None else (None, None)
+
+
+def roles_of(sc: Scenario) -> dict[str, str]:
+    """Role -> instance, each role at most once."""
+    roles = {}
+    for inst in sc.fmus:
+        role, _ = declared_role(sc, inst)
+        if role is None:
+            continue
+        if role in roles:
+            raise SystemModelError(f"{sc.file}: two {role} instances ({roles[role]}, {inst}); give one of them "
+                              f"another role in [fmus.<instance>] role")
+        roles[role] = inst
+    return roles
+
+
+def _vector(values: dict, name: str, n: int) -> np.ndarray:
+    return np.array([values[f"{name}[{k + 1}]"] for k in range(n)], dtype=float)
+
+
+def scenario_wing(sc: Scenario, roles: dict[str, str]) -> WingModel | None:
+    """The scenario's [wing] (the library checked that every FMU carrying a wing carries that
+    one), else the wing the structure (or aero) FMU carries; None without either."""
+    from flapfsi.library import FlapFsiLibrary, fmu_wing_bytes
+    path = FlapFsiLibrary.wing_path(sc.library_table, sc.file.parent)
+    if path.is_file():
+        return WingModel.load(path)
+    for role in ("structure", "aero"):
+        inst = roles.get(role)
+        data = fmu_wing_bytes(sc.fmu_files[inst]) if inst is not None and Path(sc.fmu_files[inst]).is_file() else None
+        if data is not None:
+            with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+                return WingModel.from_arrays({k: npz[k] for k in npz.files},
+                                             origin=f"{sc.fmu_files[inst]}:resources/wing.npz")
+    return None
+
+
+def system_model(sc: Scenario, wing: WingModel | None = None) -> SystemModel:
+    """The scenario's ``SystemModel``; ``wing``: the one to use (default ``scenario_wing``)."""
+    roles = roles_of(sc)
+    wing = wing if wing is not None else scenario_wing(sc, roles)
+    kinematics, U = None, np.zeros(3)
+    if "kinematics" in roles:
+        k = parameter_values(sc, roles["kinematics"])
+        if k.get("table"):
+            kinematics = kinematics_table(k["table"], k["f"])
+        elif all(p in k for p in ("f",)):
+            kinematics = FourierKinematics({p: k[p] for p in default_parameters() if p in k})
+        U = _vector(k, "U", 3) if "U[1]" in k else np.zeros(3)
+    aero, kind, two_way = None, None, False
+    if "aero" in roles:
+        values = parameter_values(sc, roles["aero"])
+        _, kind = declared_role(sc, roles["aero"])
+        if kind is not None and wing is not None:
+            aero = aero_model(kind, wing, values)
+        two_way = bool(values.get("two_way", False))
+    structure = None
+    if "structure" in roles and wing is not None:
+        s, n = parameter_values(sc, roles["structure"]), wing.n_modes
+        structure = Structure(*(_vector(s, name, n) for name in ("f_n", "zeta", "q0", "dq0")))
+    return SystemModel(roles=roles, wing=wing, kinematics=kinematics, aero=aero, structure=structure,
+                       flight=Flight.from_table(sc.sections.get("flight", {})), time=sc.time, two_way=two_way,
+                       U=U, aero_kind=kind)
