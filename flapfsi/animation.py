@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flapfsi.figures import FigureError, load_run, run_scenario
+from flapfsi.figures import FigureError, last_wingbeat, load_run, run_scenario
 from flapfsi.fmus.aero_table import outside_planform
 from flapfsi.fmus.kinematics import rotation
 from flapfsi.fmus.wing import WingModel
@@ -113,7 +113,7 @@ def animate(folder, out: Path, scale: float = 1.0, frames: int = 50, fps: int = 
     k, s = roles["kinematics"], roles["structure"]
     if k is None:
         raise FigureError(f"{run.folder}: no kinematics recorded (alpha, beta, gamma): nothing places the wing")
-    frac, rows = run.last_wingbeat()
+    frac, rows = last_wingbeat(run)
     picks = np.unique(np.round(np.linspace(0, frac.size - 1, frames + 1)[:-1]).astype(int))  # the loop's end = its start
     angles = np.column_stack([run.column(f"{k}.{a}")[rows] for a in ("alpha", "beta", "gamma")])[picks]
     q_cols = [f"{s}.q[{i}]" for i in range(1, wing.n_modes + 1)] if s else []

@@ -15,18 +15,16 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import re
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from flapfsi.fmus.aero_models import spanwise_force_centre
-from flapfsi.orchestrator.harmonics import last_period_window
 from flapfsi.orchestrator.outputs import save_figure, write_atomic
-from flapfsi.orchestrator.recorder import read_results
 from flapfsi.plotting import pyplot
+from flapfsi.runs import Run
+from flapfsi.runs import load_run as read_run
 
 
 class FigureError(ValueError):
@@ -34,53 +32,36 @@ class FigureError(ValueError):
     folder and what is missing."""
 
 
-@dataclass
-class Run:
-    folder: Path
-    label: str
-    names: list[str]
-    data: np.ndarray
-    period: float
-    summary: dict
-
-    def column(self, name: str) -> np.ndarray:
-        return self.data[:, self.names.index(name)]
-
-    def matching(self, pattern: str) -> list[str]:
-        """Columns ``<instance>.<pattern>``, in order (``pattern`` a regular expression)."""
-        rx = re.compile(rf"^[^.]+\.{pattern}\Z")
-        return [n for n in self.names if rx.match(n)]
-
-    def last_wingbeat(self) -> tuple[np.ndarray, slice]:
-        """Wingbeat fraction ``t/T`` (0 .. 1) of the last whole wingbeat, and its rows (both ends)."""
-        t = self.column("time")
-        rows = last_period_window(t, self.period)
-        if rows is None:
-            raise FigureError(f"{self.folder}: the samples do not cover the last wingbeat evenly")
-        return np.round((t[rows] - t[rows.start]) / self.period, 12), rows     # 0 and 1 exactly, not 1e-16 off
-
-
 def load_run(folder) -> Run:
+    """A run folder that can be drawn: read as every run is (flapfsi.runs.load_run), with a period
+    and a whole wingbeat recorded; else FigureError saying what is missing."""
+    from flapfsi.orchestrator.outputs import OutputError
     folder = Path(folder)
-    summary_path, results = folder / "summary.json", folder / "results.csv"
-    for path in (summary_path, results):
+    for path in (folder / "summary.json", folder / "results.csv"):
         if not path.is_file():
             raise FigureError(f"{folder}: no {path.name}: not a run folder (flapfsi run writes one)")
     try:
-        summary = json.loads(summary_path.read_text())
-    except (OSError, ValueError) as exc:
-        raise FigureError(f"{summary_path}: not a run's summary ({getattr(exc, 'strerror', None) or 'not JSON'})") from None
-    if not isinstance(summary, dict):
-        raise FigureError(f"{summary_path}: not a run's summary (a JSON object is expected)")
-    period = summary.get("period")
-    if not isinstance(period, int | float) or isinstance(period, bool) or not period > 0:
+        run = read_run(folder)
+    except OutputError as exc:
+        raise FigureError(str(exc)) from None
+    if run.period is None:
         raise FigureError(f"{folder}: summary.json has no period (a positive number of seconds): the figures are "
                           f"over a wingbeat")
-    names, data = read_results(folder)
-    if data.shape[0] < 2 or data[-1, 0] - data[0, 0] < period * (1 - 1e-9):
+    try:
+        data = run.data
+    except OutputError as exc:
+        raise FigureError(str(exc)) from None
+    if data.shape[0] < 2 or data[-1, 0] - data[0, 0] < run.period * (1 - 1e-9):
         raise FigureError(f"{folder}: less than one wingbeat recorded")
-    label = summary.get("title") or folder.name
-    return Run(folder, label, names, data, float(period), summary)
+    return run
+
+
+def last_wingbeat(run: Run) -> tuple[np.ndarray, slice]:
+    from flapfsi.orchestrator.outputs import OutputError
+    try:
+        return run.last_wingbeat()
+    except OutputError as exc:
+        raise FigureError(str(exc)) from None
 
 
 def _labels(runs: list[Run]) -> list[str]:
@@ -168,7 +149,7 @@ def _time_figure(runs, labels, panels, ylabel, title, scale=None):
             col = _column_of(r, pattern)
             if not _has(r, col):
                 continue
-            s, rows = r.last_wingbeat()
+            s, rows = last_wingbeat(r)
             y = r.data[rows, r.names.index(col)] / (scale(pattern, col) if scale else 1.0)
             ax.plot(s, y, label=label, color=f"C{k}")
             table[f"{label}: t/T [{col}]"] = s
@@ -203,7 +184,7 @@ def force_balance(runs, labels):
     table = {}
     for ax, k in zip(axes[:, 0], ks):
         for j, (r, label) in enumerate(zip(runs, labels)):
-            s, rows = r.last_wingbeat()
+            s, rows = last_wingbeat(r)
             for pattern, style, what in ((rf"Q\[{k}\]", "-", "aerodynamic"), (rf"Q_inertial\[{k}\]", "--", "inertial-elastic")):
                 col = _column_of(r, pattern)
                 if not _has(r, col):
@@ -229,7 +210,7 @@ def responses(runs, labels):
         ref = _column_of(first, pattern)
         if ref is None:
             return 1.0
-        _, rows = first.last_wingbeat()
+        _, rows = last_wingbeat(first)
         top = float(np.abs(first.data[rows, first.names.index(ref)]).max())
         return top if top > 0 else 1.0
     return _time_figure(runs, labels, [(rf"q\[{k}\]", f"q_{k} / max |q_{k}| of {labels[0]}") for k in ks],
@@ -326,7 +307,7 @@ def physical_series(run: Run, scenario=None):
     if scenario is not None and scenario.identity != run.summary.get("identity"):
         raise FigureError(f"{run.folder}: the scenario given is not the one this run was made of")
     section = for_scenario(scenario if scenario is not None else run_scenario(run))
-    s, rows = run.last_wingbeat()
+    s, rows = last_wingbeat(run)
     values = {c: run.column(c)[rows] for c in (section.columns if section else []) if c in run.names}
     series = section.series(values) if section else {}
     if not series:
@@ -390,7 +371,7 @@ def plot_spanwise(folder, out: Path, formats=("png",), lines: int = 11, uvlm=Non
     if not dF_cols or len(dF_cols) != len(r_cols):
         raise FigureError(f"{run.folder}: no spanwise load recorded (aero.dF_N[k], aero.r[k]): run a scenario whose "
                           f"BET is the spanwise one, fmu = \"bet_spanwise\" (scenarios/hover_spanwise.toml)")
-    s, rows = run.last_wingbeat()
+    s, rows = last_wingbeat(run)
     dF = run.data[rows][:, [run.names.index(c) for c in dF_cols]]
     r = run.data[rows][-1, [run.names.index(c) for c in r_cols]]
     r_F = spanwise_force_centre(r, dF)

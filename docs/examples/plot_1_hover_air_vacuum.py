@@ -26,11 +26,10 @@ for name in ("hover", "hover_vacuum"):
 
 fig, axes = plt.subplots(1, 2, figsize=(9, 3.5), constrained_layout=True)
 for title, run in runs.items():
-    period = run.summary["period"]
-    last = run.time >= run.time[-1] - period
+    fraction, last = run.last_wingbeat()      # t/T from 0 to 1, and its rows
     for k, ax in enumerate(axes, start=1):
         ax.plot(
-            (run.time[last] - run.time[last][0]) / period,
+            fraction,
             1e3 * run[f"structure.q[{k}]"][last],
             label=title,
         )

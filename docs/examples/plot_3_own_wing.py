@@ -66,7 +66,7 @@ for label, scenario in (
     ("my wing", hover.with_wing("runs/my_wing.npz")),
 ):
     run = flapfsi.run(scenario)
-    last = run.time >= run.time[-1] - run.summary["period"]
+    _, last = run.last_wingbeat()      # the rows of the last whole wingbeat
     d = run.physical["deformation"]
     ax.plot(
         run.time[last],

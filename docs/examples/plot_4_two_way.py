@@ -34,7 +34,7 @@ runs = {
 
 fig, axes = plt.subplots(1, 2, figsize=(9, 3.5), constrained_layout=True)
 for label, run in runs.items():
-    last = run.time >= run.time[-1] - run.summary["period"]
+    _, last = run.last_wingbeat()      # the rows of the last whole wingbeat
     style = dict(ls="--", color="k", lw=1) if "monolithic" in label else {}
     for k, ax in enumerate(axes, start=1):
         ax.plot(

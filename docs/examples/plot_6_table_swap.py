@@ -35,7 +35,7 @@ for label, table in (
 fig, axes = plt.subplots(1, 2, figsize=(9, 3.5), constrained_layout=True)
 for label, scenario in scenarios.items():
     run = flapfsi.run(scenario)
-    last = run.time >= run.time[-1] - run.summary["period"]
+    _, last = run.last_wingbeat()      # the rows of the last whole wingbeat
     for k, ax in enumerate(axes, start=1):
         ax.plot(run.time[last], run[f"aero.Q[{k}]"][last], label=label)
         ax.set(xlabel="t [s]", ylabel=f"Q_{k} [N kg^-0.5]", title=f"modal force Q_{k}")
