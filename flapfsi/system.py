@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from flapfsi.flight import Flight
-from flapfsi.fmus.aero_models import aero_model
+from flapfsi.fmus.aero_registry import aero_model
 from flapfsi.fmus.build import ROLES as BUILT_IN
 from flapfsi.fmus.kinematics import FourierKinematics, default_parameters, kinematics_table
 from flapfsi.fmus.wing import WingModel

@@ -5,7 +5,8 @@ gives the modal force ``Q`` (Eq. 16), the total normal force, and the strips it 
 ``wing_loads`` the force, moment and power of those strips. The FMUs and the studies (direct
 solution, reference, harmonic balance, Floquet, tables, UVLM) take a model, never a formula: a
 new quasi-steady model is a class here beside ``BetModel`` (its physics in a module of its own)
-and one line in ``AERO_MODELS``. The application imports this module, not ``fmus.bet``.
+and one line in ``fmus.aero_registry.AERO_MODELS``. The application imports these modules, not
+``fmus.bet``.
 """
 from __future__ import annotations
 
@@ -60,10 +61,22 @@ def bet_coefficients(values: dict) -> bet.AeroCoefficients:
 
 
 class BetModel:
-    """Quasi-steady blade-element theory with added mass (Eqs. 19-26), on ``n_strips`` strips."""
+    """Quasi-steady blade-element theory with added mass (Eqs. 19-26), on ``n_strips`` strips.
+
+    A model of the BET family (other coefficients, another lift law on the same strips) is a
+    subclass: its ``name``, the ``model_identifier`` of its FMU (served by the BET slave,
+    fmus/slaves/bet_load.py) and what it changes, registered in fmus/aero_registry.py."""
 
     name = "bet"
+    model_identifier = "BetLoad"       # its FMU's model name (the slave class)
     parameters = ("n_strips", "rho", "CLmax", "CDmax", "CD0")
+    description = ("Quasi-steady blade-element aerodynamics with added mass; modal forces Q_k (Eq. 16); "
+                   "optionally two-way (the wing's elastic motion acts on the air)")
+
+    @classmethod
+    def coefficients(cls, values: dict) -> bet.AeroCoefficients:
+        """The coefficients the strips use, from the FMU's parameter ``values``."""
+        return bet_coefficients(values)
 
     def __init__(self, wing: WingModel, coef: bet.AeroCoefficients | None = None, n_strips: int = 20,
                  elements: bet.BladeElements | None = None):
@@ -73,7 +86,7 @@ class BetModel:
 
     @classmethod
     def from_parameters(cls, wing: WingModel, values: dict) -> BetModel:
-        return cls(wing, bet_coefficients(values), int(values.get("n_strips", 20)))
+        return cls(wing, cls.coefficients(values), int(values.get("n_strips", 20)))
 
     def with_coefficients(self, coef: bet.AeroCoefficients) -> BetModel:
         """The same strips with other coefficients."""
@@ -107,15 +120,3 @@ class BetModel:
     angle_quadrant = staticmethod(bet.angle_quadrant)
     quadrant_margin = staticmethod(bet.quadrant_margin)
     quadrant_toward = staticmethod(bet.quadrant_toward)
-
-
-AERO_MODELS: dict[str, type] = {"bet": BetModel}
-
-
-def aero_model(kind: str, wing: WingModel, values: dict) -> AeroModel:
-    """The registered model ``kind`` set by an FMU's parameter ``values``."""
-    try:
-        model = AERO_MODELS[kind]
-    except KeyError:
-        raise ValueError(f"no aerodynamic model {kind!r}; registered: {', '.join(AERO_MODELS)}") from None
-    return model.from_parameters(wing, values)

@@ -28,6 +28,7 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from .aero_registry import AERO_MODELS
 from .wing import WingModel
 
 PACKAGE_DIR = Path(__file__).parent
@@ -73,7 +74,14 @@ except ImportError:
         "by ':'), or a virtual environment with numpy whose bin folder is first on PATH (docs/fmus.md)"
     ) from None
 
-from {package}.slaves.{module} import {model}  # noqa: E402,F401
+from {package}.slaves.{module} import {base}  # noqa: E402,F401
+{subclass}'''
+# A registered aerodynamic model that the slave of its family serves: a subclass naming it.
+MODEL_SUBCLASS = '''
+
+class {model}({base}):
+    MODEL = "{aero_model}"
+    description = {description!r}
 '''
 
 
@@ -83,7 +91,20 @@ class FmuRole:
     model: str           # slave class = model identifier = file stem
     needs_wing: bool
     role: str            # what it is in the system: kinematics, aero or structure
-    aero_model: str | None = None     # an aero FMU's model (fmus.aero_models.AERO_MODELS), if it has one
+    aero_model: str | None = None     # an aero FMU's model (fmus.aero_registry.AERO_MODELS), if it has one
+    base: str | None = None           # the module's class it subclasses for its model (None: ``model`` itself)
+
+    def slave_class(self):
+        """The slave class (the one the entry script defines, for a model's subclass)."""
+        cls = getattr(importlib.import_module(f"{__package__}.slaves.{self.module}"), self.base or self.model)
+        return cls if self.base is None else type(self.model, (cls,), {"MODEL": self.aero_model})
+
+    def entry_script(self, package: str) -> str:
+        subclass = "" if self.base is None else MODEL_SUBCLASS.format(
+            model=self.model, base=self.base, aero_model=self.aero_model,
+            description=AERO_MODELS[self.aero_model].description)
+        return ENTRY_SCRIPT.format(model=self.model, package=package, module=self.module,
+                                   base=self.base or self.model, subclass=subclass)
 
 
 ROLES = {
@@ -93,6 +114,10 @@ ROLES = {
     "structure": FmuRole("modal_structure", "ModalStructure", needs_wing=True, role="structure"),
     "table": FmuRole("table_load", "TableLoad", needs_wing=True, role="aero"),
 }
+# Every other registered aerodynamic model of the BET family: an FMU of the BET slave, named after it.
+ROLES.update({name: FmuRole("bet_load", model.model_identifier, needs_wing=True, role="aero", aero_model=name,
+                            base="BetLoad")
+              for name, model in AERO_MODELS.items() if name not in ROLES})
 
 
 def shipped_sources() -> list[Path]:
@@ -349,7 +374,7 @@ def _build_with_installed_pythonfmu(wing: Path, out_dir: Path, roles, table, kin
             staged_wing = stage / "wing.npz"
             shutil.copy2(wing, staged_wing)
             script = stage / f"flapfsi_{name}_{digest}.py"
-            script.write_text(ENTRY_SCRIPT.format(model=role.model, package=package, module=role.module))
+            script.write_text(role.entry_script(package))
             files = [pkg_dir] + ([staged_wing] if role.needs_wing else [])
             if name == "kinematics" and kinematics_table is not None:
                 from .kinematics import kinematics_table as read_kinematics
@@ -368,8 +393,7 @@ def _build_with_installed_pythonfmu(wing: Path, out_dir: Path, roles, table, kin
                     canSerializeFMUstate=True))
             finally:
                 _forget_staged(script.stem, package)
-            slave = getattr(importlib.import_module(f"{__package__}.slaves.{role.module}"), role.model)
-            install_shim(built[name], role.model, shim, slave.FEEDTHROUGH)
+            install_shim(built[name], role.model, shim, role.slave_class().FEEDTHROUGH)
     shim_dir.cleanup()
     return built
 

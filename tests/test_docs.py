@@ -28,9 +28,12 @@ def test_parameter_table_matches_the_model_descriptions(hawkmoth_fmus):
     for role, path in hawkmoth_fmus.items():
         for v in fmpy.read_model_description(str(path)).modelVariables:
             if v.causality == "parameter" and not re.match(r".*\[[2-9]\]$", v.name):
-                (spanwise if role == "bet_spanwise" else declared)[(role, v.name)] = v
-    # the spanwise BET has exactly the BET's parameters (docs/scenarios.md says so, once)
-    assert {("bet", name) for _, name in spanwise} == {k for k in declared if k[0] == "bet"}
+                (spanwise.setdefault(role, {}) if role in ("bet_spanwise", "bet_doubled_lift") else declared)[
+                    (role, v.name) if role not in ("bet_spanwise", "bet_doubled_lift") else v.name] = v
+    # the spanwise BET and the example model have exactly the BET's parameters (docs/scenarios.md says so)
+    assert set(spanwise) == {"bet_spanwise", "bet_doubled_lift"}
+    for names in spanwise.values():
+        assert {("bet", name) for name in names} == {k for k in declared if k[0] == "bet"}
     assert set(documented) == set(declared)
     for key, (kind, variability, line) in documented.items():
         v = declared[key]

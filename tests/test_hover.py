@@ -91,7 +91,8 @@ def test_wing_override_and_build_command(tmp_path, hawkmoth_wing, hawkmoth_fmus,
     np.savez(stiffer, f_n=np.array([90.0, 120.0]), **arrays)
     assert main(["build", "--wing", str(stiffer), "--out", str(tmp_path / "fmus")]) == 0
     assert {p.name for p in (tmp_path / "fmus").glob("*.fmu")} == {
-        "KinematicsDriver.fmu", "BetLoad.fmu", "BetLoadSpanwise.fmu", "ModalStructure.fmu", "TableLoad.fmu"}
+        "KinematicsDriver.fmu", "BetLoad.fmu", "BetLoadSpanwise.fmu", "ModalStructure.fmu", "TableLoad.fmu",
+        "BetLoadDoubledLift.fmu"}
     assert main(["--build-dir", str(tmp_path / "fmus"), "run", str(REPO / "scenarios" / "hover.toml"),
                  "--wing", str(stiffer), "--out", str(tmp_path / "run")]) == 0
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())

@@ -320,7 +320,8 @@ def test_three_concurrent_first_builds_of_a_new_wing(tmp_path, hawkmoth_wing):
     assert len(fmus) == 1                                    # one build, shared
     cache = Path(next(iter(fmus))).parent
     assert sorted(p.name for p in cache.glob("*.fmu")) == [
-        "BetLoad.fmu", "BetLoadSpanwise.fmu", "KinematicsDriver.fmu", "ModalStructure.fmu", "TableLoad.fmu"]
+        "BetLoad.fmu", "BetLoadDoubledLift.fmu", "BetLoadSpanwise.fmu", "KinematicsDriver.fmu", "ModalStructure.fmu",
+        "TableLoad.fmu"]
     assert not list(cache.glob(".build-*")) and not list(cache.glob("*.tmp"))
 
 

@@ -6,8 +6,9 @@ from dataclasses import fields
 import numpy as np
 from pythonfmu.default_experiment import DefaultExperiment
 
-from ..aero_models import bet_coefficients
-from ..bet import AeroCoefficients, blade_elements, modal_forces, step_mean_forces, strip_loads, wing_loads
+from ..aero_models import BetModel
+from ..aero_registry import AERO_MODELS
+from ..bet import AeroCoefficients, blade_elements
 from ..sampled import SampleHistory
 from ._base import FlapFsiSlave, all_finite, require, require_finite
 
@@ -16,8 +17,13 @@ MAX_STRIPS = 2000
 
 
 class BetLoad(FlapFsiSlave):
-    description = ("Quasi-steady blade-element aerodynamics with added mass; modal forces Q_k (Eq. 16); "
-                   "optionally two-way (the wing's elastic motion acts on the air)")
+    """The FMU of an aerodynamic model of the BET family (``MODEL``, a name of
+    fmus.aero_registry.AERO_MODELS): its loads, step means and physical results come from the
+    model, the FMI variables and their checks from here. fmus.build makes a subclass of it for
+    each registered model of the family."""
+
+    MODEL = "bet"
+    description = BetModel.description
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.08, step_size=4e-4)
     INPUTS = ("Omega", "dOmega", "V_inf", "q", "dq", "ddq")
     # refresh(): the instantaneous loads follow the inputs set; Q_mean is the last step's mean
@@ -45,6 +51,7 @@ class BetLoad(FlapFsiSlave):
         self.F_N = 0.0
         self.inputs_at_step_end = False
         self._elements = None
+        self._model = None
         self._loads_now = None        # () -> the strip loads of the instant Q belongs to
         # the input samples, for the step mean: Omega, dOmega, V_inf, q, dq, ddq
         self.history = SampleHistory(2, 9 + 3 * n)
@@ -83,7 +90,14 @@ class BetLoad(FlapFsiSlave):
         self.derive_outputs(("F_w", "M_w", "P_aero"), self._physical)
 
     def _coefficients(self) -> AeroCoefficients:
-        return bet_coefficients({f.name: getattr(self, f.name) for f in fields(AeroCoefficients)})
+        return AERO_MODELS[self.MODEL].coefficients({f.name: getattr(self, f.name) for f in fields(AeroCoefficients)})
+
+    def _aero(self):
+        """The model of the current coefficients and strips (made anew only when either changed)."""
+        model = self._model
+        if model is None or model.coef is not self._coef or model.elements is not self._elements:
+            model = self._model = AERO_MODELS[self.MODEL](self.wing, self._coef, elements=self._elements)
+        return model
 
     def _prepare(self) -> None:
         """Coefficients up to date with the parameters; the inputs finite (else refused by name)."""
@@ -98,10 +112,11 @@ class BetLoad(FlapFsiSlave):
 
     def _evaluate(self) -> None:
         self._prepare()
-        elastic = self._elements.elastic_motion(self.q, self.dq, self.ddq) if self.two_way else None
+        model = self._aero()
+        elastic = model.elastic_motion(self.q, self.dq, self.ddq) if self.two_way else None
         with np.errstate(all="ignore"):       # an overflow is refused by check_outputs, with its inputs
-            loads = strip_loads(self._elements, self._coef, self.Omega, self.dOmega, elastic, self.V_inf)
-            Q, self.F_N = modal_forces(self._elements, loads)
+            loads = model.strip_loads(self.Omega, self.dOmega, elastic, self.V_inf)
+            Q, self.F_N = model.modal_forces(loads)
         self.Q[:] = Q
         self._loads_now = lambda: loads
         self.outputs_changed()
@@ -109,14 +124,14 @@ class BetLoad(FlapFsiSlave):
     def _physical(self) -> None:
         """F_w, M_w, P_aero of the instant Q belongs to (the inputs last set), from the strip
         loads Q was worked out from (after a restored state, from those inputs again)."""
-        el = self._elements
+        model = self._aero()
         with np.errstate(all="ignore"):
             if self._loads_now is None:
-                elastic = el.elastic_motion(self.q, self.dq, self.ddq) if self.two_way else None
-                loads = strip_loads(el, self._coef, self.Omega, self.dOmega, elastic, self.V_inf)
+                elastic = model.elastic_motion(self.q, self.dq, self.ddq) if self.two_way else None
+                loads = model.strip_loads(self.Omega, self.dOmega, elastic, self.V_inf)
             else:
                 loads = self._loads_now()
-            F_w, M_w, self.P_aero = wing_loads(el, loads, self.Omega, self.V_inf, self.dq if self.two_way else None)
+            F_w, M_w, self.P_aero = model.wing_loads(loads, self.Omega, self.V_inf, self.dq if self.two_way else None)
         self.F_w[:], self.M_w[:] = F_w, M_w
 
     def _sample(self, t: float) -> None:
@@ -157,9 +172,8 @@ class BetLoad(FlapFsiSlave):
         self._sample(t + h if self.inputs_at_step_end else t)
         history = self.history
         with np.errstate(all="ignore"):     # an overflow is refused by check_outputs, with its inputs
-            Q_mean, _, Q, self.F_N, self._loads_now = step_mean_forces(
-                self._elements, self._coef, lambda f: history.at(t, h, f), self.two_way,
-                now=1.0 if self.inputs_at_step_end else 0.0, instant=True)
+            Q_mean, _, Q, self.F_N, self._loads_now = self._aero().step_mean_forces(
+                lambda f: history.at(t, h, f), self.two_way, now=1.0 if self.inputs_at_step_end else 0.0, instant=True)
         self.Q[:] = Q
         self.Q_mean[:] = Q_mean
         self.outputs_changed()

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..bet import spanwise_force_centre, strip_loads
+from ..aero_models import spanwise_force_centre
 from ._base import require
 from .bet_load import BetLoad
 
@@ -32,10 +32,11 @@ class BetLoadSpanwise(BetLoad):
                   "(held where no strip carries a normal force)")
 
     def _spanwise(self) -> None:
-        el = self._elements
-        elastic = el.elastic_motion(self.q, self.dq, self.ddq) if self.two_way else None
+        model = self._aero()
+        el = model.elements
+        elastic = model.elastic_motion(self.q, self.dq, self.ddq) if self.two_way else None
         with np.errstate(all="ignore"):
-            loads = strip_loads(el, self._coef, self.Omega, self.dOmega, elastic, self.V_inf)
+            loads = model.strip_loads(self.Omega, self.dOmega, elastic, self.V_inf)
         self.dF_N[:], self.x_cp[:], self.r[:] = loads.dF_N, loads.x_cp, el.r
         r_F = spanwise_force_centre(el.r, loads.dF_N)
         if r_F is not None:

@@ -1,0 +1,24 @@
+"""The aerodynamic models flapfsi builds an FMU for and its studies evaluate, by name.
+
+Registering a model is one line here; its FMU (built-in name = the model's name) is made by
+fmus.build from the slave that serves its family (the BET's: fmus/slaves/bet_load.py).
+"""
+from __future__ import annotations
+
+from .aero_example import DoubledLiftBet
+from .aero_models import AeroModel, BetModel
+from .wing import WingModel
+
+AERO_MODELS: dict[str, type] = {
+    BetModel.name: BetModel,
+    DoubledLiftBet.name: DoubledLiftBet,        # the example of docs/architecture.md
+}
+
+
+def aero_model(kind: str, wing: WingModel, values: dict) -> AeroModel:
+    """The registered model ``kind`` set by an FMU's parameter ``values``."""
+    try:
+        model = AERO_MODELS[kind]
+    except KeyError:
+        raise ValueError(f"no aerodynamic model {kind!r}; registered: {', '.join(AERO_MODELS)}") from None
+    return model.from_parameters(wing, values)

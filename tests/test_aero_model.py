@@ -1,0 +1,59 @@
+"""The example aerodynamic model (fmus/aero_example.py: the BET with CLmax doubled), added in three
+files, runs through every tool that takes the built-in BET: ``run``, ``reference``, ``accuracy``
+and ``ssp export``, and its loads are the BET's with the coefficient doubled by hand."""
+import zipfile
+
+import numpy as np
+import pytest
+
+import flapfsi
+from flapfsi.cli import main
+from flapfsi.fmus.aero_registry import AERO_MODELS
+from tests.support import scenario_copy
+
+
+@pytest.fixture()
+def doubled(tmp_path):
+    """hover.toml on 3 wingbeats, its aerodynamic FMU the example model."""
+    path = scenario_copy(tmp_path, "hover", **{'fmu = "bet"': 'fmu = "bet_doubled_lift"',
+                                              "wingbeats = 25": "wingbeats = 3"})
+    return flapfsi.load_scenario(path, build_dir=tmp_path / "build")
+
+
+def test_the_example_model_is_the_bet_with_its_lift_coefficient_doubled_bit_for_bit(doubled, tmp_path):
+    """Against the plain BET FMU given CLmax = 2 x 1.68 (an independent route to the same loads)."""
+    assert AERO_MODELS["bet_doubled_lift"].coefficients({"CLmax": 1.68}).CLmax == 3.36
+    ours = flapfsi.run(doubled, tmp_path / "doubled")
+    by_hand = flapfsi.run(_plain_bet(tmp_path, 3.36), tmp_path / "plain")
+    for name in ("aero.Q", "aero.F_N", "structure.q", "aero.P_aero"):
+        np.testing.assert_array_equal(ours[name], by_hand[name])
+    plain = flapfsi.run(_plain_bet(tmp_path, 1.68), tmp_path / "bet")
+    assert not np.allclose(ours["aero.Q"], plain["aero.Q"], rtol=1e-3)      # the model is not the BET
+    assert ours.summary["fmus"]["aero"]["model"] == "BetLoadDoubledLift"
+
+
+def _plain_bet(tmp_path, CLmax: float):
+    path = scenario_copy(tmp_path, "hover", **{"wingbeats = 25": "wingbeats = 3", "CLmax = 1.68": f"CLmax = {CLmax}"})
+    return flapfsi.load_scenario(path, build_dir=tmp_path / "build")
+
+
+def test_reference_and_accuracy_take_the_example_model(doubled, tmp_path):
+    """The monolithic solution evaluates the same model (no FMI): the co-simulated harmonics agree
+    with it as the BET's do (docs/accuracy.md: 100 steps a wingbeat, below 1 %)."""
+    run = flapfsi.run(doubled, tmp_path / "run")
+    reference = flapfsi.reference(doubled, tmp_path / "reference")
+    for k in (1, 2):
+        ours, theirs = run.harmonic(f"aero.Q[{k}]", 1), reference.harmonic(f"aero.Q[{k}]", 1)
+        assert abs(ours - theirs) < 1e-2 * abs(theirs), (k, ours, theirs)
+    plain = flapfsi.reference(_plain_bet(tmp_path, 3.36), tmp_path / "plain")
+    np.testing.assert_array_equal(reference["aero.Q"], plain["aero.Q"])
+    study = flapfsi.accuracy(doubled, steps=(25, 50), input_orders=(2,), out=tmp_path / "accuracy")
+    coarse, fine = study.rows
+    assert fine["relative"] < coarse["relative"] < 0.1, study.rows           # converges on the model's reference
+
+
+def test_ssp_export_carries_the_example_models_fmu(doubled, tmp_path):
+    out = tmp_path / "doubled.ssp"
+    assert main(["--build-dir", str(tmp_path / "build"), "ssp", "export", str(doubled.file), "--out", str(out)]) == 0
+    with zipfile.ZipFile(out) as z:
+        assert any(n.endswith("BetLoadDoubledLift.fmu") for n in z.namelist()), z.namelist()
