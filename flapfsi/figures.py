@@ -23,7 +23,7 @@ import numpy as np
 from flapfsi.fmus.aero_models import spanwise_force_centre
 from flapfsi.orchestrator.outputs import save_figure, write_atomic
 from flapfsi.plotting import pyplot
-from flapfsi.runs import Run
+from flapfsi.runs import RunData as Run
 from flapfsi.runs import load_run as read_run
 
 

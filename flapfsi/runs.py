@@ -1,5 +1,6 @@
-"""A run's results in memory: one ``Run`` for a run just made, one read back (``load_run``, the one
-reader of a run folder), and what the figures, tables and report read of it."""
+"""A run's results in memory, for a run just made or read back (``load_run``, the one reader of a
+run folder): what the figures, tables and report read of it. The API's ``flapfsi.Run`` is this
+class with its figures (flapfsi.api.running)."""
 from __future__ import annotations
 
 import re
@@ -10,7 +11,7 @@ import numpy as np
 from flapfsi.orchestrator.recorder import read_results
 
 
-class Run:
+class RunData:
     """A run's time series by variable name, its summary, harmonics and physical results.
 
     ``run["structure.q[1]"]`` is one column; ``run["structure.q"]`` an FMI array's elements as
@@ -157,38 +158,6 @@ class Run:
         """Forces, lift, power, deflection, twist and the energy balance (docs/conventions.md)."""
         return self.summary.get("physical", {})
 
-    def plot(self, out=None, physical: bool = False, others=()) -> list[Path]:
-        """The figures of ``flapfsi plot`` of this run (docs/figures.md).
-
-        Parameters
-        ----------
-        out : str or Path, optional
-            Folder for the PNGs and the CSVs of their data (default ``<folder>/figures``).
-        physical : bool
-            What the wing does instead (``flapfsi plot --physical``): deflection, twist, lift, power.
-        others : sequence of Run or paths
-            Runs overlaid (this one is the reference responses are normalised by).
-
-        Returns
-        -------
-        list of Path
-            The files written.
-
-        Raises
-        ------
-        FigureError
-            A run kept in memory only (run it with ``out=``), or a run folder that cannot be read.
-        """
-        from flapfsi.figures import FigureError, plot_physical, plot_runs
-        if self.folder is None:
-            raise FigureError("this run was kept in memory only: run it with out=FOLDER to draw it")
-        folders = [self.folder] + [o.folder if isinstance(o, Run) else Path(o) for o in others]
-        out = Path(out) if out is not None else self.folder / "figures"
-        if physical:
-            return plot_physical(folders, out, scenarios=[self.scenario] + [
-                o.scenario if isinstance(o, Run) else None for o in others])
-        return plot_runs(folders, out)
-
     def to_pandas(self):
         """The time series as a ``pandas.DataFrame`` indexed by time (pandas must be installed).
 
@@ -204,7 +173,7 @@ class Run:
         return f"<Run {self.summary.get('title', '')!r}: {len(self.time)} rows of {len(self.columns)} columns{where}>"
 
 
-def load_run(folder) -> Run:
+def load_run(folder, cls: type | None = None) -> RunData:
     """A finished run folder as a `Run`.
 
     Parameters
@@ -214,7 +183,7 @@ def load_run(folder) -> Run:
 
     Returns
     -------
-    Run
+    RunData (``cls``, a subclass of it, if given)
 
     Raises
     ------
@@ -239,4 +208,4 @@ def load_run(folder) -> Run:
         raise OutputError(f"{folder / 'summary.json'}: not a run's summary (a JSON object is expected)")
     if names[:1] != ["time"]:
         raise OutputError(f"{folder / 'results.csv'}: not a run's results (its first column is not time)")
-    return Run(names, None, summary, folder)
+    return (cls or RunData)(names, None, summary, folder)

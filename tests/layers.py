@@ -6,6 +6,10 @@
                                    of third-party code only numpy and pythonfmu (what the FMUs ship)
     the studies of the equations   (model, harmonic balance and Floquet, the monolithic solution)
                                    import no FMI: not the master, not fmpy
+    flapfsi.cli (the command)      imports the application only through its public API
+                                   (flapfsi.api and its modules); of the layers below only the
+                                   signal handling (orchestrator.interrupts), on before anything loads
+    the application                has no import cycle (``cycles``)
 
 Every import counts, including those inside functions (a lazy import still couples the layers).
 import-linter cannot see this project's layout (fmus/ and orchestrator/ are mapped into the
@@ -25,6 +29,7 @@ STDLIB = set(sys.stdlib_module_names)
 FMU_THIRD_PARTY = {"numpy", "pythonfmu"}
 BUILD_TIME = {"flapfsi.fmus.build": {"fmpy"}}     # the builder is not shipped; it finds fmpy's C headers
 # Studies that are plain mathematics on a physics-level model: no FMI, no master.
+CLI_MAY_IMPORT = ("flapfsi.api", "flapfsi.cli", "flapfsi.orchestrator.interrupts")
 PURE = {"flapfsi.flight", "flapfsi.studies.model", "flapfsi.studies.analysis", "flapfsi.studies.monolithic", "flapfsi.studies.direct"}
 
 
@@ -81,17 +86,92 @@ def violations(module: str, source: str, is_package: bool = False) -> list[str]:
             found.append(f"{module}:{line}: imports {target}: the master knows FMI, not the {other}")
         elif module in PURE and (other == "orchestrator" or top == "fmpy" or (other == "app" and target not in PURE)):
             found.append(f"{module}:{line}: imports {target}: a study of the equations needs no FMI")
+        elif (module == "flapfsi.cli" or module.startswith("flapfsi.cli.")) and other is not None and not any(
+                target == a or target.startswith(a + ".") for a in CLI_MAY_IMPORT):
+            found.append(f"{module}:{line}: imports {target}: the command line goes through the public API "
+                         f"(flapfsi.api)")
+    return found
+
+
+def app_graph(sources: dict[str, tuple[str, bool]]) -> dict[str, set[str]]:
+    """Application module -> the application modules it imports (any import, lazy ones too;
+    ``from flapfsi import tables`` counts as importing ``flapfsi.tables``), from ``{module: (source,
+    is_package)}``."""
+    known = set(sources)
+    graph = {}
+    for module, (source, is_package) in sources.items():
+        edges = set()
+        for node in ast.walk(ast.parse(source)):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = imports(ast.unparse(node) + "\n", module, is_package)[0][1]
+                names = [f"{base}.{a.name}" for a in node.names]
+            for name in names:
+                while name and name not in known:
+                    name = name.rpartition(".")[0]
+                # a package's own submodules import it first whatever they name: no edge back to it
+                if name and name != module and layer(name) == "app" and not module.startswith(name + "."):
+                    edges.add(name)
+        graph[module] = edges
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The import cycles of ``graph``: its strongly connected components of more than one module
+    (or a module importing itself), each sorted (Tarjan's algorithm, iterative)."""
+    index, low, on, stack, found, counter = {}, {}, set(), [], [], [0]
+    for root in graph:
+        if root in index:
+            continue
+        work = [(root, iter(sorted(graph[root])))]
+        index[root] = low[root] = counter[0]
+        counter[0] += 1
+        stack.append(root)
+        on.add(root)
+        while work:
+            v, edges = work[-1]
+            w = next(edges, None)
+            if w is not None:
+                if w not in graph:
+                    continue
+                if w not in index:
+                    index[w] = low[w] = counter[0]
+                    counter[0] += 1
+                    stack.append(w)
+                    on.add(w)
+                    work.append((w, iter(sorted(graph[w]))))
+                elif w in on:
+                    low[v] = min(low[v], index[w])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[v])
+            if low[v] == index[v]:
+                component = []
+                while True:
+                    w = stack.pop()
+                    on.discard(w)
+                    component.append(w)
+                    if w == v:
+                        break
+                if len(component) > 1:
+                    found.append(sorted(component))
     return found
 
 
 def check(repo: Path = REPO) -> list[str]:
-    found = []
+    found, app = [], {}
     for folder in FOLDERS:
         for path in sorted((repo / folder).rglob("*.py")):
             module = module_name(path)
             allowed = BUILD_TIME.get(module, set())
             found += [v for v in violations(module, path.read_text(), path.name == "__init__.py")
                       if not any(f"imports {a}" in v for a in allowed)]
+            if layer(module) == "app":
+                app[module] = (path.read_text(), path.name == "__init__.py")
+    found += [f"import cycle in the application: {' -> '.join(c)}" for c in cycles(app_graph(app))]
     return found
 
 

@@ -255,7 +255,7 @@ def test_sweep_plot_of_a_missing_folder(tmp_path, build, capsys):
 
 
 def test_an_internal_error_is_one_line_and_a_report(tmp_path, build, capsys, monkeypatch):
-    monkeypatch.setattr("flapfsi.tables.compare", lambda *runs: {}["boom"])     # a bug under the command
+    monkeypatch.setattr("flapfsi.api.tables.compare", lambda *runs: {}["boom"])     # a bug under the command
     monkeypatch.setenv("TMPDIR", str(tmp_path))
     monkeypatch.setattr("tempfile.tempdir", None)
     code, _, err = run_cli(build, capsys, "compare", "a", "b")

@@ -20,6 +20,8 @@ def test_the_tree_keeps_its_layers():
     ("flapfsi.fmus.modal", "import scipy.integrate\n", "ship only numpy, pythonfmu and the standard library"),
     ("flapfsi.fmus.slaves.bet_load", "from ...cli import main\n", "must not depend on the app"),
     ("flapfsi.studies.analysis", "from flapfsi.studies.reference import one_way_model\n", "needs no FMI"),
+    ("flapfsi.cli.table", "def f():\n    from flapfsi.tables import from_run\n", "goes through the public API"),
+    ("flapfsi.cli.run", "from flapfsi.orchestrator.master import Master\n", "goes through the public API"),
 ])
 def test_the_check_catches_a_bad_edge(module, source, words):
     found = layers.violations(module, source)
@@ -27,7 +29,9 @@ def test_the_check_catches_a_bad_edge(module, source, words):
 
 
 def test_allowed_edges_pass():
-    assert layers.violations("flapfsi.cli", "from flapfsi.orchestrator.master import Master\n"
+    assert layers.violations("flapfsi.cli", "import flapfsi.api\nfrom flapfsi.api.tables import from_run\n"
+                             "from flapfsi.cli.common import say\nimport flapfsi.orchestrator.interrupts as i\n") == []
+    assert layers.violations("flapfsi.api.running", "from flapfsi.orchestrator.master import Master\n"
                              "from flapfsi.fmus.build import build_fmus\n") == []
     assert layers.violations("flapfsi.fmus.slaves.bet_load", "from ..bet import strip_loads\nimport numpy\n") == []
 
@@ -45,3 +49,20 @@ def test_no_function_is_longer_than_80_lines():
                     if n > MAX_LINES:
                         long.append(f"{path.relative_to(REPO)}:{node.lineno} {node.name} ({n} lines)")
     assert long == [], "\n".join(long)
+
+
+def test_the_check_catches_an_import_cycle_in_the_application():
+    """library and physical imported each other (lazily, inside functions: still a cycle)."""
+    sources = {
+        "flapfsi.library": ("def check():\n    from flapfsi.physical import flight_problems\n", False),
+        "flapfsi.physical": ("def wing():\n    from flapfsi import library\n", False),
+        "flapfsi.figures": ("from flapfsi.runs import RunData\n", False),
+        "flapfsi.runs": ("import numpy\n", False),
+        "flapfsi.cli": ("def main():\n    from flapfsi.cli import run\n", True),
+        "flapfsi.cli.run": ("from flapfsi.cli.common import say\n", False),
+        "flapfsi.cli.common": ("", False),
+    }
+    assert layers.cycles(layers.app_graph(sources)) == [["flapfsi.library", "flapfsi.physical"]]
+    sources["flapfsi.runs"] = ("def plot():\n    from flapfsi.figures import plot_runs\n", False)
+    assert sorted(layers.cycles(layers.app_graph(sources))) == [["flapfsi.figures", "flapfsi.runs"],
+                                                               ["flapfsi.library", "flapfsi.physical"]]

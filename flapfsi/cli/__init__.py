@@ -13,7 +13,7 @@ import time
 import traceback
 from pathlib import Path
 
-from flapfsi.orchestrator import interrupts  # light: the rest is imported with the handlers on
+import flapfsi.orchestrator.interrupts as interrupts  # light: the rest is imported with the handlers on
 
 
 def main(argv=None) -> int:
@@ -56,8 +56,8 @@ def console() -> None:
 
 
 def _arguments(argv):
+    from flapfsi.api.support import DEFAULT_BUILD
     from flapfsi.cli import kinematics, plot, run, ssp, study, sweep, table, wing
-    from flapfsi.library import DEFAULT_BUILD
     parser = argparse.ArgumentParser(prog="flapfsi", description=(
         "FMI co-simulation of flapping, flexible insect wings: kinematics, blade-element "
         "aerodynamics and a modal structure, each an FMU, stepped by a Python master."))
@@ -71,12 +71,8 @@ def _arguments(argv):
 
 def _dispatch(args) -> int:
     """Run the subcommand; the errors a user can cause become one line and an exit status."""
+    from flapfsi.api.errors import FmuError, OutputError, RunError, RunInterrupted, ScenarioError, SspError
     from flapfsi.cli.common import say
-    from flapfsi.orchestrator.fmi import FmuError
-    from flapfsi.orchestrator.master import RunError, RunInterrupted
-    from flapfsi.orchestrator.outputs import OutputError
-    from flapfsi.orchestrator.scenario import ScenarioError
-    from flapfsi.ssp import SspError
     try:
         with interrupts.handled():
             return args.func(args)

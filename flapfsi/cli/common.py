@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from flapfsi.progress import progress  # noqa: F401 - the one progress bar, for the command modules
+from flapfsi.api.support import progress  # noqa: F401 - the one progress bar, for the command modules
 
 RUNS = Path("runs")
 
@@ -23,7 +23,7 @@ def output(args, source, name: str = "") -> Path:
 
 
 def library(args):
-    from flapfsi.library import FlapFsiLibrary
+    from flapfsi.api.support import FlapFsiLibrary
     return FlapFsiLibrary(Path(args.build_dir))
 
 
@@ -37,7 +37,7 @@ def scenario(args, path=None):
 def plain(text: str) -> str:
     """``text`` with its control characters escaped, line by line: what a file, an FMU's log or a
     stored cache says reaches the terminal as text, never as an escape sequence."""
-    from flapfsi.orchestrator.schema import printable
+    from flapfsi.api.support import printable
     return "\n".join(printable(line) for line in str(text).split("\n"))
 
 

@@ -7,21 +7,22 @@ from flapfsi.cli.common import count, output, positive
 
 
 def cmd_check(args) -> int:
-    from flapfsi.kinematics_tools import describe
+    from flapfsi.api.tools import describe_kinematics as describe
     print(describe(args.file, args.f))
     return 0
 
 
 def cmd_plot(args) -> int:
-    from flapfsi.kinematics_tools import load_kinematics, plot
+    from flapfsi.api.tools import load_kinematics
+    from flapfsi.api.tools import plot_kinematics as plot
     kin, label = load_kinematics(args.file, args.f)
     print(plot(kin, label, output(args, args.file, ".png")))
     return 0
 
 
 def cmd_from_fourier(args) -> int:
-    from flapfsi.kinematics_tools import fourier_from_file, write_kinematics_table
-    from flapfsi.orchestrator.scenario import read_toml
+    from flapfsi.api.support import read_toml
+    from flapfsi.api.tools import fourier_from_file, write_kinematics_table
     k = fourier_from_file(args.file)
     source = read_toml(Path(args.file)).get("source", f"Fourier coefficients in {Path(args.file).name}")
     print(write_kinematics_table(args.out, k, str(source), samples=args.samples))

@@ -7,7 +7,7 @@ from flapfsi.cli.common import count, fail, library, output, positive, progress
 
 
 def cmd_plot(args) -> int:
-    from flapfsi.figures import FigureError, plot_physical, plot_runs, plot_spanwise
+    from flapfsi.api.figures import FigureError, plot_physical, plot_runs, plot_spanwise
     out = output(args, args.runs[0], "figures")
     formats = ("png", "svg") if args.svg else ("png",)
     try:
@@ -27,9 +27,8 @@ def cmd_plot(args) -> int:
 
 
 def cmd_animate(args) -> int:
-    from flapfsi.animation import animate
+    from flapfsi.api.figures import FigureError, animate
     from flapfsi.cli.common import warn
-    from flapfsi.figures import FigureError
     try:
         path = animate(args.run, output(args, args.run, "figures/wing.gif"), scale=args.scale, frames=args.frames,
                        on_warning=warn)
@@ -40,7 +39,7 @@ def cmd_animate(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from flapfsi.paper_report import build_report
+    from flapfsi.api.figures import build_report
     with progress("report: runs and studies") as update:
         path = build_report(Path(args.out), library(args), reuse=not args.rerun, on_progress=update,
                             sweep=Path(args.sweep) if args.sweep else None,

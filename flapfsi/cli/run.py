@@ -6,13 +6,13 @@ import tempfile
 from pathlib import Path
 
 import flapfsi.api
+from flapfsi.api.errors import RunInterrupted
 from flapfsi.cli.common import add_wing_option, output, progress, say, scenario, warn
 from flapfsi.cli.summary import fmu_provenance, format_summary
-from flapfsi.orchestrator.master import RunInterrupted
 
 
 def cmd_build(args) -> int:
-    from flapfsi.library import DEFAULT_WING
+    from flapfsi.api.support import DEFAULT_WING
     built = flapfsi.api.build_fmus(args.wing, args.out or args.build_dir, table=args.table,
                                    kinematics_table=args.kinematics_table)
     for name, path in built.items():
@@ -22,7 +22,7 @@ def cmd_build(args) -> int:
 
 
 def cmd_crosscheck(args) -> int:
-    from flapfsi.crosscheck import write_crosscheck
+    from flapfsi.api.tools import write_crosscheck
     with tempfile.TemporaryDirectory() as tmp:
         for role, folder in write_crosscheck(flapfsi.api.build_fmus(args.wing, tmp), Path(args.out)).items():
             print(f"{role:<11} {folder}")
@@ -74,8 +74,7 @@ def _run(args, sc, out: Path, archive: Path | None = None) -> int:
                 return exc.exit_code
             raise
     if archive is not None:               # the run was of an archive: its summary says which
-        from flapfsi.orchestrator.outputs import write_atomic
-        from flapfsi.orchestrator.recorder import SUMMARY, summary_text
+        from flapfsi.api.support import SUMMARY, summary_text, write_atomic
         summary = {**summary, "archive": str(archive.resolve())}
         write_atomic(out / SUMMARY, summary_text(summary))
         print(f"{archive}: SSP archive, imported as {sc.file}")

@@ -4,8 +4,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import flapfsi.api
+from flapfsi.api.archives import MASTERS, contents
 from flapfsi.cli.common import add_wing_option, output, say, scenario
-from flapfsi.ssp import MASTERS, contents
 
 
 def cmd_export(args) -> int:

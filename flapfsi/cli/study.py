@@ -4,13 +4,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import flapfsi.api
+import flapfsi.orchestrator.interrupts as interrupts
+from flapfsi.api.errors import RunInterrupted
 from flapfsi.cli.common import add_wing_option, count, counts, fail, output, progress, say, scenario
-from flapfsi.orchestrator import interrupts
-from flapfsi.orchestrator.master import RunInterrupted
 
 
 def cmd_analyze(args) -> int:
-    from flapfsi.studies.report import format_analysis, write_analysis
+    from flapfsi.api.tools import format_analysis, write_analysis
     result = flapfsi.api.analyze(scenario(args), args.harmonics)
     print(format_analysis(result))
     print(f"  {write_analysis(result, output(args, args.scenario, '_analysis'))}")
@@ -18,7 +18,7 @@ def cmd_analyze(args) -> int:
 
 
 def cmd_stability_map(args) -> int:
-    from flapfsi.studies.report import map_stability
+    from flapfsi.api.tools import map_stability
     info = map_stability(scenario(args), args.x, args.y, output(args, args.scenario, "_stability.png"), steps=args.steps)
     for k, frac in enumerate(info["unstable_fraction"]):
         print(f"mode {k + 1}: unstable on {100 * frac:.1f} % of the map")
@@ -38,7 +38,7 @@ def cmd_accuracy(args) -> int:
             study = flapfsi.api.accuracy(scenario(args, path), steps=args.steps or (25, 50, 100, 200, 400, 800),
                                          input_orders=args.orders, out=out, on_progress=update)
     except RunInterrupted as exc:
-        from flapfsi.studies.accuracy import write_study
+        from flapfsi.api.tools import write_study
         rows = getattr(exc, "rows", [])
         if rows:
             table, _ = write_study(rows, out, f"{Path(path).name}: co-simulation against the monolithic solution "

@@ -100,7 +100,7 @@ def estimate_text(e: dict | None) -> str:
 
 def fmu_provenance(scenario, ssp: Path) -> list[str]:
     """What running an SSP trusts: its FMUs are programs, run with the user's rights."""
-    from flapfsi.orchestrator.filecache import file_digest
+    from flapfsi.api.support import file_digest
     lines = [f"{ssp}: its {len(scenario.fmus)} FMUs are programs and run with your rights; run archives whose "
              f"source you trust. They are:"]
     for inst, fmu in scenario.fmus.items():

@@ -8,8 +8,8 @@ from flapfsi.cli.common import count, library, output, progress, say
 
 
 def cmd_sweep(args) -> int:
-    from flapfsi.orchestrator.sweep import SchedulerError
-    from flapfsi.sweeps import sweep_plot
+    from flapfsi.api.errors import SchedulerError
+    from flapfsi.api.figures import sweep_plot
     out = output(args, args.sweep)
     with progress(f"sweep {Path(args.sweep).name}") as update:
         def report(c, elapsed, left):
@@ -36,7 +36,7 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_sweep_plot(args) -> int:
-    from flapfsi.sweeps import advance_ratio_plot, sweep_plot
+    from flapfsi.api.figures import advance_ratio_plot, sweep_plot
     print(advance_ratio_plot(Path(args.dir), library(args)) if args.x == "advance-ratio" else sweep_plot(Path(args.dir)))
     return 0
 

@@ -9,20 +9,19 @@ from flapfsi.cli.common import count, library, output, positive
 
 
 def _wing(args):
-    from flapfsi.fmus.wing import WingModel
-    from flapfsi.library import DEFAULT_WING
+    from flapfsi.api.support import DEFAULT_WING, WingModel
     return WingModel.load(Path(args.wing) if getattr(args, "wing", None) else DEFAULT_WING)
 
 
 def _describe(path: Path, wing) -> None:
-    from flapfsi.fmus.aero_table import read_table
+    from flapfsi.api.tables import read_table
     t = read_table(path, wing)
     print(f"{path}: {t.form} table, {t.fractions.size - 1} instants per wingbeat, {t.n_modes} modes"
           + ("" if t.F_N is not None else ", no F_N"))
 
 
 def cmd_from_run(args) -> int:
-    from flapfsi.tables import from_run
+    from flapfsi.api.tables import from_run
     frozen = from_run(args.run_dir, output(args, args.run_dir, f"table_{args.form}.csv"), args.form, library=library(args))
     print(f"{frozen.path}: {frozen.form} table, {frozen.instants} instants per wingbeat, {frozen.n_modes} modes; "
           f"replays the run's Q to {frozen.deviation:.2g} (relative)")
@@ -30,7 +29,7 @@ def cmd_from_run(args) -> int:
 
 
 def cmd_import(args) -> int:
-    from flapfsi.tables import import_cfd
+    from flapfsi.api.tables import import_cfd
     wing = _wing(args)
     _describe(import_cfd(args.csv, args.out, wing, n_strips=args.strips, chordwise=args.chordwise, period=args.period),
               wing)
@@ -38,7 +37,7 @@ def cmd_import(args) -> int:
 
 
 def cmd_paper(args) -> int:
-    from flapfsi.tables import paper_table
+    from flapfsi.api.tables import paper_table
     _describe(paper_table(args.out), _wing(args))
     return 0
 
@@ -49,7 +48,7 @@ def cmd_check(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from flapfsi.tables import compare
+    from flapfsi.api.tables import compare
     print(compare(args.run_a, args.run_b, *args.more))
     return 0
 

@@ -14,7 +14,7 @@ def cmd_from_uvlm(args) -> int:
     # Found, not imported: importing it takes 2.4 s, which a table from the cache does not need.
     if importlib.util.find_spec("pterasoftware") is None:
         return fail(NEEDS_PTERA)
-    from flapfsi.uvlm import UvlmSettings, case_from_scenario, make_table
+    from flapfsi.api.tables import UvlmSettings, case_from_scenario, make_table
     sc = scenario(args)
     nc, ns = args.panels
     settings = UvlmSettings(chordwise=nc, spanwise=ns, wingbeats=args.wingbeats, steps_per_wingbeat=args.steps,

@@ -8,14 +8,14 @@ from flapfsi.cli.common import count, mesh, numbers, output, say
 
 
 def _warnings(path, wing) -> None:
-    from flapfsi.wings.tools import plausibility_warnings
+    from flapfsi.api.tools import plausibility_warnings
     for text in plausibility_warnings(wing):
         say(f"{path}: warning: {text}")
 
 
 def cmd_build(args) -> int:
-    from flapfsi.library import DEFAULT_WING
-    from flapfsi.wings.tools import describe
+    from flapfsi.api.support import DEFAULT_WING
+    from flapfsi.api.tools import describe_wing as describe
     out = Path(args.out) if args.out else DEFAULT_WING      # regenerating the shipped wing is its purpose
     wing = flapfsi.api.build_wing(args.modes, out, adjust_frequencies=not args.keep_frequencies, mesh_cells=args.mesh)
     print(describe(wing, str(out)))
@@ -38,13 +38,13 @@ def cmd_check(args) -> int:
 
 
 def cmd_show(args) -> int:
-    from flapfsi.wings.tools import describe
+    from flapfsi.api.tools import describe_wing as describe
     print(describe(flapfsi.api.load_wing(args.file), args.file))
     return 0
 
 
 def cmd_import(args) -> int:
-    from flapfsi.wings.tools import describe
+    from flapfsi.api.tools import describe_wing as describe
     wing = flapfsi.api.import_wing(args.csv, args.out, frequencies=args.frequencies, zeta=args.zeta,
                                    planform=args.planform, normalise=args.normalise, length_unit=args.length_unit,
                                    mass_unit=args.mass_unit, name=args.name, probes=args.probes)
@@ -54,7 +54,7 @@ def cmd_import(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from flapfsi.wings.tools import plot
+    from flapfsi.api.tools import plot_wing as plot
     print(plot(flapfsi.api.load_wing(args.file), output(args, args.file, ".png"), n_strips=args.strips))
     return 0
 
