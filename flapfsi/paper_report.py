@@ -19,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from flapfsi.figures import CAPTIONS, plot_physical, plot_runs, plot_spanwise
+from flapfsi.figures import CAPTIONS, plot_physical, plot_runs
+from flapfsi.figures_spanwise import plot_spanwise
 from flapfsi.fmus.wing import WingModel
 from flapfsi.library import SCENARIOS as SHIPPED
 from flapfsi.library import FlapFsiLibrary

@@ -58,7 +58,8 @@ def compute(work: Path, build_dir: Path) -> dict:
         out[f"table_{form}_sha256"] = hashlib.sha256("\n".join(rows).encode()).hexdigest()   # (its text names the run's folder)
         out[f"table_{form}_deviation"] = table.deviation
     summaries = {key: runs[name].summary for key, name in paper_report.SCENARIOS.items()}
-    from flapfsi.figures import plot_spanwise, read_table
+    from flapfsi.figures import read_table
+    from flapfsi.figures_spanwise import plot_spanwise
     plot_spanwise(work / "hover_spanwise", work / "spanwise")
     spanwise = read_table(work / "spanwise" / "spanwise.csv")
     summaries["spanwise_r_F_cm"] = 100 * float(spanwise["r_F [m] (time-averaged)"][0])

@@ -612,7 +612,7 @@ def test_any_table_reads_as_a_table_or_a_named_refusal(tmp_path, hawkmoth_wing, 
 def exported_ssp(build, tmp_path_factory):
     from flapfsi.library import FlapFsiLibrary
     from flapfsi.orchestrator.scenario import load_scenario
-    from flapfsi.ssp import export_ssp
+    from flapfsi.ssp_export import export_ssp
     folder = tmp_path_factory.mktemp("ssp")
     path = edited(folder, wingbeats=1, name="hover.toml")
     return export_ssp(load_scenario(path, FlapFsiLibrary(build)), folder / "hover.ssp").read_bytes()
@@ -624,7 +624,8 @@ def test_any_ssp_archive_imports_or_is_refused_by_name(tmp_path, exported_ssp, d
     """Flip, drop, cut or splice bytes of an exported SSP: importing it gives a scenario or an
     SspError naming the archive, never another exception, and nothing is written outside the
     import's own folder (nor left there after a refusal)."""
-    from flapfsi.ssp import SspError, import_ssp
+    from flapfsi.ssp import SspError
+    from flapfsi.ssp_import import import_ssp
     blob = bytearray(exported_ssp)
     for _ in range(data.draw(st.integers(1, 4))):
         kind = data.draw(st.sampled_from(["flip", "cut", "drop", "splice"]))

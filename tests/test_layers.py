@@ -66,3 +66,13 @@ def test_the_check_catches_an_import_cycle_in_the_application():
     sources["flapfsi.runs"] = ("def plot():\n    from flapfsi.figures import plot_runs\n", False)
     assert sorted(layers.cycles(layers.app_graph(sources))) == [["flapfsi.figures", "flapfsi.runs"],
                                                                ["flapfsi.library", "flapfsi.physical"]]
+
+
+MAX_MODULE_LINES = 400
+
+
+def test_no_application_module_is_longer_than_400_lines():
+    """Issue 48: the application in modules by concept (api.py held seven concepts in 947 lines)."""
+    long = [f"{p.relative_to(REPO)} ({n} lines)" for p in sorted((REPO / "flapfsi").rglob("*.py"))
+            if (n := len(p.read_text().splitlines())) > MAX_MODULE_LINES]
+    assert long == [], "\n".join(long)

@@ -12,7 +12,9 @@ from flapfsi.cli import main
 from flapfsi.library import FlapFsiLibrary
 from flapfsi.orchestrator.recorder import read_results
 from flapfsi.orchestrator.scenario import load_scenario
-from flapfsi.ssp import NS, export_ssp, import_ssp, schema_errors
+from flapfsi.ssp import NS, schema_errors
+from flapfsi.ssp_export import export_ssp
+from flapfsi.ssp_import import import_ssp
 from tests.support import REPO, scenario_copy
 
 

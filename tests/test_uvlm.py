@@ -23,9 +23,9 @@ from flapfsi.uvlm import (
     _airplane,
     case_from_scenario,
     force_centre,
-    make_table,
     solve,
 )
+from flapfsi.uvlm_tables import make_table
 
 from .support import SCENARIOS, plate_wing
 

@@ -35,7 +35,7 @@ def export_ssp(scenario: Scenario, out, master: str = "flapfsi", on_note=None) -
         The archive written does not validate (the first schema errors named).
     """
     from flapfsi.ssp import SspError, schema_errors
-    from flapfsi.ssp import export_ssp as export
+    from flapfsi.ssp_export import export_ssp as export
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     path = export(scenario, Path(out), master=master, on_note=on_note)
     errors = schema_errors(path)
@@ -66,5 +66,5 @@ def import_ssp(ssp, out, *, step: float | None = None, build_dir=None) -> Scenar
     ------
     SspError
     """
-    from flapfsi.ssp import import_ssp as extract
+    from flapfsi.ssp_import import import_ssp as extract
     return load_scenario(extract(Path(ssp), Path(out), step=step), build_dir=build_dir)
