@@ -85,13 +85,13 @@ class FlapFsiLibrary:
                 problems.append((f"[fmus.{inst}] fmu", f"{Path(path).name} was built for another wing than this "
                                  f"scenario's ({wing.name}); build it for that wing (flapfsi build --wing "
                                  f"{wing}) or name the wing it was built for in [wing] file"))
-            if sc.fmus[inst].model_description.modelName == "TableLoad" and sc.flap_frequency:
+            if sc.fmus[inst].model_description.modelName == "TableLoad" and sc.frequency:
                 given = {v.name: x for v, x in sc.parameters[inst]}
                 f = float(given.get("f", sc.fmus[inst].scalars["f"].start))
-                if abs(f - sc.flap_frequency) > 1e-9 * sc.flap_frequency:
+                if abs(f - sc.frequency) > 1e-9 * sc.frequency:
                     problems.append((f"[fmus.{inst}.parameters] f", f"{f:g} Hz, but the scenario's flap frequency "
-                                     f"is {sc.flap_frequency:g} Hz: the table's wingbeat would drift against "
-                                     f"the kinematics; set f = {sc.flap_frequency:g}"))
+                                     f"is {sc.frequency:g} Hz: the table's wingbeat would drift against "
+                                     f"the kinematics; set f = {sc.frequency:g}"))
         return problems
 
     # The String parameters of the built-in FMUs that name files (a table to read), by model name:

@@ -39,17 +39,17 @@ class RunInterrupted(RunError):
 
 
 class RunDiverged(RunError):
-    """A run whose recorded harmonic variables still grow over the last wingbeat."""
+    """A run whose recorded harmonic variables still grow over the last period."""
 
 
-GROWTH_LIMIT = 2.0     # max |x| over the last wingbeat against the one before: beyond, not periodic
+GROWTH_LIMIT = 2.0     # max |x| over the last period against the one before: beyond, not periodic
 MAX_INITIAL_SWEEPS = 50   # sweeps of a feedback loop's initial values in initialization mode
 
 
 @dataclass
 class RunResult:
     """A finished run: its folder, recorded columns and summary. The time series are read back
-    from results.csv on first use (a run keeps only the last wingbeat in memory)."""
+    from results.csv on first use (a run keeps only the last period in memory)."""
 
     out_dir: Path
     columns: list[str]
@@ -85,7 +85,7 @@ def new_recorder(sc: Scenario, out_dir: Path, columns: list[str], what: str, kep
 
 
 class SummarySection(Protocol):
-    """What a run's summary gains from its last wingbeat, computed by a caller that knows what
+    """What a run's summary gains from its last period, computed by a caller that knows what
     the variables mean (flapfsi.physical: forces, power, deformation): ``summary[name] =
     section(t, values)`` with the ``columns`` it asks for (those recorded) over the last period."""
 
@@ -398,7 +398,7 @@ class RunEnding:
 def run_summary(sc: Scenario, rec: Recorder, wall: float, stepping, status: str, error, order,
                 steps_done: int, reached: float | None, signum: int | None = None,
                 kind: str = "co-simulation") -> dict:
-    """What summary.json holds: the run, its timing, and the harmonics over the last wingbeat."""
+    """What summary.json holds: the run, its timing, and the harmonics over the last period."""
     summary = {
         "scenario": str(Path(sc.file).resolve()), "identity": sc.identity, "title": sc.title, "kind": kind,
         "tables": sc.source, "data_dirs": [str(Path(d).resolve()) for d in sc.loaded_with[1]],
@@ -412,7 +412,7 @@ def run_summary(sc: Scenario, rec: Recorder, wall: float, stepping, status: str,
                      "connections": [c.text for c in sc.connections]},
         "time": {"start": sc.start, "stop": sc.stop, "step": sc.step, "steps": sc.n_steps,
                  "steps_done": steps_done, "reached": reached},
-        "flap_frequency": sc.flap_frequency, "period": sc.period,
+        "flap_frequency": sc.frequency, "period": sc.period,     # (the summary's key, as the scenario's)
         "wall_time": {"total_s": wall, "stepping_s": stepping,
                       "per_step_us": None if stepping is None else 1e6 * stepping / max(sc.n_steps, 1)},
         "warnings": list(rec.warnings),

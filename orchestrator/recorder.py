@@ -2,7 +2,7 @@
 
 A ``Recorder`` owns a run folder (``outputs.OutputFolder`` rules: lock, atomic files): rows go to
 ``results.csv.part`` in blocks (at most ``BLOCK_ROWS`` rows, or one second, in memory), and only
-the last wingbeat of the variables whose harmonics the summary reports is kept, in a ring buffer.
+the last period of the variables whose harmonics the summary reports is kept, in a ring buffer.
 ``finish`` renames the rows into ``results.csv`` and writes ``summary.json`` into space reserved
 when the run started. A write that fails (disk full, quota) cuts the file back to its last whole
 row and raises ``OutputError``: the rows before are kept and parseable.

@@ -94,19 +94,19 @@ class AutoStep:
 @dataclass(frozen=True)
 class TimeGrid:
     """A run's communication grid: ``n_steps`` steps of ``step`` seconds from ``start`` to
-    ``stop``, and the flap frequency that gives the wingbeat (None without one). Made by the
+    ``stop``, and the frequency of a periodic run (None without one). Made by the
     rules of the [time] table (``time_grid``), also when changed (``with_steps``, ``truncated``)."""
 
     start: float
     stop: float
     step: float
     n_steps: int
-    flap_frequency: float | None
+    frequency: float | None            # 1 / period: [time] flap_frequency's parameter, or 1 / [time] period
     last_step: float | None = None      # ``last_step = "shorten"``: the last step, shorter, that ends at stop
 
     @property
     def period(self) -> float | None:
-        return 1.0 / self.flap_frequency if self.flap_frequency else None
+        return 1.0 / self.frequency if self.frequency else None
 
     def step_size(self, k: int) -> float:
         """The length of step ``k`` (from 0)."""
@@ -116,32 +116,32 @@ class TimeGrid:
         """The time at the end of ``k`` steps: ``start + k step``, and ``stop`` after a shortened last step."""
         return self.stop if self.last_step is not None and k == self.n_steps else self.start + k * self.step
 
-    def with_steps(self, steps_per_wingbeat, file=None) -> TimeGrid:
-        """The same start and stop at ``steps_per_wingbeat`` steps per wingbeat, checked as the
+    def with_steps(self, steps_per_period, file=None) -> TimeGrid:
+        """The same start and stop at ``steps_per_period`` steps per period, checked as the
         scenario file's ``[time] steps_per_wingbeat`` is."""
         key = "[time] steps_per_wingbeat"
         if self.period is None:
             raise ScenarioError(file, key, "needs flap_frequency = \"instance.parameter\"")
-        per = _steps_per_wingbeat(file, key, steps_per_wingbeat)
-        return time_grid(file, self.start, self.stop, self.period / per, self.flap_frequency, key, "[time] stop", per)
+        per = _steps_per_period(file, key, steps_per_period)
+        return time_grid(file, self.start, self.stop, self.period / per, self.frequency, key, "[time] stop", per)
 
     def truncated(self, n_steps: int, file=None) -> TimeGrid:
         """The first ``n_steps`` steps of this grid."""
         n = int(_number(file, "[time] stop", n_steps, positive=True, integer=True))
-        return time_grid(file, self.start, self.start + n * self.step, self.step, self.flap_frequency,
+        return time_grid(file, self.start, self.start + n * self.step, self.step, self.frequency,
                          "[time] step", "[time] stop")
 
 
-def time_grid(file, start: float, stop: float, step: float, f_flap: float | None, step_key: str, stop_key: str,
+def time_grid(file, start: float, stop: float, step: float, frequency: float | None, step_key: str, stop_key: str,
               per: int | None = None, shorten: bool = False) -> TimeGrid:
-    """The grid of [time]'s rules: a step that divides the wingbeat (given as ``per`` steps per
-    wingbeat, checked by _steps_per_wingbeat, or in seconds), resolvable at the run's times, a whole number of at most MAX_STEPS
+    """The grid of [time]'s rules: a step that divides the period (given as ``per`` steps per
+    period, checked by _steps_per_period, or in seconds), resolvable at the run's times, a whole number of at most MAX_STEPS
     steps from start to a later stop. ``step_key``, ``stop_key``: what an error names."""
-    period = 1.0 / f_flap if f_flap else None
+    period = 1.0 / frequency if frequency else None
     if per is None and period is not None:
         ratio = period / step
         if abs(ratio - round(ratio)) > 1e-9 * ratio:
-            raise ScenarioError(file, step_key, f"{step!r} s does not divide the wingbeat "
+            raise ScenarioError(file, step_key, f"{step!r} s does not divide the "
                                 f"period {period!r} s ({ratio:.6g} steps); use steps_per_wingbeat")
     if stop <= start:
         raise ScenarioError(file, stop_key, f"{stop!r} s is not after start {start!r} s")
@@ -157,18 +157,18 @@ def time_grid(file, start: float, stop: float, step: float, f_flap: float | None
     if abs(steps - n_steps) > 1e-9 * steps:
         lo, hi = math.floor(steps), math.ceil(steps)
         if shorten:              # as fmpy does: whole steps, then one shorter step that ends at stop
-            return TimeGrid(float(start), float(stop), float(step), lo + 1, f_flap, stop - (start + lo * step))
+            return TimeGrid(float(start), float(stop), float(step), lo + 1, frequency, stop - (start + lo * step))
         raise ScenarioError(file, "[time] stop", f"{stop - start!r} s is not a whole number of steps of {step!r} s "
                             f"({steps:.6g}): give stop = {start + lo * step:.12g} ({lo} steps) or "
                             f"{start + hi * step:.12g} ({hi} steps), a step that divides the run, or "
                             f"last_step = \"shorten\" (a shorter last step ends at stop, as fmpy's simulate_fmu does)")
-    return TimeGrid(float(start), float(stop), float(step), n_steps, f_flap)
+    return TimeGrid(float(start), float(stop), float(step), n_steps, frequency)
 
 
-def _steps_per_wingbeat(file, key: str, value) -> int:
+def _steps_per_period(file, key: str, value) -> int:
     per = _number(file, key, value, positive=True, integer=True)
     if per > MAX_STEPS:
-        raise ScenarioError(file, key, f"{per} steps per wingbeat: at most {MAX_STEPS}")
+        raise ScenarioError(file, key, f"{per} steps per period: at most {MAX_STEPS}")
     return per
 
 
@@ -200,11 +200,11 @@ class Scenario:
     stop = property(lambda self: self.time.stop)
     step = property(lambda self: self.time.step)
     n_steps = property(lambda self: self.time.n_steps)
-    flap_frequency = property(lambda self: self.time.flap_frequency)
+    frequency = property(lambda self: self.time.frequency)
     period = property(lambda self: self.time.period)
 
     def with_time(self, grid: TimeGrid) -> Scenario:
-        """A copy on another grid of the same wingbeat, its harmonic checks made again.
+        """A copy on another grid of the same period, its harmonic checks made again.
 
         Parameters
         ----------
@@ -216,25 +216,25 @@ class Scenario:
         Scenario
         """
         warnings = [w for w in self.warnings if w not in _harmonic_checks(
-            self.file, self.harmonics, self.orders, self.flap_frequency, self.step, self.stop - self.start)]
-        warnings += _harmonic_checks(self.file, self.harmonics, self.orders, grid.flap_frequency, grid.step,
+            self.file, self.harmonics, self.orders, self.frequency, self.step, self.stop - self.start)]
+        warnings += _harmonic_checks(self.file, self.harmonics, self.orders, grid.frequency, grid.step,
                                      grid.stop - grid.start)
         return dataclasses.replace(self, time=grid, warnings=warnings)
 
-    def with_steps(self, steps_per_wingbeat: int) -> Scenario:
-        """A copy at ``steps_per_wingbeat`` steps per wingbeat (same start and stop), checked by
+    def with_steps(self, steps_per_period: int) -> Scenario:
+        """A copy at ``steps_per_period`` steps per period (same start and stop), checked by
         the scenario file's rules.
 
         Parameters
         ----------
-        steps_per_wingbeat : int
+        steps_per_period : int
             Communication steps in one period.
 
         Returns
         -------
         Scenario
         """
-        return self.with_time(self.time.with_steps(steps_per_wingbeat, self.file))
+        return self.with_time(self.time.with_steps(steps_per_period, self.file))
 
     def with_changes(self, parameters: dict | None = None, tables: dict | None = None) -> Scenario:
         """The scenario loaded again, with every check, from its tables changed.
@@ -494,7 +494,7 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
     tt = _with_default_experiment(file, dict(data.get("time", {})), fmus)
     auto = _auto_step(file, tt)
     grid = _time(file, tt, fmus, parameters)
-    f_flap, step = grid.flap_frequency, grid.step
+    frequency, step = grid.frequency, grid.step
     ct = data.get("coupling", {})
     scheme = ct.get("scheme", "gauss-seidel")
     if scheme not in SCHEMES:
@@ -507,7 +507,7 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
     record = _refs(file, ot, "record", list(fmus), fmus)
     harm = _refs(file, ot, "harmonics", [], fmus)
     record += [r for r in harm if r not in record]
-    if harm and f_flap is None:
+    if harm and frequency is None:
         raise ScenarioError(file, "[output] harmonics", "needs [time] flap_frequency or period to know the period")
     orders = ot.get("orders", [1, 3])
     if not orders or any(n < 1 for n in orders):
@@ -518,7 +518,7 @@ def load_scenario(path, library: FmuLibrary | None = None, library_overrides: di
                   library_table=lib_table, sections=sections, implicit=implicit, auto_step=auto,
                   identity=scenario_identity(file, source, library),
                   source=source, loaded_with=(library, tuple(data_dirs)),
-                  warnings=_harmonic_checks(file, harm, orders, f_flap, step, grid.stop - grid.start))
+                  warnings=_harmonic_checks(file, harm, orders, frequency, step, grid.stop - grid.start))
     if auto is not None:
         names = {f"{i}.{v.name.split('[')[0]}" for i, v in harm}
         for name in auto.on or sorted(names):
@@ -751,27 +751,27 @@ def _refs(file, ot: dict, key: str, default: list, fmus: dict) -> list[tuple[str
     return out
 
 
-def _harmonic_checks(file, harm, orders, f_flap, step, duration) -> list[str]:
+def _harmonic_checks(file, harm, orders, frequency, step, duration) -> list[str]:
     """Refuse harmonics that the sampling cannot give (at or above the Nyquist order, or a run
-    shorter than one wingbeat); warn when the highest has few samples per period."""
+    shorter than one period); warn when the highest has few samples per period."""
     if not harm:
         return []
-    per_period = (1.0 / f_flap) / step
+    per_period = (1.0 / frequency) / step
     highest = max(orders)
     if 2 * highest >= per_period:
         raise ScenarioError(file, "[output] orders", f"harmonic {highest} needs more than {2 * highest} samples per "
                             f"wingbeat, the run has {per_period:.6g} (it would alias onto a lower harmonic); "
                             f"ask for orders below {per_period / 2:.6g} or take more steps per wingbeat")
-    if duration * f_flap < 1 - 1e-9:
-        raise ScenarioError(file, "[output] harmonics", f"the run lasts {duration * f_flap:.3g} wingbeats; "
-                            f"harmonics need at least one whole wingbeat")
+    if duration * frequency < 1 - 1e-9:
+        raise ScenarioError(file, "[output] harmonics", f"the run lasts {duration * frequency:.3g} periods; "
+                            f"harmonics need at least one whole period")
     if per_period / highest < MIN_SAMPLES:
         return [f"harmonic {highest} gets {per_period / highest:.3g} samples per period (fewer than {MIN_SAMPLES}): "
                 f"its magnitude and phase will be inaccurate; take more steps per wingbeat"]
     return []
 
 
-def _flap_frequency(file, ref, fmus, parameters) -> float:
+def _frequency_parameter(file, ref, fmus, parameters) -> float:
     key = "[time] flap_frequency"
     if not isinstance(ref, str):
         raise ScenarioError(file, key, f"expected \"instance.parameter\", got {ref!r}")
@@ -847,23 +847,23 @@ def _time(file, tt: dict, fmus, parameters) -> TimeGrid:
     start = float(_number(file, "[time] start", tt.get("start", 0.0)))
     if "flap_frequency" in tt and "period" in tt:
         raise ScenarioError(file, "[time] period", "give the period or flap_frequency, not both")
-    f_flap = _flap_frequency(file, tt["flap_frequency"], fmus, parameters) if "flap_frequency" in tt else None
+    frequency = _frequency_parameter(file, tt["flap_frequency"], fmus, parameters) if "flap_frequency" in tt else None
     if "period" in tt:                 # a periodic system's period itself, when no parameter holds it
-        f_flap = 1.0 / float(_number(file, "[time] period", tt["period"], positive=True))
+        frequency = 1.0 / float(_number(file, "[time] period", tt["period"], positive=True))
     for a, b in (("stop", "wingbeats"), ("step", "steps_per_wingbeat")):
         if (a in tt) == (b in tt):
             raise ScenarioError(file, f"[time] {a}", f"give exactly one of {a} and {b}"
                                 + ("" if a in tt else " (no FMU declares it in a DefaultExperiment)"))
     for k in ("wingbeats", "steps_per_wingbeat"):
-        if k in tt and f_flap is None:
+        if k in tt and frequency is None:
             raise ScenarioError(file, f"[time] {k}", "needs flap_frequency = \"instance.parameter\" or period = "
                                                    "<seconds>")
-    period = 1.0 / f_flap if f_flap else None
+    period = 1.0 / frequency if frequency else None
     if "step" in tt:
         step, per, step_key = float(_number(file, "[time] step", tt["step"], positive=True)), None, "[time] step"
     else:
         step_key = "[time] steps_per_wingbeat"
-        per = _steps_per_wingbeat(file, step_key, tt["steps_per_wingbeat"])
+        per = _steps_per_period(file, step_key, tt["steps_per_wingbeat"])
         step = period / per
     if "stop" in tt:
         stop, stop_key = float(_number(file, "[time] stop", tt["stop"])), "[time] stop"
@@ -875,10 +875,10 @@ def _time(file, tt: dict, fmus, parameters) -> TimeGrid:
                                 f"are more than {MAX_STEPS:.0e} steps (hours of stepping, gigabytes of results); "
                                 f"run fewer wingbeats")
         stop = start + period * wingbeats
-    return time_grid(file, start, stop, step, f_flap, step_key, stop_key, per, _shorten(file, tt, fmus, f_flap))
+    return time_grid(file, start, stop, step, frequency, step_key, stop_key, per, _shorten(file, tt, fmus, frequency))
 
 
-def _shorten(file, tt: dict, fmus: dict[str, LoadedFmu], f_flap) -> bool:
+def _shorten(file, tt: dict, fmus: dict[str, LoadedFmu], frequency) -> bool:
     """``[time] last_step = "shorten"``: allowed for FMUs that take a step of another size and a run
     without a period (whose grid must divide it)."""
     key = "[time] last_step"
@@ -886,7 +886,7 @@ def _shorten(file, tt: dict, fmus: dict[str, LoadedFmu], f_flap) -> bool:
         return False
     if tt["last_step"] != "shorten":
         raise ScenarioError(file, key, f'expected "shorten" (or no last_step: every step of one size), got {tt["last_step"]!r}')
-    if f_flap is not None:
+    if frequency is not None:
         raise ScenarioError(file, key, "a periodic run's steps divide its period: give a whole number of periods")
     fixed = [inst for inst, fmu in fmus.items() if not fmu.model_description.coSimulation.canHandleVariableCommunicationStepSize]
     if fixed:

@@ -77,7 +77,7 @@ SCENARIO_CASES = [
     (('flap_frequency = "kinematics.f"', 'flap_frequency = "kinematics.f"\nstart = 1e12'), "[time] start",
      "cannot be resolved at t = 1e+12 s"),
     (("wingbeats = 3", "wingbeats = 1e7"), "[time] wingbeats", "more than 1e+08 steps"),
-    (("wingbeats = 3", "wingbeats = 0.5"), "[output] harmonics", "harmonics need at least one whole wingbeat"),
+    (("wingbeats = 3", "wingbeats = 0.5"), "[output] harmonics", "harmonics need at least one whole period"),
     # issue 25: a pattern anchored with $ let a trailing newline through (and split results.csv's header)
     (("[fmus.kinematics]", '[fmus."kin\\n"]'), "[fmus.kin", "instance names must be identifiers"),
     (('record = ["kinematics", "aero", "structure"]', 'record = ["kinematics", "aero", "structure\\n"]'),

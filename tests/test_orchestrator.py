@@ -95,7 +95,7 @@ BAD_SCENARIOS = [
     ('[fmus.clock]\nfmu = "CLOCK"\n[fmus.acc]\nfmu = "ACC"\n[coupling]\nconnections = ["acc.u -> clock.y"]\n',
      "[coupling] connections[1]", "expected output"),
     ('[fmus.clock]\nfmu = "CLOCK"\n[time]\nstop = 1.0\nstep = 0.1\nflap_frequency = "clock.gain"\n'
-     '[fmus.clock.parameters]\ngain = 3.0\n', "[time] step", "does not divide the wingbeat period"),
+     '[fmus.clock.parameters]\ngain = 3.0\n', "[time] step", "does not divide the period"),
     ('[fmus.clock]\nfmu = "CLOCK"\n[time]\nwingbeats = 2\nstep = 0.1\n', "[time] wingbeats",
      "needs flap_frequency"),
     ('[fmus.clock]\nfmu = "CLOCK"\n[coupling]\nscheme = "newton"\n', "[coupling] scheme", "unknown scheme"),

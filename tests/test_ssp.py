@@ -80,7 +80,7 @@ def test_a_broken_structure_fails_the_schema(tmp_path, hawkmoth_fmus):
 def test_round_trip_scenario_ssp_scenario(tmp_path, hawkmoth_fmus, name):
     sc, ssp = exported(tmp_path, hawkmoth_fmus, name)
     back = load_scenario(import_ssp(ssp, tmp_path / "back" / f"{name}.toml"), FlapFsiLibrary(build(hawkmoth_fmus)))
-    for key in ("start", "stop", "step", "n_steps", "flap_frequency", "scheme", "orders", "title"):
+    for key in ("start", "stop", "step", "n_steps", "frequency", "scheme", "orders", "title"):
         assert getattr(back, key) == getattr(sc, key), key
     assert back.implicit == sc.implicit
     pairs = lambda s: [(c.source, c.target, [v.name for v in c.source_vars], [v.name for v in c.target_vars])  # noqa: E731

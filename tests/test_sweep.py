@@ -346,7 +346,7 @@ def test_cases_that_cannot_run_are_recorded_not_fatal(tmp_path, library):
     failed = [r["message"] for r in table.values() if r["status"] == "failed"]
     assert counts["done"] == 3 and counts["failed"] == 2
     assert any("[wing] file" in m and "expected a path" in m for m in failed), failed
-    assert any("at least one whole wingbeat" in m for m in failed), failed
+    assert any("at least one whole period" in m for m in failed), failed
 
 
 def test_a_truncated_case_file_is_run_again(tmp_path, library):
