@@ -18,7 +18,7 @@ The whole schema (see docs/scenarios.md)::
     connections = ["a.y -> b.u", ...]       # whole FMI arrays by base name, or scalars
     [output]
     record = ["a", "b.y", ...]              # instances (all outputs) or variables; default all
-    harmonics = ["b.y", ...]                # summary harmonics over the last wingbeat
+    harmonics = ["b.y", ...]                # summary harmonics over the last period
     orders = [1, 3]
 
 Everything is checked before anything runs; a mistake raises ``ScenarioError`` naming the file,
@@ -760,14 +760,14 @@ def _harmonic_checks(file, harm, orders, frequency, step, duration) -> list[str]
     highest = max(orders)
     if 2 * highest >= per_period:
         raise ScenarioError(file, "[output] orders", f"harmonic {highest} needs more than {2 * highest} samples per "
-                            f"wingbeat, the run has {per_period:.6g} (it would alias onto a lower harmonic); "
-                            f"ask for orders below {per_period / 2:.6g} or take more steps per wingbeat")
+                            f"period, the run has {per_period:.6g} (it would alias onto a lower harmonic); "
+                            f"ask for orders below {per_period / 2:.6g} or take more steps per period")
     if duration * frequency < 1 - 1e-9:
         raise ScenarioError(file, "[output] harmonics", f"the run lasts {duration * frequency:.3g} periods; "
                             f"harmonics need at least one whole period")
     if per_period / highest < MIN_SAMPLES:
         return [f"harmonic {highest} gets {per_period / highest:.3g} samples per period (fewer than {MIN_SAMPLES}): "
-                f"its magnitude and phase will be inaccurate; take more steps per wingbeat"]
+                f"its magnitude and phase will be inaccurate; take more steps per period"]
     return []
 
 
@@ -780,7 +780,7 @@ def _frequency_parameter(file, ref, fmus, parameters) -> float:
         raise ScenarioError(file, key, f"{ref!r} must be a scalar Real parameter")
     if vars_[0].unit not in (None, "Hz", "1/s"):
         raise ScenarioError(file, key, f"{ref!r} is in {vars_[0].unit}, not a frequency in Hz; name the "
-                                       f"parameter that sets the wingbeat frequency (e.g. kinematics.f)")
+                                       f"parameter that sets the fundamental frequency (e.g. kinematics.f)")
     given = {v.name: x for v, x in parameters[inst]}
     f = float(given.get(vars_[0].name, vars_[0].start))
     if not (math.isfinite(f) and f > 0):
@@ -814,7 +814,7 @@ def _auto_step(file, tt: dict) -> AutoStep | None:
                           positive=True, integer=True))
     if first < 4 or largest < 4 * first:
         raise ScenarioError(file, "[time] max_steps_per_wingbeat", f"first {first}, at most {largest} steps per "
-                            "wingbeat: an estimate needs at least 4 steps and three refinements (first, 2x, 4x)")
+                            "period: an estimate needs at least 4 steps and three refinements (first, 2x, 4x)")
     tt["steps_per_wingbeat"] = first
     return AutoStep(tolerance=tol, on=list(tt.pop("tolerance_on", [])), first=first, largest=largest)
 

@@ -351,7 +351,7 @@ def run_case(package: dict, case_id: str, case_metrics=None) -> dict:
         finally:
             os.unlink(case_toml)
         # The case keeps its summary, not its rows: what the table gets is worked out from the
-        # last wingbeat in memory (summary sections), so no results file is written.
+        # last period in memory (summary sections), so no results file is written.
         sections = case_metrics.sections(sc) if hasattr(case_metrics, "sections") else ()
         result = Master(sc, pool=_pool(), sections=sections, keep_rows=False).run(tmp / "run")
         for var, h in result.summary["harmonics"].items():
@@ -489,7 +489,7 @@ def _unreachable(address: str) -> str | None:
 
 
 def estimate_case_seconds(sweep: Sweep, library) -> float:
-    """Seconds one case takes here: the base scenario run over at most one wingbeat (or 200
+    """Seconds one case takes here: the base scenario run over at most one period (or 200
     steps) in this process, scaled to its length; twice that with a compared model."""
     from .master import Master
     sc = load_scenario(sweep.base, library)
