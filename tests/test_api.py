@@ -208,3 +208,20 @@ def test_reference_study_and_ssp_through_the_api_equal_the_cli(tmp_path, hawkmot
     ssp = flapfsi.export_ssp(sc, tmp_path / "sub" / "vac.ssp")          # its folder made
     back = flapfsi.import_ssp(ssp, tmp_path / "back.toml", build_dir=build)
     assert sorted(back.fmus) == sorted(sc.fmus) and back.step == sc.step
+
+
+def test_a_runs_derived_quantities_are_the_time_series_its_summary_comes_from(tmp_path):
+    """Issue 48: tip deflection, twist, lift and power as arrays on the Run (the physical results
+    of the summary are their extremes and means over the last wingbeat)."""
+    import math
+
+    import numpy as np
+    sc = flapfsi.load_scenario(flapfsi.SCENARIOS / "hover.toml").with_wingbeats(3)
+    for run in (flapfsi.run(sc, tmp_path / "run"), flapfsi.load_run(tmp_path / "run")):
+        fraction, series = run.physical_series()
+        d, lift = run.physical["deformation"], run.physical["lift"]
+        assert fraction[0] == 0.0 and fraction[-1] == 1.0 and series["tip"].shape == fraction.shape
+        assert 1e3 * float(series["tip_chord"].max()) == d["tip_max_deflection_mm"]
+        assert math.degrees(float(series["twist"].min())) == d["twist_min_deg"]
+        assert float(series["lift"].max()) == lift["max_N"] and float(series["P_aero"].min()) == run.physical["power"]["aero_min_W"]
+        np.testing.assert_allclose(np.trapezoid(series["lift"], fraction), lift["mean_N"], rtol=1e-12)

@@ -49,6 +49,21 @@ class Run(RunData):
                 o.scenario if isinstance(o, RunData) else None for o in others])
         return plot_runs(folders, out)
 
+    def physical_series(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """The derived quantities as time series over the last wingbeat: ``(t/T, series)``
+        with, as recorded, ``F`` (instants, 3) the force in XYZ [N], ``lift`` and
+        ``horizontal`` [N], ``P_aero`` and ``P_inertial`` [W], ``tip`` the tip deflection [m] at
+        the tip chord's point that deflects most, ``tip_chord`` (instants, points) [m], ``twist``
+        the elastic twist [rad] (docs/conventions.md, "Physical results"); the same arrays the
+        summary's physical results and ``flapfsi plot --physical`` come from.
+
+        Raises
+        ------
+        FigureError
+            A run without a whole last wingbeat, or with none of those quantities recorded.
+        """
+        from flapfsi.figures import physical_series
+        return physical_series(self, self.scenario)
 
 
 def load_run(folder) -> Run:
