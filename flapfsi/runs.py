@@ -76,7 +76,17 @@ class RunData:
         return float(p) if isinstance(p, int | float) and not isinstance(p, bool) and p > 0 else None
 
     def column(self, name: str) -> np.ndarray:
-        """One recorded column by its exact name (``"time"`` too)."""
+        """One recorded column by its exact name.
+
+        Parameters
+        ----------
+        name : str
+            As results.csv heads it (``"time"``, ``"structure.q[1]"``).
+
+        Returns
+        -------
+        numpy.ndarray
+        """
         return self._data[:, self._names.index(name)]
 
     def matching(self, pattern: str) -> list[str]:

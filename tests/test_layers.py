@@ -76,3 +76,10 @@ def test_no_application_module_is_longer_than_400_lines():
     long = [f"{p.relative_to(REPO)} ({n} lines)" for p in sorted((REPO / "flapfsi").rglob("*.py"))
             if (n := len(p.read_text().splitlines())) > MAX_MODULE_LINES]
     assert long == [], "\n".join(long)
+
+
+def test_no_slave_module_is_longer_than_300_lines():
+    """Issue 48: the slave base split by responsibility (it was 629 lines and 47 methods)."""
+    long = [f"{p.relative_to(REPO)} ({n} lines)" for p in sorted((REPO / "fmus" / "slaves").glob("*.py"))
+            if (n := len(p.read_text().splitlines())) > 300]
+    assert long == [], "\n".join(long)
