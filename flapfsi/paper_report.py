@@ -29,6 +29,7 @@ from flapfsi.orchestrator.master import Master
 from flapfsi.orchestrator.outputs import write_atomic
 from flapfsi.orchestrator.scenario import load_scenario
 from flapfsi.physical import for_scenario
+from flapfsi.quantities import PhysicalSummary
 
 SCENARIOS = {"air": "hover", "vacuum": "hover_vacuum", "cfd": "hover_cfd_table", "spanwise": "hover_spanwise",
              "two_way": "hover_bilateral"}
@@ -169,35 +170,16 @@ def comparisons(summaries: dict, wing: WingModel, analysis: dict | None) -> list
 
 
 def physical_rows(summaries: dict) -> list[dict]:
-    """The physical results of the air, vacuum and two-way runs, one row per quantity."""
-    def get(key, *path, scale=1.0):
-        x = summaries.get(key, {}).get("physical", {})
-        for k in path:
-            x = x.get(k) if isinstance(x, dict) else None
-        return None if x is None else scale * x
-    quantities = [
-        ("mean lift F . up [mN]", ("lift", "mean_N"), 1e3, "{:.3g}"),
-        ("weight support, two wings [%]", ("lift", "weight_support"), 100.0, "{:.0f}"),
-        ("|mean F| in XYZ [mN]", ("force", "magnitude_of_mean_N"), 1e3, "{:.3g}"),
-        ("mean aerodynamic power [mW]", ("power", "aero_mean_W"), 1e3, "{:.3g}"),
-        ("body-mass-specific aerodynamic power, two wings [W/kg]", ("power", "aero_specific_W_per_kg"), 1.0, "{:.3g}"),
-        ("maximum inertial power [mW]", ("power", "inertial_max_W"), 1e3, "{:.3g}"),
-        ("mean positive inertial power [mW]", ("power", "inertial_positive_mean_W"), 1e3, "{:.3g}"),
-        ("maximum tip deflection over the tip chord [mm]", ("deformation", "tip_max_deflection_mm"), 1.0, "{:.3g}"),
-        ("minimum tip deflection over the tip chord [mm]", ("deformation", "tip_min_deflection_mm"), 1.0, "{:.3g}"),
-        ("largest |tip deflection| [% of span]", ("deformation", "tip_largest_percent_span"), 1.0, "{:.3g}"),
-        ("maximum elastic twist at 90 % span [deg]", ("deformation", "twist_max_deg"), 1.0, "{:.3g}"),
-        ("minimum elastic twist at 90 % span [deg]", ("deformation", "twist_min_deg"), 1.0, "{:.3g}"),
-        ("peak of mean |W| over the nodes [mm] (paper Sec. 4: about 12)", ("deformation", "node_mean_abs_peak_mm"), 1.0, "{:.3g}"),
-        ("energy balance: forcing into the modes [mW]", ("energy", "forcing_power_mean_W"), 1e3, "{:.4g}"),
-        ("energy balance: dissipated [mW]", ("energy", "dissipation_mean_W"), 1e3, "{:.4g}"),
-        ("energy balance: (forcing - dissipated) / dissipated [%]", ("energy", "relative_difference"), 100.0, "{:.2g}"),
-    ]
+    """The physical results of the air, vacuum and two-way runs, one row per quantity (those of
+    flapfsi.quantities.PhysicalSummary with a report row)."""
+    runs = {key: PhysicalSummary.from_summary(summaries.get(key, {}).get("physical")) for key in PHYSICAL_RUNS}
     rows = []
-    for label, path, scale, fmt in quantities:
+    for f in PhysicalSummary.fields("report"):
+        label, scale, fmt = f.metadata["report"]
         row = {"quantity": label}
         for key in PHYSICAL_RUNS:
-            v = get(key, *path, scale=scale)
+            x = getattr(runs[key], f.name)
+            v = None if x is None else scale * x
             row[key] = v
             row[f"{key}_text"] = "" if v is None else fmt.format(v)
         rows.append(row)

@@ -164,6 +164,12 @@ class RunData:
         return cmath.rect(h["magnitude"], h["phase"])
 
     @property
+    def physical_summary(self):
+        """The physical results as typed quantities, one name each (flapfsi.quantities.PhysicalSummary)."""
+        from flapfsi.quantities import PhysicalSummary
+        return PhysicalSummary.from_summary(self.physical)
+
+    @property
     def physical(self) -> dict:
         """Forces, lift, power, deflection, twist and the energy balance (docs/conventions.md)."""
         return self.summary.get("physical", {})

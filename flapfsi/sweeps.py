@@ -15,20 +15,16 @@ import numpy as np
 from flapfsi.orchestrator.outputs import save_figure
 from flapfsi.orchestrator.scenario import angle
 from flapfsi.plotting import pyplot
+from flapfsi.quantities import PhysicalSummary
 
 
 class WingMetrics:
     """What each case adds to the sweep's table: its physical results over the last wingbeat
     (flapfsi.physical, with the base scenario's [flight]): mean lift along ``up`` and the weight
     support, the mean force in XYZ, mean aerodynamic power, peak tip deflection and twist, the
-    energy balance's closure. Runs on the Dask workers (``run_sweep(..., case_metrics=...)``), so
+    energy balance's closure: the quantities of flapfsi.quantities.PhysicalSummary marked for a
+    sweep, by their names there. Runs on the Dask workers (``run_sweep(..., case_metrics=...)``), so
     it holds only data: the [flight] table."""
-
-    KEYS = {"lift_mean_N": ("lift", "mean_N"), "weight_support": ("lift", "weight_support"),
-            "aero_power_mean_W": ("power", "aero_mean_W"), "tip_max_deflection_mm": ("deformation", "tip_max_deflection_mm"),
-            "tip_min_deflection_mm": ("deformation", "tip_min_deflection_mm"),
-            "twist_max_deg": ("deformation", "twist_max_deg"), "twist_min_deg": ("deformation", "twist_min_deg"),
-            "energy_relative_difference": ("energy", "relative_difference")}
 
     def __init__(self, flight_table: dict | None = None):
         self.flight_table = dict(flight_table or {})
@@ -45,11 +41,7 @@ class WingMetrics:
         ph = result.summary.get("physical")     # none: no wing, no period, or the section failed (a warning)
         if ph is None:
             return {}
-        out = {f"force_mean_{axis}_N": v for axis, v in zip("XYZ", ph.get("force", {}).get("mean_N", ()))}
-        for key, (group, name) in self.KEYS.items():
-            if name in ph.get(group, {}):
-                out[key] = ph[group][name]
-        return out
+        return PhysicalSummary.from_summary(ph).given("sweep")
 
 
 def _angles(out: Path) -> set[str]:

@@ -269,3 +269,26 @@ def test_a_carried_wing_is_kept_by_the_digest_of_the_bytes_it_was_read_from(tmp_
         m.setattr(flapfsi.library, "fmu_wing_bytes", lambda path: other)
         np.testing.assert_array_equal(flapfsi.physical.carried_wing(sc, "structure").f_n, 1.25 * shipped.f_n)
     np.testing.assert_array_equal(flapfsi.physical.carried_wing(sc, "structure").f_n, shipped.f_n)
+
+
+def test_every_physical_quantity_has_one_name_a_unit_and_its_place_in_the_summary(tmp_path):
+    """Issue 48: the physical results typed (flapfsi.quantities.PhysicalSummary): the sweep's
+    columns and the report's rows are its fields by their names; every one is found in
+    summary.json where its metadata says."""
+    import dataclasses
+
+    import flapfsi
+    from flapfsi.quantities import PhysicalSummary
+    from flapfsi.sweeps import WingMetrics
+    fields = PhysicalSummary.fields()
+    assert len({f.name for f in fields}) == len(fields) and all(f.metadata["unit"] and f.metadata["text"] for f in fields)
+    sc = flapfsi.load_scenario(flapfsi.SCENARIOS / "hover.toml").with_wingbeats(3)
+    run = flapfsi.run(sc, tmp_path / "run")
+    typed = run.physical_summary
+    assert typed.lift_mean_N == run.physical["lift"]["mean_N"]
+    assert typed.force_mean_Z_N == run.physical["force"]["mean_N"][2]
+    assert typed.energy_relative_difference == run.physical["energy"]["relative_difference"]
+    assert all(getattr(typed, f.name) is not None for f in fields), [f.name for f in fields if getattr(typed, f.name) is None]
+    row = WingMetrics(sc.sections.get("flight", {}))(run, sc)
+    assert row == {f.name: getattr(typed, f.name) for f in PhysicalSummary.fields("sweep")}
+    assert dataclasses.replace(typed) == PhysicalSummary.from_summary(run.summary["physical"])

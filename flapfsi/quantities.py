@@ -1,0 +1,96 @@
+"""The scalar physical results of a run, typed: one name per quantity, its unit and where
+summary.json keeps it (docs/conventions.md, "Physical results").
+
+``PhysicalSummary`` is what a sweep's table (its columns), the report (its rows) and
+``Run.physical_summary`` iterate; summary.json keeps the same values grouped (``physical[group]
+[key]``, the field's ``path``), as flapfsi.physical computes them.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+
+def quantity(path: tuple, unit: str, text: str, report: tuple | None = None, sweep: bool = False):
+    """A field of PhysicalSummary: ``path`` in summary.json's ``physical`` (an element of a list
+    by its index), ``unit``, ``text`` (what it is), ``report`` = (label, scale, format) of its row
+    in the report page, ``sweep``: a column of a sweep's table."""
+    return field(default=None, metadata={"path": path, "unit": unit, "text": text, "report": report, "sweep": sweep})
+
+
+@dataclass(frozen=True)
+class PhysicalSummary:
+    """The physical results over a run's last wingbeat, one wing (None where not recorded)."""
+
+    lift_mean_N: float | None = quantity(("lift", "mean_N"), "N", "mean lift F . up",
+                                         ("mean lift F . up [mN]", 1e3, "{:.3g}"), sweep=True)
+    lift_max_N: float | None = quantity(("lift", "max_N"), "N", "largest lift")
+    lift_min_N: float | None = quantity(("lift", "min_N"), "N", "smallest lift")
+    weight_support: float | None = quantity(("lift", "weight_support"), "1", "2 x mean lift / body weight",
+                                            ("weight support, two wings [%]", 100.0, "{:.0f}"), sweep=True)
+    force_mean_X_N: float | None = quantity(("force", "mean_N", 0), "N", "mean force along X", sweep=True)
+    force_mean_Y_N: float | None = quantity(("force", "mean_N", 1), "N", "mean force along Y", sweep=True)
+    force_mean_Z_N: float | None = quantity(("force", "mean_N", 2), "N", "mean force along Z", sweep=True)
+    force_magnitude_of_mean_N: float | None = quantity(
+        ("force", "magnitude_of_mean_N"), "N", "|mean F| in XYZ", ("|mean F| in XYZ [mN]", 1e3, "{:.3g}"))
+    aero_power_mean_W: float | None = quantity(("power", "aero_mean_W"), "W", "mean aerodynamic power",
+                                               ("mean aerodynamic power [mW]", 1e3, "{:.3g}"), sweep=True)
+    aero_power_max_W: float | None = quantity(("power", "aero_max_W"), "W", "largest aerodynamic power")
+    aero_power_min_W: float | None = quantity(("power", "aero_min_W"), "W", "smallest aerodynamic power")
+    aero_specific_power_W_per_kg: float | None = quantity(
+        ("power", "aero_specific_W_per_kg"), "W/kg", "2 x mean aerodynamic power / body mass",
+        ("body-mass-specific aerodynamic power, two wings [W/kg]", 1.0, "{:.3g}"))
+    inertial_power_mean_W: float | None = quantity(("power", "inertial_mean_W"), "W", "mean inertial power")
+    inertial_power_max_W: float | None = quantity(("power", "inertial_max_W"), "W", "largest inertial power",
+                                                  ("maximum inertial power [mW]", 1e3, "{:.3g}"))
+    inertial_power_min_W: float | None = quantity(("power", "inertial_min_W"), "W", "smallest inertial power")
+    inertial_positive_power_mean_W: float | None = quantity(
+        ("power", "inertial_positive_mean_W"), "W", "mean of the inertial power's positive part",
+        ("mean positive inertial power [mW]", 1e3, "{:.3g}"))
+    tip_max_deflection_mm: float | None = quantity(
+        ("deformation", "tip_max_deflection_mm"), "mm", "largest deflection over the tip chord",
+        ("maximum tip deflection over the tip chord [mm]", 1.0, "{:.3g}"), sweep=True)
+    tip_min_deflection_mm: float | None = quantity(
+        ("deformation", "tip_min_deflection_mm"), "mm", "smallest deflection over the tip chord",
+        ("minimum tip deflection over the tip chord [mm]", 1.0, "{:.3g}"), sweep=True)
+    tip_largest_percent_span: float | None = quantity(
+        ("deformation", "tip_largest_percent_span"), "%", "largest |tip deflection| in % of the span",
+        ("largest |tip deflection| [% of span]", 1.0, "{:.3g}"))
+    twist_max_deg: float | None = quantity(("deformation", "twist_max_deg"), "deg", "largest elastic twist",
+                                           ("maximum elastic twist at 90 % span [deg]", 1.0, "{:.3g}"), sweep=True)
+    twist_min_deg: float | None = quantity(("deformation", "twist_min_deg"), "deg", "smallest elastic twist",
+                                           ("minimum elastic twist at 90 % span [deg]", 1.0, "{:.3g}"), sweep=True)
+    node_mean_abs_peak_mm: float | None = quantity(
+        ("deformation", "node_mean_abs_peak_mm"), "mm", "peak of the mean |W| over the nodes",
+        ("peak of mean |W| over the nodes [mm] (paper Sec. 4: about 12)", 1.0, "{:.3g}"))
+    forcing_power_mean_W: float | None = quantity(
+        ("energy", "forcing_power_mean_W"), "W", "mean power of the forcing into the modes",
+        ("energy balance: forcing into the modes [mW]", 1e3, "{:.4g}"))
+    dissipation_mean_W: float | None = quantity(("energy", "dissipation_mean_W"), "W", "mean structural dissipation",
+                                                ("energy balance: dissipated [mW]", 1e3, "{:.4g}"))
+    energy_relative_difference: float | None = quantity(
+        ("energy", "relative_difference"), "1", "(forcing - dissipated) / dissipated",
+        ("energy balance: (forcing - dissipated) / dissipated [%]", 100.0, "{:.2g}"), sweep=True)
+
+    @classmethod
+    def from_summary(cls, physical: dict | None) -> PhysicalSummary:
+        """The quantities of a summary's ``physical`` entry (None for those it lacks)."""
+        values = {}
+        for f in dataclasses.fields(cls):
+            x = physical or {}
+            for step in f.metadata["path"]:
+                if isinstance(step, int):
+                    x = x[step] if isinstance(x, list) and len(x) > step else None
+                else:
+                    x = x.get(step) if isinstance(x, dict) else None
+            values[f.name] = x
+        return cls(**values)
+
+    @classmethod
+    def fields(cls, which: str | None = None) -> list[dataclasses.Field]:
+        """Every field, or those with ``which`` ("sweep", "report") in their metadata."""
+        return [f for f in dataclasses.fields(cls) if which is None or f.metadata.get(which)]
+
+    def given(self, which: str | None = None) -> dict:
+        """``{name: value}`` of the quantities that have a value (``which``: as ``fields``)."""
+        return {f.name: getattr(self, f.name) for f in self.fields(which) if getattr(self, f.name) is not None}
