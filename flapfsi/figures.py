@@ -83,16 +83,10 @@ def _column_of(run: Run, pattern: str) -> str | None:
 
 def plot_runs(folders, out: Path, formats=("png",)) -> list[Path]:
     """Every figure that the runs' recorded variables allow, into ``out``; the paths written."""
-    runs = [load_run(f) for f in folders]
-    labels = _labels(runs)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    for name, draw in FIGURES.items():
-        made = draw(runs, labels)
-        if made is None:
-            continue
-        fig, table = made
+    for name, (fig, table) in figures_of([load_run(f) for f in folders]).items():
         for fmt in formats:
             path = out / f"{name}.{fmt}"
             save_figure(fig, path, dpi=120)
@@ -100,6 +94,14 @@ def plot_runs(folders, out: Path, formats=("png",)) -> list[Path]:
         written.append(_write_table(out / f"{name}.csv", table))
         pyplot().close(fig)
     return written
+
+
+def figures_of(runs: list[Run]) -> dict[str, tuple]:
+    """``{name: (matplotlib figure, its data as columns)}`` of every figure the runs' recorded
+    variables allow (``FIGURES``), none written; the caller closes them."""
+    labels = _labels(runs)
+    made = ((name, draw(runs, labels)) for name, draw in FIGURES.items())
+    return {name: m for name, m in made if m is not None}
 
 
 def _write_table(path: Path, table: dict[str, np.ndarray]) -> Path:

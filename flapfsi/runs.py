@@ -165,7 +165,12 @@ class RunData:
 
     @property
     def physical_summary(self):
-        """The physical results as typed quantities, one name each (flapfsi.quantities.PhysicalSummary)."""
+        """The physical results as typed quantities, one name each.
+
+        Returns
+        -------
+        flapfsi.quantities.PhysicalSummary
+        """
         from flapfsi.quantities import PhysicalSummary
         return PhysicalSummary.from_summary(self.physical)
 

@@ -225,3 +225,20 @@ def test_a_runs_derived_quantities_are_the_time_series_its_summary_comes_from(tm
         assert math.degrees(float(series["twist"].min())) == d["twist_min_deg"]
         assert float(series["lift"].max()) == lift["max_N"] and float(series["P_aero"].min()) == run.physical["power"]["aero_min_W"]
         np.testing.assert_allclose(np.trapezoid(series["lift"], fraction), lift["mean_N"], rtol=1e-12)
+
+
+def test_a_runs_figures_come_as_objects_with_the_data_they_draw(tmp_path):
+    """Issue 48: figures returned as objects as well as written (the same figures Run.plot writes)."""
+    import numpy as np
+    sc = flapfsi.load_scenario(flapfsi.SCENARIOS / "hover.toml").with_wingbeats(3)
+    run = flapfsi.run(sc, tmp_path / "run")
+    figures = run.figures()
+    written = run.plot(tmp_path / "figures")
+    assert sorted(figures) == sorted(p.stem for p in written if p.suffix == ".png")
+    fig, data = figures["normal_force"]
+    _, rows = run.last_wingbeat()
+    np.testing.assert_array_equal(data["hover in air (BET): aero.F_N"], run["aero.F_N"][rows])
+    assert fig.axes and fig.axes[0].lines
+    import matplotlib.pyplot as plt
+    for fig, _ in figures.values():
+        plt.close(fig)

@@ -49,6 +49,25 @@ class Run(RunData):
                 o.scenario if isinstance(o, RunData) else None for o in others])
         return plot_runs(folders, out)
 
+    def figures(self, others=()) -> dict:
+        """The figures of ``flapfsi plot`` as objects, none written.
+
+        Parameters
+        ----------
+        others : sequence of Run or paths
+            Runs overlaid.
+
+        Returns
+        -------
+        dict
+            ``{name: (figure, data)}``: a matplotlib Figure (close it when done) and the columns
+            it draws.
+        """
+        from flapfsi.figures import figures_of, load_run
+        runs = [load_run(self.folder) if self.folder is not None else self]
+        runs += [o if isinstance(o, RunData) else load_run(o) for o in others]
+        return figures_of(runs)
+
     def physical_series(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """The derived quantities as time series over the last wingbeat: ``(t/T, series)``
         with, as recorded, ``F`` (instants, 3) the force in XYZ [N], ``lift`` and
