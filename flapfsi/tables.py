@@ -5,7 +5,6 @@ import json
 import math
 import os
 import re
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -67,16 +66,17 @@ def _run_inputs(run_dir: Path):
                          f"seconds is expected); run the scenario again")
     if not isinstance(summary.get("harmonics", {}), dict):
         raise TableError(run_dir / "summary.json", "harmonics: not a run's summary (a table is expected)")
+    from flapfsi.orchestrator.outputs import OutputError
+    from flapfsi.runs import load_run
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)        # an empty file: said below, by name
-            data = np.genfromtxt(run_dir / "results.csv", delimiter=",", names=True, deletechars="")
-    except (OSError, ValueError, IndexError) as exc:
-        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else "no header row"
+        run = load_run(run_dir)                 # the one reader of a run folder
+        rows = run.data
+    except OutputError as exc:
+        reason = str(exc).split(": ", 1)[-1] if str(exc) else "no header row"
         raise TableError(run_dir / "results.csv", f"cannot read the run's results ({reason})") from None
-    if data.dtype.names is None or data.size == 0 or "time" not in data.dtype.names:
+    if rows.shape[0] == 0 or "time" not in run.names:
         raise TableError(run_dir / "results.csv", "holds no rows of results (a header at most)")
-    return summary, np.atleast_1d(data)
+    return summary, {name: rows[:, j] for j, name in enumerate(run.names)}
 
 
 FREEZE_TOLERANCE = 1e-9     # a frozen table's Q against the run's, relative to each mode's largest
@@ -125,7 +125,7 @@ def from_run(run_dir, out, form: str = "modal", library=None) -> FrozenTable:
     source = f"frozen from the BET run {Path(run_dir).resolve()} (last wingbeat)"
     if form == "modal":
         cols = {f"Q[{k + 1}]": Q_run[:, k] for k in range(m.wing.n_modes)}
-        if f"{aero}.F_N" in data.dtype.names:
+        if f"{aero}.F_N" in data:
             cols["F_N"] = data[f"{aero}.F_N"][rows]
         return _write_frozen(out, "modal", frac, cols, source, m.wing, Q_run)
     inputs = _bet_inputs(sc, m, data, rows, results)
@@ -146,7 +146,7 @@ def from_run(run_dir, out, form: str = "modal", library=None) -> FrozenTable:
 
 
 def _recorded(data, results: Path, column: str, what: str) -> np.ndarray:
-    if column not in data.dtype.names:
+    if column not in data:
         raise TableError(results, f"{what} were not recorded: add {column.split('[')[0]!r} to [output] record",
                          column=column)
     return np.atleast_1d(data[column])
@@ -164,8 +164,8 @@ def _bet_inputs(sc, m, data, rows: np.ndarray, results: Path) -> dict[str, np.nd
         cols = []
         for v in sc.fmus[aero].lookup(name):
             own = f"{aero}.{v.name}"
-            src = None if own in data.dtype.names else input_source(sc, aero, v.name)
-            if own in data.dtype.names:
+            src = None if own in data else input_source(sc, aero, v.name)
+            if own in data:
                 cols.append(data[own][rows])
             elif src is None:
                 cols.append(np.full(rows.size, float(given.get(v.name, v.start or 0.0))))
@@ -174,7 +174,7 @@ def _bet_inputs(sc, m, data, rows: np.ndarray, results: Path) -> dict[str, np.nd
                                  f"was given equals the recorded output only to the coupling's tolerance; record "
                                  f"{aero}.{name} itself ([output] record) to freeze this run's loads exactly, or freeze "
                                  f"it in the modal form", column=own)
-            elif src.column not in data.dtype.names:
+            elif src.column not in data:
                 raise TableError(results, f"{own} comes from {src.column}, which the run did not record: record it "
                                  f"(or {aero}.{name}) to freeze the loads", column=src.column)
             else:
@@ -299,7 +299,7 @@ def run_harmonics(run_dir) -> dict[int, dict]:
     """``{k: {1: complex, 3: complex}}`` of the aerodynamic modal forces Q_k of a run."""
     summary, data = _run_inputs(run_dir)
     out = {}
-    for name in data.dtype.names:
+    for name in data:
         m = Q_COLUMN.match(name)
         if m:
             h = summary.get("harmonics", {}).get(name) or harmonics(data["time"], data[name], summary["period"], (1, 3))

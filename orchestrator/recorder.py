@@ -15,6 +15,7 @@ import math
 import os
 import re
 import time as clock
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -338,7 +339,9 @@ def read_results(folder: Path) -> tuple[list[str], np.ndarray]:
         rows = read_texts(folder)[1]
         data = np.array([[_number_or_nan(x) for x in r] for r in rows], dtype=float).reshape(len(rows), len(header))
     else:
-        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        with warnings.catch_warnings():           # a header and no rows (a run that failed at once): no rows
+            warnings.simplefilter("ignore", UserWarning)
+            data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     if data.size == 0:
         data = np.zeros((0, len(header)))
     return header, data
