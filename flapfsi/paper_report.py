@@ -91,12 +91,13 @@ def hover_analysis(out: Path, library, reuse: bool, scenarios: Path = SHIPPED) -
 
 def completed_summary(folder: Path) -> dict | None:
     """A run folder's summary if the run completed (results and summary whole), else None."""
+    from flapfsi.orchestrator.outputs import OutputError
+    from flapfsi.runs import load_run
     try:
-        summary = json.loads((folder / "summary.json").read_text())
-    except (OSError, ValueError):
+        summary = load_run(folder).summary          # the one reader of a run folder
+    except OutputError:
         return None
-    ok = isinstance(summary, dict) and summary.get("status") == "completed" and (folder / "results.csv").is_file()
-    return summary if ok else None
+    return summary if summary.get("status") == "completed" else None
 
 
 def _harm(summary: dict, name: str) -> dict[int, complex]:
