@@ -120,3 +120,37 @@ class BetModel:
     angle_quadrant = staticmethod(bet.angle_quadrant)
     quadrant_margin = staticmethod(bet.quadrant_margin)
     quadrant_toward = staticmethod(bet.quadrant_toward)
+
+
+class TableModel:
+    """Loads replayed from a periodic table of one wingbeat (docs/tables.md, ``fmus.aero_table``):
+    ``Q(t)`` and ``F_N(t)`` at the wingbeat fraction ``t f + phase``, whatever the motion (the
+    table is a function of time). It has no strips: ``strips`` is None, and no wing loads."""
+
+    name = "table"
+    model_identifier = "TableLoad"
+    parameters = ("table", "f", "phase")
+    description = ("Aerodynamic modal forces from a periodic table of one wingbeat (CFD loads, "
+                   "or a frozen BET run), projected on the wing's modes with Eq. 16")
+
+    def __init__(self, table, f: float, phase: float = 0.0):
+        if not (math.isfinite(f) and math.isfinite(phase)):
+            raise ValueError(f"f = {f!r} Hz, phase = {phase!r}: not finite")
+        if f <= 0:
+            raise ValueError(f"f = {f!r} Hz: the flap frequency must be positive")
+        self.table, self.f, self.phase = table, float(f), float(phase)
+
+    def fractions(self, t):
+        """The wingbeat fraction of the table at time(s) ``t``."""
+        return np.asarray(t, dtype=float) * self.f + self.phase
+
+    def loads(self, Omega=None, dOmega=None, V_inf=None, elastic=None, t=None) -> AeroLoads:
+        """The table at ``t`` (a time or an array of times): Q (modes,) or (instants, modes)."""
+        if t is None:
+            raise ValueError("a table's loads are a function of time: give t")
+        scalar = np.ndim(t) == 0
+        Q, F_N = self.table.at(np.atleast_1d(self.fractions(t)))
+        return AeroLoads(Q[0], float(F_N[0]), None) if scalar else AeroLoads(Q, F_N, None)
+
+    def wing_loads(self, strips, Omega, V_inf=None, dq=None):
+        raise ValueError("a table of modal forces gives no strip forces: no F_w, M_w or P_aero")

@@ -1,7 +1,9 @@
 """The aerodynamic models flapfsi builds an FMU for and its studies evaluate, by name.
 
 Registering a model is one line here; its FMU (built-in name = the model's name) is made by
-fmus.build from the slave that serves its family (the BET's: fmus/slaves/bet_load.py).
+fmus.build from the slave that serves its family (the BET's: fmus/slaves/bet_load.py). The table
+model (``TableModel``, the table FMU's) is an implementation of the same protocol, served by its
+own slave (fmus/slaves/table_load.py): it is made from a table file, not only from parameters.
 """
 from __future__ import annotations
 

@@ -223,3 +223,27 @@ def test_files_that_are_not_tables_are_refused_before_they_are_read(tmp_path, ha
         fh.truncate(MAX_TABLE_BYTES + 1)            # sparse: no disk used
     with pytest.raises(TableError, match="larger than a table may be"):
         read_table(big, hawkmoth_wing)
+
+
+def test_the_table_model_is_the_table_fmus_loads(tmp_path):
+    """Issue 48: the table is an implementation of the aerodynamic protocol (fmus.aero_models
+    TableModel); the table FMU's Q is that model's at the step's end, its Q_mean the model's
+    Gauss mean over the step."""
+    import numpy as np
+
+    import flapfsi
+    from flapfsi.fmus.aero_models import TableModel
+    from flapfsi.fmus.aero_table import read_table
+    from flapfsi.fmus.sampled import GAUSS_FRACTIONS, GAUSS_WEIGHTS
+    sc = flapfsi.load_scenario(flapfsi.SCENARIOS / "hover_cfd_table.toml").with_wingbeats(2)
+    run = flapfsi.run(sc, tmp_path / "run")
+    wing = flapfsi.load_wing(flapfsi.SCENARIOS / "wings" / "hawkmoth.npz")
+    model = TableModel(read_table(flapfsi.SCENARIOS / "tables" / "paper_table4_cfd.csv", wing), 25.0)
+    h = sc.step
+    t = sc.start + sc.step * np.arange(sc.n_steps)           # each step's start, as the master passes it
+    np.testing.assert_array_equal(run["aero.Q"][0], model.loads(t=sc.start).Q)
+    np.testing.assert_array_equal(run["aero.Q"][1:], np.array([model.loads(t=ti + h).Q for ti in t]))
+    means = np.array([GAUSS_WEIGHTS @ model.loads(t=ti + h * GAUSS_FRACTIONS).Q for ti in t])
+    np.testing.assert_array_equal(run["aero.Q_mean"][1:], means)
+    with pytest.raises(ValueError, match="function of time"):
+        model.loads(np.zeros(3), np.zeros(3))

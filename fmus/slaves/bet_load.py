@@ -51,7 +51,7 @@ class BetLoad(FlapFsiSlave):
         self.F_N = 0.0
         self.inputs_at_step_end = False
         self._elements = None
-        self._model = None
+        self._aero_now = None
         self._loads_now = None        # () -> the strip loads of the instant Q belongs to
         # the input samples, for the step mean: Omega, dOmega, V_inf, q, dq, ddq
         self.history = SampleHistory(2, 9 + 3 * n)
@@ -94,9 +94,9 @@ class BetLoad(FlapFsiSlave):
 
     def _aero(self):
         """The model of the current coefficients and strips (made anew only when either changed)."""
-        model = self._model
+        model = self._aero_now
         if model is None or model.coef is not self._coef or model.elements is not self._elements:
-            model = self._model = AERO_MODELS[self.MODEL](self.wing, self._coef, elements=self._elements)
+            model = self._aero_now = AERO_MODELS[self.MODEL](self.wing, self._coef, elements=self._elements)
         return model
 
     def _prepare(self) -> None:

@@ -4,14 +4,14 @@ from __future__ import annotations
 import numpy as np
 from pythonfmu.default_experiment import DefaultExperiment
 
+from ..aero_models import TableModel
 from ..aero_table import read_table
 from ..sampled import GAUSS_FRACTIONS, GAUSS_WEIGHTS
 from ._base import FlapFsiSlave, require, require_finite
 
 
 class TableLoad(FlapFsiSlave):
-    description = ("Aerodynamic modal forces from a periodic table of one wingbeat (CFD loads, "
-                   "or a frozen BET run), projected on the wing's modes with Eq. 16")
+    description = TableModel.description
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.08, step_size=4e-4)
     STATE = FlapFsiSlave.STATE | {"table": "str", "f": "f8", "phase": "f8", "F_N": "f8",
                                   "Omega": "f8[]", "dOmega": "f8[]", "Q": "f8[]",
@@ -42,12 +42,14 @@ class TableLoad(FlapFsiSlave):
                     "Mean of Q over the last communication step (for a structure with Q_step_mean)")
         self.real("F_N", "output", "continuous", "N", "Total normal force of the table (0 if it has none)")
 
-    def _evaluate(self, t: float) -> None:
+    def _aero_model(self) -> TableModel:
         require_finite(f=self.f, phase=self.phase)
         require(self.f > 0, f"f = {self.f!r} Hz: the flap frequency must be positive")
-        Q, F_N = self._table.at(np.array([t * self.f + self.phase]))
-        self.Q[:] = Q[0]
-        self.F_N = float(F_N[0])
+        return TableModel(self._table, self.f, self.phase)
+
+    def _evaluate(self, t: float) -> None:
+        Q, self.F_N, _ = self._aero_model().loads(t=t)
+        self.Q[:] = Q
 
     def _load_table(self) -> None:
         path = self.table or str(self.resource("table.csv"))
@@ -69,5 +71,5 @@ class TableLoad(FlapFsiSlave):
 
     def advance(self, t: float, h: float) -> None:
         self._evaluate(t + h)
-        Q, _ = self._table.at((t + h * GAUSS_FRACTIONS) * self.f + self.phase)
+        Q = self._aero_model().loads(t=t + h * GAUSS_FRACTIONS).Q
         self.Q_mean[:] = GAUSS_WEIGHTS @ Q
