@@ -195,22 +195,9 @@ class RunData:
 
 
 def load_run(folder, cls: type | None = None) -> RunData:
-    """A finished run folder as a `Run`.
-
-    Parameters
-    ----------
-    folder : str or Path
-        Written by `run`, `reference` or ``flapfsi run`` (results.csv, summary.json).
-
-    Returns
-    -------
-    RunData (``cls``, a subclass of it, if given)
-
-    Raises
-    ------
-    OutputError
-        A folder without readable results.
-    """
+    """The one reader of a run folder: a ``cls`` (default ``RunData``; the API's ``Run``) of its
+    summary and its results' header, the rows read when first wanted; OutputError for a folder
+    that holds no readable run (flapfsi.api.running.load_run documents it for users)."""
     import json
 
     from flapfsi.orchestrator.outputs import OutputError

@@ -119,46 +119,12 @@ def app_graph(sources: dict[str, tuple[str, bool]]) -> dict[str, set[str]]:
 
 
 def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
-    """The import cycles of ``graph``: its strongly connected components of more than one module
-    (or a module importing itself), each sorted (Tarjan's algorithm, iterative)."""
-    index, low, on, stack, found, counter = {}, {}, set(), [], [], [0]
-    for root in graph:
-        if root in index:
-            continue
-        work = [(root, iter(sorted(graph[root])))]
-        index[root] = low[root] = counter[0]
-        counter[0] += 1
-        stack.append(root)
-        on.add(root)
-        while work:
-            v, edges = work[-1]
-            w = next(edges, None)
-            if w is not None:
-                if w not in graph:
-                    continue
-                if w not in index:
-                    index[w] = low[w] = counter[0]
-                    counter[0] += 1
-                    stack.append(w)
-                    on.add(w)
-                    work.append((w, iter(sorted(graph[w]))))
-                elif w in on:
-                    low[v] = min(low[v], index[w])
-                continue
-            work.pop()
-            if work:
-                low[work[-1][0]] = min(low[work[-1][0]], low[v])
-            if low[v] == index[v]:
-                component = []
-                while True:
-                    w = stack.pop()
-                    on.discard(w)
-                    component.append(w)
-                    if w == v:
-                        break
-                if len(component) > 1:
-                    found.append(sorted(component))
-    return found
+    """The import cycles of ``graph``: its strongly connected components of more than one module,
+    each sorted (the master's own Tarjan, orchestrator.graph)."""
+    from flapfsi.orchestrator.graph import strongly_connected_components
+    nodes = sorted(graph)
+    edges = {(a, b) for a, targets in graph.items() for b in targets if b in graph}
+    return [sorted(c) for c in strongly_connected_components(nodes, edges) if len(c) > 1]
 
 
 def check(repo: Path = REPO) -> list[str]:
