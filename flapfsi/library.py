@@ -74,11 +74,16 @@ class FlapFsiLibrary:
         return flight_problems(table) if name == "flight" else []
 
     def check_scenario(self, sc) -> list[tuple[str, str]]:
-        """What only this library can see: every FMU that carries a wing (resources/wing.npz)
-        carries the scenario's wing, and a table FMU's wingbeat lasts as long as the scenario's."""
+        """What only this library can see: a declared role is one of ROLE_NAMES, every FMU that
+        carries a wing (resources/wing.npz) carries the scenario's wing, and a table FMU's
+        wingbeat lasts as long as the scenario's."""
         wing = self.wing_path(sc.library_table, sc.file.parent)
         expected = hashlib.sha256(wing.read_bytes()).hexdigest()
         problems = []
+        for inst, spec in sc.source.get("fmus", {}).items():
+            role = spec.get("role") if isinstance(spec, dict) else None
+            if role is not None and role not in ROLE_NAMES:
+                problems.append((f"[fmus.{inst}] role", f"{role!r}: expected one of {', '.join(ROLE_NAMES)}"))
         for inst, path in sc.fmu_files.items():
             carried = fmu_wing_digest(path)
             if carried is not None and carried != expected:
@@ -115,6 +120,7 @@ class FlapFsiLibrary:
         return {n: found[n] for n in names}
 
 
+ROLE_NAMES = ("kinematics", "aero", "structure")     # what an instance can be in the system (flapfsi.system)
 _WING_DIGESTS = FileCache()
 _WING_CHECKS = FileCache()
 

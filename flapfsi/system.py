@@ -19,10 +19,10 @@ from flapfsi.fmus.aero_registry import aero_model
 from flapfsi.fmus.build import ROLES as BUILT_IN
 from flapfsi.fmus.kinematics import FourierKinematics, default_parameters, kinematics_table
 from flapfsi.fmus.wing import WingModel
+from flapfsi.library import ROLE_NAMES
 from flapfsi.orchestrator.scenario import Scenario, parameter_values
 from flapfsi.studies.model import Structure, SystemModel
 
-ROLE_NAMES = ("kinematics", "aero", "structure")
 BY_MODEL = {role.model: role for role in BUILT_IN.values()}      # modelName -> the library's declaration
 
 

@@ -57,3 +57,24 @@ def test_ssp_export_carries_the_example_models_fmu(doubled, tmp_path):
     assert main(["--build-dir", str(tmp_path / "build"), "ssp", "export", str(doubled.file), "--out", str(out)]) == 0
     with zipfile.ZipFile(out) as z:
         assert any(n.endswith("BetLoadDoubledLift.fmu") for n in z.namelist()), z.namelist()
+
+
+def test_a_role_is_declared_by_the_library_or_the_scenario_never_guessed(tmp_path):
+    """Issue 48: roles were guessed three ways (outputs, built-in names, literals); the built-in
+    FMUs declare theirs, a scenario declares one for an FMU of other origin."""
+    from pythonfmu.builder import FmuBuilder
+
+    from flapfsi.orchestrator.scenario import ScenarioError
+    from flapfsi.system import roles_of
+    from tests.support import TOY_FMUS
+    hover = flapfsi.load_scenario(flapfsi.SCENARIOS / "hover.toml")
+    assert roles_of(hover) == {"kinematics": "kinematics", "aero": "aero", "structure": "structure"}
+    fmu = FmuBuilder.build_FMU(TOY_FMUS / "flapfsi_toy_decay.py", dest=tmp_path)
+    path = tmp_path / "s.toml"
+    path.write_text(f'[fmus.d]\nfmu = "{fmu}"\n[time]\nstop = 0.5\nstep = 0.125\n')
+    assert roles_of(flapfsi.load_scenario(path)) == {}                   # a foreign FMU: no role guessed
+    path.write_text(path.read_text().replace("[time]", 'role = "structure"\n[time]'))
+    assert roles_of(flapfsi.load_scenario(path)) == {"structure": "d"}
+    path.write_text(path.read_text().replace('role = "structure"', 'role = "wing"'))
+    with pytest.raises(ScenarioError, match=r"\[fmus.d\] role: 'wing': expected one of kinematics, aero, structure"):
+        flapfsi.load_scenario(path)
