@@ -21,12 +21,12 @@ from flapfsi.fmus.modal import ModalParameters, modal_energies
 from flapfsi.fmus.wing import DEFAULT_PROBE_SPAN, WingModel, elastic_twist, inertial_power
 from flapfsi.orchestrator.harmonics import harmonics
 from flapfsi.orchestrator.scenario import parameter_values
+from flapfsi.system import ROLE_NAMES, carried_wing, roles_of
 
 GRAVITY = 9.81             # m/s^2, the convention's g
 def instance_roles(sc) -> dict[str, str | None]:
     """Which instance drives the wing, loads it and carries its structure, as declared
     (flapfsi.system.roles_of); None for a role the scenario lacks."""
-    from flapfsi.system import ROLE_NAMES, roles_of
     roles = roles_of(sc)
     aero = roles.get("aero")
     if aero is not None and not {"F_w", "M_w", "P_aero"} <= set(sc.fmus[aero].names("output")):
@@ -199,37 +199,6 @@ class PhysicalResults:
             out["energy"] = {"forcing_power_mean_W": a, "dissipation_mean_W": b,
                              "relative_difference": (a - b) / max(abs(b), 1e-300)}
         return out
-
-
-_CARRIED: dict[str, WingModel] = {}     # sha256 of a carried wing.npz -> the wing read from it
-
-
-def carried_wing(sc, inst: str) -> WingModel | None:
-    """The wing an instance's FMU carries (its resources/wing.npz: what the run used), or None.
-    Kept by the digest of those bytes: a sweep's cases run the same FMU files unpacked anew, and
-    reading the wing and building its thin-plate spline cost each case about 11 ms."""
-    import hashlib
-    import io
-
-    from flapfsi.library import fmu_wing_bytes, fmu_wing_digest
-    try:
-        key = fmu_wing_digest(sc.fmu_files[inst])
-    except OSError:                # no FMU file there (any more): no carried wing, as unreadable ones
-        return None
-    if key is None:
-        return None
-    wing = _CARRIED.get(key)
-    if wing is None:
-        data = fmu_wing_bytes(sc.fmu_files[inst])
-        if data is None:           # replaced since its digest was taken
-            return None
-        key = hashlib.sha256(data).hexdigest()     # of what is read: the file may be new since its digest
-        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
-            wing = WingModel.from_arrays({k: npz[k] for k in npz.files}, origin=f"{sc.fmu_files[inst]}:resources/wing.npz")
-        if len(_CARRIED) >= 16:
-            _CARRIED.clear()
-        _CARRIED[key] = wing
-    return wing
 
 
 def for_scenario(sc, flight: Flight | None = None) -> PhysicalResults | None:

@@ -10,7 +10,6 @@ and figures take a ``SystemModel`` (``Scenario.system``), not the FMUs' paramete
 from __future__ import annotations
 
 import io
-from pathlib import Path
 
 import numpy as np
 
@@ -60,21 +59,44 @@ def _vector(values: dict, name: str, n: int) -> np.ndarray:
     return np.array([values[f"{name}[{k + 1}]"] for k in range(n)], dtype=float)
 
 
+_CARRIED: dict[str, WingModel] = {}     # sha256 of a carried wing.npz -> the wing read from it
+
+
+def carried_wing(sc, inst: str) -> WingModel | None:
+    """The wing an instance's FMU carries (its resources/wing.npz: what the run used), or None.
+    Kept by the digest of those bytes: a sweep's cases run the same FMU files unpacked anew, and
+    reading the wing and building its thin-plate spline cost each case about 11 ms."""
+    import hashlib
+
+    from flapfsi.library import fmu_wing_bytes, fmu_wing_digest
+    try:
+        key = fmu_wing_digest(sc.fmu_files[inst])
+    except OSError:                # no FMU file there (any more): no carried wing, as unreadable ones
+        return None
+    if key is None:
+        return None
+    wing = _CARRIED.get(key)
+    if wing is None:
+        data = fmu_wing_bytes(sc.fmu_files[inst])
+        if data is None:           # replaced since its digest was taken
+            return None
+        key = hashlib.sha256(data).hexdigest()     # of what is read: the file may be new since its digest
+        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+            wing = WingModel.from_arrays({k: npz[k] for k in npz.files}, origin=f"{sc.fmu_files[inst]}:resources/wing.npz")
+        if len(_CARRIED) >= 16:
+            _CARRIED.clear()
+        _CARRIED[key] = wing
+    return wing
+
+
 def scenario_wing(sc: Scenario, roles: dict[str, str]) -> WingModel | None:
     """The scenario's [wing] (the library checked that every FMU carrying a wing carries that
     one), else the wing the structure (or aero) FMU carries; None without either."""
-    from flapfsi.library import FlapFsiLibrary, fmu_wing_bytes
+    from flapfsi.library import FlapFsiLibrary
     path = FlapFsiLibrary.wing_path(sc.library_table, sc.file.parent)
     if path.is_file():
         return WingModel.load(path)
-    for role in ("structure", "aero"):
-        inst = roles.get(role)
-        data = fmu_wing_bytes(sc.fmu_files[inst]) if inst is not None and Path(sc.fmu_files[inst]).is_file() else None
-        if data is not None:
-            with np.load(io.BytesIO(data), allow_pickle=False) as npz:
-                return WingModel.from_arrays({k: npz[k] for k in npz.files},
-                                             origin=f"{sc.fmu_files[inst]}:resources/wing.npz")
-    return None
+    return next((w for w in (carried_wing(sc, roles[r]) for r in ("structure", "aero") if r in roles) if w), None)
 
 
 def system_model(sc: Scenario, wing: WingModel | None = None) -> SystemModel:
@@ -102,4 +124,4 @@ def system_model(sc: Scenario, wing: WingModel | None = None) -> SystemModel:
         structure = Structure(*(_vector(s, name, n) for name in ("f_n", "zeta", "q0", "dq0")))
     return SystemModel(roles=roles, wing=wing, kinematics=kinematics, aero=aero, structure=structure,
                        flight=Flight.from_table(sc.sections.get("flight", {})), time=sc.time, two_way=two_way,
-                       U=U, aero_kind=kind)
+                       U=U)

@@ -21,7 +21,6 @@ from .wing import WingModel
 
 # What an application may use of the BET's definitions without importing fmus.bet.
 AeroCoefficients = bet.AeroCoefficients
-StripLoads = bet.StripLoads
 spanwise_force_centre = bet.spanwise_force_centre
 
 
@@ -87,10 +86,6 @@ class BetModel:
     @classmethod
     def from_parameters(cls, wing: WingModel, values: dict) -> BetModel:
         return cls(wing, cls.coefficients(values), int(values.get("n_strips", 20)))
-
-    def with_coefficients(self, coef: bet.AeroCoefficients) -> BetModel:
-        """The same strips with other coefficients."""
-        return type(self)(self.wing, coef, elements=self.elements)
 
     # --- the protocol ---------------------------------------------------------------------
     def loads(self, Omega, dOmega, V_inf=None, elastic=None) -> AeroLoads:

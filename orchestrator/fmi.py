@@ -437,7 +437,7 @@ class TypedPort:
 
     def __init__(self, instance: FmuInstance, type_: str, vrs: list[int]):
         n = len(vrs)
-        self.instance, self.type, self.n = instance, type_, n
+        self.instance, self.type = instance, type_
         self.vr = (fmi2ValueReference * n)(*vrs)
         self.buffer = (CTYPES[type_] * n)()
         self.index = {vr: i for i, vr in enumerate(vrs)}
@@ -476,7 +476,6 @@ class InstanceReader:
         self.real, self.typed = real, list(typed)
         self.index = real.index if real is not None else {}
         self.values = real.values if real is not None else np.zeros(0)
-        self.n = real.n if real is not None else 0
 
     def read(self) -> None:
         if self.real is not None:

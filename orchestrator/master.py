@@ -204,21 +204,20 @@ class Master:
         first_row = 1 if rec.keep_rows else max(1, rec.n_rows - rec.window_rows)
         t_step0, k = clock.perf_counter(), 0
         every = max(1, sc.n_steps // 200) if on_progress is not None else sc.n_steps + 1
-        last, h, ended = sc.n_steps - 1, sc.step, self.ended
-        h_last = sc.time.last_step if sc.time.last_step is not None else h
+        grid, ended = sc.time, self.ended
         try:
             for k in range(sc.n_steps):
                 if interrupts.pending():
                     break
                 ports.recording = k + 1 >= first_row
-                scheme.step(sc.start + k * sc.step, h if k != last else h_last)
+                scheme.step(grid.time_of(k), grid.step_size(k))
                 if ended:                             # an FMU ended the simulation at the step's end
                     self._record_end(ports, sample, k + 1)
                     return k + 1
                 if ports.recording:
                     sample(k + 1)
                 else:
-                    rec.skip(sc.start + (k + 1) * sc.step)
+                    rec.skip(grid.time_of(k + 1))
                 if (k + 1) % every == 0:
                     on_progress(k + 1, sc.n_steps)
             else:
@@ -337,12 +336,11 @@ class Sampler:
         self.texts = [(port, port.index[var.vr]) for _, port, var in typed if var.type == "String"]
         self.all_real = not typed
         self.extra = bool(scheme.columns)
-        self.shortened = sc.n_steps if sc.time.last_step is not None else -1     # the row after a shorter step
 
     def __call__(self, k: int, t: float | None = None) -> None:
         """The row after ``k`` steps, at ``t`` (default: the grid's time of it)."""
         if t is None:
-            t = self.sc.start + k * self.sc.step if k != self.shortened else self.sc.stop
+            t = self.sc.time.time_of(k)
         row = self.rec.next_row()
         if self.all_real:
             np.take(self.outputs, self.picks, out=row[:self.n_vars])

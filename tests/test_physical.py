@@ -255,11 +255,11 @@ def test_a_carried_wing_is_kept_by_the_digest_of_the_bytes_it_was_read_from(tmp_
     import types
 
     import flapfsi.library
-    import flapfsi.physical
+    import flapfsi.system
     from flapfsi.fmus.wing import WingModel
     from flapfsi.library import DEFAULT_WING
 
-    monkeypatch.setattr(flapfsi.physical, "_CARRIED", {})
+    monkeypatch.setattr(flapfsi.system, "_CARRIED", {})
     shipped = WingModel.load(DEFAULT_WING)
     other = dataclasses.replace(shipped, f_n=1.25 * shipped.f_n).to_bytes()
     fmu = hawkmoth_fmus["structure"]
@@ -267,8 +267,8 @@ def test_a_carried_wing_is_kept_by_the_digest_of_the_bytes_it_was_read_from(tmp_
     flapfsi.library.fmu_wing_digest(fmu)          # its digest taken first (the test passed only after others had)
     with monkeypatch.context() as m:              # the file's wing replaced after its digest was taken
         m.setattr(flapfsi.library, "fmu_wing_bytes", lambda path: other)
-        np.testing.assert_array_equal(flapfsi.physical.carried_wing(sc, "structure").f_n, 1.25 * shipped.f_n)
-    np.testing.assert_array_equal(flapfsi.physical.carried_wing(sc, "structure").f_n, shipped.f_n)
+        np.testing.assert_array_equal(flapfsi.system.carried_wing(sc, "structure").f_n, 1.25 * shipped.f_n)
+    np.testing.assert_array_equal(flapfsi.system.carried_wing(sc, "structure").f_n, shipped.f_n)
 
 
 def test_every_physical_quantity_has_one_name_a_unit_and_its_place_in_the_summary(tmp_path):

@@ -10,7 +10,6 @@ import numpy as np
 
 from flapfsi.flight import Flight
 from flapfsi.fmus.aero_models import AeroModel
-from flapfsi.fmus.modal import ModalParameters
 from flapfsi.fmus.wing import WingModel
 
 
@@ -22,9 +21,6 @@ class Structure:
     zeta: np.ndarray
     q0: np.ndarray
     dq0: np.ndarray
-
-    def parameters(self, wing: WingModel) -> ModalParameters:
-        return ModalParameters.from_wing(wing, f_n=self.f_n, zeta=self.zeta)
 
 
 @dataclass(frozen=True)
@@ -40,7 +36,6 @@ class SystemModel:
     time: object                       # the run's TimeGrid (orchestrator.scenario)
     two_way: bool = False
     U: np.ndarray = field(default_factory=lambda: np.zeros(3))   # the hinge's velocity in XYZ (forward flight)
-    aero_kind: str | None = None       # the aerodynamic model's name (bet), or None
 
     # the names the studies read (kept short: m.f_n, m.zeta, m.q0, m.dq0)
     f_n = property(lambda self: self.structure.f_n)
