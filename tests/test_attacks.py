@@ -81,7 +81,7 @@ def test_a_huge_or_tiny_vertical_is_a_direction_and_a_bad_one_is_refused_by_key(
     bad.write_text(path.read_text().replace("up = [-1.0, 0.0, 0.0]", "up = [-1e200, 0, 0]"))
     assert main(["--build-dir", build, "run", str(bad), "--out", str(bad.with_suffix(""))]) == 0
     out = capsys.readouterr().out
-    assert "up = (-1, 0, 0)" in out and "two wings carry 0 %" not in out
+    assert "up (-1, 0, 0)" in out and "two wings carry 0 %" not in out
 
 
 def test_ssp_scenario_and_wing_inputs_are_regular_files_read_within_bounds(short_run, tmp_path, capsys):

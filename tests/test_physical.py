@@ -292,3 +292,18 @@ def test_every_physical_quantity_has_one_name_a_unit_and_its_place_in_the_summar
     row = WingMetrics(sc.sections.get("flight", {}))(run, sc)
     assert row == {f.name: getattr(typed, f.name) for f in PhysicalSummary.fields("sweep")}
     assert dataclasses.replace(typed) == PhysicalSummary.from_summary(run.summary["physical"])
+    # every number summary.json's physical results hold is a field: one name for each
+    paths = {f.metadata["path"] for f in fields}
+    for group, entries in run.physical.items():
+        for key, value in entries.items() if isinstance(entries, dict) else ():
+            if not isinstance(value, str):
+                assert (group, key) in paths or all((group, key, i) in paths for i in range(len(value))), (group, key)
+    # flapfsi run's printout is the fields', with the values of summary.json
+    from flapfsi.cli.summary import format_physical
+    text = "\n".join(format_physical(run.summary["physical"]))
+    ph = run.physical
+    assert f"two wings carry {100 * ph['lift']['weight_support']:.0f} % of the weight" in text
+    assert f"peak |F| {1e3 * ph['force']['peak_magnitude_N']:.3g} mN" in text
+    assert f"at r {1e3 * ph['deformation']['twist_station_m']:.3g} mm" in text
+    assert "mean (" + ", ".join(f"{1e3 * x:.3g}" for x in ph["force"]["mean_N"]) + ") mN" in text
+    assert text.count(" mW") == 9 and len(text.splitlines()) == 10

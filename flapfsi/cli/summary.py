@@ -47,47 +47,11 @@ def format_summary(summary: dict) -> str:
 
 
 def format_physical(ph: dict) -> list[str]:
-    """The physical results' lines of ``flapfsi run``'s printout."""
-    lines = ["  physical results over the last wingbeat (one wing; forces in XYZ):"]
-    if "force" in ph:
-        f = ph["force"]
-        lines.append("    force F = R F_w    mean (" + ", ".join(f"{1e3 * x:.3g}" for x in f["mean_N"])
-                     + ") mN, |mean| " + f"{1e3 * f['magnitude_of_mean_N']:.3g} mN, peak |F| {1e3 * f['peak_magnitude_N']:.3g} mN")
-    if "lift" in ph:
-        lift = ph["lift"]
-        text = (f"    lift (F . up, up = ({', '.join(f'{u:g}' for u in lift['up'])}))  mean {1e3 * lift['mean_N']:.3g} mN, "
-                f"max {1e3 * lift['max_N']:.3g}, min {1e3 * lift['min_N']:.3g} mN")
-        if "weight_support" in lift:
-            text += (f"; two wings carry {100 * lift['weight_support']:.0f} % of the weight of "
-                     f"{1e3 * lift['body_mass_kg']:.3g} g ({1e3 * lift['weight_N']:.3g} mN)")
-        lines.append(text)
-    if "power" in ph:
-        p = ph["power"]
-        if "aero_mean_W" in p:
-            text = (f"    aerodynamic power  mean {1e3 * p['aero_mean_W']:.3g} mW, max {1e3 * p['aero_max_W']:.3g}, "
-                    f"min {1e3 * p['aero_min_W']:.3g} mW")
-            if "aero_specific_W_per_kg" in p:
-                text += f" ({p['aero_specific_W_per_kg']:.3g} W/kg of body mass, two wings)"
-            lines.append(text)
-        if "inertial_mean_W" in p:
-            lines.append(f"    inertial power     mean {1e3 * p['inertial_mean_W']:.2g} mW, max "
-                         f"{1e3 * p['inertial_max_W']:.3g}, min {1e3 * p['inertial_min_W']:.3g} mW, mean of its positive part "
-                         f"{1e3 * p['inertial_positive_mean_W']:.3g} mW")
-    if "deformation" in ph:
-        d = ph["deformation"]
-        lines.append(f"    tip deflection     max {d['tip_max_deflection_mm']:.3g} mm at x = "
-                     f"{1e3 * d['tip_max_point_m'][0]:.3g} mm, min {d['tip_min_deflection_mm']:.3g} mm at x = "
-                     f"{1e3 * d['tip_min_point_m'][0]:.3g} mm of the tip chord (r = {1e3 * d['tip_max_point_m'][1]:.3g} mm; "
-                     f"{d['tip_largest_percent_span']:.3g} % of the span)")
-        lines.append(f"    mean |W|           over the nodes, up to {d['node_mean_abs_peak_mm']:.3g} mm")
-        lines.append(f"    elastic twist      max {d['twist_max_deg']:.3g} deg, min {d['twist_min_deg']:.3g} deg at "
-                     f"r = {1e3 * d['twist_station_m']:.3g} mm")
-    if "energy" in ph:
-        e = ph["energy"]
-        lines.append(f"    energy balance     forcing into the modes {1e3 * e['forcing_power_mean_W']:.4g} mW, "
-                     f"dissipated {1e3 * e['dissipation_mean_W']:.4g} mW (forcing - dissipated: "
-                     f"{100 * e['relative_difference']:+.2g} % of the dissipation)")
-    return lines
+    """The physical results' lines of ``flapfsi run``'s printout: the fields of
+    flapfsi.quantities.PhysicalSummary, as they say."""
+    from flapfsi.quantities import PhysicalSummary
+    return ["  physical results over the last wingbeat (one wing; forces in XYZ):",
+            *PhysicalSummary.from_summary(ph).printed()]
 
 
 def estimate_text(e: dict | None) -> str:
