@@ -231,6 +231,9 @@ def build_report(out: Path, library, reuse: bool = True, on_progress=None, sweep
             "finite-element model of the forewing with its own outline and modes, so geometry, force "
             "centres and BET modal forces differ from the paper's by what the wings differ; the CFD rows "
             "replay the paper's own harmonics and must agree.</p>",
+            "<p>The aerodynamic FMU of each run: " + html.escape("; ".join(
+                f"{name}: {(summaries[key].get('fmus') or {}).get('aero', {}).get('model', 'none')}"
+                for key, name in SCENARIOS.items())) + ".</p>",
             "<table><tr><th>quantity</th><th>ours</th><th>paper</th><th>difference</th><th>note</th></tr>"]
     for r in rows:
         body.append("<tr>" + "".join(f"<td>{html.escape(str(r[c]))}</td>" for c in

@@ -2,7 +2,7 @@
 
 It is how a model of the BET family is added (docs/architecture.md): this file (its physics),
 one line in fmus/aero_registry.py (its registration), tests/test_aero_model.py (its test). Its
-FMU is the built-in ``bet_doubled_lift``; ``flapfsi run``, ``reference``, ``accuracy``, the
+FMU is the built-in ``bet_doubled_lift``; ``flapfsi run``, ``reference``, ``accuracy``, ``report``, the
 studies and ``ssp export`` take it as they take ``bet``.
 """
 from __future__ import annotations

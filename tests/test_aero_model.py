@@ -1,5 +1,5 @@
 """The example aerodynamic model (fmus/aero_example.py: the BET with CLmax doubled), added in three
-files, runs through every tool that takes the built-in BET: ``run``, ``reference``, ``accuracy``
+files, runs through every tool that takes the built-in BET: ``run``, ``reference``, ``accuracy``, ``report``
 and ``ssp export``, and its loads are the BET's with the coefficient doubled by hand."""
 import zipfile
 
@@ -78,3 +78,37 @@ def test_a_role_is_declared_by_the_library_or_the_scenario_never_guessed(tmp_pat
     path.write_text(path.read_text().replace('role = "structure"', 'role = "wing"'))
     with pytest.raises(ScenarioError, match=r"\[fmus.d\] role: 'wing': expected one of kinematics, aero, structure"):
         flapfsi.load_scenario(path)
+
+
+@pytest.mark.slow
+def test_the_report_takes_the_example_model(tmp_path):
+    """``flapfsi report`` on scenarios whose hover uses the example model: its BET rows and its
+    harmonic balance are the example model's, equal to the plain BET given CLmax = 3.36 (by hand)."""
+    import json
+    import shutil
+
+    from flapfsi.orchestrator.harmonics import as_complex
+    from flapfsi.studies.report import analyze
+    from tests.support import REPO
+    mine = tmp_path / "mine"
+    shutil.copytree(REPO / "scenarios", mine, ignore=shutil.ignore_patterns("*.py", "__pycache__"))
+    for path in mine.glob("*.toml"):       # 3 wingbeats each: what is compared is the model, not the steady state
+        path.write_text(path.read_text().replace("wingbeats = 25", "wingbeats = 3"))
+    hover = mine / "hover.toml"
+    hover.write_text(hover.read_text().replace('fmu = "bet"\n', 'fmu = "bet_doubled_lift"\n'))
+    build = tmp_path / "build"
+    assert main(["--build-dir", str(build), "report", "--out", str(tmp_path / "rep"), "--scenarios", str(mine)]) == 0
+    report = json.loads((tmp_path / "rep" / "report.json").read_text())
+    rows = {r["quantity"]: r["ours"] for r in report["rows"]}
+    assert "hover: BetLoadDoubledLift; hover_vacuum: BetLoad;" in (tmp_path / "rep" / "report.html").read_text()
+    by_hand = _plain_bet(tmp_path, 3.36)
+    run = flapfsi.run(by_hand, tmp_path / "plain")
+    for k in (1, 2):
+        Q = as_complex(run.summary["harmonics"][f"aero.Q[{k}]"])[1]
+        assert rows[f"Table 4, BET: |Q_{k}| at w"] == abs(Q)
+    bet = flapfsi.run(_plain_bet(tmp_path, 1.68), tmp_path / "bet")
+    assert abs(rows["Table 4, BET: |Q_1| at w"] / abs(bet.harmonic("aero.Q[1]", 1)) - 1) > 0.2
+    analysis = json.loads((tmp_path / "rep" / "runs" / "hover_analysis.json").read_text())["analysis"]
+    ours = analyze(by_hand)
+    for mode in ("1", "2"):
+        assert analysis["modes"][mode]["harmonic_balance"] == ours["modes"][mode]["harmonic_balance"]
