@@ -13,7 +13,7 @@ The Python API (flapfsi.api, docs/api.md) is re-exported here, loaded on first u
 importing a layer below does not import the application:
 
     scenarios and runs   load_scenario, Scenario, run, Run, load_run, stability_warnings, SCENARIOS,
-                         BUILD
+                         BUILD, PhysicalSummary
     sweeps               sweep, SweepTable
     references, studies  reference, accuracy, energy_balance, analyze, Study
     FMUs, wings, SSP     build_fmus, load_wing, save_wing, check_wing, WingCheck, build_wing, import_wing,
@@ -26,7 +26,8 @@ importing a layer below does not import the application:
 _API = {name: "flapfsi.api" for name in (
     "load_scenario", "Scenario", "run", "Run", "load_run", "stability_warnings", "sweep", "SweepTable",
     "reference", "accuracy", "energy_balance", "analyze", "Study", "build_fmus", "load_wing", "check_wing",
-    "WingCheck", "build_wing", "import_wing", "save_wing", "export_ssp", "import_ssp", "SCENARIOS", "BUILD")}
+    "WingCheck", "build_wing", "import_wing", "save_wing", "export_ssp", "import_ssp", "SCENARIOS", "BUILD",
+    "PhysicalSummary")}
 _API.update({
     "ScenarioError": "flapfsi.orchestrator.schema", "RunError": "flapfsi.orchestrator.master",
     "RunInterrupted": "flapfsi.orchestrator.master", "RunDiverged": "flapfsi.orchestrator.master",

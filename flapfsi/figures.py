@@ -22,6 +22,7 @@ import numpy as np
 
 from flapfsi.orchestrator.outputs import save_figure, write_atomic
 from flapfsi.plotting import pyplot
+from flapfsi.runs import RunData
 from flapfsi.runs import RunData as Run
 from flapfsi.runs import load_run as read_run
 
@@ -32,17 +33,21 @@ class FigureError(ValueError):
 
 
 def load_run(folder) -> Run:
-    """A run folder that can be drawn: read as every run is (flapfsi.runs.load_run), with a period
-    and a whole wingbeat recorded; else FigureError saying what is missing."""
+    """A run that can be drawn: a run folder read as every run is (flapfsi.runs.load_run), or a
+    run in memory as it is, with a period and a whole wingbeat recorded; else FigureError saying
+    what is missing."""
     from flapfsi.orchestrator.outputs import OutputError
-    folder = Path(folder)
-    for path in (folder / "summary.json", folder / "results.csv"):
-        if not path.is_file():
-            raise FigureError(f"{folder}: no {path.name}: not a run folder (flapfsi run writes one)")
-    try:
-        run = read_run(folder)
-    except OutputError as exc:
-        raise FigureError(str(exc)) from None
+    if isinstance(folder, RunData):
+        run, folder = folder, folder.folder or "the run in memory"
+    else:
+        folder = Path(folder)
+        for path in (folder / "summary.json", folder / "results.csv"):
+            if not path.is_file():
+                raise FigureError(f"{folder}: no {path.name}: not a run folder (flapfsi run writes one)")
+        try:
+            run = read_run(folder)
+        except OutputError as exc:
+            raise FigureError(str(exc)) from None
     if run.period is None:
         raise FigureError(f"{folder}: summary.json has no period (a positive number of seconds): the figures are "
                           f"over a wingbeat")
@@ -66,7 +71,8 @@ def last_wingbeat(run: Run) -> tuple[np.ndarray, slice]:
 def _labels(runs: list[Run]) -> list[str]:
     """Run labels, made unique (the folder name added where two titles agree)."""
     labels = [r.label for r in runs]
-    return [f"{r.label} ({r.folder.name})" if labels.count(r.label) > 1 else r.label for r in runs]
+    return [f"{r.label} ({r.folder.name if r.folder is not None else i + 1})" if labels.count(r.label) > 1 else r.label
+            for i, r in enumerate(runs)]
 
 
 def _modes(runs: list[Run], pattern: str) -> list[int]:
@@ -82,7 +88,8 @@ def _column_of(run: Run, pattern: str) -> str | None:
 
 
 def plot_runs(folders, out: Path, formats=("png",)) -> list[Path]:
-    """Every figure that the runs' recorded variables allow, into ``out``; the paths written."""
+    """Every figure that the runs' recorded variables allow, into ``out``; the paths written
+    (``folders``: run folders, or runs in memory)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written = []

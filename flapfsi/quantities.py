@@ -125,7 +125,17 @@ class PhysicalSummary:
 
     @classmethod
     def from_summary(cls, physical: dict | None) -> PhysicalSummary:
-        """The quantities of a summary's ``physical`` entry (None for those it lacks)."""
+        """The quantities of a summary's ``physical`` entry (None for those it lacks).
+
+        Parameters
+        ----------
+        physical : dict or None
+            summary.json's ``physical`` (`Run.physical`).
+
+        Returns
+        -------
+        PhysicalSummary
+        """
         values = {}
         for f in dataclasses.fields(cls):
             x = physical or {}
@@ -139,16 +149,43 @@ class PhysicalSummary:
 
     @classmethod
     def fields(cls, which: str | None = None) -> list[dataclasses.Field]:
-        """Every field, or those with ``which`` ("sweep", "report") in their metadata."""
+        """Every field, or those with ``which`` in their metadata.
+
+        Parameters
+        ----------
+        which : {None, "sweep", "report", "printed"}
+            The sweep table's columns, the report's rows, the printout's quantities; None: all.
+
+        Returns
+        -------
+        list of dataclasses.Field
+            Each with ``metadata``: ``path``, ``unit``, ``text`` and those three.
+        """
         return [f for f in dataclasses.fields(cls) if which is None or f.metadata.get(which)]
 
     def given(self, which: str | None = None) -> dict:
-        """``{name: value}`` of the quantities that have a value (``which``: as ``fields``)."""
+        """The quantities that have a value.
+
+        Parameters
+        ----------
+        which : {None, "sweep", "report", "printed"}
+            As `fields`.
+
+        Returns
+        -------
+        dict
+            ``{name: value}``.
+        """
         return {f.name: getattr(self, f.name) for f in self.fields(which) if getattr(self, f.name) is not None}
 
     def printed(self) -> list[str]:
         """The printout's lines (``flapfsi run``): a line for each of the fields' ``printed`` lines
-        with a quantity given, each quantity ``label value unit`` as its field says."""
+        with a quantity given, each quantity ``label value unit`` as its field says.
+
+        Returns
+        -------
+        list of str
+        """
         lines: dict[str, list[str]] = {}
         for f in self.fields("printed"):
             line, label, scale, unit, fmt = f.metadata["printed"]
@@ -159,3 +196,11 @@ class PhysicalSummary:
                     else fmt.format(scale * value))
             lines.setdefault(line, []).append(f"{label} {text}" + (f" {unit}" if unit else ""))
         return [f"    {line:<19}{', '.join(items)}" for line, items in lines.items()]
+
+
+# Its fields documented from their metadata: the unit and text are written once, in the field.
+PhysicalSummary.__doc__ += "\n\n    Parameters\n    ----------\n" + "".join(
+    f"    {f.name} : {'tuple' if f.type.startswith('tuple') else 'float'} or None\n"
+    f"        {(f.metadata['text'][0].upper() + f.metadata['text'][1:]).replace('|', chr(92) + '|')} "
+    f"[{f.metadata['unit']}].\n"
+    for f in dataclasses.fields(PhysicalSummary))

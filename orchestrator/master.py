@@ -22,10 +22,12 @@ from .schemes import SCHEMES, CouplingDiverged, Ports, Scheme
 
 
 class RunError(RuntimeError):
-    """A run that stopped early; what was computed up to then has been written."""
+    """A run that stopped early; what was computed up to then has been written (into
+    ``out_dir``), or, for a run kept in memory, is ``result`` (a RunResult, else None)."""
 
-    def __init__(self, message: str, out_dir: Path, steps_done: int):
+    def __init__(self, message: str, out_dir: Path | None, steps_done: int):
         self.out_dir, self.steps_done = out_dir, steps_done
+        self.result: RunResult | None = None
         super().__init__(message)
 
 
@@ -49,12 +51,14 @@ MAX_INITIAL_SWEEPS = 50   # sweeps of a feedback loop's initial values in initia
 @dataclass
 class RunResult:
     """A finished run: its folder, recorded columns and summary. The time series are read back
-    from results.csv on first use (a run keeps only the last period in memory)."""
+    from results.csv on first use (a run keeps only the last period in memory); a run without a
+    folder holds them (``out_dir`` None; its Strings by row in ``texts``)."""
 
-    out_dir: Path
+    out_dir: Path | None
     columns: list[str]
     summary: dict = field(default_factory=dict)
     _data: np.ndarray | None = field(default=None, repr=False)
+    texts: list | None = field(default=None, repr=False)
 
     def _load(self) -> np.ndarray:
         if self._data is None:
@@ -77,9 +81,10 @@ def recorded_columns(sc: Scenario) -> list[str]:
     return [f"{inst}.{var.name}" for inst, var in sc.record] + list(SCHEMES[sc.scheme].columns)
 
 
-def new_recorder(sc: Scenario, out_dir: Path, columns: list[str], what: str, kept=(), keep_rows: bool = True) -> Recorder:
+def new_recorder(sc: Scenario, out_dir: Path | None, columns: list[str], what: str, kept=(),
+                 keep_rows: bool = True) -> Recorder:
     types = {f"{inst}.{var.name}": var.type for inst, var in sc.record if var.type != "Real"}
-    return Recorder(Path(out_dir), columns, sc.n_steps + 1, what,
+    return Recorder(None if out_dir is None else Path(out_dir), columns, sc.n_steps + 1, what,
                     harmonic_columns=[f"{i}.{v.name}" for i, v in sc.harmonics],
                     period=sc.period, step=sc.step, kept_columns=kept, keep_rows=keep_rows, column_types=types)
 
@@ -132,8 +137,9 @@ class Master:
         self.ended_inside: SimulationEnded | None = None
         self.start_warnings: list[str] = []              # said of the run's start (after the scenario's own)
 
-    def run(self, out_dir: Path, on_warning=None, on_progress=None) -> RunResult:
-        """Run the scenario into ``out_dir``. The folder is checked and locked before any FMU is
+    def run(self, out_dir: Path | None, on_warning=None, on_progress=None) -> RunResult:
+        """Run the scenario into ``out_dir`` (None: the results and summary are returned in
+        memory only, nothing is written). The folder is checked and locked before any FMU is
         loaded; rows stream to disk; SIGINT/SIGTERM stop the run between steps (RunInterrupted),
         an FMU failure or a write failure stops it with RunError, a run that still grows at its
         end with RunDiverged; in every case what was computed is in results.csv and summary.json.
@@ -167,10 +173,16 @@ class Master:
             finally:                  # a pool's instances are reset only after their warnings are read
                 for inst in self.instances.values() if self.pool is not None else ():
                     self.pool.release(inst, reusable=error is None)
+        result = (RunResult(None, columns, ending.summary, *rec.rows()) if rec.in_memory
+                  else RunResult(Path(out_dir), columns, ending.summary))
         if unexpected is not None:
+            if rec.in_memory:          # a bug, or a callback's own error: what was computed goes with it
+                unexpected.result = result
+                unexpected.add_note(f"flapfsi: the {max(rec.rows_written - 1, 0)} steps computed until then are "
+                                    f"in this exception's result")
             raise unexpected
-        ending.raise_if_stopped()
-        return RunResult(Path(out_dir), columns, ending.summary)
+        ending.raise_if_stopped(result)
+        return result
 
     def _step_all(self, rec: Recorder, on_progress=None) -> int:
         """Initialise and step every FMU, recording each row; returns the steps done (fewer
@@ -376,21 +388,30 @@ class RunEnding:
     reached: float | None
     warnings: list[str]
 
-    def raise_if_stopped(self) -> None:
+    def raise_if_stopped(self, result: RunResult | None = None) -> None:
+        try:
+            self._raise_if_stopped()
+        except RunError as exc:
+            exc.result = result if self.rec.in_memory else None
+            raise
+
+    def _raise_if_stopped(self) -> None:
         sc, out, done = self.sc, self.rec.folder, max(self.done, 0)
-        written = max(self.rec.rows_written - 1, 0)        # rows in the file, less the initial one
+        written = max(self.rec.rows_written - 1, 0)        # rows kept, less the initial one
+        where, said = ((self.rec.results, "summary.json") if not self.rec.in_memory
+                       else ("the error's result (RunError.result)", "its summary"))
         kept = ("a run that keeps no rows" if not self.rec.keep_rows
-                else f"the {written} steps computed before are in {self.rec.results}" if written > 0
+                else f"the {written} steps computed before are in {where}" if written > 0
                 else "nothing had been computed yet" if self.done <= 0
-                else f"none of the {self.done} steps computed could be written to {self.rec.results}")
+                else f"none of the {self.done} steps computed could be written to {where}")
         if self.error is not None:
             raise RunError(f"{sc.file}: run stopped: {self.error}; {kept}", out, done)
         if self.status == "diverged":
             raise RunDiverged(f"{sc.file}: the run diverged: {self.warnings[-1]}; its results are in "
-                              f"{self.rec.results} (summary.json: status diverged)", out, done)
+                              f"{where} ({said}: status diverged)", out, done)
         if self.signum is not None:
             raise RunInterrupted(f"{sc.file}: interrupted by {interrupts.name(self.signum)} at t = {self.reached:.9g} s; "
-                                 f"{kept} (summary.json: status interrupted)", out, done, self.signum)
+                                 f"{kept} ({said}: status interrupted)", out, done, self.signum)
 
 
 def run_summary(sc: Scenario, rec: Recorder, wall: float, stepping, status: str, error, order,

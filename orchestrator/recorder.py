@@ -6,6 +6,9 @@ the last period of the variables whose harmonics the summary reports is kept, in
 ``finish`` renames the rows into ``results.csv`` and writes ``summary.json`` into space reserved
 when the run started. A write that fails (disk full, quota) cuts the file back to its last whole
 row and raises ``OutputError``: the rows before are kept and parseable.
+
+Without a folder (``folder=None``) the rows and the summary stay in memory (``rows``,
+``summary``): writing them is the recorder's option, not the master's.
 """
 from __future__ import annotations
 
@@ -43,6 +46,18 @@ RESULTS = "results.csv"
 SUMMARY = "summary.json"
 
 
+def available_memory() -> int:
+    """The memory available to a new allocation [bytes], or -1 where the system does not say."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return -1
+
+
 def estimated_bytes(n_rows: int, n_columns: int) -> int:
     return int(n_rows) * (int(n_columns) + 1) * BYTES_PER_VALUE
 
@@ -50,15 +65,18 @@ def estimated_bytes(n_rows: int, n_columns: int) -> int:
 class Recorder:
     """``open`` (before anything runs), ``add`` per row, ``finish`` once; see the module docstring."""
 
-    def __init__(self, folder: Path, columns: list[str], n_rows: int, what: str,
+    def __init__(self, folder: Path | None, columns: list[str], n_rows: int, what: str,
                  harmonic_columns: list[str] = (), period: float | None = None, step: float | None = None,
                  kept_columns: list[str] = (), keep_rows: bool = True, column_types: dict[str, str] | None = None):
         """The last two periods of the harmonic columns and of ``kept_columns`` stay in memory
         (``harmonics``, ``growth``, ``last_period``). ``keep_rows=False``: no results.csv (only
         what is kept in memory, and summary.json). ``column_types``: the columns that are not
         Real, by FMI type: Integers and Enumerations written as whole numbers, Booleans as 0 or
-        1, Strings in double quotes (given apart, ``next_texts``)."""
-        self.folder, self.columns, self.n_rows, self.what = Path(folder), list(columns), int(n_rows), what
+        1, Strings in double quotes (given apart, ``next_texts``). ``folder=None``: nothing is
+        written; the rows (``rows()``) and the summary (``summary``) are kept in memory."""
+        self.in_memory = folder is None
+        self.folder = None if folder is None else Path(folder)
+        self.columns, self.n_rows, self.what = list(columns), int(n_rows), what
         types = [(column_types or {}).get(c, "Real") for c in self.columns]
         self._text_at = [j for j, t in enumerate(types) if t == "String"]
         self._whole_at = {j for j, t in enumerate(types) if t in ("Integer", "Enumeration", "Boolean")}
@@ -81,6 +99,12 @@ class Recorder:
         self._flushed_at = clock.monotonic()
         self._fh = None
         self._good_size = 0
+        self.summary: dict | None = None          # in memory: the summary ``finish`` was given
+        self._blocks: list[np.ndarray] = []       # in memory: the rows flushed, block by block
+        self._block_texts: list = []
+        if self.in_memory:
+            self.results = self.summary_path = None
+            return
         self._lock = FolderLock(self.folder, what)
         self.results = self.folder / RESULTS
         self.summary_path = self.folder / SUMMARY
@@ -90,6 +114,14 @@ class Recorder:
     # --- before the run ------------------------------------------------------------------
     def open(self) -> None:
         """Everything that can be known before stepping: the folder, the lock, the space."""
+        if self.in_memory:
+            need = 8 * self.n_rows * (len(self.columns) + 1) if self.keep_rows else 0
+            free = available_memory()
+            if free >= 0 and need > free // 2:
+                raise OutputError(f"the results of the {self.what} need about {human_bytes(need)} of memory "
+                                  f"({self.n_rows} rows x {len(self.columns) + 1} columns), more than half of the "
+                                  f"{human_bytes(free)} available; give the run a folder to stream them to")
+            return
         make_folder(self.folder)
         self._lock.acquire()
         try:
@@ -180,6 +212,13 @@ class Recorder:
         if not self.keep_rows:
             self._in_block = 0
             return
+        if self.in_memory:
+            if self._in_block:
+                self._blocks.append(self._block[:self._in_block].copy())
+                self._block_texts += self._texts[:self._in_block]
+                self.rows_written += self._in_block
+                self._in_block = 0
+            return
         if self._in_block == 0 or self._fh is None:
             return
         rows = self._block[:self._in_block].tolist()
@@ -268,7 +307,12 @@ class Recorder:
 
     def finish(self, summary: dict) -> None:
         """Rows into results.csv, then summary.json; releases the folder. A write error is an
-        OutputError after both files have been made as whole as they can be."""
+        OutputError after both files have been made as whole as they can be. In memory: the
+        rows flushed, the summary kept."""
+        if self.in_memory:
+            self.flush()
+            self.summary = summary
+            return
         error = None
         try:
             self.flush()
@@ -294,7 +338,17 @@ class Recorder:
         if error is not None:
             raise error
 
+    def rows(self) -> tuple[np.ndarray, list[tuple]]:
+        """In memory: every row kept, the time first (rows, 1 + columns), a String column's
+        values NaN as ``read_results`` gives them, and the Strings of each row (``read_texts``)."""
+        data = np.concatenate(self._blocks) if self._blocks else np.zeros((0, len(self.columns) + 1))
+        if self._text_at:
+            data[:, [1 + j for j in self._text_at]] = np.nan
+        return data, list(self._block_texts)
+
     def _abandon(self) -> None:
+        if self.in_memory:
+            return
         if self._fh is not None:
             try:
                 self._fh.close()

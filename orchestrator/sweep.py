@@ -496,8 +496,7 @@ def estimate_case_seconds(sweep: Sweep, library) -> float:
     n = min(sc.n_steps, int(round(sc.period / sc.step)) if sc.period else 200)
     short = sc.with_time(sc.time.truncated(n))
     t0 = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="flapfsi_estimate_") as tmp:
-        Master(short).run(Path(tmp) / "run")
+    Master(short, keep_rows=False).run(None)
     return (time.perf_counter() - t0) * sc.n_steps / max(n, 1) * (2 if sweep.compare else 1)
 
 

@@ -1,10 +1,8 @@
 """Issue 27: flapfsi as a Python library, used as a user would (no CLI), against the CLI's run."""
 import json
-import re
 import shutil
 import tempfile
 import tomllib
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -104,11 +102,15 @@ def test_the_stability_check_is_worked_out_once_per_scenario(tmp_path, hawkmoth_
     one = flapfsi.load_scenario(hover_tables(wingbeats=1), base_dir=tmp_path, build_dir=build)
     run = flapfsi.run(one.with_parameters({"structure.f_n": [3.0, 75.0]}), check_stability=True)
     assert any("mode 1" in w and "Floquet" in w for w in run.summary["warnings"])
-    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))      # the kept folder, in the test's own
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))      # were a folder made, in the test's own
     with pytest.raises(flapfsi.RunError) as err:                 # two wingbeats: it grows without bound
         flapfsi.run(soft)
-    kept = Path(re.search(r"(/\S+/results\.csv)", str(err.value)).group(1))
-    assert kept.is_file() and kept.parent.parent == tmp_path     # an in-memory run's files, kept when it fails
+    assert "the error's result (RunError.result)" in str(err.value) and list(tmp_path.iterdir()) == []
+    kept = err.value.result                                      # an in-memory run's rows, kept when it fails
+    assert kept.summary["status"] == "failed" and kept.out_dir is None and "diverged" in kept.summary["error"]
+    assert kept.time.size == kept.summary["time"]["steps_done"] + 1 == err.value.steps_done + 1 > 100
+    assert kept.time[-1] == pytest.approx(kept.summary["time"]["reached"])
+    assert np.abs(kept.column("structure.q[1]")).max() > 10 * np.abs(kept.column("structure.q[1]")[:50]).max()
 
 
 def test_the_stability_verdicts_are_kept_on_disk_as_data(tmp_path, hawkmoth_fmus, monkeypatch):

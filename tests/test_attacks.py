@@ -397,7 +397,8 @@ def test_what_the_command_line_prints_from_files_and_fmus_is_escaped(capsys):
 
 def test_the_last_small_things(short_run, tmp_path, monkeypatch, capsys):
     """--data-dir /dev with a table /dev/zero said "no such file"; table check took
-    ``# period: nan``; an in-memory run whose callback raised left a folder nothing named;
+    ``# period: nan``; an in-memory run whose callback raised left a folder nothing named (now
+    there is no folder: the rows go with the error);
     animate into a file's "folder" printed a stray Matplotlib warning."""
     import tempfile
     import warnings
@@ -418,8 +419,11 @@ def test_the_last_small_things(short_run, tmp_path, monkeypatch, capsys):
         raise RuntimeError("the callback's own bug")
     with pytest.raises(RuntimeError) as err:
         flapfsi.run(flapfsi.load_scenario(path, build_dir=build), on_progress=callback)
-    kept = [p for p in tmp_path.iterdir() if p.name.startswith("flapfsi_run_")]
-    assert len(kept) == 1 and any(str(kept[0]) in note for note in err.value.__notes__)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith("flapfsi_run_")]     # in memory: no folder
+    kept = err.value.result                      # what it computed goes with the error, and a note says so
+    assert kept.summary["status"] == "failed" and kept.time.size >= 1
+    assert any(f"the {kept.time.size - 1} steps computed until then are in this exception's result" in note
+               for note in err.value.__notes__)
     (tmp_path / "afile").write_text("x")
     with warnings.catch_warnings():
         warnings.simplefilter("error")

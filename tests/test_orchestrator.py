@@ -82,6 +82,37 @@ def test_failure_mid_run_keeps_what_was_computed(tmp_path, toys):
     assert summary["status"] == "failed" and "fail_at" in summary["error"]
 
 
+def test_the_master_returns_a_run_in_memory_without_writing(tmp_path, toys, monkeypatch):
+    """Issue 48: writing the results is the recorder's option; ``run(None)`` returns the same rows
+    and summary as a run into a folder, and writes nothing (not even a temporary folder)."""
+    import tempfile
+
+    from flapfsi.orchestrator.recorder import read_results
+    sc = load_scenario(toy_scenario(tmp_path, toys))
+    on_disk = Master(sc).run(tmp_path / "run")
+    work = tmp_path / "empty"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    monkeypatch.setattr(tempfile, "tempdir", str(work))
+    in_memory = Master(load_scenario(toy_scenario(tmp_path, toys))).run(None)
+    assert list(work.iterdir()) == [] and in_memory.out_dir is None
+    _, data = read_results(tmp_path / "run")
+    np.testing.assert_array_equal(in_memory._data, data)
+    np.testing.assert_array_equal(in_memory.column("acc.x[1]"), on_disk.column("acc.x[1]"))
+    strip = ("wall_time", "scenario")
+    assert ({k: v for k, v in in_memory.summary.items() if k not in strip}
+            == {k: v for k, v in json.loads((tmp_path / "run" / "summary.json").read_text()).items() if k not in strip})
+    path = toy_scenario(tmp_path, toys)
+    path.write_text(path.read_text().replace("gain = 1.5", "gain = 1.5, fail_at = 0.55"))
+    with pytest.raises(RunError) as err:             # a failure keeps what was computed: in the error
+        Master(load_scenario(path)).run(None)
+    assert "the 5 steps computed before are in the error's result" in str(err.value)
+    kept = err.value.result
+    assert kept.summary["status"] == "failed" and kept.time.size == 6 and kept.time[-1] == pytest.approx(0.5)
+    np.testing.assert_array_equal(kept._data, data[:6])
+    assert list(work.iterdir()) == []
+
+
 BAD_SCENARIOS = [
     ('[fmus.clock]\nfmu = "CLOCK"\nspeed = 3\n', "[fmus.clock] speed", "unknown key"),
     ('[fmus.clock]\nfmu = "nonsense"\n', "[fmus.clock] fmu", "unknown FMU 'nonsense'"),

@@ -43,7 +43,8 @@ def flapfsi(build: Path, *args, tmpdir: Path | None = None, **kw):
     if tmpdir is not None:
         env["TMPDIR"] = str(tmpdir)
     cmd = [sys.executable, "-m", "flapfsi.cli", "--build-dir", str(build), *map(str, args)]
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, env=env,
+    kw.setdefault("stderr", subprocess.PIPE)
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True, cwd=REPO, env=env,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL), **kw)
 
 
@@ -331,14 +332,37 @@ def test_reference_and_accuracy_stop_cleanly(tmp_path, build, command, signum, c
     out, tmpdir = tmp_path / command, tmp_path / "tmp"
     tmpdir.mkdir()
     extra = ["--steps", "25,50,100,3200", "--orders", "2"] if command == "accuracy" else []
-    p = flapfsi(build, command, scenario, "--out", out, *extra, tmpdir=tmpdir)
     if command == "reference":
+        p = flapfsi(build, command, scenario, "--out", out, *extra, tmpdir=tmpdir)
         wait_for(lambda: rows_in(out / "results.csv.part") > 300, what="solved rows")
-    else:              # the 3200-step refinement is under way (the 100-step one has 1,001 rows)
-        wait_for(lambda: any(rows_in(f) > 5000 for f in tmpdir.glob("*/results.csv.part")),
-                 what="the last refinement's rows")
-    p.send_signal(signum)
-    _, err = p.communicate(timeout=180)
+        p.send_signal(signum)
+        _, err = p.communicate(timeout=180)
+    else:   # the refinements run in memory: the progress bar on a terminal says when the 3200-step one began
+        import pty
+        screen, terminal = pty.openpty()
+        p = flapfsi(build, command, scenario, "--out", out, *extra, tmpdir=tmpdir, stderr=terminal)
+        os.close(terminal)
+        seen = b""
+        os.set_blocking(screen, False)
+
+        def read() -> bytes:
+            try:
+                return os.read(screen, 65536)
+            except (BlockingIOError, OSError):
+                return b""
+
+        def begun() -> bool:
+            nonlocal seen
+            seen += read()
+            return b"4/5" in seen          # the reference and three refinements done: the fourth under way
+        wait_for(begun, what="the last refinement")
+        p.send_signal(signum)
+        p.wait(timeout=180)
+        os.set_blocking(screen, True)
+        err = seen.decode(errors="replace")
+        while chunk := read():
+            err += chunk.decode(errors="replace")
+        os.close(screen)
     assert p.returncode == code, err
     assert "Traceback" not in err and "interrupted" in err
     assert list(tmpdir.iterdir()) == []

@@ -17,3 +17,4 @@ from flapfsi.api.studying import Study, accuracy, analyze, energy_balance, refer
 from flapfsi.api.sweeping import SweepTable, sweep  # noqa: F401
 from flapfsi.api.wings import WingCheck, build_fmus, build_wing, check_wing, import_wing, load_wing, save_wing  # noqa: F401
 from flapfsi.library import REPO, SCENARIOS  # noqa: F401 - part of the API
+from flapfsi.quantities import PhysicalSummary  # noqa: F401 - part of the API

@@ -1,8 +1,6 @@
 """Runs: ``run`` a scenario (in memory or into a folder), and its stability warnings."""
 from __future__ import annotations
 
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +21,8 @@ class Run(RunData):
         Parameters
         ----------
         out : str or Path, optional
-            Folder for the PNGs and the CSVs of their data (default ``<folder>/figures``).
+            Folder for the PNGs and the CSVs of their data (default ``<folder>/figures``; a run
+            kept in memory needs one).
         physical : bool
             What the wing does instead (``flapfsi plot --physical``): deflection, twist, lift, power.
         others : sequence of Run or paths
@@ -37,17 +36,17 @@ class Run(RunData):
         Raises
         ------
         FigureError
-            A run kept in memory only (run it with ``out=``), or a run folder that cannot be read.
+            A run kept in memory without ``out``, or a run folder that cannot be read.
         """
         from flapfsi.figures import FigureError, plot_physical, plot_runs
-        if self.folder is None:
-            raise FigureError("this run was kept in memory only: run it with out=FOLDER to draw it")
-        folders = [self.folder] + [o.folder if isinstance(o, RunData) else Path(o) for o in others]
+        if out is None and self.folder is None:
+            raise FigureError("this run was kept in memory only: give out=FOLDER for its figures")
+        runs = [self] + [o if isinstance(o, RunData) else Path(o) for o in others]
         out = Path(out) if out is not None else self.folder / "figures"
         if physical:
-            return plot_physical(folders, out, scenarios=[self.scenario] + [
+            return plot_physical(runs, out, scenarios=[self.scenario] + [
                 o.scenario if isinstance(o, RunData) else None for o in others])
-        return plot_runs(folders, out)
+        return plot_runs(runs, out)
 
     def figures(self, others=()) -> dict:
         """The figures of ``flapfsi plot`` as objects, none written.
@@ -64,9 +63,7 @@ class Run(RunData):
             it draws.
         """
         from flapfsi.figures import figures_of, load_run
-        runs = [load_run(self.folder) if self.folder is not None else self]
-        runs += [o if isinstance(o, RunData) else load_run(o) for o in others]
-        return figures_of(runs)
+        return figures_of([load_run(r) for r in (self, *others)])
 
     def physical_series(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """The derived quantities as time series over the last wingbeat: ``(t/T, series)``
@@ -115,8 +112,8 @@ def run(scenario: Scenario | str | Path | dict, out=None, *, check_stability: bo
         with its defaults. A scenario with ``steps_per_wingbeat = "auto"`` is refined until its
         estimated error is below its tolerance; the summary's ``auto_step`` says what was chosen.
     out : str or Path, optional
-        The run folder (results.csv, summary.json); without one the run is made in a temporary
-        folder and kept in memory only.
+        The run folder (results.csv, summary.json); without one nothing is written and the
+        run is kept in memory only.
     check_stability : bool
         First the Floquet check of ``flapfsi run`` (`stability_warnings`, worked out once per
         scenario): its verdicts join the summary's warnings.
@@ -133,8 +130,8 @@ def run(scenario: Scenario | str | Path | dict, out=None, *, check_stability: bo
     Raises
     ------
     RunError, RunInterrupted, RunDiverged, StepNotFound
-        As ``flapfsi run``: what was computed until then is in ``out`` (without ``out``, in the
-        temporary folder the message names, which is then kept).
+        As ``flapfsi run``: what was computed until then is in ``out`` (without ``out``, in
+        the error's ``result``, the master's RunResult).
     """
     import dataclasses
     scenario = _as_scenario(scenario)
@@ -143,22 +140,18 @@ def run(scenario: Scenario | str | Path | dict, out=None, *, check_stability: bo
         if verdicts:
             scenario = dataclasses.replace(scenario, warnings=list(scenario.warnings) + verdicts)
 
-    def work(folder: Path) -> None:
-        if scenario.auto_step is not None:
-            from flapfsi.studies.accuracy import auto_step_run
-            auto_step_run(scenario, folder, on_warning=on_warning)
-            return
-        summary = Master(scenario, sections=_sections(scenario)).run(folder, on_warning=on_warning,
-                                                                      on_progress=on_progress).summary
-        if estimate_error and summary.get("harmonics"):
-            from flapfsi.orchestrator.outputs import write_atomic
-            from flapfsi.orchestrator.recorder import SUMMARY, summary_text
-            from flapfsi.studies.accuracy import estimate_errors
-            summary = {**summary, "error_estimate": estimate_errors(scenario, summary, folder)}
-            write_atomic(folder / SUMMARY, summary_text(summary))
-    result = _in_folder(out, work)
-    result.scenario = scenario
-    return result
+    if scenario.auto_step is not None:
+        from flapfsi.studies.accuracy import auto_step_run
+        return _as_run(auto_step_run(scenario, out, on_warning=on_warning), scenario)
+    result = Master(scenario, sections=_sections(scenario)).run(out, on_warning=on_warning, on_progress=on_progress)
+    if estimate_error and result.summary.get("harmonics"):
+        from flapfsi.orchestrator.outputs import write_atomic
+        from flapfsi.orchestrator.recorder import SUMMARY, summary_text
+        from flapfsi.studies.accuracy import estimate_errors
+        result.summary = {**result.summary, "error_estimate": estimate_errors(scenario, result.summary, out)}
+        if out is not None:
+            write_atomic(Path(out) / SUMMARY, summary_text(result.summary))
+    return _as_run(result, scenario)
 
 
 def _as_scenario(scenario) -> Scenario:
@@ -178,24 +171,14 @@ def _sections(scenario) -> list:
     return [section] if section is not None else []
 
 
-def _in_folder(out, work) -> Run:
-    """``work(folder)`` writes a run into ``out``, or into a temporary folder that is read into
-    memory and removed (kept, and named by the error, if ``work`` fails)."""
-    if out is not None:
-        work(Path(out))
-        return load_run(out)
-    tmp = Path(tempfile.mkdtemp(prefix="flapfsi_run_"))
-    try:
-        work(tmp)
-    except Exception as exc:
-        if str(tmp) not in str(exc):         # a RunError names it; anything else (a callback's own error) is told
-            exc.add_note(f"flapfsi: what the run computed until then is kept in {tmp}")
-        raise
-    result = load_run(tmp)
-    result._loaded = result._data        # read into memory before the folder goes
-    shutil.rmtree(tmp, ignore_errors=True)
-    result.folder = None
-    return result
+def _as_run(result, scenario) -> Run:
+    """The master's RunResult as a `Run`: read from its folder, or the rows it holds in memory."""
+    if result.out_dir is not None:
+        run = load_run(result.out_dir)
+    else:
+        run = Run(["time", *result.columns], result._data, result.summary)
+    run.scenario = scenario
+    return run
 
 
 _STABILITY: dict[str, list[str]] = {}      # scenario identity -> its verdicts (the Floquet analysis, once)

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from flapfsi.api.running import Run, _in_folder
+from flapfsi.api.running import Run, _as_run
 from flapfsi.api.scenarios import Scenario, _whole
 from flapfsi.orchestrator import scenario as _scenario
 
@@ -33,9 +33,7 @@ def reference(scenario: Scenario, out=None, *, on_progress=None) -> Run:
         SIGINT/SIGTERM: the wingbeats solved until then are in ``out``.
     """
     from flapfsi.studies.reference import reference_run
-    result = _in_folder(out, lambda folder: reference_run(scenario, folder, on_progress=on_progress))
-    result.scenario = scenario
-    return result
+    return _as_run(reference_run(scenario, out, on_progress=on_progress), scenario)
 
 
 class Study:

@@ -49,7 +49,7 @@ def format_summary(summary: dict) -> str:
 def format_physical(ph: dict) -> list[str]:
     """The physical results' lines of ``flapfsi run``'s printout: the fields of
     flapfsi.quantities.PhysicalSummary, as they say."""
-    from flapfsi.quantities import PhysicalSummary
+    from flapfsi.api import PhysicalSummary
     return ["  physical results over the last wingbeat (one wing; forces in XYZ):",
             *PhysicalSummary.from_summary(ph).printed()]
 

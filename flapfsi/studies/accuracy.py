@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -38,10 +37,9 @@ def cosim_harmonics(sc: Scenario) -> dict:
     """Co-simulated harmonics of the structure's q_k."""
     m = one_way_model(sc)
     inst = m.instances["structure"]
-    with tempfile.TemporaryDirectory() as tmp:
-        result = Master(sc).run(Path(tmp))
-        return {k: as_complex(harmonics(result.time, result.column(f"{inst}.q[{k + 1}]"), sc.period, (1, 3)))
-                for k in range(m.wing.n_modes)}
+    result = Master(sc).run(None)
+    return {k: as_complex(harmonics(result.time, result.column(f"{inst}.q[{k + 1}]"), sc.period, (1, 3)))
+            for k in range(m.wing.n_modes)}
 
 
 def errors(cosim: dict, ref: dict) -> dict:
@@ -148,13 +146,17 @@ def richardson(x_h: complex, x_h2: complex, x_h4: complex) -> dict:
     return {"absolute": float(err), "relative": float(err / scale) if scale else None, "order": float(p)}
 
 
-def estimate_errors(sc: Scenario, summary: dict, out: Path) -> dict:
+def estimate_errors(sc: Scenario, summary: dict, out: Path | None) -> dict:
     """The run's harmonics' errors, estimated by repeating it at half and a quarter of the step
-    (runs kept in ``out/error_estimate/steps_<n>``): ``{variable: {order: richardson(...)}}``."""
+    (runs kept in ``out/error_estimate/steps_<n>``; without ``out``, their summaries in memory):
+    ``{variable: {order: richardson(...)}}``."""
     steps = int(round(sc.period / sc.step))
     finer = []
     for n in (2 * steps, 4 * steps):
-        result = Master(sc.with_steps(n)).run(Path(out) / ESTIMATE_FOLDER / f"steps_{n}")
+        if out is None:
+            result = Master(sc.with_steps(n), keep_rows=False).run(None)
+        else:
+            result = Master(sc.with_steps(n)).run(Path(out) / ESTIMATE_FOLDER / f"steps_{n}")
         finer.append(result.summary.get("harmonics") or {})
     estimate = {}
     for name, h in (summary.get("harmonics") or {}).items():
@@ -203,17 +205,18 @@ def _worst_error(on: list[str], runs: list[dict]) -> float | None:
     return worst
 
 
-def auto_step_run(sc: Scenario, out: Path, on_warning=None) -> dict:
+def auto_step_run(sc: Scenario, out: Path | None, on_warning=None):
     """``steps_per_wingbeat = "auto"``: the run at ``first``, 2x, 4x ... steps per wingbeat (each an
-    ordinary run in ``out/auto_step/steps_<n>``) until the finest's estimated error (Richardson,
-    observed order, over ``sc.auto_step.on``) is below the tolerance; that run's results and
-    summary become the run's, with an ``auto_step`` entry saying what was chosen and why."""
+    ordinary run in ``out/auto_step/steps_<n>``, or in memory without ``out``) until the finest's
+    estimated error (Richardson, observed order, over ``sc.auto_step.on``) is below the tolerance;
+    that run's results and summary become the run's, with an ``auto_step`` entry saying what was
+    chosen and why. Returns the master's RunResult of it (in ``out``, or in memory)."""
     from flapfsi.orchestrator.outputs import write_atomic
     from flapfsi.orchestrator.recorder import SUMMARY, summary_text
-    auto, out = sc.auto_step, Path(out)
+    auto, out = sc.auto_step, None if out is None else Path(out)
     n, runs, tried = auto.first, [], []
     while True:
-        folder = out / AUTO_FOLDER / f"steps_{n}"
+        folder = None if out is None else out / AUTO_FOLDER / f"steps_{n}"
         result = Master(sc.with_steps(n)).run(folder, on_warning=on_warning)
         runs.append(result.summary.get("harmonics") or {})
         error = _worst_error(auto.on, runs) if len(runs) >= 3 else None
@@ -221,16 +224,22 @@ def auto_step_run(sc: Scenario, out: Path, on_warning=None) -> dict:
         if error is not None and error <= auto.tolerance:
             break
         if 2 * n > auto.largest:
-            raise StepNotFound(f"{sc.file}: [time] tolerance {auto.tolerance:g} not reached by {n} steps per "
-                               f"wingbeat (estimated errors {[t['estimated_error'] for t in tried]}); the "
-                               f"runs are in {out / AUTO_FOLDER}; raise max_steps_per_wingbeat or the tolerance", out)
+            where = f"the runs are in {out / AUTO_FOLDER}" if out is not None else "the finest run is the error's result"
+            exc = StepNotFound(f"{sc.file}: [time] tolerance {auto.tolerance:g} not reached by {n} steps per "
+                               f"wingbeat (estimated errors {[t['estimated_error'] for t in tried]}); {where}; "
+                               f"raise max_steps_per_wingbeat or the tolerance", out)
+            exc.result = result if out is None else None
+            raise exc
         n *= 2
-    (folder / "results.csv").replace(out / "results.csv")
-    shutil.rmtree(folder)           # its summary is the run's now
-    summary = {**result.summary, "auto_step": {"tolerance": auto.tolerance, "on": auto.on, "steps_per_wingbeat": n,
-                                               "estimated_error": error, "refinements": tried}}
-    write_atomic(out / SUMMARY, summary_text(summary))
-    return summary
+    result.summary = {**result.summary, "auto_step": {"tolerance": auto.tolerance, "on": auto.on,
+                                                      "steps_per_wingbeat": n, "estimated_error": error,
+                                                      "refinements": tried}}
+    if out is not None:
+        (folder / "results.csv").replace(out / "results.csv")
+        shutil.rmtree(folder)           # its summary is the run's now
+        write_atomic(out / SUMMARY, summary_text(result.summary))
+        result.out_dir = out
+    return result
 
 
 def energy_balance_study(sc: Scenario, steps=(50, 100, 200, 400), on_progress=None) -> list[dict]:
@@ -240,24 +249,23 @@ def energy_balance_study(sc: Scenario, steps=(50, 100, 200, 400), on_progress=No
     magnitude (it is zero for the exact solution)."""
     from flapfsi.physical import for_scenario
     rows = []
-    with tempfile.TemporaryDirectory(prefix="flapfsi_energy_") as tmp:
-        for i, n in enumerate(steps):
-            run_sc = sc.with_steps(n)
-            section = for_scenario(run_sc)
-            if section is None:
-                raise ValueError(f"{sc.file}: no wing structure to take the energy balance of")
-            summary = Master(run_sc, sections=[section]).run(Path(tmp) / str(n)).summary
-            e = (summary.get("physical") or {}).get("energy")
-            if e is None:
-                raise ValueError(f"{sc.file}: the energy balance needs the structure's q, dq, Q_inertial, its "
-                                 f"modal force and the kinematics' Omega recorded ([output] record)")
-            row = {"steps_per_wingbeat": n, **e}
-            if rows and rows[-1]["relative_difference"] != 0 and e["relative_difference"] != 0:
-                row["observed_order"] = (math.log(abs(rows[-1]["relative_difference"] / e["relative_difference"]))
-                                         / math.log(n / rows[-1]["steps_per_wingbeat"]))
-            rows.append(row)
-            if on_progress is not None:
-                on_progress(i + 1, len(steps))
+    for i, n in enumerate(steps):
+        run_sc = sc.with_steps(n)
+        section = for_scenario(run_sc)
+        if section is None:
+            raise ValueError(f"{sc.file}: no wing structure to take the energy balance of")
+        summary = Master(run_sc, sections=[section], keep_rows=False).run(None).summary
+        e = (summary.get("physical") or {}).get("energy")
+        if e is None:
+            raise ValueError(f"{sc.file}: the energy balance needs the structure's q, dq, Q_inertial, its "
+                             f"modal force and the kinematics' Omega recorded ([output] record)")
+        row = {"steps_per_wingbeat": n, **e}
+        if rows and rows[-1]["relative_difference"] != 0 and e["relative_difference"] != 0:
+            row["observed_order"] = (math.log(abs(rows[-1]["relative_difference"] / e["relative_difference"]))
+                                     / math.log(n / rows[-1]["steps_per_wingbeat"]))
+        rows.append(row)
+        if on_progress is not None:
+            on_progress(i + 1, len(steps))
     return rows
 
 

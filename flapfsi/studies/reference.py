@@ -76,9 +76,10 @@ def _columns(sc: Scenario, m: SystemModel) -> list[tuple[str, str, int | None]]:
     return out
 
 
-def reference_run(sc: Scenario, out_dir: Path, on_progress=None) -> RunResult:
+def reference_run(sc: Scenario, out_dir: Path | None, on_progress=None) -> RunResult:
     """The scenario's recorded variables from the monolithic solution, as a run would write them:
-    solved a wingbeat at a time (each continuing from the last state), rows streamed to disk;
+    solved a wingbeat at a time (each continuing from the last state), rows streamed to disk
+    (``out_dir`` None: kept in memory, as the master keeps a run);
     SIGINT/SIGTERM stop it between wingbeats with what was solved written (RunInterrupted)."""
     t0 = clock.perf_counter()
     m = one_way_model(sc)
@@ -107,7 +108,12 @@ def reference_run(sc: Scenario, out_dir: Path, on_progress=None) -> RunResult:
                               steps_done=k, reached=reached, signum=signum,
                               kind="monolithic reference (scipy DOP853, rtol 1e-10)")
         rec.finish(summary)
+    result = (RunResult(None, rec.columns, summary, *rec.rows()) if rec.in_memory
+              else RunResult(Path(out_dir), rec.columns, summary))
     if signum is not None:
-        raise RunInterrupted(f"{sc.file}: reference interrupted by {interrupts.name(signum)} at t = {reached:.9g} s; "
-                             f"the {k} steps solved before are in {rec.results}", Path(out_dir), k, signum)
-    return RunResult(Path(out_dir), rec.columns, summary)
+        where = rec.results or "the error's result (RunError.result)"
+        exc = RunInterrupted(f"{sc.file}: reference interrupted by {interrupts.name(signum)} at t = {reached:.9g} s; "
+                             f"the {k} steps solved before are in {where}", out_dir, k, signum)
+        exc.result = result if rec.in_memory else None
+        raise exc
+    return result
