@@ -1,8 +1,11 @@
-"""Blade-element aerodynamics (Sec. 2.2.1, Eqs. 19-26) and its modal projection (Eq. 16).
+"""Blade-element aerodynamics (Sec. 2.2.1, Eqs. 19-26) and its modal projection (Eq. 16): the
+fast kernel, every strip and instant at once.
 
-Formulas as decided in docs/conventions.md: ``A = atan2(V_z, V_x)``, the added mass of Eq. 25 written
-from the mid-chord normal acceleration, and the centre of pressure of Eq. 26 measured from the
-edge the flow meets first.
+The equations are in ``fmus.bet_equations``, one formula a function, and are read there; this
+module applies them (its per-strip constants are those functions evaluated once, its velocities
+one matrix product built from ``strip_velocity`` and ``added_mass_force``) and adds what the
+paper leaves open, as docs/conventions.md decides: stroke reversal and rest, the chordwise mode
+shapes where the loads act, and the step means.
 """
 from __future__ import annotations
 
@@ -12,10 +15,10 @@ from functools import cached_property
 
 import numpy as np
 
+from . import bet_equations as eq
 from .sampled import GAUSS_FRACTIONS
 from .wing import WingModel, modal_force
 
-QUARTER_PI = math.pi / 4
 CHORD_SAMPLES = 33     # points per strip at which phi is sampled along the chord
 CHORD_DEGREE = 6       # degree of the chordwise polynomial fitted to those samples
 REVERSAL = 1e-9        # |V_x| below this fraction of the strip's speed scale: stroke reversal
@@ -91,15 +94,17 @@ class BladeElements:
         """The per-strip factors of Eqs. 19-25 for ``coef``, worked out once per coefficient set."""
         k = self._constants.get(coef)
         if k is None:
-            half_q = 0.5 * coef.rho * self.dr * self.c
-            am = (QUARTER_PI * coef.rho * self.dr) * (self.c * self.c)
+            half_q = eq.dynamic_pressure_force(coef.rho, self.c, self.dr, 1.0)
+            am = eq.added_mass_factor(coef.rho, self.c, self.dr)
             n, r = self.n_strips, self.r
-            rigid = np.zeros((9, 3, n))             # input row -> V_x, V_z, linear part of Eq. 25
-            rigid[2, 0], rigid[6, 0] = r, 1.0                      # V_x = r Omega_z + V_inf_x
-            rigid[0, 1], rigid[8, 1] = -r, 1.0                     # V_z = -r Omega_x + V_inf_z
-            rigid[4, 2], rigid[3, 2] = am * self.x_mc, -am * r     # am (x_mc dOmega_y - r dOmega_x)
-            k = StripConstants(half_q=half_q, sin1=half_q * (coef.CD0 + 2.0 * coef.CLmax),
-                               sin3=half_q * (coef.CDmax - coef.CD0 - 2.0 * coef.CLmax),
+            # input row (Omega, dOmega, V_inf) -> V_x, V_z and the part of Eq. 25 linear in it:
+            # the equations evaluated on each unit row (they are linear in it but for Omega_y Omega_z)
+            rigid = np.zeros((9, 3, n))
+            for j, unit in enumerate(np.eye(9)):
+                rigid[j, 0], rigid[j, 1] = eq.strip_velocity(r, unit[0:3], unit[6:9])
+                rigid[j, 2] = eq.added_mass_force(am, r, self.x_mc, (0.0, 0.0, 0.0), unit[3:6])
+            a, b = eq.normal_force_factors(coef.CLmax, coef.CDmax, coef.CD0)
+            k = StripConstants(half_q=half_q, sin1=half_q * a, sin3=half_q * b,
                                am=am, am_r=am * r, rigid=rigid, rigid_flat=rigid.reshape(9, 3 * n),
                                rigid_blocks=np.ascontiguousarray(rigid.transpose(1, 0, 2)))
             if len(self._constants) < 16:
@@ -270,11 +275,10 @@ def _loads(el, coef, k, A, V2, sin_A, dF_N, dF_AM, s_front, s_cp, reversal, at_r
     """The lift, drag and axial force of Eqs. 19-21 and 23 on top of the normal force and centre
     of pressure (shared by ``strip_loads`` and the step mean's latest instant)."""
     cos_A = np.cos(A)
-    C_L = coef.CLmax * (2.0 * sin_A * cos_A)                                    # Eq. 20
-    C_D = coef.CD0 + (coef.CDmax - coef.CD0) * (sin_A * sin_A)                  # Eq. 21
     q = k.half_q * V2                                                           # Eq. 19
-    dL, dD = C_L * q, C_D * q
-    dF_A = dD * cos_A - dL * sin_A                                              # Eq. 23
+    dL = eq.lift_coefficient(coef.CLmax, sin_A, cos_A) * q
+    dD = eq.drag_coefficient(coef.CD0, coef.CDmax, sin_A) * q
+    dF_A = eq.axial_force(dL, dD, sin_A, cos_A)
     return StripLoads(A=A, V2=V2, dL=dL, dD=dD, dF_N=dF_N, dF_A=dF_A, dF_AM=dF_AM,
                       s_cp=s_cp, x_cp=el.x_le + s_cp * el.c, s_front=s_front, reversal=reversal, at_rest=at_rest)
 
@@ -300,7 +304,7 @@ def _strip_motion(el, k: StripConstants, rows, elastic, per_strip: bool = False)
         lin = rows @ k.rigid_flat
         Vx, Vz, dF_AM = lin[..., :n], lin[..., n:2 * n], lin[..., 2 * n:]
         OyOz = rows[..., 1:2] * rows[..., 2:3]
-    dF_AM = dF_AM - k.am_r * OyOz                   # Eq. 25: -r (dOmega_x + Omega_y Omega_z)
+    dF_AM = dF_AM - k.am_r * OyOz                   # Eq. 25's term not linear in the row: -am r Omega_y Omega_z
     if elastic is not None:
         Vz = Vz - elastic[1]
         dF_AM = dF_AM - k.am * elastic[2]
@@ -308,11 +312,9 @@ def _strip_motion(el, k: StripConstants, rows, elastic, per_strip: bool = False)
 
 
 def _normal_force(k: StripConstants, Vx, Vz, elastic):
-    """Angle of attack (Eq. 22, atan2 keeps the sign for V_x < 0; less the elastic twist), |V|^2,
-    sin A and the normal force of Eqs. 19-21 and 24."""
-    A = np.arctan2(Vz, Vx)
-    if elastic is not None:
-        A = _wrapped(A - elastic[0])
+    """Angle of attack (Eq. 22), |V|^2, sin A and the normal force of Eqs. 19-21 and 24 in the
+    combined form of ``eq.normal_force_factors`` (one polynomial in sin A)."""
+    A = eq.angle_of_attack(Vx, Vz, None if elastic is None else elastic[0])
     V2 = Vx * Vx + Vz * Vz
     sin_A = np.sin(A)
     return A, V2, sin_A, V2 * sin_A * (k.sin1 + k.sin3 * (sin_A * sin_A))
@@ -323,11 +325,9 @@ def _centre(A, Vx, quadrant=None):
     leading edge. ``Ahat = min(|A|, pi - |A|)`` is linear in ``A`` on each quadrant, with a kink
     between them; with ``quadrant`` each strip keeps its quadrant's line (continued beyond it)."""
     if quadrant is None:
-        A_hat = np.abs(A)
-        s_front = 0.25 * np.minimum(A_hat, math.pi - A_hat)
-    else:
-        centre = QUADRANT_CENTRES[quadrant]
-        s_front = 0.25 * (_QUADRANT_SLOPE[quadrant] * (centre + _wrapped(A - centre)) + _QUADRANT_OFFSET[quadrant])
+        return eq.centre_of_pressure(A, Vx)
+    centre = QUADRANT_CENTRES[quadrant]
+    s_front = 0.25 * (_QUADRANT_SLOPE[quadrant] * (centre + _wrapped(A - centre)) + _QUADRANT_OFFSET[quadrant])
     return s_front, np.where(Vx >= 0.0, s_front, 1.0 - s_front)
 
 
@@ -338,9 +338,7 @@ _QUADRANT_SLOPE = np.array([1.0, -1.0, 1.0, -1.0])
 _QUADRANT_OFFSET = np.array([math.pi, 0.0, 0.0, math.pi])
 
 
-def _wrapped(a):
-    """``a`` in [-pi, pi)."""
-    return np.remainder(a + math.pi, 2.0 * math.pi) - math.pi
+_wrapped = eq.wrapped
 
 
 def angle_quadrant(A) -> np.ndarray:

@@ -159,3 +159,28 @@ def test_a_reset_bet_reads_its_wing_again_only_where_the_file_changed(tmp_path, 
     assert got != first and np.allclose(got, expected, rtol=1e-12, atol=0), (got, expected)
     s.terminate()
     s.freeInstance()
+
+
+@pytest.mark.parametrize("case", ["hover", "forward flight", "two-way"])
+def test_the_fast_kernel_is_the_equations_of_fmus_bet_equations(hawkmoth_wing, tmp_path, case):
+    """Issue 48: the BET's equations read apart from its kernel (fmus/bet_equations.py, strip by
+    strip, as the paper writes them); the kernel (every strip at once, its constants, its matrix
+    of velocities, Eqs. 19-21 and 24 as one polynomial) gives the same loads to round-off, on two
+    wings, at 200 random instants away from stroke reversal."""
+    from flapfsi.fmus.bet_equations import strip_loads_one_instant
+    rng = np.random.default_rng(48)
+    coef = AeroCoefficients(rho=1.1, CLmax=1.9, CDmax=3.2, CD0=0.1)
+    for wing in (hawkmoth_wing, WingModel.load(second_wing(tmp_path))):
+        el = blade_elements(wing, 12)
+        for _ in range(200):
+            Omega, dOmega = rng.normal(0, 30, 3), rng.normal(0, 5000, 3)
+            V_inf = rng.normal(0, 3, 3) if case == "forward flight" else np.zeros(3)
+            elastic = (el.elastic_motion(rng.normal(0, 3e-4, wing.n_modes), rng.normal(0, 0.05, wing.n_modes),
+                                         rng.normal(0, 20, wing.n_modes)) if case == "two-way" else None)
+            fast = strip_loads(el, coef, tuple(Omega), tuple(dOmega), elastic, tuple(V_inf) if case == "forward flight" else None)
+            if fast.reversal.any():
+                continue
+            paper = strip_loads_one_instant(el.r, el.c, el.dr, el.x_le, coef, Omega, dOmega, V_inf, elastic)
+            scale = {k: np.abs(paper[k]).max() for k in paper}
+            for key, value in paper.items():
+                np.testing.assert_allclose(getattr(fast, key), value, rtol=1e-12, atol=1e-12 * scale[key], err_msg=key)
