@@ -14,9 +14,9 @@ from pathlib import Path
 
 import flapfsi.scenarios
 from flapfsi.flight import flight_problems
-from flapfsi.fmus.build import ROLES, build_key, built_fmus, built_or_build
+from flapfsi.fmus.build import ROLES, build_inputs, build_key, built_fmus, built_or_build
 from flapfsi.fmus.wing import ZIP_READ_ERRORS, WingFileError, WingModel
-from flapfsi.orchestrator.filecache import FileCache
+from flapfsi.orchestrator.filecache import KNOWN
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = Path(flapfsi.scenarios.__file__).resolve().parent   # the shipped scenarios (package data)
@@ -64,7 +64,7 @@ class FlapFsiLibrary:
             return [("file", f"expected a path to a wing .npz file, got {table['file']!r}")]
         path = self.wing_path(table, base_dir)
         try:
-            problem = _WING_CHECKS(path, _wing_problem)   # once while the file is unchanged (sweeps)
+            problem = KNOWN.of_file("wing check", path, _wing_problem)   # once while unchanged (sweeps)
         except OSError:                                   # missing or unreadable: the loader says which
             problem = _wing_problem(path)
         return [("file", problem)] if problem else []
@@ -108,21 +108,26 @@ class FlapFsiLibrary:
 
     def identity(self, table: dict, base_dir: Path) -> str:
         """What the built-in FMUs of a scenario depend on: the shipped source and the wing's bytes."""
-        return build_key(self.wing_path(table, base_dir))
+        return _build_key(self.wing_path(table, base_dir))
 
     def resolve(self, table: dict, base_dir: Path, names: set[str]) -> dict[str, Path]:
         wing = self.wing_path(table, base_dir)
-        found = built_fmus(wing, self.build_root)
+        key = _build_key(wing)
+        found = built_fmus(wing, self.build_root, key)
         if found is None:
-            cache = self.build_root / "cache" / build_key(wing)
+            cache = self.build_root / "cache" / key
             # the default table is read only for a build (reading it cost a look-up 2.5 ms)
-            found = built_fmus(wing, cache) or built_or_build(wing, cache, table=default_table(wing))
+            found = built_fmus(wing, cache, key) or built_or_build(wing, cache, table=default_table(wing))
         return {n: found[n] for n in names}
 
 
 ROLE_NAMES = ("kinematics", "aero", "structure")     # what an instance can be in the system (flapfsi.system)
-_WING_DIGESTS = FileCache()
-_WING_CHECKS = FileCache()
+
+
+def _build_key(wing: Path) -> str:
+    """``build_key``, worked out once while the source and the wing are unchanged (a sweep checks
+    each case's FMUs against it: reading the files twice a case cost 3 ms)."""
+    return KNOWN.of_files("build key", build_inputs(wing), lambda: build_key(wing))
 
 
 def _wing_problem(path: Path) -> str | None:
@@ -149,4 +154,4 @@ def fmu_wing_digest(path: Path) -> str | None:
     def digest(p: Path):
         data = fmu_wing_bytes(p)
         return None if data is None else hashlib.sha256(data).hexdigest()
-    return _WING_DIGESTS(path, digest)
+    return KNOWN.of_file("carried wing sha256", path, digest)

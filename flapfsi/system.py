@@ -59,33 +59,30 @@ def _vector(values: dict, name: str, n: int) -> np.ndarray:
     return np.array([values[f"{name}[{k + 1}]"] for k in range(n)], dtype=float)
 
 
-_CARRIED: dict[str, WingModel] = {}     # sha256 of a carried wing.npz -> the wing read from it
-
-
 def carried_wing(sc, inst: str) -> WingModel | None:
     """The wing an instance's FMU carries (its resources/wing.npz: what the run used), or None.
-    Kept by the digest of those bytes: a sweep's cases run the same FMU files unpacked anew, and
-    reading the wing and building its thin-plate spline cost each case about 11 ms."""
+    Kept by the digest of those bytes (flapfsi.orchestrator.filecache.KNOWN): a sweep's cases run
+    the same FMU files unpacked anew, and reading the wing and building its thin-plate spline cost
+    each case about 11 ms."""
     import hashlib
 
     from flapfsi.library import fmu_wing_bytes, fmu_wing_digest
+    from flapfsi.orchestrator.filecache import KNOWN
     try:
         key = fmu_wing_digest(sc.fmu_files[inst])
     except OSError:                # no FMU file there (any more): no carried wing, as unreadable ones
         return None
     if key is None:
         return None
-    wing = _CARRIED.get(key)
+    wing = KNOWN.get("carried wing", key)
     if wing is None:
         data = fmu_wing_bytes(sc.fmu_files[inst])
         if data is None:           # replaced since its digest was taken
             return None
-        key = hashlib.sha256(data).hexdigest()     # of what is read: the file may be new since its digest
         with np.load(io.BytesIO(data), allow_pickle=False) as npz:
             wing = WingModel.from_arrays({k: npz[k] for k in npz.files}, origin=f"{sc.fmu_files[inst]}:resources/wing.npz")
-        if len(_CARRIED) >= 16:
-            _CARRIED.clear()
-        _CARRIED[key] = wing
+        # kept by the digest of what was read: the file may be new since its digest was taken
+        KNOWN.put("carried wing", hashlib.sha256(data).hexdigest(), wing, limit=16)
     return wing
 
 

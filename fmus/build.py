@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
-import functools
 import hashlib
 import importlib
 import importlib.util
@@ -125,25 +124,20 @@ def shipped_sources() -> list[Path]:
                   if p.name not in NOT_SHIPPED and "__pycache__" not in p.parts)
 
 
-_SOURCE_DIGEST: dict = {}      # the shipped files' (path, mtime, size) -> their digest, the last one
+def build_inputs(wing: Path) -> list[Path]:
+    """The files a build depends on: the shipped source, the launcher's and the wing (a caller
+    that checks built FMUs often keeps ``build_key`` while these are unchanged)."""
+    return shipped_sources() + [SHIM_SOURCE, Path(wing)]
 
 
 def source_digest() -> str:
-    """The shipped source's digest, kept while every file keeps its modification time and size
-    (a sweep checks each case's FMUs against it: reading the files twice a case cost 3 ms)."""
-    files = shipped_sources() + [SHIM_SOURCE]
-    key = tuple((str(p), st.st_mtime_ns, st.st_size) for p, st in ((p, p.stat()) for p in files))
-    digest = _SOURCE_DIGEST.get(key)
-    if digest is None:
-        h = hashlib.sha256()
-        for p in files:
-            h.update(p.relative_to(PACKAGE_DIR).as_posix().encode())
-            h.update(b"\0")
-            h.update(p.read_bytes())
-        digest = h.hexdigest()[:12]
-        _SOURCE_DIGEST.clear()
-        _SOURCE_DIGEST[key] = digest
-    return digest
+    """The shipped source's digest (the launcher's source included)."""
+    h = hashlib.sha256()
+    for p in shipped_sources() + [SHIM_SOURCE]:
+        h.update(p.relative_to(PACKAGE_DIR).as_posix().encode())
+        h.update(b"\0")
+        h.update(p.read_bytes())
+    return h.hexdigest()[:12]
 
 
 def file_digest(path: Path) -> str:
@@ -212,11 +206,14 @@ def model_structure(description: bytes, feedthrough: dict[str, tuple[str, ...]])
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
 
-def install_shim(fmu: Path, model: str, shim: Path | None, feedthrough: dict | None = None) -> None:
+def install_shim(fmu: Path, model: str, shim: Path | None, feedthrough: dict | None = None,
+                 compiled: dict | None = None) -> None:
     """Rename pythonfmu's linux64 binary to <model>.pythonfmu.so and put the launcher in its place;
     leave out the binaries of other platforms (pythonfmu ships them, never built or tested here,
     without the launcher and runtime record: a host would load them and fail); give the outputs
-    their dependencies (``model_structure``)."""
+    their dependencies (``model_structure``). ``compiled``: the build's bytecode of the modules
+    already compiled (``bytecode``), by source and file name."""
+    compiled = {} if compiled is None else compiled
     tmp = fmu.with_suffix(".tmp")
     with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
         for item in src.infolist():
@@ -232,12 +229,14 @@ def install_shim(fmu: Path, model: str, shim: Path | None, feedthrough: dict | N
             else:
                 dst.writestr(item, data)
             if item.filename.startswith("resources/") and item.filename.endswith(".py"):
-                dst.writestr(importlib.util.cache_from_source(item.filename), bytecode(data, Path(item.filename).name))
+                key = (data, Path(item.filename).name)
+                if key not in compiled:
+                    compiled[key] = bytecode(*key)
+                dst.writestr(importlib.util.cache_from_source(item.filename), compiled[key])
         dst.writestr("resources/flapfsi_runtime.txt", runtime_settings())
     tmp.replace(fmu)
 
 
-@functools.lru_cache(maxsize=256)
 def bytecode(source: bytes, file_name: str) -> bytes:
     """``source`` compiled for this Python, checked against the source's hash when imported.
 
@@ -245,8 +244,9 @@ def bytecode(source: bytes, file_name: str) -> bytes:
     (and where PYTHONDONTWRITEBYTECODE or a read-only folder keeps it so): without this, every
     process compiled the FMUs' modules again (about 80 ms for hover's three). A hash, not a
     timestamp, because unpacking does not keep the files' times; another Python version ignores
-    it and compiles the source. Cached: the FMUs of a build ship the same modules under their own
-    package names, and a module's code gets its real path as its file name when it is imported."""
+    it and compiles the source. Compiled once a build (``install_shim``'s ``compiled``): the FMUs
+    of a build ship the same modules under their own package names, and a module's code gets
+    its real path as its file name when it is imported."""
     with tempfile.TemporaryDirectory(prefix="flapfsi_pyc_") as tmp:
         py, pyc = Path(tmp) / "source.py", Path(tmp) / "source.pyc"
         py.write_bytes(source)
@@ -359,7 +359,7 @@ def _build_with_installed_pythonfmu(wing: Path, out_dir: Path, roles, table, kin
         raise RuntimeError(f"pythonfmu at {Path(builder.__file__).parent} has no FMU binaries: reinstall pythonfmu")
     FmuBuilder = builder.FmuBuilder
     digest = source_digest()
-    built = {}
+    built, compiled = {}, {}          # compiled: the modules' bytecode, once a build
     shim_dir = tempfile.TemporaryDirectory(prefix="flapfsi_shim_")
     shim = compile_shim(Path(shim_dir.name) / "flapfsi_shim.so")
     if shim is None:
@@ -393,7 +393,7 @@ def _build_with_installed_pythonfmu(wing: Path, out_dir: Path, roles, table, kin
                     canSerializeFMUstate=True))
             finally:
                 _forget_staged(script.stem, package)
-            install_shim(built[name], role.model, shim, role.slave_class().FEEDTHROUGH)
+            install_shim(built[name], role.model, shim, role.slave_class().FEEDTHROUGH, compiled)
     shim_dir.cleanup()
     return built
 
@@ -408,14 +408,15 @@ def _forget_staged(script: str, package: str) -> None:
             del sys.modules[name]
 
 
-def built_fmus(wing: Path, out_dir: Path) -> dict[str, Path] | None:
-    """The FMUs in ``out_dir`` if they were built from this source and this wing, else None."""
+def built_fmus(wing: Path, out_dir: Path, key: str | None = None) -> dict[str, Path] | None:
+    """The FMUs in ``out_dir`` if they were built from this source and this wing (``key``: their
+    ``build_key``, worked out if not given), else None."""
     manifest = Path(out_dir) / "manifest.json"
     try:
         data = json.loads(manifest.read_text())
     except (OSError, ValueError):
         return None
-    if data.get("key") != build_key(wing) or set(data.get("fmus", {})) != set(ROLES):
+    if data.get("key") != (key or build_key(wing)) or set(data.get("fmus", {})) != set(ROLES):
         return None
     paths = {n: Path(out_dir) / f for n, f in data["fmus"].items()}
     return paths if all(p.exists() for p in paths.values()) else None

@@ -54,13 +54,14 @@ def _same(a: float, b: float) -> bool:
 
 
 def _cached_weights(last: dict, times, t: float, h: float, fractions: np.ndarray, make) -> np.ndarray:
-    """``make(nodes, fractions)`` for the sample ``times`` in units of ``h`` from ``t``, kept.
+    """``make(nodes, fractions)`` for the sample ``times`` in units of ``h`` from ``t``, kept in
+    ``last`` (the owner's: a history's).
 
     Equal steps give the same weights every step. They are computed from the rounded key itself,
-    so they never depend on which step (or which instance: the weights are shared process-wide,
-    and an FMU state restored into a new object finds them) first computed them: a restored FMU
-    state continues bit for bit. ``last`` holds, per set of fractions, the key last used with it,
-    tried first without rounding."""
+    so they never depend on which step (or which object: an FMU state restored into a new one)
+    first computed them: a restored FMU state continues bit for bit. ``last`` holds, per set of
+    fractions, the key last used with it, tried first without rounding, and under ``None`` the
+    weights by rounded key."""
     offsets = [(s - t) / h for s in times]
     fkey = fractions.tobytes()
     hit = last.get(fkey)
@@ -73,17 +74,17 @@ def _cached_weights(last: dict, times, t: float, h: float, fractions: np.ndarray
             else:
                 return W
     key = tuple(round(x, 9) for x in offsets)
-    W = _WEIGHTS.get((make, key, fkey))
+    by_key = last.setdefault(None, {})
+    W = by_key.get((key, fkey))
     if W is None:
         W = make(np.array(key), fractions)
-        if fractions.size <= 32 and len(_WEIGHTS) < 1024:     # not a step's per-strip instants
-            _WEIGHTS[(make, key, fkey)] = W
-    if hit is not None or len(last) < 16:
+        if fractions.size <= 32 and len(by_key) < 64:     # not a step's per-strip instants
+            by_key[(key, fkey)] = W
+    if hit is not None or len(last) < 17:
         last[fkey] = (key, W)
     return W
 
 
-_WEIGHTS: dict = {}     # (make, rounded offsets, fractions) -> weights; never modified once made
 _ROUNDING = 4e-10       # within this of a 9-decimal key, an offset rounds to it
 
 

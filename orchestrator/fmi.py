@@ -33,7 +33,7 @@ from fmpy.fmi2 import (
     fmi2ValueReference,
 )
 
-from .filecache import MAX_ENTRIES, file_digest
+from .filecache import KNOWN, file_digest
 from .outputs import OutputError
 
 STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
@@ -159,22 +159,12 @@ class LoadedFmu:
         return out
 
 
-_LOADED: dict[str, LoadedFmu] = {}     # FMU content digest -> what reading it gave
-_UNPACKED: dict[str, str] = {}         # FMU content digest -> its folder, once per process
-_ROOT: list[str] = []
-
-
 def load_fmu(path) -> LoadedFmu:
     """``LoadedFmu(path)``, its model description read once per file content: a sweep's cases
     each write the same FMUs into a folder of their own."""
     path = Path(path)
-    digest = file_digest(path)
-    loaded = _LOADED.get(digest)
-    if loaded is None:
-        if len(_LOADED) >= MAX_ENTRIES:
-            _LOADED.clear()
-        loaded = _LOADED[digest] = LoadedFmu(path)
-    elif loaded.path != path:
+    loaded = KNOWN.of_content("FMU read", file_digest(path), lambda: LoadedFmu(path))
+    if loaded.path != path:
         loaded = copy.copy(loaded)          # the same description, named by this file
         loaded.path = path
     return loaded
@@ -187,24 +177,30 @@ def unpacked(path: Path) -> str:
     whatever dlclose says; extracting every instance anew mapped another copy of the FMU's
     binaries each time (0.84 MB a sweep case)."""
     digest = file_digest(path)
-    folder = _UNPACKED.get(digest)
-    if folder is None or not Path(folder).is_dir():
-        if not _ROOT:
-            _ROOT.append(tempfile.mkdtemp(prefix="flapfsi_fmus_"))
-            atexit.register(shutil.rmtree, _ROOT[0], True)
-        folder = str(Path(_ROOT[0]) / digest[:24])
+
+    def unpack() -> str:
+        root = KNOWN.of_content("FMU folder", "root", _unpack_root, limit=None)
+        folder = str(Path(root) / digest[:24])
         shutil.rmtree(folder, ignore_errors=True)
         try:
-            _UNPACKED[digest] = extract(str(path), unzipdir=folder)
+            return extract(str(path), unzipdir=folder)
         except OSError as exc:
             shutil.rmtree(folder, ignore_errors=True)
-            raise OutputError(f"cannot unpack {Path(path).name} into {_ROOT[0]}: {exc.strerror or exc} "
+            raise OutputError(f"cannot unpack {Path(path).name} into {root}: {exc.strerror or exc} "
                               f"(the temporary folder; set TMPDIR to a folder with room)") from None
         except Exception as exc:  # noqa: BLE001 - fmpy's "Illegal path", a damaged zip: the FMU's fault
             shutil.rmtree(folder, ignore_errors=True)
             raise FmuError(f"{path}: cannot be unpacked: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
                            ) from None
-    return _UNPACKED[digest]
+    # never forgotten while the process runs: its instances use the folder
+    return KNOWN.of_content("FMU folder", digest, unpack, limit=None, valid=lambda folder: Path(folder).is_dir())
+
+
+def _unpack_root() -> str:
+    """The process's folder of unpacked FMUs, removed when it exits."""
+    root = tempfile.mkdtemp(prefix="flapfsi_fmus_")
+    atexit.register(shutil.rmtree, root, True)
+    return root
 
 
 def _dedupe_sys_path() -> None:

@@ -37,7 +37,7 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from .filecache import FileCache, fingerprint
+from .filecache import KNOWN, fingerprint
 from .outputs import write_atomic
 from .scenario import ScenarioError, angle, load_scenario, read_toml, scenario_identity
 from .schema import SWEEP
@@ -212,15 +212,12 @@ def _apply(data: dict, name: str, value, file: Path, section: str | None) -> Non
                             f"time.<key>, coupling.<key>{extra}")
 
 
-_BYTES = FileCache()
-
-
 def _file_bytes(path) -> tuple[bytes, str]:
     """A file's bytes and their digest, read once while the file is unchanged."""
     def read(p: Path):
         data = p.read_bytes()
         return data, hashlib.sha256(data).hexdigest()
-    return _BYTES(path, read)
+    return KNOWN.of_file("bytes and sha256", path, read)
 
 
 def package_scenario(path: Path, overrides: dict, library, sweep_file: Path) -> dict:
@@ -271,32 +268,45 @@ def study_identity(sweep: Sweep, library) -> str:
     return h.hexdigest()[:16]
 
 
-_POOL: list = []         # this process's InstancePool, made on its first case
-_FILES: list = []        # this process's folder of the cases' files
-_STORED: dict = {}       # file path -> (digest, filecache.fingerprint) as this process wrote it
-_STORE_LOCK = threading.Lock()
 MAX_STORED = 64          # files kept; beyond, the least recently used go
+
+
+class SweepWorker:
+    """What a process that runs sweep cases keeps from one case to the next: its InstancePool,
+    the folder of the cases' files and which of them it wrote (path -> (digest, fingerprint))."""
+
+    def __init__(self):
+        self.pool = None
+        self.folder: Path | None = None
+        self.stored: dict = {}
+        self.lock = threading.Lock()
+
+
+# A module-level cache (one of three, docs/architecture.md): Dask runs cases as functions in a
+# worker process, so the process is the worker whose lifetime this shares.
+_WORKER = SweepWorker()
 
 
 def case_files_folder(where=None) -> Path:
     """The folder where this process keeps the files of the cases it runs, each once (made on
     first use inside ``where``, a worker's own folder, or the temporary folder; removed at exit)."""
-    if not _FILES:
-        _FILES.append(Path(tempfile.mkdtemp(prefix="flapfsi_case_files_", dir=where)))
-        atexit.register(shutil.rmtree, _FILES[0], True)
-    return _FILES[0]
+    if _WORKER.folder is None:
+        _WORKER.folder = Path(tempfile.mkdtemp(prefix="flapfsi_case_files_", dir=where))
+        atexit.register(shutil.rmtree, _WORKER.folder, True)
+    return _WORKER.folder
 
 
 def _store(folder: Path, files: dict) -> None:
     """Each of a case's files in ``folder`` under its name, written only if this process has not
     already written those bytes there (unchanged since): most cases of a sweep run the same FMUs,
-    and a file that stays put is digested and read once (FileCache). Bytes that are not those of
+    and a file that stays put is digested and read once (KNOWN). Bytes that are not those of
     their digest are refused."""
+    stored = _WORKER.stored
     for name, (data, digest) in files.items():
         if Path(name).name != name or name.startswith("."):
             raise ValueError(f"{name!r}: a case's file must have a plain name")
         path = folder / name
-        known = _STORED.pop(path, None)
+        known = stored.pop(path, None)
         try:
             st = path.stat()
             unchanged = known == (digest, fingerprint(st))
@@ -309,19 +319,19 @@ def _store(folder: Path, files: dict) -> None:
             part.write_bytes(data)            # scratch space: no fsync; the rename keeps it whole
             os.replace(part, path)
             st = path.stat()
-        _STORED[path] = (digest, fingerprint(st))       # the most recent last
+        stored[path] = (digest, fingerprint(st))       # the most recent last
     current = {folder / name for name in files}
-    for old in [p for p in _STORED if p not in current][:max(len(_STORED) - MAX_STORED, 0)]:
-        del _STORED[old]
+    for old in [p for p in stored if p not in current][:max(len(stored) - MAX_STORED, 0)]:
+        del stored[old]
         old.unlink(missing_ok=True)
 
 
 def _pool():
-    if not _POOL:
+    if _WORKER.pool is None:
         from .fmi import InstancePool
-        _POOL.append(InstancePool())
-        atexit.register(_POOL[0].close)
-    return _POOL[0]
+        _WORKER.pool = InstancePool()
+        atexit.register(_WORKER.pool.close)
+    return _WORKER.pool
 
 
 def run_case(package: dict, case_id: str, case_metrics=None) -> dict:
@@ -340,7 +350,7 @@ def run_case(package: dict, case_id: str, case_metrics=None) -> dict:
     folder = case_files_folder(where)
     with tempfile.TemporaryDirectory(prefix=f"flapfsi_{case_id}_", dir=where) as tmp:
         tmp = Path(tmp)
-        with _STORE_LOCK:
+        with _WORKER.lock:
             _store(folder, package["files"])
         # beside its files, which it names by name (and may name nothing outside its folder)
         fd, case_toml = tempfile.mkstemp(prefix=".case_", suffix=".toml", dir=folder)

@@ -9,6 +9,7 @@ import pytest
 
 import flapfsi
 from flapfsi.cli import main
+from flapfsi.orchestrator.filecache import KNOWN
 from flapfsi.orchestrator.recorder import read_results
 from tests.support import SCENARIOS
 
@@ -92,7 +93,7 @@ def test_the_stability_check_is_worked_out_once_per_scenario(tmp_path, hawkmoth_
     monkeypatch.setattr(analysis, "floquet", lambda model: calls.append(1) or real(model))
     build = hawkmoth_fmus["bet"].parent
     shutil.rmtree(build.parent / "stability", ignore_errors=True)     # what another test stored,
-    monkeypatch.setattr(flapfsi.api.running, "_STABILITY", {})               # on disk and in this process
+    KNOWN.forget("stability verdicts")               # on disk and in this process
     sc = flapfsi.load_scenario(hover_tables(), base_dir=tmp_path, build_dir=build)
     first = flapfsi.api.stability_warnings(sc)
     assert flapfsi.api.stability_warnings(sc) == first == [] and len(calls) == 1    # hover is stable
@@ -127,7 +128,7 @@ def test_the_stability_verdicts_are_kept_on_disk_as_data(tmp_path, hawkmoth_fmus
     assert any("unstable" in w for w in first) and len(calls) == 1
     stored = list((build.parent / "stability").glob("*.json"))
     assert stored and all(len(json.loads(f.read_text())["modes"]) == 2 for f in stored)
-    monkeypatch.setattr(flapfsi.api.running, "_STABILITY", {})
+    KNOWN.forget("stability verdicts")
     assert flapfsi.api.stability_warnings(sc) == first and len(calls) == 1
     # issue 46: the file holds numbers; the key alone made it believed, so edited text (ANSI
     # escapes) was printed and an empty list hid the instability
@@ -140,7 +141,7 @@ def test_the_stability_verdicts_are_kept_on_disk_as_data(tmp_path, hawkmoth_fmus
     for damaged in ['{"key": "another", "modes": []}', '{"modes": [1, 2]', "[]", *forged]:
         for f in stored:
             f.write_text(damaged)
-        monkeypatch.setattr(flapfsi.api.running, "_STABILITY", {})
+        KNOWN.forget("stability verdicts")
         assert flapfsi.api.stability_warnings(sc) == first
     assert len(calls) == 9
     assert all("\x1b" not in w for w in first)

@@ -222,13 +222,15 @@ def test_each_output_declares_the_inputs_it_follows_directly(hawkmoth_fmus, tmp_
 
 def test_the_source_digest_follows_every_change_of_a_shipped_file(tmp_path, monkeypatch):
     """A sweep checks each case's FMUs against the source (build_key), which read and hashed the
-    ~20 shipped files twice a case (3 ms of the sweep's own process). The digest is kept while
-    every file keeps its modification time and size, and is worked out anew when one changes,
-    is added or is removed; it always equals the hash of the files as they are."""
+    ~20 shipped files twice a case (3 ms of the sweep's own process). The library keeps the key
+    while every file it depends on is unchanged (flapfsi.orchestrator.filecache.KNOWN), and works
+    it out anew when one changes, is added or is removed; the digest always equals the hash of
+    the files as they are."""
     import hashlib
     import shutil
 
     from flapfsi.fmus import build
+    from flapfsi.library import DEFAULT_WING, _build_key
 
     package = tmp_path / "fmus"
     shutil.copytree(build.PACKAGE_DIR, package, ignore=shutil.ignore_patterns("__pycache__"))
@@ -244,15 +246,19 @@ def test_the_source_digest_follows_every_change_of_a_shipped_file(tmp_path, monk
     reads = []
     real_read = Path.read_bytes
     monkeypatch.setattr(Path, "read_bytes", lambda self: reads.append(self) or real_read(self))
-    first = build.source_digest()
+    def key() -> str:
+        digest = _build_key(DEFAULT_WING).split("-")[0]
+        assert digest == build.source_digest()
+        return digest
+    first = key()
     assert first == from_scratch()
     reads.clear()
-    assert build.source_digest() == first and reads == []          # unchanged: nothing read again
+    assert _build_key(DEFAULT_WING).split("-")[0] == first and reads == []     # unchanged: nothing read again
     (package / "bet.py").write_text((package / "bet.py").read_text() + "\n# changed\n")
-    changed = build.source_digest()
+    changed = key()
     assert changed == from_scratch() != first
     (package / "extra.py").write_text("X = 1\n")
-    added = build.source_digest()
+    added = key()
     assert added == from_scratch() not in (first, changed)
     (package / "extra.py").unlink()
-    assert build.source_digest() == changed == from_scratch()
+    assert key() == changed == from_scratch()

@@ -83,3 +83,61 @@ def test_no_slave_module_is_longer_than_300_lines():
     long = [f"{p.relative_to(REPO)} ({n} lines)" for p in sorted((REPO / "fmus" / "slaves").glob("*.py"))
             if (n := len(p.read_text().splitlines())) > 300]
     assert long == [], "\n".join(long)
+
+
+# Issue 48: state made explicit. The module-level caches that remain, each one object whose
+# lifetime is the process's, introduced by a comment that says so.
+MODULE_CACHES = {"fmus/slaves/_base.py": "_IN_THIS_PROCESS", "orchestrator/sweep.py": "_WORKER",
+                 "orchestrator/filecache.py": "KNOWN"}
+SIGNAL_STATE = {"orchestrator/interrupts.py": {"_previous"}}     # the saved handlers: signals are the process's
+
+
+def module_level_state(source: str) -> list[str]:
+    """The names a module binds at its top level to an empty container (filled as it runs: a
+    table of constants is not one) or an instance of its own classes, and the functions it
+    memoises (functools.cache, lru_cache)."""
+    tree = ast.parse(source)
+    own = {n.name for n in tree.body if isinstance(n, ast.ClassDef)}
+    found = []
+    for node in tree.body:
+        if isinstance(node, (ast.Assign, ast.AnnAssign)) and node.value is not None:
+            v = node.value
+            empty = ((isinstance(v, ast.Dict) and not v.keys) or (isinstance(v, (ast.List, ast.Set)) and not v.elts)
+                     or (isinstance(v, ast.Call) and isinstance(v.func, ast.Name) and not v.args and v.func.id in (
+                         "dict", "list", "set", "OrderedDict", "defaultdict", "WeakValueDictionary")))
+            # an object of its own made empty (a table of constants is made with its contents)
+            mutable = empty or (isinstance(v, ast.Call) and isinstance(v.func, ast.Name) and v.func.id in own
+                                and not v.args and not v.keywords)
+            if mutable:
+                targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+                found += [t.id for t in targets if isinstance(t, ast.Name)]
+        if isinstance(node, ast.FunctionDef):
+            for d in node.decorator_list:
+                text = ast.unparse(d)
+                if "cache" in text:
+                    found.append(f"{node.name} (@{text})")
+    return found
+
+
+def test_at_most_three_module_level_caches_remain_each_saying_why():
+    seen = {}
+    for folder in ("fmus", "orchestrator", "flapfsi"):
+        for path in sorted((REPO / folder).rglob("*.py")):
+            rel = path.relative_to(REPO).as_posix()
+            for name in module_level_state(path.read_text()):
+                seen.setdefault(rel, set()).add(name)
+    for rel, names in SIGNAL_STATE.items():
+        seen[rel] = seen.get(rel, set()) - names
+    seen = {rel: names for rel, names in seen.items() if names}
+    assert seen == {rel: {name} for rel, name in MODULE_CACHES.items()}
+    for rel, name in MODULE_CACHES.items():
+        lines = (REPO / rel).read_text().splitlines()
+        at = next(i for i, line in enumerate(lines) if line.startswith(f"{name} = "))
+        assert "module-level cache" in " ".join(lines[max(at - 3, 0):at]) or "application's one memo" in " ".join(
+            lines[max(at - 3, 0):at]), (rel, name)
+
+
+def test_the_cache_check_sees_a_new_one():
+    assert module_level_state("_SEEN = {}\nclass M:\n    pass\n_M = M()\nLIMIT = 3\n") == ["_SEEN", "_M"]
+    assert module_level_state("import functools\n@functools.lru_cache(maxsize=8)\ndef f(x):\n    return x\n") == [
+        "f (@functools.lru_cache(maxsize=8))"]

@@ -258,8 +258,8 @@ def test_a_carried_wing_is_kept_by_the_digest_of_the_bytes_it_was_read_from(tmp_
     import flapfsi.system
     from flapfsi.fmus.wing import WingModel
     from flapfsi.library import DEFAULT_WING
-
-    monkeypatch.setattr(flapfsi.system, "_CARRIED", {})
+    from flapfsi.orchestrator.filecache import KNOWN
+    KNOWN.forget("carried wing")
     shipped = WingModel.load(DEFAULT_WING)
     other = dataclasses.replace(shipped, f_n=1.25 * shipped.f_n).to_bytes()
     fmu = hawkmoth_fmus["structure"]

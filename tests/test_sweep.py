@@ -407,9 +407,9 @@ def test_a_workers_cases_share_their_files_written_and_digested_once(tmp_path, l
     timings = ("stepping_s", "wall_time_s")
     first = sweep.run_case(package, "s0")
     computed = []
-    compute_once = filecache.FileCache.__call__
-    monkeypatch.setattr(filecache.FileCache, "__call__", lambda self, path, compute: compute_once(
-        self, path, lambda p: computed.append(p.name) or compute(p)))
+    put = filecache.KnownFiles._put
+    monkeypatch.setattr(filecache.KnownFiles, "_put", staticmethod(
+        lambda memo, key, value, limit: computed.append(key) or put(memo, key, value, limit)))
     second = sweep.run_case(package, "s1")
     assert computed == []                      # nothing digested, nor any FMU's wing read, again
     assert {k: v for k, v in second.items() if k not in timings} == {k: v for k, v in first.items() if k not in timings}
@@ -436,7 +436,7 @@ def test_a_workers_case_files_are_bounded_and_plainly_named(tmp_path, monkeypatc
     import hashlib
 
     from flapfsi.orchestrator import sweep
-    monkeypatch.setattr(sweep, "_STORED", {})
+    monkeypatch.setattr(sweep._WORKER, "stored", {})
     monkeypatch.setattr(sweep, "MAX_STORED", 2)
 
     def files(*texts):
@@ -525,9 +525,10 @@ def test_a_pooled_instance_of_a_failed_run_is_freed_not_reused(hawkmoth_fmus):
 
 def test_the_same_log_text_is_one_object_whatever_the_instance():
     """pythonfmu 0.7 never releases a logged message's text: the same text must be one object."""
-    from fmus.slaves._base import _shared
+    from fmus.slaves._base import InThisProcess
+    shared = InThisProcess().shared
     a, b = "structure: a message", "".join(["structure: ", "a message"])
-    assert a is not b and _shared(a) is _shared(b)
+    assert a is not b and shared(a) is shared(b)
 
 
 WORKER_MEMORY = r"""

@@ -181,7 +181,6 @@ def _as_run(result, scenario) -> Run:
     return run
 
 
-_STABILITY: dict[str, list[str]] = {}      # scenario identity -> its verdicts (the Floquet analysis, once)
 _ANALYSIS_SOURCES = ("analysis.py", "model.py", "reference.py")      # in flapfsi/studies/
 
 
@@ -202,9 +201,11 @@ def stability_warnings(scenario: Scenario) -> list[str]:
     list of str
         One line per mode that is not stable; none for a stable or a not one-way scenario.
     """
+    from flapfsi.orchestrator.filecache import KNOWN
     from flapfsi.studies import source_digest
     key = f"{scenario.identity}:{scenario.step!r}:{source_digest(*_ANALYSIS_SOURCES)}"
-    if key not in _STABILITY:
+    verdicts = KNOWN.get("stability verdicts", key)    # the identity names the files' contents
+    if verdicts is None:
         from flapfsi.studies.reference import NotOneWayScenario, one_way_model
         try:
             model = one_way_model(scenario)
@@ -216,10 +217,8 @@ def stability_warnings(scenario: Scenario) -> list[str]:
             from flapfsi.studies.analysis import floquet
             modes = [{k: f[k] for k in ("mode", "multipliers", "mean_stiffness")} for f in floquet(model)]
             _write_floquet(stored, key, modes)
-        if len(_STABILITY) >= 64:
-            _STABILITY.clear()
-        _STABILITY[key] = _verdicts(modes)
-    return list(_STABILITY[key])
+        verdicts = KNOWN.put("stability verdicts", key, _verdicts(modes))
+    return list(verdicts)
 
 
 def _verdicts(modes: list[dict]) -> list[str]:

@@ -23,20 +23,30 @@ from ._access import Access
 from ._saved import SavedState
 from ._variables import Declarations
 
-_MADE: dict[tuple, object] = {}     # FlapFsiSlave.from_resource: (file, size, mtime, what) -> made
 
-# pythonfmu 0.7's C++ side keeps a reference to every logged message's text and category
-# (clearLogBuffer never releases what PyObject_GetAttr gave it): each distinct string logged lives
-# as long as the process. The same text logged again through one shared object costs nothing,
-# so a sweep worker logging each case's lines stays flat.
-_LOGGED: dict[str, str] = {}
-MAX_LOGGED = 4096
+class InThisProcess:
+    """What the FMU's slaves keep for as long as the process that loaded the FMU: ``made``, what
+    ``FlapFsiSlave.from_resource`` made of a resource file, by (file, size, mtime, what): pythonfmu's
+    fmi2Reset makes the slave object anew, so no object of ours outlives a reset; and ``logged``,
+    each distinct text logged, shared: pythonfmu 0.7's C++ side keeps a reference to every logged
+    message's text and category (clearLogBuffer never releases what PyObject_GetAttr gave it), so
+    each distinct string logged lives as long as the process, and the same text logged again
+    through one shared object costs nothing (a sweep worker logging each case's lines stays flat)."""
+
+    MAX_MADE, MAX_LOGGED = 64, 4096
+
+    def __init__(self):
+        self.made: dict[tuple, object] = {}
+        self.logged: dict[str, str] = {}
+
+    def shared(self, text: str) -> str:
+        if len(self.logged) < self.MAX_LOGGED:
+            return self.logged.setdefault(text, text)
+        return self.logged.get(text, text)
 
 
-def _shared(text: str) -> str:
-    if len(_LOGGED) < MAX_LOGGED:
-        return _LOGGED.setdefault(text, text)
-    return _LOGGED.get(text, text)
+# A module-level cache (one of three, docs/architecture.md): its lifetime is the FMU's process.
+_IN_THIS_PROCESS = InThisProcess()
 
 
 class FlapFsiSlave(Declarations, Access, SavedState, Fmi2Slave):
@@ -106,11 +116,12 @@ class FlapFsiSlave(Declarations, Access, SavedState, Fmi2Slave):
         path = self.resource(name)
         stat = path.stat()
         key = (str(path), stat.st_size, stat.st_mtime_ns, what)
-        made = _MADE.get(key)
+        memo = _IN_THIS_PROCESS.made
+        made = memo.get(key)
         if made is None:
-            if len(_MADE) >= 64:
-                _MADE.clear()
-            made = _MADE[key] = make()
+            if len(memo) >= InThisProcess.MAX_MADE:
+                memo.clear()
+            made = memo[key] = make()
         return made
 
     # --- FMI callbacks -------------------------------------------------------------------
@@ -127,7 +138,7 @@ class FlapFsiSlave(Declarations, Access, SavedState, Fmi2Slave):
             category = f"logStatus{status.name.capitalize()}"
             if category not in self.log_categories:
                 category = "logAll"
-        super().log(_shared(str(msg)), status, _shared(category))
+        super().log(_IN_THIS_PROCESS.shared(str(msg)), status, _IN_THIS_PROCESS.shared(category))
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self.start_time = float(start_time)
