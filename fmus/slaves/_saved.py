@@ -1,4 +1,5 @@
-"""A flapfsi slave's FMU state: exactly its ``STATE``, saved as data (fmus/slaves/_state.py)."""
+"""A flapfsi slave's FMU state: exactly its ``state_fields()`` (the variables declared, and the
+hidden state its ``STATE`` lists), saved as data (fmus/slaves/_state.py)."""
 from __future__ import annotations
 
 import numpy as np
@@ -15,11 +16,21 @@ class SavedState:
     def _model(cls) -> str:
         return f"{cls.__module__}.{cls.__qualname__}"
 
+    @classmethod
+    def state_fields(cls) -> dict[str, str]:
+        """The FMU state's fields, name -> kind: the hidden state ``STATE`` lists, then every
+        variable declared with ``state=True`` (the declarations of an instance say which: state
+        is saved and read only once one exists)."""
+        fields = cls.__dict__.get("_state_fields")
+        if fields is None:
+            fields = cls._state_fields = {**cls.STATE, **cls.__dict__.get("_declared_state", {})}
+        return fields
+
     def _state_values(self) -> dict:
-        """The fields of ``STATE`` (dotted names reach into ``state_part``), arrays copied."""
+        """The fields of the state (dotted names reach into ``state_part``), arrays copied."""
         out = {}
         ndarray = np.ndarray
-        for name in self.STATE:
+        for name in self.state_fields():
             value = self.state_part(name) if "." in name else getattr(self, name)
             out[name] = value.copy() if type(value) is ndarray else value
         return out
@@ -29,12 +40,13 @@ class SavedState:
         return getattr(self, name)
 
     def restore_part(self, values: dict, trusted: bool = False) -> None:
-        """Set the fields of ``STATE``; subclasses handle their hidden fields first. ``trusted``:
+        """Set the fields of the state; subclasses handle their hidden fields first. ``trusted``:
         a state this instance saved, its parameters unchanged since: they are not set again, and
         no field's shape is checked (here or in subclasses' hidden fields)."""
         if trusted:
             if self._dynamic_fields is None:
-                self._dynamic_fields = tuple(n for n in self.STATE if "." not in n and n not in self._parameter_fields)
+                self._dynamic_fields = tuple(n for n in self.state_fields()
+                                             if "." not in n and n not in self._parameter_fields)
             ndarray = np.ndarray
             for name in self._dynamic_fields:     # saved by this instance as it is: the shapes fit
                 current = getattr(self, name, None)
@@ -43,7 +55,7 @@ class SavedState:
                 else:
                     setattr(self, name, values[name])
             return
-        for name in self.STATE:
+        for name in self.state_fields():
             if "." in name:
                 continue
             current, value = getattr(self, name, None), values[name]
@@ -101,7 +113,7 @@ class SavedState:
         if isinstance(state, InvalidState):
             return INVALID + state.reason.encode("utf-8", "replace")
         try:
-            return encode(cls._model(), cls.STATE, state)
+            return encode(cls._model(), cls.state_fields(), state)
         except StateError as exc:
             return INVALID + str(exc).encode("utf-8", "replace")
 
@@ -110,7 +122,7 @@ class SavedState:
         """Never raises (pythonfmu would turn it into fmi2Fatal): a bad blob becomes an
         InvalidState, which the launcher refuses with fmi2Error and the reason."""
         try:
-            values = decode(cls._model(), cls.STATE, data)
+            values = decode(cls._model(), cls.state_fields(), data)
             check_values(values, {**cls.__dict__.get("_declared_limits", {}), **cls.STATE_LIMITS})
             return values
         except StateError as exc:

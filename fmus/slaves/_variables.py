@@ -4,6 +4,7 @@ from __future__ import annotations
 import math
 from xml.etree.ElementTree import Element
 
+import numpy as np
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
 
@@ -59,7 +60,9 @@ def out_of_range(name: str, value, lo, hi, unit: str | None, why: str | None) ->
 
 
 class Declarations:
-    """FlapFsiSlave's declarations: every variable with its causality, unit and physical range."""
+    """FlapFsiSlave's declarations: every variable with its causality, unit, physical range, start
+    value and membership of the FMU state, in one declaration each (``real``, ``vector``,
+    ``integer``, ``boolean``, ``string``)."""
 
     # --- declarations --------------------------------------------------------------------
     def _declare(self, var, unit=None, why=None):
@@ -101,11 +104,25 @@ class Declarations:
             lo, hi = (-math.inf if var.min is None else var.min), (math.inf if var.max is None else var.max)
             limits[var.name.split("[")[0]] = (lo, hi)
 
+    def _in_state(self, attr: str, kind: str) -> None:
+        """``self.<attr>`` is a field of the FMU state (fmus/slaves/_state.py kinds), for the class."""
+        declared = type(self).__dict__.get("_declared_state")
+        if declared is None:
+            declared = {}
+            type(self)._declared_state = declared
+        declared.setdefault(attr, kind)
+
     def real(self, name, causality, variability, unit, description, attr=None, index=None,
-             min=None, max=None, why=None):
+             min=None, max=None, why=None, start=None, state=True):
         """Declare the Real ``name`` bound to ``self.<attr>`` (or ``self.<attr>[index]``), with its
-        physical range ``min``..``max`` (and ``why``, said when a value is refused)."""
+        physical range ``min``..``max`` (and ``why``, said when a value is refused), its start value
+        ``start`` (the attribute set to it) and, ``state``, as a field of the FMU state."""
         attr = attr or name
+        if index is None:
+            if start is not None:
+                setattr(self, attr, float(start))
+            if state:
+                self._in_state(attr, "f8")
         if index is None:
             getter = lambda: float(getattr(self, attr))
             setter = lambda v: setattr(self, attr, float(v))
@@ -121,27 +138,38 @@ class Declarations:
                                description=description, getter=getter, setter=setter), unit, why)
         self._where[len(self.vars) - 1] = (attr, index, causality == "input")   # the reference just given
 
-    def vector(self, name, causality, variability, unit, description, min=None, max=None, why=None):
-        """Declare ``name[1..len]`` as FMI array elements bound to the numpy array ``self.<name>``."""
+    def vector(self, name, causality, variability, unit, description, min=None, max=None, why=None,
+               start=None, state=True):
+        """Declare ``name[1..len]`` as FMI array elements bound to the numpy array ``self.<name>``:
+        ``start`` (an array, kept as it is: it may be a view of a row the slave fills at once; or
+        values, copied), else the attribute as it is; ``state``: the array is a field of the FMU state."""
+        if start is not None:
+            setattr(self, name, start if isinstance(start, np.ndarray) else np.array(start, dtype=float))
         for i in range(len(getattr(self, name))):
             self.real(f"{name}[{i + 1}]", causality, variability, unit,
                       f"{description}, component {i + 1}", attr=name, index=i, min=min, max=max, why=why)
+        if state:
+            self._in_state(name, "f8[]")
 
-    def _parameter(self, kind, convert, name, variability, description, **ranged):
+    def _parameter(self, kind, convert, name, variability, description, start=None, state=True, **ranged):
         why = ranged.pop("why", None)
+        if start is not None:
+            setattr(self, name, convert(start))
+        if state:
+            self._in_state(name, {Integer: "i8", RangedInteger: "i8", String: "str", Boolean: "b1"}[kind])
         self._declare(kind(name, causality=Fmi2Causality.parameter, variability=VARIABILITY[variability],
                            initial=Fmi2Initial.exact, description=description,
                            getter=lambda: convert(getattr(self, name)),
                            setter=lambda v: setattr(self, name, convert(v)), **ranged), why=why)
 
-    def integer(self, name, variability, description, min=None, max=None, why=None):
-        self._parameter(RangedInteger, int, name, variability, description, min=min, max=max, why=why)
+    def integer(self, name, variability, description, min=None, max=None, why=None, start=None, state=True):
+        self._parameter(RangedInteger, int, name, variability, description, start, state, min=min, max=max, why=why)
 
-    def string(self, name, variability, description):
-        self._parameter(String, str, name, variability, description)
+    def string(self, name, variability, description, start=None, state=True):
+        self._parameter(String, str, name, variability, description, start, state)
 
-    def boolean(self, name, variability, description):
-        self._parameter(Boolean, bool, name, variability, description)
+    def boolean(self, name, variability, description, start=None, state=True):
+        self._parameter(Boolean, bool, name, variability, description, start, state)
 
     def check_ranges(self) -> None:
         """Raise naming the first parameter outside its declared range."""

@@ -28,28 +28,15 @@ class BetLoad(FlapFsiSlave):
     INPUTS = ("Omega", "dOmega", "V_inf", "q", "dq", "ddq")
     # refresh(): the instantaneous loads follow the inputs set; Q_mean is the last step's mean
     FEEDTHROUGH = dict.fromkeys(("Q", "F_N", "F_w", "M_w", "P_aero"), INPUTS)
-    STATE = FlapFsiSlave.STATE | {"n_strips": "i8", "rho": "f8", "CLmax": "f8", "CDmax": "f8", "CD0": "f8",
-                                  "two_way": "b1", "inputs_at_step_end": "b1", "F_N": "f8"} | {
-        name: "f8[]" for name in INPUTS + ("Q", "Q_mean")} | {
-        "history.times": "f8[]", "history.rows": "f8[,]"}
+    STATE = FlapFsiSlave.STATE | {"history.times": "f8[]", "history.rows": "f8[,]"}    # hidden: the input samples
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.wing = self.carried_wing()
-        self.n_strips = 20
-        self.rho, self.CLmax, self.CDmax, self.CD0 = (DEFAULTS.rho, DEFAULTS.CLmax,
-                                                      DEFAULTS.CDmax, DEFAULTS.CD0)
         n = self.wing.n_modes
         # The inputs are views of one row, the sample the step mean keeps: Omega, dOmega, V_inf,
         # q, dq, ddq (restoring a state writes into them, never rebinds them).
         self._inputs = np.zeros(9 + 3 * n)
-        self.Omega, self.dOmega, self.V_inf = self._inputs[0:3], self._inputs[3:6], self._inputs[6:9]
-        self.q, self.dq, self.ddq = (self._inputs[9 + i * n:9 + (i + 1) * n] for i in range(3))
-        self.two_way = False
-        self.Q = np.zeros(n)
-        self.Q_mean = np.zeros(n)
-        self.F_N = 0.0
-        self.inputs_at_step_end = False
         self._elements = None
         self._aero_now = None
         self._loads_now = None        # () -> the strip loads of the instant Q belongs to
@@ -57,36 +44,41 @@ class BetLoad(FlapFsiSlave):
         self.history = SampleHistory(2, 9 + 3 * n)
 
         self.integer("n_strips", "fixed", "Number of blade elements (strips of equal width)", min=1,
-                     max=MAX_STRIPS, why="more strips cost time and memory without changing the loads")
+                     max=MAX_STRIPS, why="more strips cost time and memory without changing the loads", start=20)
         self.real("rho", "parameter", "tunable", "kg/m3", "Fluid density (0 for vacuum)", min=0.0, max=2000.0,
-                  why="a fluid: 0 is vacuum, air 1.2, water 1000")
+                  why="a fluid: 0 is vacuum, air 1.2, water 1000", start=DEFAULTS.rho)
         for name, text in (("CLmax", "Maximum lift coefficient (Eq. 20)"),
                            ("CDmax", "Maximum drag coefficient (Eq. 21)"),
                            ("CD0", "Drag coefficient at zero angle of attack (Eq. 21)")):
             self.real(name, "parameter", "tunable", "1", text, min=0.0, max=10.0,
-                      why="an aerodynamic coefficient: not negative, measured ones are below 4")
+                      why="an aerodynamic coefficient: not negative, measured ones are below 4", start=getattr(DEFAULTS, name))
         self.boolean("two_way", "fixed", "Two-way BET: the wing's elastic twist, normal velocity and "
-                     "acceleration (inputs q, dq, ddq) act on the air; false: rigid wing, one way")
+                     "acceleration (inputs q, dq, ddq) act on the air; false: rigid wing, one way", start=False)
         self.boolean("inputs_at_step_end", "fixed",
                      "Inputs set before doStep(t, h) are the values at t + h (Gauss-Seidel master); "
-                     "false: at t (FMI semantics). Only Q_mean depends on it")
-        self.vector("Omega", "input", "continuous", "rad/s", "Angular velocity in the wing frame")
-        self.vector("dOmega", "input", "continuous", "rad/s2", "Time derivative of Omega")
+                     "false: at t (FMI semantics). Only Q_mean depends on it", start=False)
+        row = self._inputs
+        self.vector("Omega", "input", "continuous", "rad/s", "Angular velocity in the wing frame", start=row[0:3])
+        self.vector("dOmega", "input", "continuous", "rad/s2", "Time derivative of Omega", start=row[3:6])
         self.vector("V_inf", "input", "continuous", "m/s", "Air velocity relative to the hinge in the wing frame "
-                    "(forward flight; 0: hover)")
-        self.vector("q", "input", "continuous", "m.sqrt(kg)", "Modal response (two-way only)")
-        self.vector("dq", "input", "continuous", "m.sqrt(kg)/s", "Modal velocity (two-way only)")
-        self.vector("ddq", "input", "continuous", "m.sqrt(kg)/s2", "Modal acceleration (two-way only)")
-        self.vector("Q", "output", "continuous", "N/sqrt(kg)", "Aerodynamic modal force (Eq. 16)")
+                    "(forward flight; 0: hover)", start=row[6:9])
+        self.vector("q", "input", "continuous", "m.sqrt(kg)", "Modal response (two-way only)", start=row[9:9 + n])
+        self.vector("dq", "input", "continuous", "m.sqrt(kg)/s", "Modal velocity (two-way only)",
+                    start=row[9 + n:9 + 2 * n])
+        self.vector("ddq", "input", "continuous", "m.sqrt(kg)/s2", "Modal acceleration (two-way only)",
+                    start=row[9 + 2 * n:9 + 3 * n])
+        self.vector("Q", "output", "continuous", "N/sqrt(kg)", "Aerodynamic modal force (Eq. 16)", start=np.zeros(n))
         self.vector("Q_mean", "output", "continuous", "N/sqrt(kg)",
                     "Mean of Q over the last communication step (its input samples' polynomial; "
-                    "for a structure with Q_step_mean, docs/coupling.md)")
-        self.real("F_N", "output", "continuous", "N", "Total aerodynamic normal force incl. added mass")
-        # Physical results (docs/conventions.md), worked out only when a master reads them
-        self.F_w, self.M_w, self.P_aero = np.zeros(3), np.zeros(3), 0.0
-        self.vector("F_w", "output", "continuous", "N", "Aerodynamic force on the wing, wing frame (strip forces summed)")
-        self.vector("M_w", "output", "continuous", "N.m", "Aerodynamic moment about the hinge, wing frame")
-        self.real("P_aero", "output", "continuous", "W", "Aerodynamic power: the rate at which the wing does work on the air")
+                    "for a structure with Q_step_mean, docs/coupling.md)", start=np.zeros(n))
+        self.real("F_N", "output", "continuous", "N", "Total aerodynamic normal force incl. added mass", start=0.0)
+        # Physical results (docs/conventions.md), worked out only when a master reads them: no state
+        self.vector("F_w", "output", "continuous", "N", "Aerodynamic force on the wing, wing frame (strip forces summed)",
+                    start=np.zeros(3), state=False)
+        self.vector("M_w", "output", "continuous", "N.m", "Aerodynamic moment about the hinge, wing frame",
+                    start=np.zeros(3), state=False)
+        self.real("P_aero", "output", "continuous", "W", "Aerodynamic power: the rate at which the wing does work on the air",
+                  start=0.0, state=False)
         self.derive_outputs(("F_w", "M_w", "P_aero"), self._physical)
 
     def _coefficients(self) -> AeroCoefficients:

@@ -17,19 +17,14 @@ STRIPS = 20
 class BetLoadSpanwise(BetLoad):
     description = BetLoad.description + f"; with the spanwise load of its {STRIPS} strips (dF_N, x_cp, r, r_F)"
     FEEDTHROUGH = BetLoad.FEEDTHROUGH | dict.fromkeys(("dF_N", "x_cp", "r_F"), BetLoad.INPUTS)
-    STATE = BetLoad.STATE | {"dF_N": "f8[]", "x_cp": "f8[]", "r": "f8[]", "r_F": "f8"}
-
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.dF_N = np.zeros(STRIPS)
-        self.x_cp = np.zeros(STRIPS)
-        self.r = np.zeros(STRIPS)
-        self.r_F = 0.0
-        self.vector("dF_N", "output", "continuous", "N", "Normal force of the strip, Eq. 24 (no added mass)")
-        self.vector("x_cp", "output", "continuous", "m", "Centre of pressure of the strip, Eq. 26")
-        self.vector("r", "output", "continuous", "m", "Span position of the strip's centre")
+        self.vector("dF_N", "output", "continuous", "N", "Normal force of the strip, Eq. 24 (no added mass)",
+                    start=np.zeros(STRIPS))
+        self.vector("x_cp", "output", "continuous", "m", "Centre of pressure of the strip, Eq. 26", start=np.zeros(STRIPS))
+        self.vector("r", "output", "continuous", "m", "Span position of the strip's centre", start=np.zeros(STRIPS))
         self.real("r_F", "output", "continuous", "m", "Spanwise force centre: sum r |dF_N| / sum |dF_N| "
-                  "(held where no strip carries a normal force)")
+                  "(held where no strip carries a normal force)", start=0.0)
 
     def _spanwise(self) -> None:
         model = self._aero()

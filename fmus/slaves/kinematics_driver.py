@@ -19,42 +19,37 @@ class KinematicsDriver(FlapFsiSlave):
     description = ("Flapping kinematics: eta(t) = eta_mean + sum_n eta_n sin(2 pi n f t + phi_eta_n), or a measured "
                    "table; Omega by Eq. 1; forward flight at U through still air: V_inf = -R^T U")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.08, step_size=4e-4)
-    STATE = FlapFsiSlave.STATE | {name: "f8" for name in ["f", *SERIES, "alpha", "beta", "gamma"]} | {
-        "table": "str", "U": "f8[]", "Omega": "f8[]", "dOmega": "f8[]", "V_inf": "f8[]"}
-
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        for name, value in default_parameters().items():
-            setattr(self, name, value)
-        self.table = ""
-        self.U = np.zeros(3)
-        self.alpha = self.beta = self.gamma = 0.0
+        defaults = default_parameters()
         # The vector outputs are views of one row, written at once each step.
         self._vectors = np.zeros(9)
-        self.Omega, self.dOmega, self.V_inf = self._vectors[0:3], self._vectors[3:6], self._vectors[6:9]
         self._hover = True            # U = 0: no air speed to turn into the wing frame
 
         self.real("f", "parameter", "tunable", "Hz", "Flap frequency", min=F_MIN, max=F_MAX,
-                  why="a flap frequency; insects flap at about 5 to 1000 Hz")
+                  why="a flap frequency; insects flap at about 5 to 1000 Hz", start=defaults["f"])
         for eta in ANGLES:
             self.real(f"{eta}_mean", "parameter", "tunable", "rad", f"Mean of {eta}", min=-math.pi, max=math.pi,
-                      why="a mean angle of at most 180 deg either way")
+                      why="a mean angle of at most 180 deg either way", start=defaults[f"{eta}_mean"])
             for n in range(1, HARMONICS + 1):
                 amp, phase = (f"{eta}0", f"phi_{eta}") if n == 1 else (f"{eta}_{n}", f"phi_{eta}_{n}")
                 self.real(amp, "parameter", "tunable", "rad", f"Amplitude of harmonic {n} of {eta}",
-                          min=-math.pi, max=math.pi, why="an amplitude of at most 180 deg either way")
+                          min=-math.pi, max=math.pi, why="an amplitude of at most 180 deg either way", start=defaults[amp])
                 self.real(phase, "parameter", "tunable", "rad", f"Phase of harmonic {n} of {eta}",
-                          min=-2 * math.pi, max=2 * math.pi, why="a phase within one turn either way")
+                          min=-2 * math.pi, max=2 * math.pi, why="a phase within one turn either way",
+                          start=defaults[phase])
         self.string("table", "fixed", "Kinematics table (CSV: wingbeat_fraction, alpha, beta, gamma in degrees); "
-                    "empty: the table shipped in the FMU if there is one, else the Fourier parameters")
+                    "empty: the table shipped in the FMU if there is one, else the Fourier parameters", start="")
         self.vector("U", "parameter", "tunable", "m/s", "Velocity of the hinge through still air, in XYZ "
-                    "(forward flight; 0: hover)", min=-U_MAX, max=U_MAX, why="a flight speed")
-        self.real("alpha", "output", "continuous", "rad", "Roll angle about X")
-        self.real("beta", "output", "continuous", "rad", "Pitch angle about y''")
-        self.real("gamma", "output", "continuous", "rad", "Yaw angle about z'")
-        self.vector("Omega", "output", "continuous", "rad/s", "Angular velocity in the wing frame (Eq. 1)")
-        self.vector("dOmega", "output", "continuous", "rad/s2", "Time derivative of Omega")
-        self.vector("V_inf", "output", "continuous", "m/s", "Air velocity relative to the hinge, in the wing frame")
+                    "(forward flight; 0: hover)", min=-U_MAX, max=U_MAX, why="a flight speed", start=np.zeros(3))
+        self.real("alpha", "output", "continuous", "rad", "Roll angle about X", start=0.0)
+        self.real("beta", "output", "continuous", "rad", "Pitch angle about y''", start=0.0)
+        self.real("gamma", "output", "continuous", "rad", "Yaw angle about z'", start=0.0)
+        row = self._vectors
+        self.vector("Omega", "output", "continuous", "rad/s", "Angular velocity in the wing frame (Eq. 1)", start=row[0:3])
+        self.vector("dOmega", "output", "continuous", "rad/s2", "Time derivative of Omega", start=row[3:6])
+        self.vector("V_inf", "output", "continuous", "m/s", "Air velocity relative to the hinge, in the wing frame",
+                    start=row[6:9])
         self._motion = None
         self._table, self._table_path = None, None
         self._evaluate(0.0)

@@ -16,11 +16,8 @@ class ModalStructure(FlapFsiSlave):
     description = ("Modal response of a flapping wing, Eq. 18: centrifugal softening, Euler and "
                    "centrifugal forcing, aerodynamic modal forces, modal damping")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.08, step_size=4e-4)
-    # The integrator's fields are hidden state: its time, response and last input samples.
-    STATE = FlapFsiSlave.STATE | {"input_order": "i8", "substeps": "i8", "inputs_at_step_end": "b1",
-                                  "Q_step_mean": "b1"} | {
-        name: "f8[]" for name in ("f_n", "zeta", "q0", "dq0", "Omega", "dOmega", "Q", "q", "dq", "ddq",
-                                  "Q_inertial")} | {
+    # Hidden state: the integrator's time, response and last input samples.
+    STATE = FlapFsiSlave.STATE | {
         "integrator.t": "f8?", "integrator.q": "f8[]?", "integrator.dq": "f8[]?", "integrator.ddq": "f8[]?",
         "integrator.Q_inertial": "f8[]?", "integrator.sample_t": "f8[]?", "integrator.samples": "f8[,]?",
         "integrator.Q_means.ends": "f8[]?", "integrator.Q_means.means": "f8[,]?",
@@ -31,59 +28,47 @@ class ModalStructure(FlapFsiSlave):
         super().__init__(**kwargs)
         self.wing = self.carried_wing()
         n = self.wing.n_modes
-        self.f_n = self.wing.f_n.copy()
-        self.zeta = self.wing.zeta.copy()
-        self.q0 = np.zeros(n)
-        self.dq0 = np.zeros(n)
-        self.input_order = 2
-        self.substeps = 1
-        self.inputs_at_step_end = False
-        self.Q_step_mean = False
         # The inputs are views of one row, the integrator's sample (restoring a state writes
         # into them, never rebinds them).
         self._u = np.zeros(6 + n)
-        self.Omega, self.dOmega, self.Q = self._u[0:3], self._u[3:6], self._u[6:]
-        self.q = np.zeros(n)
-        self.dq = np.zeros(n)
-        self.ddq = np.zeros(n)
-        self.Q_inertial = np.zeros(n)
         self.integrator = None
         self._warned_step = None
         self._phi_max = np.abs(self.wing.phi).max(axis=0).tolist()     # a mode's largest deflection per unit q
 
         self.vector("f_n", "parameter", "fixed", "Hz", "Natural frequency", min=F_N_RANGE[0], max=F_N_RANGE[1],
-                    why="a natural frequency of a wing mode")
+                    why="a natural frequency of a wing mode", start=self.wing.f_n.copy())
         self.vector("zeta", "parameter", "fixed", "1", "Modal damping ratio", min=ZETA_RANGE[0], max=ZETA_RANGE[1],
-                    why="a damping ratio: 0 undamped, 1 critical")
+                    why="a damping ratio: 0 undamped, 1 critical", start=self.wing.zeta.copy())
         self.vector("q0", "parameter", "fixed", "m.sqrt(kg)", "Initial modal response", min=-1.0, max=1.0,
-                    why="modal responses of insect wings are of order 1e-4")
+                    why="modal responses of insect wings are of order 1e-4", start=np.zeros(n))
         self.vector("dq0", "parameter", "fixed", "m.sqrt(kg)/s", "Initial modal velocity", min=-1e4, max=1e4,
-                    why="modal velocities of insect wings are of order 0.1")
+                    why="modal velocities of insect wings are of order 0.1", start=np.zeros(n))
         self.integer("input_order", "fixed",
                      "Degree of the polynomial through the last input samples used within a step (0, 1 or 2)",
-                     min=0, max=2, why="0 holds the inputs, 1 is linear, 2 quadratic")
+                     min=0, max=2, why="0 holds the inputs, 1 is linear, 2 quadratic", start=2)
         self.integer("substeps", "fixed", "Least number of RK4 substeps per communication step (more are "
                      "taken where a mode needs them to stay stable)", min=1, max=MAX_SUBSTEPS,
-                     why="each substep costs time; the FMU adds substeps itself where a mode needs them")
+                     why="each substep costs time; the FMU adds substeps itself where a mode needs them", start=1)
         self.boolean("inputs_at_step_end", "fixed",
                      "Inputs set before doStep(t, h) are the values at t + h (Gauss-Seidel master); "
-                     "false: at t (FMI semantics)")
+                     "false: at t (FMI semantics)", start=False)
         self.boolean("Q_step_mean", "fixed",
                      "Q is the mean over the communication step that ends at its sample time (an aerodynamic "
-                     "FMU's Q_mean output, docs/coupling.md); false: its value at that instant")
-        self.vector("Omega", "input", "continuous", "rad/s", "Angular velocity in the wing frame")
-        self.vector("dOmega", "input", "continuous", "rad/s2", "Time derivative of Omega")
-        self.vector("Q", "input", "continuous", "N/sqrt(kg)", "Aerodynamic modal force")
-        self.vector("q", "output", "continuous", "m.sqrt(kg)", "Modal response")
-        self.vector("dq", "output", "continuous", "m.sqrt(kg)/s", "Modal velocity")
-        self.vector("ddq", "output", "continuous", "m.sqrt(kg)/s2", "Modal acceleration")
+                     "FMU's Q_mean output, docs/coupling.md); false: its value at that instant", start=False)
+        u = self._u
+        self.vector("Omega", "input", "continuous", "rad/s", "Angular velocity in the wing frame", start=u[0:3])
+        self.vector("dOmega", "input", "continuous", "rad/s2", "Time derivative of Omega", start=u[3:6])
+        self.vector("Q", "input", "continuous", "N/sqrt(kg)", "Aerodynamic modal force", start=u[6:])
+        self.vector("q", "output", "continuous", "m.sqrt(kg)", "Modal response", start=np.zeros(n))
+        self.vector("dq", "output", "continuous", "m.sqrt(kg)/s", "Modal velocity", start=np.zeros(n))
+        self.vector("ddq", "output", "continuous", "m.sqrt(kg)/s2", "Modal acceleration", start=np.zeros(n))
         self.vector("Q_inertial", "output", "continuous", "N/sqrt(kg)",
-                    "Inertial-elastic modal force: dOmega.b_k - Omega_z*(Omega.a_k)")
+                    "Inertial-elastic modal force: dOmega.b_k - Omega_z*(Omega.a_k)", start=np.zeros(n))
         # W at the wing's probes (Eq. 7), worked out only when a master reads it
         self.probe_names, probe_x, probe_y = self.wing.probes()
         self._probes = (probe_x, probe_y)
         self._probe_modes = None
-        self.W = np.zeros(len(self.probe_names))
+        self.W = np.zeros(len(self.probe_names))       # derived when read: no state
         for i, name in enumerate(self.probe_names):
             self.real(f"W[{i + 1}]", "output", "continuous", "m", f"Elastic deflection (Eq. 7) along +z at {name} "
                       f"(x = {probe_x[i]:.6g} m, y = {probe_y[i]:.6g} m)", attr="W", index=i)

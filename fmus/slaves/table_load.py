@@ -13,34 +13,24 @@ from ._base import FlapFsiSlave, require, require_finite
 class TableLoad(FlapFsiSlave):
     description = TableModel.description
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.08, step_size=4e-4)
-    STATE = FlapFsiSlave.STATE | {"table": "str", "f": "f8", "phase": "f8", "F_N": "f8",
-                                  "Omega": "f8[]", "dOmega": "f8[]", "Q": "f8[]",
-                                  "Q_mean": "f8[]"}
-
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.wing = self.carried_wing()
-        self.table = ""
-        self.f = 25.0
-        self.phase = 0.0
-        self.Omega = np.zeros(3)
-        self.dOmega = np.zeros(3)
-        self.Q = np.zeros(self.wing.n_modes)
-        self.Q_mean = np.zeros(self.wing.n_modes)
-        self.F_N = 0.0
+        n = self.wing.n_modes
         self._table = None
 
-        self.string("table", "fixed", "Table file (CSV, docs/tables.md); empty: the table shipped in the FMU")
+        self.string("table", "fixed", "Table file (CSV, docs/tables.md); empty: the table shipped in the FMU", start="")
         self.real("f", "parameter", "tunable", "Hz", "Flap frequency: the table's wingbeat lasts 1/f",
-                  min=0.01, max=1000.0, why="a flap frequency; insects flap at about 5 to 1000 Hz")
+                  min=0.01, max=1000.0, why="a flap frequency; insects flap at about 5 to 1000 Hz", start=25.0)
         self.real("phase", "parameter", "tunable", "1", "Wingbeat fraction of the table at t = 0",
-                  min=-1.0, max=1.0, why="a fraction of one wingbeat")
-        self.vector("Omega", "input", "continuous", "rad/s", "Angular velocity in the wing frame (not used)")
-        self.vector("dOmega", "input", "continuous", "rad/s2", "Time derivative of Omega (not used)")
-        self.vector("Q", "output", "continuous", "N/sqrt(kg)", "Aerodynamic modal force (Eq. 16)")
+                  min=-1.0, max=1.0, why="a fraction of one wingbeat", start=0.0)
+        self.vector("Omega", "input", "continuous", "rad/s", "Angular velocity in the wing frame (not used)",
+                    start=np.zeros(3))
+        self.vector("dOmega", "input", "continuous", "rad/s2", "Time derivative of Omega (not used)", start=np.zeros(3))
+        self.vector("Q", "output", "continuous", "N/sqrt(kg)", "Aerodynamic modal force (Eq. 16)", start=np.zeros(n))
         self.vector("Q_mean", "output", "continuous", "N/sqrt(kg)",
-                    "Mean of Q over the last communication step (for a structure with Q_step_mean)")
-        self.real("F_N", "output", "continuous", "N", "Total normal force of the table (0 if it has none)")
+                    "Mean of Q over the last communication step (for a structure with Q_step_mean)", start=np.zeros(n))
+        self.real("F_N", "output", "continuous", "N", "Total normal force of the table (0 if it has none)", start=0.0)
 
     def _aero_model(self) -> TableModel:
         require_finite(f=self.f, phase=self.phase)
