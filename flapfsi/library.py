@@ -14,6 +14,7 @@ from pathlib import Path
 
 import flapfsi.scenarios
 from flapfsi.flight import flight_problems
+from flapfsi.fmus.aero_registry import AERO_MODELS
 from flapfsi.fmus.build import ROLES, build_inputs, build_key, built_fmus, built_or_build
 from flapfsi.fmus.wing import ZIP_READ_ERRORS, WingFileError, WingModel
 from flapfsi.orchestrator.filecache import KNOWN
@@ -90,9 +91,10 @@ class FlapFsiLibrary:
                 problems.append((f"[fmus.{inst}] fmu", f"{Path(path).name} was built for another wing than this "
                                  f"scenario's ({wing.name}); build it for that wing (flapfsi build --wing "
                                  f"{wing}) or name the wing it was built for in [wing] file"))
-            if sc.fmus[inst].model_description.modelName == "TableLoad" and sc.frequency:
+            frequency = _frequency_parameter(sc.fmus[inst].model_description.modelName)
+            if frequency is not None and sc.frequency:
                 given = {v.name: x for v, x in sc.parameters[inst]}
-                f = float(given.get("f", sc.fmus[inst].scalars["f"].start))
+                f = float(given.get(frequency, sc.fmus[inst].scalars[frequency].start))
                 if abs(f - sc.frequency) > 1e-9 * sc.frequency:
                     problems.append((f"[fmus.{inst}.parameters] f", f"{f:g} Hz, but the scenario's flap frequency "
                                      f"is {sc.frequency:g} Hz: the table's wingbeat would drift against "
@@ -122,6 +124,13 @@ class FlapFsiLibrary:
 
 
 ROLE_NAMES = ("kinematics", "aero", "structure")     # what an instance can be in the system (flapfsi.system)
+
+
+def _frequency_parameter(model_name: str) -> str | None:
+    """The parameter of a built-in aerodynamic FMU that sets its period (a table's ``f``), or None."""
+    role = next((r for r in ROLES.values() if r.model == model_name), None)
+    model = AERO_MODELS.get(role.aero_model) if role is not None and role.aero_model else None
+    return getattr(model, "frequency_parameter", None)
 
 
 def _build_key(wing: Path) -> str:

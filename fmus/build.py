@@ -108,14 +108,13 @@ class FmuRole:
 
 ROLES = {
     "kinematics": FmuRole("kinematics_driver", "KinematicsDriver", needs_wing=False, role="kinematics"),
-    "bet": FmuRole("bet_load", "BetLoad", needs_wing=True, role="aero", aero_model="bet"),
+    "bet": FmuRole("aero_load", "BetLoad", needs_wing=True, role="aero", aero_model="bet", base="AeroLoad"),
     "bet_spanwise": FmuRole("bet_spanwise", "BetLoadSpanwise", needs_wing=True, role="aero", aero_model="bet"),
     "structure": FmuRole("modal_structure", "ModalStructure", needs_wing=True, role="structure"),
-    "table": FmuRole("table_load", "TableLoad", needs_wing=True, role="aero"),
 }
-# Every other registered aerodynamic model of the BET family: an FMU of the BET slave, named after it.
-ROLES.update({name: FmuRole("bet_load", model.model_identifier, needs_wing=True, role="aero", aero_model=name,
-                            base="BetLoad")
+# Every registered aerodynamic model: an FMU of the one aerodynamic slave, named after it.
+ROLES.update({name: FmuRole("aero_load", model.model_identifier, needs_wing=True, role="aero", aero_model=name,
+                            base="AeroLoad")
               for name, model in AERO_MODELS.items() if name not in ROLES})
 
 

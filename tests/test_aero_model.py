@@ -112,3 +112,30 @@ def test_the_report_takes_the_example_model(tmp_path):
     ours = analyze(by_hand)
     for mode in ("1", "2"):
         assert analysis["modes"][mode]["harmonic_balance"] == ours["modes"][mode]["harmonic_balance"]
+
+
+def test_every_aerodynamic_fmu_is_served_by_the_one_aerodynamic_slave(tmp_path):
+    """Issue 48: BET, the example model, the table (CFD, frozen runs, UVLM tables) and the spanwise
+    BET are models of one protocol served by one slave (fmus/slaves/aero_load.py); the table's FMU
+    is declared from its model as the BET's is from its own."""
+    import shutil
+
+    from flapfsi.fmus.aero_models import BetModel, TableModel
+    from flapfsi.fmus.build import ROLES
+    from flapfsi.fmus.slaves.aero_load import AeroLoad
+    from flapfsi.library import DEFAULT_WING
+    shutil.copy(DEFAULT_WING, tmp_path / "wing.npz")
+    aero = {name: role for name, role in ROLES.items() if role.role == "aero"}
+    assert set(aero) == {"bet", "bet_spanwise", "table", "bet_doubled_lift"}
+    assert all(issubclass(role.slave_class(), AeroLoad) for role in aero.values())
+    assert {name: role.slave_class().MODEL for name, role in aero.items()} == {
+        "bet": "bet", "bet_spanwise": "bet", "table": "table", "bet_doubled_lift": "bet_doubled_lift"}
+    for name, model in (("table", TableModel), ("bet", BetModel)):
+        cls = aero[name].slave_class()
+        assert cls.description == model.description
+        params = [p.name for p in model.fmu_parameters]
+        slave = cls(instance_name="a", resources=str(tmp_path))
+        declared = [v.name for v in slave.vars.values()]
+        inputs = [v.name.split("[")[0] for v in slave.vars.values() if v.causality.name == "input"]
+        assert declared[:len(params)] == params and list(dict.fromkeys(inputs)) == list(model.inputs)
+        assert ("F_w[1]" in declared) == model.strips and ("F_w" in cls.FEEDTHROUGH) == model.strips

@@ -293,19 +293,17 @@ def test_state_blob_is_versioned_data(hawkmoth_fmus, unzipped):
     s.freeInstance()
 
 
-@pytest.mark.parametrize("module, cls", [("bet_load", "BetLoad"), ("bet_spanwise", "BetLoadSpanwise"),
-                                         ("table_load", "TableLoad"), ("kinematics_driver", "KinematicsDriver"),
-                                         ("modal_structure", "ModalStructure")])
-def test_each_variable_is_declared_once_and_its_declaration_says_if_it_is_state(tmp_path, module, cls):
+@pytest.mark.parametrize("name", ["bet", "bet_spanwise", "table", "bet_doubled_lift", "kinematics", "structure"])
+def test_each_variable_is_declared_once_and_its_declaration_says_if_it_is_state(tmp_path, name):
     """Issue 48: a variable's causality, unit, range, start value and membership of the FMU state
     come from its one declaration; ``STATE`` lists hidden state only (never a variable), and the
     state's fields are the variables declared as state and that hidden state, nothing else."""
-    import importlib
     import shutil
 
+    from flapfsi.fmus.build import ROLES
     from flapfsi.library import DEFAULT_WING
     shutil.copy(DEFAULT_WING, tmp_path / "wing.npz")
-    slave_class = getattr(importlib.import_module(f"flapfsi.fmus.slaves.{module}"), cls)
+    slave_class = ROLES[name].slave_class()
     slave = slave_class(instance_name="s", resources=str(tmp_path))
     names = {v.name.split("[")[0] for v in slave.vars.values()}
     hidden = set(slave_class.STATE)

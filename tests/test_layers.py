@@ -18,7 +18,7 @@ def test_the_tree_keeps_its_layers():
     ("flapfsi.orchestrator.sweep", "def f():\n    from flapfsi.sweeps import WingMetrics\n", "not the app"),
     ("flapfsi.fmus.bet", "from ..orchestrator.harmonics import harmonics\n", "must not depend on the orchestrator"),
     ("flapfsi.fmus.modal", "import scipy.integrate\n", "ship only numpy, pythonfmu and the standard library"),
-    ("flapfsi.fmus.slaves.bet_load", "from ...cli import main\n", "must not depend on the app"),
+    ("flapfsi.fmus.slaves.aero_load", "from ...cli import main\n", "must not depend on the app"),
     ("flapfsi.studies.analysis", "from flapfsi.studies.reference import one_way_model\n", "needs no FMI"),
     ("flapfsi.cli.table", "def f():\n    from flapfsi.tables import from_run\n", "goes through the public API"),
     ("flapfsi.cli.run", "from flapfsi.orchestrator.master import Master\n", "goes through the public API"),
@@ -33,7 +33,7 @@ def test_allowed_edges_pass():
                              "from flapfsi.cli.common import say\nimport flapfsi.orchestrator.interrupts as i\n") == []
     assert layers.violations("flapfsi.api.running", "from flapfsi.orchestrator.master import Master\n"
                              "from flapfsi.fmus.build import build_fmus\n") == []
-    assert layers.violations("flapfsi.fmus.slaves.bet_load", "from ..bet import strip_loads\nimport numpy\n") == []
+    assert layers.violations("flapfsi.fmus.slaves.aero_load", "from ..bet import strip_loads\nimport numpy\n") == []
 
 
 MAX_LINES = 80

@@ -8,15 +8,19 @@ from __future__ import annotations
 import numpy as np
 
 from ..aero_models import spanwise_force_centre
+from ..aero_registry import AERO_MODELS
 from ._base import require
-from .bet_load import BetLoad
+from .aero_load import AeroLoad
 
 STRIPS = 20
 
 
-class BetLoadSpanwise(BetLoad):
-    description = BetLoad.description + f"; with the spanwise load of its {STRIPS} strips (dF_N, x_cp, r, r_F)"
-    FEEDTHROUGH = BetLoad.FEEDTHROUGH | dict.fromkeys(("dF_N", "x_cp", "r_F"), BetLoad.INPUTS)
+class BetLoadSpanwise(AeroLoad):
+    MODEL = "bet"
+    description = AERO_MODELS["bet"].description + f"; with the spanwise load of its {STRIPS} strips (dF_N, x_cp, r, r_F)"
+    FEEDTHROUGH = AeroLoad.feedthrough(AERO_MODELS["bet"]) | dict.fromkeys(
+        ("dF_N", "x_cp", "r_F"), tuple(AERO_MODELS["bet"].inputs))
+
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.vector("dF_N", "output", "continuous", "N", "Normal force of the strip, Eq. 24 (no added mass)",
@@ -45,8 +49,8 @@ class BetLoadSpanwise(BetLoad):
         super().initialize()
         self._spanwise()
 
-    def _evaluate(self) -> None:
-        super()._evaluate()
+    def _evaluate(self, t: float | None = None) -> None:
+        super()._evaluate(t)
         if getattr(self, "dF_N", None) is not None and self.initialized:
             self._spanwise()
 
