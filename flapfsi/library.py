@@ -15,7 +15,15 @@ from pathlib import Path
 import flapfsi.scenarios
 from flapfsi.flight import flight_problems
 from flapfsi.fmus.aero_registry import AERO_MODELS
-from flapfsi.fmus.build import ROLES, build_inputs, build_key, built_fmus, built_or_build
+from flapfsi.fmus.build import (
+    ROLES,
+    build_inputs,
+    build_key,
+    built_fmus,
+    built_or_build,
+    file_parameters,
+    role_of_model,
+)
 from flapfsi.fmus.wing import ZIP_READ_ERRORS, WingFileError, WingModel
 from flapfsi.orchestrator.filecache import KNOWN
 
@@ -101,12 +109,11 @@ class FlapFsiLibrary:
                                      f"the kinematics; set f = {sc.frequency:g}"))
         return problems
 
-    # The String parameters of the built-in FMUs that name files (a table to read), by model name:
-    # only these become paths; any other String is passed as it is, whatever it looks like.
-    FILE_PARAMETERS = {"KinematicsDriver": {"table"}, "TableLoad": {"table"}}
-
     def file_parameters(self, fmu) -> set[str]:
-        return set(self.FILE_PARAMETERS.get(fmu.model_description.modelName, ()))
+        """The String parameters of a built-in FMU that name files (a table to read), as its role
+        declares them (fmus/build.py): only these become paths; any other String is passed as it
+        is, whatever it looks like."""
+        return set(file_parameters(fmu.model_description.modelName))
 
     def identity(self, table: dict, base_dir: Path) -> str:
         """What the built-in FMUs of a scenario depend on: the shipped source and the wing's bytes."""
@@ -128,7 +135,7 @@ ROLE_NAMES = ("kinematics", "aero", "structure")     # what an instance can be i
 
 def _frequency_parameter(model_name: str) -> str | None:
     """The parameter of a built-in aerodynamic FMU that sets its period (a table's ``f``), or None."""
-    role = next((r for r in ROLES.values() if r.model == model_name), None)
+    role = role_of_model(model_name)
     model = AERO_MODELS.get(role.aero_model) if role is not None and role.aero_model else None
     return getattr(model, "frequency_parameter", None)
 

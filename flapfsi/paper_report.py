@@ -30,6 +30,7 @@ from flapfsi.orchestrator.outputs import write_atomic
 from flapfsi.orchestrator.scenario import load_scenario
 from flapfsi.physical import for_scenario
 from flapfsi.quantities import PhysicalSummary
+from flapfsi.system import roles_of
 
 SCENARIOS = {"air": "hover", "vacuum": "hover_vacuum", "cfd": "hover_cfd_table", "spanwise": "hover_spanwise",
              "two_way": "hover_bilateral"}
@@ -100,8 +101,9 @@ def completed_summary(folder: Path) -> dict | None:
     return summary if summary.get("status") == "completed" else None
 
 
-def _harm(summary: dict, name: str) -> dict[int, complex]:
-    return as_complex(summary["harmonics"][name])
+def _harm(summaries: dict, roles: dict, key: str, role: str, variable: str) -> dict[int, complex]:
+    """The harmonics of ``variable`` of the instance that has ``role`` in the run ``key``."""
+    return as_complex(summaries[key]["harmonics"][f"{roles[key][role]}.{variable}"])
 
 
 def _row(quantity, ours, paper=None, note="", fmt="{:.4g}", difference="relative"):
@@ -121,7 +123,8 @@ def _row(quantity, ours, paper=None, note="", fmt="{:.4g}", difference="relative
             "difference": diff, "note": note}
 
 
-def comparisons(summaries: dict, wing: WingModel, analysis: dict | None) -> list[dict]:
+def comparisons(summaries: dict, wing: WingModel, analysis: dict | None, roles: dict) -> list[dict]:
+    """The report's table; ``roles``: each run's instances by role (flapfsi.system.roles_of)."""
     rows = [_row("span [mm]", 1e3 * wing.span, PAPER["span_mm"]),
             _row("area [mm²]", 1e6 * wing.area, PAPER["area_mm2"]),
             _row("mass [mg]", 1e6 * wing.mass, PAPER["mass_mg"])]
@@ -132,7 +135,7 @@ def comparisons(summaries: dict, wing: WingModel, analysis: dict | None) -> list
     labels = ("|Q_{k}| at w", "|Q_{k}| at 3w", "angle Q_{k} at w [rad]", "angle Q_{k} at 3w [rad]")
     for model, key in (("BET", "air"), ("CFD", "cfd")):
         for k in (1, 2):
-            X = _harm(summaries[key], f"aero.Q[{k}]")
+            X = _harm(summaries, roles, key, "aero", f"Q[{k}]")
             ours = (abs(X[1]), abs(X[3]), float(np.angle(X[1])), float(np.angle(X[3])))
             for j, (label, o, p) in enumerate(zip(labels, ours, PAPER["table4"][model][k])):
                 note = "the table FMU replays the paper's CFD harmonics" if model == "CFD" else (
@@ -140,7 +143,7 @@ def comparisons(summaries: dict, wing: WingModel, analysis: dict | None) -> list
                 rows.append(_row(f"Table 4, {model}: " + label.format(k=k), o, p, note,
                                  difference="angle" if j >= 2 else "relative"))
     for k in (1, 2):
-        bet, cfd = _harm(summaries["air"], f"aero.Q[{k}]"), _harm(summaries["cfd"], f"aero.Q[{k}]")
+        bet, cfd = _harm(summaries, roles, "air", "aero", f"Q[{k}]"), _harm(summaries, roles, "cfd", "aero", f"Q[{k}]")
         rows.append(_row(f"Table 4: BET above CFD, |Q_{k}| at w [%]", 100 * (abs(bet[1]) / abs(cfd[1]) - 1),
                          100 * (PAPER["table4"]["BET"][k][0] / PAPER["table4"]["CFD"][k][0] - 1), fmt="{:+.3g}",
                          difference="points"))
@@ -149,11 +152,12 @@ def comparisons(summaries: dict, wing: WingModel, analysis: dict | None) -> list
                      "our planform is the FE model's outline; the paper's CFD gives 3.52 cm"))
     for k, note in ((1, "paper Fig. 10: the inertial-elastic force dominates mode 1"),
                     (2, "paper Fig. 10: the aerodynamic force dominates mode 2")):
-        inertial, aero = _harm(summaries["air"], f"structure.Q_inertial[{k}]"), _harm(summaries["air"], f"aero.Q[{k}]")
+        inertial = _harm(summaries, roles, "air", "structure", f"Q_inertial[{k}]")
+        aero = _harm(summaries, roles, "air", "aero", f"Q[{k}]")
         rows.append(_row(f"inertial over aerodynamic modal force, mode {k}, at w (BET)", abs(inertial[1]) / abs(aero[1]),
                          None, note))
-    air = {k: _harm(summaries["air"], f"structure.q[{k}]") for k in (1, 2)}
-    vac = {k: _harm(summaries["vacuum"], f"structure.q[{k}]") for k in (1, 2)}
+    air = {k: _harm(summaries, roles, "air", "structure", f"q[{k}]") for k in (1, 2)}
+    vac = {k: _harm(summaries, roles, "vacuum", "structure", f"q[{k}]") for k in (1, 2)}
     rows.append(_row("|q_1| air over vacuum at w", abs(air[1][1]) / abs(vac[1][1]), PAPER["air_over_vacuum"]["|q_1| at w"]))
     rows.append(_row("|q_1| air over vacuum at 3w", abs(air[1][3]) / abs(vac[1][3]), PAPER["air_over_vacuum"]["|q_1| at 3w"]))
     rows.append(_row("q_2 in air: |3w| over |w| (paper: 3w dominates)", abs(air[2][3]) / abs(air[2][1]), None))
@@ -220,7 +224,8 @@ def build_report(out: Path, library, reuse: bool = True, on_progress=None, sweep
         on_progress(len(SCENARIOS) + 1, len(SCENARIOS) + 1)
     air = load_scenario(scenarios / "hover.toml", library)
     wing = WingModel.load(FlapFsiLibrary.wing_path(air.library_table, air.file.parent))
-    rows = comparisons(summaries, wing, analysis)
+    roles = {key: roles_of(load_scenario(scenarios / f"{name}.toml", library)) for key, name in SCENARIOS.items()}
+    rows = comparisons(summaries, wing, analysis, roles)
     physical = physical_rows(summaries)
     physical_figure = plot_physical([folders[k] for k in PHYSICAL_RUNS], figures / "physical")
     write_atomic(out / "report.json", json.dumps({"rows": rows, "physical": physical,

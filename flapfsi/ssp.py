@@ -147,7 +147,6 @@ class Archive:
 # --- export --------------------------------------------------------------------------------
 MASTERS = ("flapfsi", "libcosim", "ecos", "fmpy", "omsimulator")
 PARAMETER_SET = "parameters"          # the .ssv's and the components' sets: the name Ecos is told
-SHIPPED_TABLES = {"TableLoad": "table.csv", "KinematicsDriver": "kinematics.csv"}   # read when `table` is empty
 SCHEMES = {"gauss-seidel": "Gauss-Seidel", "implicit": "implicitly (iterated to convergence)"}
 
 

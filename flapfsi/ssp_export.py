@@ -8,6 +8,7 @@ from xml.etree import ElementTree as ET
 
 import tomli_w
 
+from flapfsi.fmus.build import file_parameters
 from flapfsi.orchestrator.outputs import OutputError, check_output_path
 from flapfsi.orchestrator.scenario import Scenario, read_toml
 from flapfsi.ssp import (
@@ -19,7 +20,6 @@ from flapfsi.ssp import (
     PARAMETER_SET,
     PARAMETERS,
     SCHEMES,
-    SHIPPED_TABLES,
     SspError,
     _q,
 )
@@ -160,16 +160,16 @@ def _tables_into_fmus(sc: Scenario, values: dict, files: dict):
     packed, used = {}, set()
     result = {}
     for inst, pairs in values.items():
-        model = sc.fmus[inst].model_description.coSimulation.modelIdentifier
+        shipped = file_parameters(sc.fmus[inst].model_description.coSimulation.modelIdentifier)
         result[inst] = []
         for var, value in pairs:
-            if var.name == "table" and model in SHIPPED_TABLES and value in entries:
+            if var.name in shipped and value in entries:
                 buffer = io.BytesIO()
                 with zipfile.ZipFile(sc.fmu_files[inst]) as src, zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as dst:
                     for item in src.infolist():
-                        if item.filename != f"resources/{SHIPPED_TABLES[model]}":
+                        if item.filename != f"resources/{shipped[var.name]}":
                             dst.writestr(item, src.read(item.filename))
-                    dst.write(entries[value], f"resources/{SHIPPED_TABLES[model]}")
+                    dst.write(entries[value], f"resources/{shipped[var.name]}")
                 packed[inst] = buffer.getvalue()
                 continue
             if var.type == "String" and value in entries:

@@ -125,14 +125,16 @@ def advance_ratio_plot(out: Path, library=None) -> Path:
     k = kinematics_parameters(m.kinematics)
     tip_speed = 4 * abs(k.get("alpha0", 0.0)) * m.kinematics.f * m.wing.span
     base_U = np.linalg.norm(m.U) if m.U is not None else 0.0
-    speeds = [np.linalg.norm(json.loads(r["param:kinematics.U"])) if r.get("param:kinematics.U") else base_U
-              for r in rows]
+    inst = m.instances
+    speed_key = f"param:{inst['kinematics']}.U"
+    speeds = [np.linalg.norm(json.loads(r[speed_key])) if r.get(speed_key) else base_U for r in rows]
     order = np.argsort(speeds)
     J = np.array(speeds)[order] / tip_speed
     plt = pyplot()
     fig, axes = plt.subplots(2, 2, figsize=(9, 6.5), constrained_layout=True)
     table = {"advance_ratio": J}
-    for col, (var, label) in enumerate((("aero.Q", "|Q_k| [N/sqrt(kg)]"), ("structure.q", "|q_k| [m sqrt(kg)]"))):
+    for col, (var, label) in enumerate(((f"{inst['aero']}.Q", "|Q_k| [N/sqrt(kg)]"),
+                                        (f"{inst['structure']}.q", "|q_k| [m sqrt(kg)]"))):
         for k_ in (1, 2):
             ax = axes[k_ - 1, col]
             for n, style in (("1", "o-"), ("2", "^:"), ("3", "s--")):

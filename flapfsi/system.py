@@ -15,14 +15,12 @@ import numpy as np
 
 from flapfsi.flight import Flight
 from flapfsi.fmus.aero_registry import aero_model
-from flapfsi.fmus.build import ROLES as BUILT_IN
+from flapfsi.fmus.build import role_of_model
 from flapfsi.fmus.kinematics import FourierKinematics, default_parameters, kinematics_table
 from flapfsi.fmus.wing import WingModel
 from flapfsi.library import ROLE_NAMES
 from flapfsi.orchestrator.scenario import Scenario, parameter_values
 from flapfsi.studies.model import Structure, SystemModel
-
-BY_MODEL = {role.model: role for role in BUILT_IN.values()}      # modelName -> the library's declaration
 
 
 class SystemModelError(ValueError):
@@ -33,7 +31,7 @@ def declared_role(sc: Scenario, inst: str):
     """``(role, aero model)`` of an instance: the scenario's ``role``, else the FMU library's; None
     for an instance with neither."""
     said = (sc.source.get("fmus", {}).get(inst) or {}).get("role")
-    built = BY_MODEL.get(sc.fmus[inst].model_description.modelName)
+    built = role_of_model(sc.fmus[inst].model_description.modelName)
     if said is not None:
         if said not in ROLE_NAMES:
             raise SystemModelError(f"{sc.file}: [fmus.{inst}] role: {said!r}; expected one of {', '.join(ROLE_NAMES)}")

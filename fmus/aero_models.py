@@ -63,6 +63,7 @@ class AeroModel(Protocol):
     inputs: dict[str, str]             # the FMU inputs it reads (aero_load.INPUTS names) -> their description
     texts: dict[str, str]              # its own description of an output (Q_mean, F_N), where it has one
     strips: bool                       # it gives strip loads: the FMU has F_w, M_w, P_aero
+    files: dict[str, str]              # a String parameter naming a file -> the resource read when it is empty
 
     @classmethod
     def build(cls, wing, values: dict, previous, resource, made) -> AeroModel:
@@ -129,6 +130,7 @@ class BetModel:
                        "for a structure with Q_step_mean, docs/coupling.md)",
              "F_N": "Total aerodynamic normal force incl. added mass"}
     strips = True
+    files: dict[str, str] = {}         # String parameter naming a file -> the resource read when it is empty
 
     @classmethod
     def coefficients(cls, values: dict) -> bet.AeroCoefficients:
@@ -209,6 +211,7 @@ class TableModel:
     texts = {"Q_mean": "Mean of Q over the last communication step (for a structure with Q_step_mean)",
              "F_N": "Total normal force of the table (0 if it has none)"}
     strips = False
+    files = {"table": "table.csv"}
     frequency_parameter = "f"          # kept equal to the scenario's flap frequency (flapfsi.library)
 
     def __init__(self, table, f: float, phase: float = 0.0):

@@ -92,6 +92,7 @@ class FmuRole:
     role: str            # what it is in the system: kinematics, aero or structure
     aero_model: str | None = None     # an aero FMU's model (fmus.aero_registry.AERO_MODELS), if it has one
     base: str | None = None           # the module's class it subclasses for its model (None: ``model`` itself)
+    files: tuple = ()                 # (String parameter that names a file, the resource read when it is empty)
 
     def slave_class(self):
         """The slave class (the one the entry script defines, for a model's subclass)."""
@@ -107,15 +108,28 @@ class FmuRole:
 
 
 ROLES = {
-    "kinematics": FmuRole("kinematics_driver", "KinematicsDriver", needs_wing=False, role="kinematics"),
+    "kinematics": FmuRole("kinematics_driver", "KinematicsDriver", needs_wing=False, role="kinematics",
+                          files=(("table", "kinematics.csv"),)),
     "bet": FmuRole("aero_load", "BetLoad", needs_wing=True, role="aero", aero_model="bet", base="AeroLoad"),
     "bet_spanwise": FmuRole("bet_spanwise", "BetLoadSpanwise", needs_wing=True, role="aero", aero_model="bet"),
     "structure": FmuRole("modal_structure", "ModalStructure", needs_wing=True, role="structure"),
 }
 # Every registered aerodynamic model: an FMU of the one aerodynamic slave, named after it.
 ROLES.update({name: FmuRole("aero_load", model.model_identifier, needs_wing=True, role="aero", aero_model=name,
-                            base="AeroLoad")
+                            base="AeroLoad", files=tuple(model.files.items()))
               for name, model in AERO_MODELS.items() if name not in ROLES})
+
+
+def role_of_model(model_name: str) -> FmuRole | None:
+    """The role of the built-in FMU of this model name, None for any other."""
+    return next((r for r in ROLES.values() if r.model == model_name), None)
+
+
+def file_parameters(model_name: str) -> dict[str, str]:
+    """A built-in FMU's String parameters that name files (by its model name) -> the resource it
+    reads when one is empty; nothing for any other FMU."""
+    role = role_of_model(model_name)
+    return dict(role.files) if role is not None else {}
 
 
 def shipped_sources() -> list[Path]:

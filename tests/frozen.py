@@ -65,7 +65,9 @@ def compute(work: Path, build_dir: Path) -> dict:
     summaries["spanwise_r_F_cm"] = 100 * float(spanwise["r_F [m] (time-averaged)"][0])
     out["spanwise_sha256"] = _digest(work / "spanwise" / "spanwise.csv")
     wing = api.load_wing(SCENARIOS / "wings" / "hawkmoth.npz")
-    out["report"] = _plain({"comparisons": paper_report.comparisons(summaries, wing, analysis),
+    from flapfsi.system import roles_of
+    roles = {key: roles_of(runs[name].scenario) for key, name in paper_report.SCENARIOS.items()}
+    out["report"] = _plain({"comparisons": paper_report.comparisons(summaries, wing, analysis, roles),
                             "physical": paper_report.physical_rows(summaries)})
     base = work / "sweep_base.toml"
     base.write_text((SCENARIOS / "forward_flight.toml").read_text().replace(
