@@ -19,11 +19,10 @@ import numpy as np
 from flapfsi.figures import FigureError, last_wingbeat, load_run, run_scenario
 from flapfsi.fmus.aero_table import outside_planform
 from flapfsi.fmus.kinematics import rotation
-from flapfsi.fmus.wing import WingModel
-from flapfsi.library import FlapFsiLibrary
 from flapfsi.orchestrator.outputs import OutputError, check_output_path
 from flapfsi.physical import instance_roles
 from flapfsi.plotting import pyplot
+from flapfsi.system import scenario_wing
 
 FORMATS = (".gif", ".mp4")
 MAX_FRAMES = 400
@@ -108,7 +107,7 @@ def animate(folder, out: Path, scale: float = 1.0, frames: int = 50, fps: int = 
     writer_path = _writer(out, scale, frames)
     run = load_run(folder)
     sc = run_scenario(run)
-    wing = WingModel.load(FlapFsiLibrary.wing_path(sc.library_table, sc.file.parent))
+    wing = scenario_wing(sc)
     roles = instance_roles(sc)
     k, s = roles["kinematics"], roles["structure"]
     if k is None:

@@ -23,14 +23,13 @@ from flapfsi.figures import CAPTIONS, plot_physical, plot_runs
 from flapfsi.figures_spanwise import plot_spanwise
 from flapfsi.fmus.wing import WingModel
 from flapfsi.library import SCENARIOS as SHIPPED
-from flapfsi.library import FlapFsiLibrary
 from flapfsi.orchestrator.harmonics import as_complex
 from flapfsi.orchestrator.master import Master
 from flapfsi.orchestrator.outputs import write_atomic
 from flapfsi.orchestrator.scenario import load_scenario
 from flapfsi.physical import for_scenario
 from flapfsi.quantities import PhysicalSummary
-from flapfsi.system import roles_of
+from flapfsi.system import roles_of, scenario_wing
 
 SCENARIOS = {"air": "hover", "vacuum": "hover_vacuum", "cfd": "hover_cfd_table", "spanwise": "hover_spanwise",
              "two_way": "hover_bilateral"}
@@ -223,7 +222,7 @@ def build_report(out: Path, library, reuse: bool = True, on_progress=None, sweep
     if on_progress is not None:
         on_progress(len(SCENARIOS) + 1, len(SCENARIOS) + 1)
     air = load_scenario(scenarios / "hover.toml", library)
-    wing = WingModel.load(FlapFsiLibrary.wing_path(air.library_table, air.file.parent))
+    wing = scenario_wing(air)
     roles = {key: roles_of(load_scenario(scenarios / f"{name}.toml", library)) for key, name in SCENARIOS.items()}
     rows = comparisons(summaries, wing, analysis, roles)
     physical = physical_rows(summaries)

@@ -21,7 +21,7 @@ from flapfsi.fmus.modal import ModalParameters, modal_energies
 from flapfsi.fmus.wing import DEFAULT_PROBE_SPAN, WingModel, elastic_twist, inertial_power
 from flapfsi.orchestrator.harmonics import harmonics
 from flapfsi.orchestrator.scenario import parameter_values
-from flapfsi.system import ROLE_NAMES, carried_wing, roles_of
+from flapfsi.system import ROLE_NAMES, roles_of, scenario_wing
 
 GRAVITY = 9.81             # m/s^2, the convention's g
 def instance_roles(sc) -> dict[str, str | None]:
@@ -205,12 +205,9 @@ def for_scenario(sc, flight: Flight | None = None) -> PhysicalResults | None:
     """The physical results of a scenario of flapfsi's wing FMUs, or None when it has neither a
     wing structure nor wing loads. The wing is the one the structure (or load) FMU carries, else
     the scenario's [wing]; ``flight`` defaults to its [flight] table."""
-    from flapfsi.library import FlapFsiLibrary
     roles = instance_roles(sc)
     if roles["structure"] is None and roles["aero"] is None:
         return None
-    wing = next((w for w in (carried_wing(sc, roles[r]) for r in ("structure", "aero") if roles[r]) if w), None)
-    if wing is None:
-        wing = WingModel.load(FlapFsiLibrary.wing_path(sc.library_table, sc.file.parent))
+    wing = scenario_wing(sc)
     flight = flight if flight is not None else Flight.from_table(sc.sections.get("flight", {}))
     return PhysicalResults(sc, wing, flight)

@@ -84,14 +84,18 @@ def carried_wing(sc, inst: str) -> WingModel | None:
     return wing
 
 
-def scenario_wing(sc: Scenario, roles: dict[str, str]) -> WingModel | None:
-    """The scenario's [wing] (the library checked that every FMU carrying a wing carries that
-    one), else the wing the structure (or aero) FMU carries; None without either."""
+def scenario_wing(sc: Scenario, roles: dict[str, str] | None = None) -> WingModel | None:
+    """The wing of a scenario: the one its structure (else its aerodynamic) FMU carries, what the
+    run uses; else its [wing] (the library checked that every FMU carrying a wing carries that
+    one); None without either. Read once while its file is unchanged."""
     from flapfsi.library import FlapFsiLibrary
+    from flapfsi.orchestrator.filecache import KNOWN
+    roles = roles_of(sc) if roles is None else roles
+    carried = next((w for w in (carried_wing(sc, roles[r]) for r in ("structure", "aero") if roles.get(r)) if w), None)
+    if carried is not None:
+        return carried
     path = FlapFsiLibrary.wing_path(sc.library_table, sc.file.parent)
-    if path.is_file():
-        return WingModel.load(path)
-    return next((w for w in (carried_wing(sc, roles[r]) for r in ("structure", "aero") if r in roles) if w), None)
+    return KNOWN.of_file("wing read", path, WingModel.load) if path.is_file() else None
 
 
 def system_model(sc: Scenario, wing: WingModel | None = None) -> SystemModel:

@@ -219,7 +219,7 @@ def test_the_wing_an_fmu_carries_is_read_once_per_content(tmp_path, hawkmoth_fmu
 
     from flapfsi.fmus.wing import WingModel
     from flapfsi.library import DEFAULT_WING
-    from flapfsi.physical import carried_wing
+    from flapfsi.system import carried_wing
 
     fmu = hawkmoth_fmus["structure"]
     first, second = tmp_path / "a" / fmu.name, tmp_path / "b" / fmu.name
