@@ -1,7 +1,6 @@
 """``flapfsi table ...`` and ``flapfsi compare``: make aerodynamic tables and compare runs."""
 from __future__ import annotations
 
-import json
 import math
 import os
 import re
@@ -50,15 +49,22 @@ def paper_table(out, instants: int = 200) -> Path:
 
 
 def _run_inputs(run_dir: Path):
+    """A completed run's summary and its columns by name, read by the one reader of a run folder
+    (flapfsi.runs.load_run); TableError naming the file and what is wrong with it."""
+    from flapfsi.orchestrator.outputs import OutputError
+    from flapfsi.runs import load_run
     run_dir = Path(run_dir)
     try:
-        summary = json.loads((run_dir / "summary.json").read_text())
-    except (OSError, ValueError) as exc:
-        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
+        run = load_run(run_dir)
+    except OutputError as exc:
+        text = str(exc)
+        reason = text.split(": ", 1)[-1] if ": " in text else text
+        if "results.csv" in text:
+            raise TableError(run_dir / "results.csv", f"cannot read the run's results ({reason})") from None
         raise TableError(run_dir / "summary.json", f"not a run folder ({reason})") from None
-    if not isinstance(summary, dict) or summary.get("status") != "completed":
-        status = summary.get("status") if isinstance(summary, dict) else "unreadable"
-        raise TableError(run_dir / "summary.json", f"the run did not complete (status {status}): "
+    summary = run.summary
+    if summary.get("status") != "completed":
+        raise TableError(run_dir / "summary.json", f"the run did not complete (status {summary.get('status')}): "
                          f"its last wingbeat is not a periodic state; run it again to the end")
     period = summary.get("period")
     if isinstance(period, bool) or not isinstance(period, int | float) or not (0 < period < float("inf")):
@@ -66,15 +72,12 @@ def _run_inputs(run_dir: Path):
                          f"seconds is expected); run the scenario again")
     if not isinstance(summary.get("harmonics", {}), dict):
         raise TableError(run_dir / "summary.json", "harmonics: not a run's summary (a table is expected)")
-    from flapfsi.orchestrator.outputs import OutputError
-    from flapfsi.runs import load_run
     try:
-        run = load_run(run_dir)                 # the one reader of a run folder
         rows = run.data
     except OutputError as exc:
         reason = str(exc).split(": ", 1)[-1] if str(exc) else "no header row"
         raise TableError(run_dir / "results.csv", f"cannot read the run's results ({reason})") from None
-    if rows.shape[0] == 0 or "time" not in run.names:
+    if rows.shape[0] == 0:
         raise TableError(run_dir / "results.csv", "holds no rows of results (a header at most)")
     return summary, {name: rows[:, j] for j, name in enumerate(run.names)}
 
