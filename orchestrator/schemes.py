@@ -71,7 +71,7 @@ class Ports:
                 self.readers[n] = InstanceReader(self.readers[n], ports)
                 self.coupling_readers[n] = InstanceReader(self.coupling_readers.get(n), ports)
         # False: steps read only what the FMUs pass on (a sweep case between its start and the
-        # last wingbeats its summary comes from); the outputs only recorded keep older values.
+        # last periods its summary comes from); the outputs only recorded keep older values.
         self.recording = True
         self.inputs = {}
         for n in order:

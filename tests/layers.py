@@ -30,6 +30,8 @@ FMU_THIRD_PARTY = {"numpy", "pythonfmu"}
 BUILD_TIME = {"flapfsi.fmus.build": {"fmpy"}}     # the builder is not shipped; it finds fmpy's C headers
 # Studies that are plain mathematics on a physics-level model: no FMI, no master.
 CLI_MAY_IMPORT = ("flapfsi.api", "flapfsi.cli", "flapfsi.orchestrator.interrupts")
+# The BET's kernel and equations: the application reaches them through the aerodynamic protocol.
+BEHIND_THE_PROTOCOL = ("flapfsi.fmus.bet", "flapfsi.fmus.bet_equations")
 PURE = {"flapfsi.flight", "flapfsi.studies.model", "flapfsi.studies.analysis", "flapfsi.studies.monolithic", "flapfsi.studies.direct"}
 
 
@@ -70,6 +72,17 @@ def imports(source: str, module: str, is_package: bool) -> list[tuple[int, str]]
     return out
 
 
+def imported_names(source: str, module: str, is_package: bool) -> list[tuple[int, str]]:
+    """(line, ``module.name``) of every ``from module import name``: the name may be a module
+    (``from flapfsi.fmus import bet``)."""
+    out = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.ImportFrom):
+            base = imports(ast.unparse(node) + "\n", module, is_package)[0][1]
+            out += [(node.lineno, f"{base}.{a.name}") for a in node.names if a.name != "*"]
+    return out
+
+
 def violations(module: str, source: str, is_package: bool = False) -> list[str]:
     """What ``module`` (with this source) imports that its layer may not."""
     own = layer(module)
@@ -90,6 +103,11 @@ def violations(module: str, source: str, is_package: bool = False) -> list[str]:
                 target == a or target.startswith(a + ".") for a in CLI_MAY_IMPORT):
             found.append(f"{module}:{line}: imports {target}: the command line goes through the public API "
                          f"(flapfsi.api)")
+    if own == "app":
+        for line, target in imports(source, module, is_package) + imported_names(source, module, is_package):
+            if target in BEHIND_THE_PROTOCOL:
+                found.append(f"{module}:{line}: imports {target}: the application takes an aerodynamic model "
+                             f"(flapfsi.fmus.aero_models), not the BET's own modules")
     return found
 
 

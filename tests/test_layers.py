@@ -22,6 +22,8 @@ def test_the_tree_keeps_its_layers():
     ("flapfsi.studies.analysis", "from flapfsi.studies.reference import one_way_model\n", "needs no FMI"),
     ("flapfsi.cli.table", "def f():\n    from flapfsi.tables import from_run\n", "goes through the public API"),
     ("flapfsi.cli.run", "from flapfsi.orchestrator.master import Master\n", "goes through the public API"),
+    ("flapfsi.studies.monolithic", "from flapfsi.fmus.bet import strip_loads\n", "takes an aerodynamic model"),
+    ("flapfsi.uvlm", "def f():\n    from flapfsi.fmus import bet_equations\n", "takes an aerodynamic model"),
 ])
 def test_the_check_catches_a_bad_edge(module, source, words):
     found = layers.violations(module, source)
