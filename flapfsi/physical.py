@@ -21,6 +21,7 @@ from flapfsi.fmus.modal import ModalParameters, modal_energies
 from flapfsi.fmus.wing import DEFAULT_PROBE_SPAN, WingModel, elastic_twist, inertial_power
 from flapfsi.orchestrator.harmonics import harmonics
 from flapfsi.orchestrator.scenario import parameter_values
+from flapfsi.quantities import PhysicalSummary
 from flapfsi.system import ROLE_NAMES, roles_of, scenario_wing
 
 GRAVITY = 9.81             # m/s^2, the convention's g
@@ -146,59 +147,61 @@ class PhysicalResults:
         return out
 
     def __call__(self, t: np.ndarray, values: dict[str, np.ndarray]) -> dict:
+        """summary.json's ``physical``: the quantities of flapfsi.quantities.PhysicalSummary the
+        recorded ``values`` over the last wingbeat ``t`` allow."""
+        return self.quantities(t, values).to_summary()
+
+    def quantities(self, t: np.ndarray, values: dict[str, np.ndarray]) -> PhysicalSummary:
+        """The physical results over the last wingbeat ``t``, typed (None where not recorded)."""
         x = self.series(values)
         mean = self._mean
-        out = {"window_s": [float(t[0]), float(t[-1])], "instances": self.roles}
+        q = {"window_s": (float(t[0]), float(t[-1])), "instances": self.roles}
         if "F" in x:
             F = x["F"]
             means = [mean(t, F[:, j]) for j in range(3)]
-            out["force"] = {"mean_N": means, "max_N": [float(F[:, j].max()) for j in range(3)],
-                            "min_N": [float(F[:, j].min()) for j in range(3)],
-                            "magnitude_of_mean_N": float(np.linalg.norm(means)),
-                            "peak_magnitude_N": float(np.linalg.norm(F, axis=1).max()), "frame": "XYZ, one wing"}
+            q.update(force_mean_N=tuple(means), force_mean_X_N=means[0], force_mean_Y_N=means[1],
+                     force_mean_Z_N=means[2], force_max_N=tuple(float(F[:, j].max()) for j in range(3)),
+                     force_min_N=tuple(float(F[:, j].min()) for j in range(3)),
+                     force_magnitude_of_mean_N=float(np.linalg.norm(means)),
+                     force_peak_magnitude_N=float(np.linalg.norm(F, axis=1).max()), force_frame="XYZ, one wing")
         if "lift" in x:
             lift = x["lift"]
-            out["lift"] = {"up": self.flight.up.tolist(), "mean_N": mean(t, lift), "max_N": float(lift.max()),
-                           "min_N": float(lift.min()),
-                           "mean_horizontal_N": float(np.linalg.norm(
-                               [mean(t, F[:, j] - lift * self.flight.up[j]) for j in range(3)]))}
+            q.update(lift_up=tuple(self.flight.up.tolist()), lift_mean_N=mean(t, lift), lift_max_N=float(lift.max()),
+                     lift_min_N=float(lift.min()), lift_mean_horizontal_N=float(np.linalg.norm(
+                         [mean(t, F[:, j] - lift * self.flight.up[j]) for j in range(3)])))
             if self.flight.body_mass is not None:
                 weight = self.flight.body_mass * GRAVITY
-                out["lift"].update(body_mass_kg=self.flight.body_mass, weight_N=weight,
-                                   body_mass_source=self.flight.body_mass_source,
-                                   weight_support=2.0 * out["lift"]["mean_N"] / weight)
-        power = {}
+                q.update(body_mass_kg=self.flight.body_mass, weight_N=weight,
+                         body_mass_source=self.flight.body_mass_source, weight_support=2.0 * q["lift_mean_N"] / weight)
         if "P_aero" in x:
-            power.update(aero_mean_W=mean(t, x["P_aero"]), aero_max_W=float(x["P_aero"].max()),
-                         aero_min_W=float(x["P_aero"].min()))
+            q.update(aero_power_mean_W=mean(t, x["P_aero"]), aero_power_max_W=float(x["P_aero"].max()),
+                     aero_power_min_W=float(x["P_aero"].min()))
             if self.flight.body_mass is not None:
-                power["aero_specific_W_per_kg"] = 2.0 * power["aero_mean_W"] / self.flight.body_mass
+                q["aero_specific_power_W_per_kg"] = 2.0 * q["aero_power_mean_W"] / self.flight.body_mass
         if "P_inertial" in x:
             P_in = x["P_inertial"]
-            power.update(inertial_mean_W=mean(t, P_in), inertial_max_W=float(P_in.max()), inertial_min_W=float(P_in.min()),
-                         inertial_positive_mean_W=mean(t, np.maximum(P_in, 0.0)))
-        if power:
-            out["power"] = {**power, "wings": "one wing; the specific power counts two"}
+            q.update(inertial_power_mean_W=mean(t, P_in), inertial_power_max_W=float(P_in.max()),
+                     inertial_power_min_W=float(P_in.min()), inertial_positive_power_mean_W=mean(t, np.maximum(P_in, 0.0)))
+        if "P_aero" in x or "P_inertial" in x:
+            q["power_wings"] = "one wing; the specific power counts two"
         if "tip" in x:
             d, W, twist = self.deformation, x["tip_chord"], x["twist"]
             at_max, at_min = np.unravel_index(np.argmax(W), W.shape)[1], np.unravel_index(np.argmin(W), W.shape)[1]
-            out["deformation"] = {
-                "tip_chord_m": [[float(v) for v in d.tip_chord[0]], [float(v) for v in d.tip_chord[-1]]],
-                "tip_max_deflection_mm": 1e3 * float(W.max()), "tip_min_deflection_mm": 1e3 * float(W.min()),
-                "tip_max_point_m": [float(v) for v in d.tip_chord[at_max]],
-                "tip_min_point_m": [float(v) for v in d.tip_chord[at_min]],
-                "tip_largest_percent_span": 100.0 * float(np.abs(W).max()) / self.wing.span,
-                "twist_station_m": d.twist_station, "twist_max_deg": math.degrees(float(twist.max())),
-                "twist_min_deg": math.degrees(float(twist.min())),
-                "node_mean_abs_peak_mm": 1e3 * float(x["node_mean_abs"].max())}
+            q.update(tip_chord_m=(tuple(float(v) for v in d.tip_chord[0]), tuple(float(v) for v in d.tip_chord[-1])),
+                     tip_max_deflection_mm=1e3 * float(W.max()), tip_min_deflection_mm=1e3 * float(W.min()),
+                     tip_max_point_m=tuple(float(v) for v in d.tip_chord[at_max]),
+                     tip_min_point_m=tuple(float(v) for v in d.tip_chord[at_min]),
+                     tip_largest_percent_span=100.0 * float(np.abs(W).max()) / self.wing.span,
+                     twist_station_m=d.twist_station, twist_max_deg=math.degrees(float(twist.max())),
+                     twist_min_deg=math.degrees(float(twist.min())),
+                     node_mean_abs_peak_mm=1e3 * float(x["node_mean_abs"].max()))
         if "forcing_power" in x:
             # Eq. 18 over a periodic wingbeat: the mean power of the forcing into the modes equals
             # the mean structural dissipation
             a, b = mean(t, x["forcing_power"]), mean(t, x["dissipation"])
             # signed: (forcing - dissipated) / dissipated, negative when less goes in than is dissipated
-            out["energy"] = {"forcing_power_mean_W": a, "dissipation_mean_W": b,
-                             "relative_difference": (a - b) / max(abs(b), 1e-300)}
-        return out
+            q.update(forcing_power_mean_W=a, dissipation_mean_W=b, energy_relative_difference=(a - b) / max(abs(b), 1e-300))
+        return PhysicalSummary(**q)
 
 
 def for_scenario(sc, flight: Flight | None = None) -> PhysicalResults | None:

@@ -1,9 +1,9 @@
-"""The scalar physical results of a run, typed: one name per quantity, its unit and where
-summary.json keeps it (docs/conventions.md, "Physical results").
+"""The physical results of a run, typed: one name per quantity, its unit and where summary.json
+keeps it (docs/conventions.md, "Physical results").
 
-``PhysicalSummary`` is what a sweep's table (its columns), the report (its rows) and
-``Run.physical_summary`` iterate; summary.json keeps the same values grouped (``physical[group]
-[key]``, the field's ``path``), as flapfsi.physical computes them.
+``PhysicalSummary`` is what flapfsi.physical computes and writes into the summary (``to_summary``:
+the values grouped, ``physical[group][key]``, the field's ``path``), and what the printout, a
+sweep's table (its columns), the report (its rows) and ``Run.physical_summary`` iterate.
 """
 from __future__ import annotations
 
@@ -26,9 +26,19 @@ def _tuples(x):
     return tuple(_tuples(v) for v in x) if isinstance(x, list) else x
 
 
+def _lists(x):
+    return [_lists(v) for v in x] if isinstance(x, tuple) else x
+
+
 @dataclass(frozen=True)
 class PhysicalSummary:
     """The physical results over a run's last wingbeat, one wing (None where not recorded)."""
+
+    window_s: tuple | None = quantity(("window_s",), "s", "the last wingbeat's first and last instant")
+    instances: dict | None = quantity(("instances",), "-", "the instance of each role (kinematics, aero, structure)")
+    force_frame: str | None = quantity(("force", "frame"), "-", "the frame and wing the forces are of")
+    body_mass_source: str | None = quantity(("lift", "body_mass_source"), "-", "where the body mass is from")
+    power_wings: str | None = quantity(("power", "wings"), "-", "how many wings the powers are of")
 
     lift_up: tuple | None = quantity(("lift", "up"), "1", "the unit vector up, in XYZ ([flight] up)",
                                      printed=("lift F . up", "up", 1.0, "", "{:g}"))
@@ -147,6 +157,25 @@ class PhysicalSummary:
             values[f.name] = _tuples(x)
         return cls(**values)
 
+    def to_summary(self) -> dict:
+        """summary.json's ``physical``: each value given at its ``path``, a group (``force``,
+        ``lift`` ...) only where it has one; an element of a list is its list's.
+
+        Returns
+        -------
+        dict
+        """
+        out: dict = {}
+        for f in dataclasses.fields(self):
+            value, path = getattr(self, f.name), f.metadata["path"]
+            if value is None or isinstance(path[-1], int):
+                continue
+            group = out
+            for step in path[:-1]:
+                group = group.setdefault(step, {})
+            group[path[-1]] = _lists(value)
+        return out
+
     @classmethod
     def fields(cls, which: str | None = None) -> list[dataclasses.Field]:
         """Every field, or those with ``which`` in their metadata.
@@ -200,7 +229,7 @@ class PhysicalSummary:
 
 # Its fields documented from their metadata: the unit and text are written once, in the field.
 PhysicalSummary.__doc__ += "\n\n    Parameters\n    ----------\n" + "".join(
-    f"    {f.name} : {'tuple' if f.type.startswith('tuple') else 'float'} or None\n"
+    f"    {f.name} : {f.type.split(' |')[0]} or None\n"
     f"        {(f.metadata['text'][0].upper() + f.metadata['text'][1:]).replace('|', chr(92) + '|')} "
     f"[{f.metadata['unit']}].\n"
     for f in dataclasses.fields(PhysicalSummary))

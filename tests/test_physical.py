@@ -292,6 +292,7 @@ def test_every_physical_quantity_has_one_name_a_unit_and_its_place_in_the_summar
     row = WingMetrics(sc.sections.get("flight", {}))(run, sc)
     assert row == {f.name: getattr(typed, f.name) for f in PhysicalSummary.fields("sweep")}
     assert dataclasses.replace(typed) == PhysicalSummary.from_summary(run.summary["physical"])
+    assert typed.to_summary() == run.summary["physical"]      # what the summary holds is the dataclass, written out
     # every number summary.json's physical results hold is a field: one name for each
     paths = {f.metadata["path"] for f in fields}
     for group, entries in run.physical.items():
