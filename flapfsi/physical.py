@@ -20,9 +20,8 @@ from flapfsi.fmus.kinematics import rotation
 from flapfsi.fmus.modal import ModalParameters, modal_energies
 from flapfsi.fmus.wing import DEFAULT_PROBE_SPAN, WingModel, elastic_twist, inertial_power
 from flapfsi.orchestrator.harmonics import harmonics
-from flapfsi.orchestrator.scenario import parameter_values
 from flapfsi.quantities import PhysicalSummary
-from flapfsi.system import ROLE_NAMES, roles_of, scenario_wing
+from flapfsi.system import ROLE_NAMES, roles_of, scenario_wing, structure_of
 
 GRAVITY = 9.81             # m/s^2, the convention's g
 def instance_roles(sc) -> dict[str, str | None]:
@@ -107,9 +106,9 @@ class PhysicalResults:
         self.columns = (self.angles + self.Omega + self.dOmega + self.F_w + self.P_aero + self.q + self.dq
                         + self.Q_inertial + self.Q)
         self.deformation = Deformation(wing)
-        given = parameter_values(sc, s) if s else {}
-        n_of = lambda name: [given[f"{name}[{i}]"] for i in range(1, n + 1)] if f"{name}[1]" in given else None  # noqa: E731
-        self.modal = ModalParameters.from_wing(wing, f_n=n_of("f_n"), zeta=n_of("zeta"))
+        structure = structure_of(sc, {"structure": s} if s else {}, wing)
+        self.modal = ModalParameters.from_wing(wing, f_n=None if structure is None else structure.f_n.tolist(),
+                                               zeta=None if structure is None else structure.zeta.tolist())
 
     def _mean(self, t, x) -> float:
         return harmonics(t, x, self.period, ())["mean"]

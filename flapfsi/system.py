@@ -98,6 +98,17 @@ def scenario_wing(sc: Scenario, roles: dict[str, str] | None = None) -> WingMode
     return KNOWN.of_file("wing read", path, WingModel.load) if path.is_file() else None
 
 
+def structure_of(sc: Scenario, roles: dict[str, str], wing: WingModel | None) -> Structure | None:
+    """The structure FMU's modal parameters as the run gives them (None without one or a wing, or
+    for a structure FMU that has not all of them)."""
+    if "structure" not in roles or wing is None:
+        return None
+    s, n = parameter_values(sc, roles["structure"]), wing.n_modes
+    if not all(f"{name}[{n}]" in s for name in ("f_n", "zeta", "q0", "dq0")):
+        return None
+    return Structure(*(_vector(s, name, n) for name in ("f_n", "zeta", "q0", "dq0")))
+
+
 def system_model(sc: Scenario, wing: WingModel | None = None) -> SystemModel:
     """The scenario's ``SystemModel``; ``wing``: the one to use (default ``scenario_wing``)."""
     roles = roles_of(sc)
@@ -117,10 +128,7 @@ def system_model(sc: Scenario, wing: WingModel | None = None) -> SystemModel:
         if kind is not None and wing is not None:
             aero = aero_model(kind, wing, values)
         two_way = bool(values.get("two_way", False))
-    structure = None
-    if "structure" in roles and wing is not None:
-        s, n = parameter_values(sc, roles["structure"]), wing.n_modes
-        structure = Structure(*(_vector(s, name, n) for name in ("f_n", "zeta", "q0", "dq0")))
+    structure = structure_of(sc, roles, wing)
     return SystemModel(roles=roles, wing=wing, kinematics=kinematics, aero=aero, structure=structure,
                        flight=Flight.from_table(sc.sections.get("flight", {})), time=sc.time, two_way=two_way,
                        U=U)

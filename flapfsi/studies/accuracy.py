@@ -59,12 +59,9 @@ def convergence_study(sc: Scenario, steps=STEPS, input_orders=(2,), on_progress=
     struct = one_way_model(sc).instances["structure"]
     rows = []
     for order in input_orders:
+        with_order = sc.with_changes({f"{struct}.input_order": order})    # checked as a scenario file's
         for n in steps:
-            sc_n = sc.with_steps(n)
-            sc_n.parameters = {i: [(v, x) for v, x in ps if not (i == struct and v.name == "input_order")]
-                               for i, ps in sc.parameters.items()}
-            var = sc.fmus[struct].scalars["input_order"]
-            sc_n.parameters[struct].append((var, order))
+            sc_n = with_order.with_steps(n)
             try:
                 rows.append({"steps_per_wingbeat": n, "input_order": order, **errors(cosim_harmonics(sc_n), ref)})
                 if on_progress is not None:
