@@ -194,8 +194,9 @@ class Recorder:
             i = (self.rows_added - 1) % self._ring_t.size
             self._ring_t[i] = t
             self._ring[i] = b[1:][self._kept_index]
-        if self._in_block == self._block.shape[0] or clock.monotonic() - self._flushed_at > FLUSH_SECONDS:
-            self.flush()
+        if self._in_block == self._block.shape[0] or (not self.in_memory
+                                                        and clock.monotonic() - self._flushed_at > FLUSH_SECONDS):
+            self.flush()          # in memory: a full block only (the second's bound is for a reader of the file)
 
     @property
     def window_rows(self) -> int:

@@ -111,6 +111,10 @@ def test_the_master_returns_a_run_in_memory_without_writing(tmp_path, toys, monk
     assert kept.summary["status"] == "failed" and kept.time.size == 6 and kept.time[-1] == pytest.approx(0.5)
     np.testing.assert_array_equal(kept._data, data[:6])
     assert list(work.iterdir()) == []
+    long = toy_scenario(tmp_path, toys, steps=10000)       # rows kept block after block (4096 a block)
+    on_disk, in_memory = Master(load_scenario(long)).run(tmp_path / "long"), Master(load_scenario(long)).run(None)
+    assert in_memory._data.shape == (10001, 5)
+    np.testing.assert_array_equal(in_memory._data, read_results(tmp_path / "long")[1])
 
 
 BAD_SCENARIOS = [
