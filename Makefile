@@ -39,6 +39,7 @@ bench: fmus
 	$(BIN)/python benchmarks/whole_process.py
 	$(BIN)/python benchmarks/hover_speed.py
 	$(BIN)/python benchmarks/limit.py
+	$(BIN)/python benchmarks/step_cost.py
 	$(BIN)/python benchmarks/scaling.py
 	$(BIN)/python benchmarks/studies.py --skip-lhs
 	$(BIN)/python benchmarks/targets.py

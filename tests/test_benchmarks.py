@@ -39,3 +39,20 @@ def test_the_limit_benchmarks_physics_alone_computes_what_the_co_simulation_does
     ours = np.array([result.column(f"structure.q[{k + 1}]")[-1] for k in range(q_end.size)])
     assert np.abs(ours).max() > 1e-7                 # the modes do respond
     assert np.array_equal(q_end, ours)
+
+
+@pytest.mark.parametrize("wing", ["hawkmoth", "tapered"])
+def test_the_step_cost_benchmarks_slaves_in_process_are_the_co_simulation(tmp_path, hawkmoth_fmus, monkeypatch, wing):
+    """benchmarks/step_cost.py times the slaves driven without FMI as the layer between the
+    physics and FMI: it is that layer only if it computes what the co-simulation does, so its q at
+    the end is the co-simulation's, bit for bit."""
+    monkeypatch.setattr(sys, "path", list(sys.path))
+    spec = importlib.util.spec_from_file_location("step_cost_benchmark", REPO / "benchmarks" / "step_cost.py")
+    step_cost = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(step_cost)
+    path = scenario_copy(tmp_path, "hover", wing=wing, **{"wingbeats = 25": "wingbeats = 2"})
+    sc = load_scenario(path, FlapFsiLibrary(hawkmoth_fmus["bet"].parent))
+    _, q_end = step_cost.slaves_time(sc, "structure")
+    result = Master(sc).run(None)
+    ours = np.array([result.column(f"structure.q[{k + 1}]")[-1] for k in range(q_end.size)])
+    assert np.abs(ours).max() > 1e-7 and np.array_equal(q_end, ours)
