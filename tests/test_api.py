@@ -245,3 +245,19 @@ def test_a_runs_figures_come_as_objects_with_the_data_they_draw(tmp_path):
     import matplotlib.pyplot as plt
     for fig, _ in figures.values():
         plt.close(fig)
+
+
+def test_a_run_kept_in_memory_draws_its_figures_where_it_is_told(tmp_path):
+    """A run without a folder (nothing written) draws the figures of a run written to one, into
+    the folder given; without one it is refused by name."""
+    from flapfsi.figures import read_table
+    sc = flapfsi.load_scenario(flapfsi.SCENARIOS / "hover.toml").with_wingbeats(3)
+    in_memory, on_disk = flapfsi.run(sc), flapfsi.run(sc, tmp_path / "run")
+    assert in_memory.folder is None and sorted(in_memory.figures()) == sorted(on_disk.figures())
+    a = {p.name for p in in_memory.plot(tmp_path / "a", physical=True)}
+    b = {p.name for p in on_disk.plot(tmp_path / "b", physical=True)}
+    assert a == b == {"physical.png", "physical.csv"}
+    drawn, written = read_table(tmp_path / "a" / "physical.csv"), read_table(tmp_path / "b" / "physical.csv")
+    assert list(drawn) == list(written) and all(np.array_equal(drawn[k], written[k]) for k in drawn)
+    with pytest.raises(flapfsi.FigureError, match="kept in memory only: give out=FOLDER"):
+        in_memory.plot()
