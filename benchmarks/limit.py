@@ -73,20 +73,25 @@ def physics_per_step(sc, m) -> tuple[float, np.ndarray]:
     return time.perf_counter() - started, integrator.q.copy()
 
 
+def lean_scenario(scenario: Path, folder: Path) -> Path:
+    """The same run recording only what the direct solution returns (q and dq of the structure):
+    formatting each results row costs about 0.5 us per value."""
+    text = scenario.read_text().replace('"wings/', f'"{scenario.resolve().parent / "wings"}/')
+    head, _, _ = text.partition("[output]")
+    path = folder / "lean.toml"
+    path.write_text(head + '[output]\nrecord = ["structure.q", "structure.dq"]\nharmonics = ["structure.q"]\n')
+    return path
+
+
 def measure(scenario: str, library, repeat: int) -> dict:
     """Medians of ``repeat`` (taken in turn, so drift slows each alike): the co-simulation's
     stepping as recorded and recording q and dq only, the FMUs' physics alone, the direct solution
     and its loads part."""
     sc = load_scenario(scenario, library)
     m = one_way_model(sc)
-    # The same run recording only what the direct solution returns (q and dq of the structure):
-    # formatting each results row costs about 0.5 us per value.
-    text = Path(scenario).read_text().replace('"wings/', f'"{Path(scenario).resolve().parent / "wings"}/')
-    head, _, _ = text.partition("[output]")
     cosim, cosim_lean, physics, direct, loads = [], [], [], [], []
     with tempfile.TemporaryDirectory() as tmp:
-        lean = Path(tmp) / "lean.toml"
-        lean.write_text(head + '[output]\nrecord = ["structure.q", "structure.dq"]\nharmonics = ["structure.q"]\n')
+        lean = lean_scenario(Path(scenario), Path(tmp))
         for _ in range(repeat):
             cosim.append(stepping_time(Path(scenario), library)[0])
             cosim_lean.append(stepping_time(lean, library)[0])

@@ -35,22 +35,13 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 
 from fmpy import extract  # noqa: E402
 from hover_speed import stepping_time  # noqa: E402
-from limit import physics_per_step  # noqa: E402
+from limit import lean_scenario, physics_per_step  # noqa: E402
 
 from flapfsi.fmus.build import role_of_model  # noqa: E402
 from flapfsi.library import FlapFsiLibrary  # noqa: E402
 from flapfsi.orchestrator.graph import stepping_order  # noqa: E402
 from flapfsi.orchestrator.scenario import load_scenario  # noqa: E402
 from flapfsi.studies.reference import one_way_model  # noqa: E402
-
-
-def lean_scenario(scenario: Path, folder: Path) -> Path:
-    """The scenario recording the structure's q and dq only."""
-    text = scenario.read_text().replace('"wings/', f'"{scenario.resolve().parent / "wings"}/')
-    head, _, _ = text.partition("[output]")
-    path = folder / "lean.toml"
-    path.write_text(head + '[output]\nrecord = ["structure.q", "structure.dq"]\nharmonics = ["structure.q"]\n')
-    return path
 
 
 def slaves_in_process(sc, folder: Path):
