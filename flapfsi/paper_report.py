@@ -46,11 +46,13 @@ PAPER = {
 }
 
 
-def scenario_run(name: str, out: Path, library, reuse: bool, scenarios: Path = SHIPPED) -> tuple[Path, dict]:
-    """The run of a shipped scenario: the one in the folder when it completed and is of the
-    scenario as it is now (its identity: file, wing, tables, FMU source), else a new run."""
+def scenario_run(name: str, out: Path, library, reuse: bool, scenarios: Path = SHIPPED,
+                 sc=None) -> tuple[Path, dict]:
+    """The run of a shipped scenario (``sc``: it loaded already): the one in the folder when it
+    completed and is of the scenario as it is now (its identity: file, wing, tables, FMU source),
+    else a new run."""
     folder = out / "runs" / name
-    sc = load_scenario(Path(scenarios) / f"{name}.toml", library)
+    sc = sc if sc is not None else load_scenario(Path(scenarios) / f"{name}.toml", library)
     section = for_scenario(sc)
     if reuse:
         previous = completed_summary(folder)
@@ -208,8 +210,9 @@ def build_report(out: Path, library, reuse: bool = True, on_progress=None, sweep
                                 f"{', '.join(n + '.toml' for n in SCENARIOS.values())} in {scenarios}")
     out.mkdir(parents=True, exist_ok=True)
     folders, summaries = {}, {}
+    loaded = {key: load_scenario(scenarios / f"{name}.toml", library) for key, name in SCENARIOS.items()}
     for i, (key, name) in enumerate(SCENARIOS.items()):
-        folders[key], summaries[key] = scenario_run(name, out, library, reuse, scenarios)
+        folders[key], summaries[key] = scenario_run(name, out, library, reuse, scenarios, loaded[key])
         if on_progress is not None:
             on_progress(i + 1, len(SCENARIOS) + 1)
     figures = out / "figures"
@@ -221,9 +224,8 @@ def build_report(out: Path, library, reuse: bool = True, on_progress=None, sweep
     analysis = hover_analysis(out, library, reuse, scenarios)
     if on_progress is not None:
         on_progress(len(SCENARIOS) + 1, len(SCENARIOS) + 1)
-    air = load_scenario(scenarios / "hover.toml", library)
-    wing = scenario_wing(air)
-    roles = {key: roles_of(load_scenario(scenarios / f"{name}.toml", library)) for key, name in SCENARIOS.items()}
+    wing = scenario_wing(loaded["air"])
+    roles = {key: roles_of(sc) for key, sc in loaded.items()}
     rows = comparisons(summaries, wing, analysis, roles)
     physical = physical_rows(summaries)
     physical_figure = plot_physical([folders[k] for k in PHYSICAL_RUNS], figures / "physical")
